@@ -1,0 +1,164 @@
+"""The ``ehservo`` command line: thin wrappers that parse, validate, call and write.
+
+Every user error (unknown plant, unit-less length, bad parameter file ...) is
+printed as one line ``error: ...`` on stderr with exit status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional
+
+import click
+
+
+class UserError(Exception):
+    """An error in what the user asked for (reported in one line, exit 2)."""
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="ehservo")
+def app() -> None:
+    """ehservo: design, tune and verify position controllers (SMC, DSVSC, PID) for
+    electro-hydraulic valve-controlled cylinders."""
+
+
+_path = click.Path(path_type=Path, dir_okay=False)
+
+
+@app.command()
+@click.option("--plant", help="Plant model: linear3 (default), linear5, bench.")
+@click.option("--controller", help="Controller name (default pid, or the one in --params).")
+@click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
+@click.option("--reference", help="'step:final=20mm,at=1s' (default) or 'sine:amp=20mm,omega=0.4pi'.")
+@click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
+@click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
+@click.option("--estimator", help="State source: full (default on linear plants), fd, ...")
+@click.option("--substeps", type=int, help="Integrator sub-steps per period (nonlinear plants).")
+@click.option("--seed", type=int, help="Seed of the sensor noise (default 0).")
+@click.option("--params", type=_path, help="TOML: [plant] parameters, optional [controller], [estimator], [daq].")
+@click.option("--config", type=_path, help="Repeat a run from its run.json (other options override it).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-run"),
+              show_default=True, help="Output folder.")
+def simulate(
+    plant: Optional[str],
+    controller: Optional[str],
+    gains: Optional[str],
+    reference: Optional[str],
+    duration: Optional[str],
+    ts: Optional[str],
+    estimator: Optional[str],
+    substeps: Optional[int],
+    seed: Optional[int],
+    params: Optional[Path],
+    config: Optional[Path],
+    out: Path,
+) -> None:
+    """Simulate one closed loop; write timeseries.csv, metrics.json, run.json, response.png."""
+    from .config import RunSpec, read_params_file, read_run_json
+    from .controllers import CONTROLLERS, make_controller, parse_gains
+    from .estimators import make_estimator
+    from .plants import PLANTS, make_plant
+    from .signals import parse_reference
+    from .units import parse_time_option
+
+    base = read_run_json(config) if config is not None else None
+    file = read_params_file(params) if params is not None else {}
+
+    plant_name = plant or (base.plant.name if base else "linear3")
+    if plant_name not in PLANTS:
+        raise UserError(f"--plant: unknown plant {plant_name!r}; known: {', '.join(sorted(PLANTS))}")
+    plant_params = file.get("params") or (base.plant.params if base else None)
+    plant_obj = make_plant(plant_name, plant_params)
+    if base is not None and plant is None and plant_params is base.plant.params:
+        plant_obj = base.plant  # keep plant options stored in run.json
+
+    file_ctrl = file.get("controller")
+    ctrl_name = controller or (file_ctrl.name if file_ctrl else None) or (
+        base.controller.name if base else "pid")
+    if ctrl_name not in CONTROLLERS:
+        raise UserError(
+            f"--controller: unknown controller {ctrl_name!r}; known: {', '.join(sorted(CONTROLLERS))}"
+        )
+    if file_ctrl is not None and file_ctrl.name != ctrl_name:
+        raise UserError(f"--params: {params} holds gains for {file_ctrl.name!r}, not {ctrl_name!r}")
+    start = file_ctrl or (base.controller if base and base.controller.name == ctrl_name else None)
+    merged = dict(start.gains()) if start is not None else {}
+    if gains:
+        try:
+            merged.update(parse_gains(gains))
+        except ValueError as exc:
+            raise UserError(f"--gains: {exc}") from None
+    ctrl_obj = make_controller(ctrl_name, merged)
+
+    ref = _option(parse_reference, "--reference", reference) if reference else (
+        base.reference if base else parse_reference("step:final=20mm,at=1s"))
+    dur = _option(parse_time_option, "--duration", duration) if duration else (
+        base.duration if base else 10.0)
+    period = _option(parse_time_option, "--ts", ts) if ts else (base.ts if base else 1e-3)
+    if estimator:
+        est = _option(make_estimator, "--estimator", estimator)
+    else:
+        est = file.get("estimator") or (base.estimator if base else None) or plant_obj.default_estimator()
+    daq = file.get("daq") or (base.daq if base else None) or plant_obj.default_daq()
+    spec = RunSpec(
+        plant=plant_obj,
+        controller=ctrl_obj,
+        reference=ref,
+        duration=dur,
+        ts=period,
+        substeps=substeps if substeps is not None else (base.substeps if base else None),
+        estimator=est,
+        daq=daq,
+        model=base.model if base else None,
+        seed=seed if seed is not None else (base.seed if base else 0),
+    )
+    result = spec.run()
+    files = result.write(out)
+    metrics = result.metrics()
+    shown = ", ".join(
+        f"{k}={v:.4g}" for k, v in metrics.items()
+        if v is not None and k in ("overshoot_pct", "settling_time_s", "amplitude_attenuation_pct",
+                                   "phase_lag_deg", "rmse_m", "control_total_variation_v")
+    )
+    click.echo(f"{ctrl_name} on {plant_name}, {ref.spec()}: {shown}")
+    click.echo(f"wrote {', '.join(str(p) for p in files.values())}")
+
+
+def _option(parse, option: str, text: str):
+    """Parse an option value, naming the option in the error."""
+    try:
+        return parse(text)
+    except ValueError as exc:
+        raise UserError(f"{option}: {exc}") from None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the app, turning user errors into one line and exit 2."""
+    from .simulation import SimulationError
+
+    try:
+        code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        click.echo("error: aborted", err=True)
+        sys.exit(130)
+    except click.exceptions.NoArgsIsHelpError as exc:
+        click.echo(exc.ctx.get_help() if exc.ctx else "usage: ehservo COMMAND [OPTIONS]")
+        sys.exit(0)
+    except click.exceptions.UsageError as exc:
+        click.echo(f"error: {exc.format_message()}", err=True)
+        sys.exit(2)
+    except (UserError, ValueError, SimulationError) as exc:
+        click.echo(f"error: {' '.join(str(exc).split())}", err=True)
+        sys.exit(2)
+    except OSError as exc:
+        click.echo(f"error: {exc.filename or ''}: {exc.strerror or exc}".replace("error: : ", "error: "), err=True)
+        sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,190 @@
+"""Run configurations: what a run is made of, as data (TOML in, JSON out).
+
+A ``RunSpec`` names the plant (kind and Table 1 parameters), the controller
+(kind and gains), the state source, the data-acquisition path, the reference,
+the timing and the noise seed. ``run.json`` written by ``ehservo simulate`` is
+``RunSpec.to_dict()`` plus the package versions, and ``RunSpec.from_dict``
+reads it back, so every run can be repeated from its folder.
+
+Parameter files (``--params FILE.toml``) hold any of these tables::
+
+    [plant]                 # Table 1 parameters (SI); missing ones keep defaults
+    mt = 30.0
+    [controller]            # optional: controller kind and gains
+    kind = "smc"
+    gains = { c1 = 2.5e3, c2 = 100.0, eps = 5.0, k = 50.0 }
+    [estimator]             # optional
+    kind = "full"
+    [daq]                   # optional: ehservo.daq.Daq fields
+    delay_samples = 1
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from .controllers import CONTROLLERS, Controller, make_controller
+from .daq import Daq
+from .estimators import ESTIMATORS, Estimator, FullState, make_estimator
+from .parameters import SystemParameters
+from .plants import PLANTS, Plant, plant_from_dict
+from .signals import Reference, reference_from_dict
+
+__all__ = ["RunSpec", "read_params_file", "read_run_json"]
+
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq"}
+_RUN_KEYS = {
+    "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
+    "u0_v", "daq", "load_n", "seed", "versions",
+}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything needed to repeat one closed-loop run."""
+
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    duration: float = 10.0
+    ts: float = 1e-3
+    substeps: int | None = None
+    estimator: Estimator = field(default_factory=FullState)
+    daq: Daq = field(default_factory=Daq)
+    model: SystemParameters | None = None
+    seed: int | None = 0
+
+    def run(self):
+        """Simulate; returns a ``SimulationResult``."""
+        from .simulation import simulate
+
+        return simulate(
+            self.plant, self.controller, self.reference, duration=self.duration, ts=self.ts,
+            substeps=self.substeps, estimator=self.estimator, daq=self.daq, model=self.model,
+            rng=self.seed,
+        )
+
+    def replace(self, **changes: Any) -> "RunSpec":
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+
+def _toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+
+
+def read_params_file(path: str | Path) -> dict[str, Any]:
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq"}``.
+
+    Absent tables give ``None`` entries. Raises ``ValueError`` naming the file
+    and the key on unknown tables, keys or invalid values.
+    """
+    path = Path(path)
+    data = _toml(path)
+    unknown = sorted(set(data) - _PARAM_TABLES)
+    if unknown:
+        raise ValueError(
+            f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
+        )
+    out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None}
+    for table in _PARAM_TABLES:
+        if table in data and not isinstance(data[table], dict):
+            raise ValueError(f"{path}: [{table}] must be a table")
+    if "plant" in data:
+        out["params"] = SystemParameters.from_dict(data["plant"], source=f"{path} [plant]")
+    if "controller" in data:
+        out["controller"] = _controller(data["controller"], f"{path} [controller]")
+    if "estimator" in data:
+        out["estimator"] = _estimator(data["estimator"], f"{path} [estimator]")
+    if "daq" in data:
+        out["daq"] = Daq.from_dict(data["daq"], source=f"{path} [daq]")
+    return out
+
+
+def _controller(table: Mapping[str, Any], source: str) -> Controller:
+    unknown = sorted(set(table) - {"kind", "gains"})
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: gains, kind")
+    kind = table.get("kind")
+    if kind not in CONTROLLERS:
+        raise ValueError(f"{source}: kind must be one of {', '.join(sorted(CONTROLLERS))} (got {kind!r})")
+    gains = table.get("gains", {})
+    if not isinstance(gains, Mapping):
+        raise ValueError(f"{source}: gains must be a table")
+    try:
+        return make_controller(kind, gains)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def _estimator(table: Mapping[str, Any], source: str) -> Estimator:
+    unknown = sorted(set(table) - {"kind", "options"})
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: kind, options")
+    kind = table.get("kind")
+    if kind not in ESTIMATORS:
+        raise ValueError(f"{source}: kind must be one of {', '.join(sorted(ESTIMATORS))} (got {kind!r})")
+    try:
+        return make_estimator(kind, table.get("options", {}))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
+    """The JSON form of a run (without versions); inverse of ``read_run_json``."""
+    from .simulation import _config  # the loop writes the same form
+
+    return _config(spec.plant, spec.controller, spec.reference, spec.estimator, spec.daq,
+                   spec.model or spec.plant.params, spec.duration, spec.ts, spec.substeps,
+                   spec.seed, None)
+
+
+def read_run_json(path: str | Path) -> RunSpec:
+    """Rebuild the ``RunSpec`` of a ``run.json`` written by ``ehservo simulate``."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: must hold a JSON object")
+    unknown = sorted(set(data) - _RUN_KEYS)
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}")
+    for key in ("plant", "controller", "reference"):
+        if key not in data:
+            raise ValueError(f"{path}: missing key {key!r}")
+    try:
+        plant = plant_from_dict(data["plant"], source=f"{path} plant")
+        controller = _controller(data["controller"], f"{path} controller")
+        reference = reference_from_dict(data["reference"])
+        estimator = _estimator(data.get("estimator", {"kind": "full"}), f"{path} estimator")
+        daq = Daq.from_dict(data.get("daq", {}), source=f"{path} daq")
+        model = (SystemParameters.from_dict(data["model"], source=f"{path} model")
+                 if data.get("model") else None)
+    except (TypeError, KeyError) as exc:
+        raise ValueError(f"{path}: malformed run description ({exc})") from None
+    if data.get("load_n") not in (None, 0, 0.0):
+        raise ValueError(f"{path}: load_n: a load force is not supported by --config yet")
+    return RunSpec(
+        plant=plant, controller=controller, reference=reference,
+        duration=float(data.get("duration_s", 10.0)), ts=float(data.get("ts_s", 1e-3)),
+        substeps=data.get("substeps"), estimator=estimator, daq=daq, model=model,
+        seed=data.get("seed", 0),
+    )
+
+
+def plant_names() -> list[str]:
+    """Known plant names."""
+    return sorted(PLANTS)
