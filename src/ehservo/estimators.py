@@ -65,7 +65,11 @@ class Estimator:
 
 @dataclass(frozen=True)
 class FullState(Estimator):
-    """The plant's true ``Kf [x_pos, x_vel, x_acc]`` (simulation studies only)."""
+    """The plant's true ``Kf [x_pos, x_vel, x_acc]`` (simulation studies only).
+
+    It bypasses the measurement path: sensor noise and ADC quantisation of a
+    non-ideal ``Daq`` then show only in the logged ``y_meas``.
+    """
 
     name: ClassVar[str] = "full"
     code: ClassVar[int] = EST_FULL

@@ -40,6 +40,7 @@ from numba import njit, prange
 
 from .controllers.base import Controller
 from .controllers.dsvsc import CTRL_DSVSC, dsvsc_step
+from .controllers.openloop import CTRL_OPENLOOP, openloop_step
 from .controllers.pid import CTRL_PID, pid_step
 from .controllers.smc import (
     CTRL_ISMC, CTRL_SMC, CTRL_STSMC, CTRL_TSMC, ismc_step, smc_step, stsmc_step, tsmc_step,
@@ -104,6 +105,8 @@ def _controller_step(code, cp, cs, rd, xh, ts, log):
         return tsmc_step(cp, cs, rd, xh, ts, log)
     if code == CTRL_DSVSC:
         return dsvsc_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_OPENLOOP:
+        return openloop_step(cp, cs, rd, xh, ts, log)
     return np.nan
 
 
@@ -403,6 +406,15 @@ def _execute(prep: _Prepared, n_log: int, log_full: bool) -> dict[str, np.ndarra
 
 
 # --------------------------------------------------------------------------- results
+def _metric_keys(cls) -> list[str]:
+    """JSON keys of a metrics result class (its ``to_dict`` keys)."""
+    from dataclasses import fields as dc_fields
+
+    names = [f.name for f in dc_fields(cls)]
+    probe = cls(**dict.fromkeys(names, float("nan")))
+    return list(probe.to_dict())
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """One closed-loop run.
@@ -457,19 +469,19 @@ class SimulationResult:
         out: dict[str, float | None] = {}
         kind = getattr(self.reference, "kind", None)
         if kind in ("step", "smoothstep"):
-            out.update(
-                m.step_metrics(
-                    self.t, self.y, final_value=self.reference.final_value, t0=self.reference.at,
-                    band=band,
-                ).to_dict()
-            )
+            keys, compute = m.StepMetrics, lambda: m.step_metrics(
+                self.t, self.y, final_value=self.reference.final_value, t0=self.reference.at, band=band)
         elif kind == "sine":
-            out.update(
-                m.sine_metrics(
-                    self.t, self.y, amplitude=self.reference.amplitude, omega=self.reference.omega,
-                    phase=self.reference.phase,
-                ).to_dict()
-            )
+            keys, compute = m.SineMetrics, lambda: m.sine_metrics(
+                self.t, self.y, amplitude=self.reference.amplitude, omega=self.reference.omega,
+                phase=self.reference.phase)
+        else:
+            keys, compute = None, None
+        if compute is not None:
+            try:
+                out.update(compute().to_dict())
+            except ValueError:  # record too short for the metric (e.g. less than one period)
+                out.update(dict.fromkeys(_metric_keys(keys)))
         out.update(m.tracking_metrics(self.t, self.e).to_dict())
         out.update(m.effort_metrics(self.t, self.u, cutoff_hz=cutoff_hz).to_dict())
         return out

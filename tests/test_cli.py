@@ -1,0 +1,119 @@
+"""The command line: files written, repeatability, one-line errors with exit 2."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ehservo.cli import main
+
+
+def run_cli(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return exc.value.code, out, err
+
+
+def test_simulate_writes_all_files(tmp_path, capsys):
+    code, out, err = run_cli(capsys, "simulate", "--plant", "linear5", "--controller", "pid",
+                             "--gains", "kp=6", "--reference", "sine:amp=20mm,omega=0.4pi",
+                             "--duration", "6", "--ts", "1ms", "--out", str(tmp_path))
+    assert code == 0, err
+    assert err == ""
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["t", "r", "y", "u", "e"] and "x_pos" in header and "i_valve" in header
+    data = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
+    assert data.shape == (6001, len(header))
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert {"amplitude_attenuation_pct", "phase_lag_deg", "iae", "ise", "itae", "rmse_m",
+            "max_abs_error_m", "control_total_variation_v", "chattering_index"} == set(metrics)
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["controller"]["gains"]["kp"] == 6.0 and run["ts_s"] == 0.001 and run["duration_s"] == 6.0
+    assert (tmp_path / "response.png").stat().st_size > 10_000
+
+
+def test_step_metrics_keys_and_config_repeat(tmp_path, capsys):
+    first, second = tmp_path / "a", tmp_path / "b"
+    code, *_ = run_cli(capsys, "simulate", "--reference", "step:final=20mm,at=1s", "--duration", "3",
+                       "--out", str(first))
+    assert code == 0
+    metrics = json.loads((first / "metrics.json").read_text())
+    assert {"rise_time_s", "peak_time_s", "overshoot_pct", "settling_time_s", "steady_state_value_m",
+            "steady_state_error_m"} <= set(metrics)
+    assert "phase_lag_deg" not in metrics
+    code, *_ = run_cli(capsys, "simulate", "--config", str(first / "run.json"), "--out", str(second))
+    assert code == 0
+    assert (first / "timeseries.csv").read_bytes() == (second / "timeseries.csv").read_bytes()
+    # an explicit option overrides the stored configuration
+    third = tmp_path / "c"
+    code, *_ = run_cli(capsys, "simulate", "--config", str(first / "run.json"), "--gains", "kp=2",
+                       "--out", str(third))
+    assert code == 0
+    assert json.loads((third / "run.json").read_text())["controller"]["gains"]["kp"] == 2.0
+
+
+def test_params_file(tmp_path, capsys):
+    params = tmp_path / "p.toml"
+    params.write_text('[plant]\nmt = 50.0\n[controller]\nkind = "pid"\ngains = { kp = 3.0 }\n')
+    code, *_ = run_cli(capsys, "simulate", "--params", str(params), "--duration", "1", "--out", str(tmp_path / "o"))
+    assert code == 0
+    run = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert run["plant"]["parameters"]["mt"] == 50.0 and run["controller"]["gains"]["kp"] == 3.0
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--plant", "linear7"], "--plant: unknown plant 'linear7'"),
+    (["--controller", "lqr"], "--controller: unknown controller 'lqr'"),
+    (["--reference", "step:final=20,at=1s"], "final: '20' has no unit"),
+    (["--reference", "ramp:final=20mm"], "--reference"),
+    (["--reference", "sine:amp=20mm"], "omega"),
+    (["--duration", "0"], "--duration"),
+    (["--duration", "ten"], "--duration"),
+    (["--ts", "3ms"], "does not divide"),
+    (["--gains", "kp=-1"], "kp: must be >= 0"),
+    (["--gains", "kp"], "--gains: gains: malformed item"),
+    (["--gains", "gain=3"], "unknown gain(s) gain"),
+    (["--estimator", "kalmanfoo"], "--estimator: estimator: unknown estimator"),
+    (["--params", "/nonexistent/p.toml"], "cannot read"),
+    (["--config", "/nonexistent/run.json"], "cannot read"),
+    (["--bogus"], "No such option"),
+])
+def test_errors_are_one_line_exit_2(tmp_path, capsys, args, fragment):
+    code, out, err = run_cli(capsys, "simulate", "--duration", "1", *args, "--out", str(tmp_path / "o"))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert fragment in lines[0]
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("content, fragment", [
+    ("[plant]\nmt = -3\n", "[plant]: mt: must be > 0"),
+    ("[plant]\nmass = 3\n", "unknown parameter(s) mass"),
+    ("[plnt]\n", "unknown table(s) plnt"),
+    ("[plant\n", "not valid TOML"),
+    ('[controller]\nkind = "pid"\ngains = { kp = "x" }\n', "kp: must be a real number"),
+])
+def test_bad_params_file_names_file_and_key(tmp_path, capsys, content, fragment):
+    path = tmp_path / "bad.toml"
+    path.write_text(content)
+    code, _, err = run_cli(capsys, "simulate", "--params", str(path), "--out", str(tmp_path / "o"))
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "bad.toml" in err and fragment in err
+
+
+def test_console_script_entry_point(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ehservo.cli", "simulate", "--reference", "step:final=1",
+                           "--out", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("error: ") and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_help_and_version(capsys):
+    code, out, _ = run_cli(capsys, "--help")
+    assert code == 0 and "simulate" in out
+    code, out, _ = run_cli(capsys, "--version")
+    assert code == 0 and "ehservo" in out
