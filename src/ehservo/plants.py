@@ -32,7 +32,7 @@ Examples
 >>> sys = plant.to_control()
 >>> sys.nstates, sys.ninputs, sys.noutputs
 (3, 1, 1)
->>> sorted(round(abs(z), 2) for z in sys.poles())
+>>> sorted(round(float(abs(z)), 2) for z in sys.poles())
 [0.0, 748.33, 748.33]
 """
 

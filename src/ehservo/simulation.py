@@ -706,7 +706,7 @@ def simulate(
     >>> from ehservo.controllers import PID
     >>> from ehservo.signals import Step
     >>> res = simulate(Linear3Plant(), PID(kp=5.0), Step(final=0.02, at=0.1), duration=2.0)
-    >>> round(res.y[-1] * 1e3, 3)  # mm
+    >>> round(float(res.y[-1]) * 1e3, 3)  # mm
     20.0
     """
     batch = simulate_batch(plant, controller, reference, duration=duration, ts=ts, substeps=substeps,
