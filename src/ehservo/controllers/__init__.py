@@ -11,11 +11,17 @@ from typing import Any, Mapping
 
 from .base import Controller
 from .pid import PID
+from .smc import SMC, IntegralSMC, SuperTwistingSMC, TerminalSMC
 
-__all__ = ["Controller", "PID", "CONTROLLERS", "make_controller", "parse_gains"]
+__all__ = [
+    "Controller", "PID", "SMC", "SuperTwistingSMC", "IntegralSMC", "TerminalSMC",
+    "CONTROLLERS", "make_controller", "parse_gains",
+]
 
-#: controller name -> class
-CONTROLLERS: dict[str, type[Controller]] = {PID.name: PID}
+#: controller name -> class (the names the CLI and configuration files use)
+CONTROLLERS: dict[str, type[Controller]] = {
+    cls.name: cls for cls in (PID, SMC, SuperTwistingSMC, IntegralSMC, TerminalSMC)
+}
 
 
 def make_controller(name: str, gains: Mapping[str, Any] | None = None) -> Controller:
