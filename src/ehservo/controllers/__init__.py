@@ -10,17 +10,18 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from .base import Controller
+from .dsvsc import DSVSC
 from .pid import PID
 from .smc import SMC, IntegralSMC, SuperTwistingSMC, TerminalSMC
 
 __all__ = [
-    "Controller", "PID", "SMC", "SuperTwistingSMC", "IntegralSMC", "TerminalSMC",
+    "Controller", "PID", "SMC", "SuperTwistingSMC", "IntegralSMC", "TerminalSMC", "DSVSC",
     "CONTROLLERS", "make_controller", "parse_gains",
 ]
 
 #: controller name -> class (the names the CLI and configuration files use)
 CONTROLLERS: dict[str, type[Controller]] = {
-    cls.name: cls for cls in (PID, SMC, SuperTwistingSMC, IntegralSMC, TerminalSMC)
+    cls.name: cls for cls in (PID, SMC, SuperTwistingSMC, IntegralSMC, TerminalSMC, DSVSC)
 }
 
 
