@@ -271,3 +271,8 @@ def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
         tmp[i] = acc
     for i in range(n):
         x[i] = tmp[i]
+
+
+# The nonlinear bench lives in its own module (it imports Plant from here) and
+# adds itself to PLANTS; importing it here makes "bench" known wherever PLANTS is.
+from . import bench as _bench  # noqa: E402,F401

@@ -46,7 +46,11 @@ from .controllers.smc import (
     CTRL_ISMC, CTRL_SMC, CTRL_STSMC, CTRL_TSMC, ismc_step, smc_step, stsmc_step, tsmc_step,
 )
 from .daq import MAX_DELAY, Daq
-from .estimators import EST_FD, EST_FULL, Estimator, FullState, fd_update
+from .bench import PLANT_BENCH, bench_mech, bench_step
+from .estimators import (
+    EST_FD, EST_FULL, EST_LEVANT, EST_OBSERVER, Estimator, FullState, fd_update, levant_update,
+    observer_predict, observer_update,
+)
 from .parameters import SystemParameters
 from .plants import PLANT_LINEAR, Plant, lti_step
 
@@ -80,6 +84,8 @@ class SimulationError(RuntimeError):
 def _plant_step(code, pp, x, u, d, ts, nsub, work):
     if code == PLANT_LINEAR:
         lti_step(pp, x, u, work)
+    elif code == PLANT_BENCH:
+        bench_step(pp, x, u, d, ts, nsub, work)
 
 
 @njit(cache=True)
@@ -89,6 +95,8 @@ def _plant_mech(code, pp, x, d, mech):
         mech[0] = x[0]
         mech[1] = x[1]
         mech[2] = x[2]
+    elif code == PLANT_BENCH:
+        bench_mech(pp, x, d, mech)
 
 
 @njit(cache=True)
@@ -114,11 +122,16 @@ def _controller_step(code, cp, cs, rd, xh, ts, log):
 def _estimator_update(code, ep, es, y, ts, xh):
     if code == EST_FD:
         fd_update(ep, es, y, ts, xh)
+    elif code == EST_OBSERVER:
+        observer_update(ep, es, y, ts, xh)
+    elif code == EST_LEVANT:
+        levant_update(ep, es, y, ts, xh)
 
 
 @njit(cache=True)
 def _estimator_predict(code, ep, es, u, ts):
-    pass
+    if code == EST_OBSERVER:
+        observer_predict(ep, es, u, ts)
 
 
 @njit(cache=True)
