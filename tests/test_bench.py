@@ -241,7 +241,7 @@ def test_small_step_on_the_bench_matches_the_linear_model(valve):
     lin = (Linear5Plant if valve else Linear3Plant)(bench.linear_parameters())
     ref = Step(final=0.001, at=0.01)
     ctrl = PID(kp=5.0)
-    yb = simulate(bench, ctrl, ref, duration=1.0, estimator=FullState()).y
+    yb = simulate(bench, ctrl, ref, duration=1.0, estimator=FullState(), daq=Daq()).y
     yl = simulate(lin, ctrl, ref, duration=1.0).y
     assert np.max(np.abs(yb - yl)) < 0.01 * np.max(np.abs(yl))
 
@@ -428,7 +428,7 @@ def test_load_force_is_held_by_the_pressure_difference():
     """Friction off, PID holding position: Ap (P1 - P2) -> F_L (force balance at rest)."""
     plant = BenchPlant().replace(friction=False)
     res = simulate(plant, PID(kp=5.0, ki=2.0), Step(final=0.01, at=0.05), duration=3.0,
-                   estimator=FullState(), load=lambda t: np.where(t > 1.0, 1500.0, 0.0))
+                   estimator=FullState(), daq=Daq(), load=lambda t: np.where(t > 1.0, 1500.0, 0.0))
     dp = res.signals["P1"][-1] - res.signals["P2"][-1]
     assert P.Ap * dp == pytest.approx(1500.0, rel=1e-3)
     assert res.y[-1] == pytest.approx(0.01, abs=5e-4)

@@ -23,20 +23,20 @@ from __future__ import annotations
 
 import json
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from .controllers import CONTROLLERS, Controller, make_controller
 from .daq import Daq
-from .estimators import ESTIMATORS, Estimator, FullState, make_estimator
+from .estimators import ESTIMATORS, Estimator, make_estimator
 from .parameters import SystemParameters
 from .plants import PLANTS, Plant, plant_from_dict
 from .signals import Reference, reference_from_dict
 
 __all__ = ["RunSpec", "read_params_file", "read_run_json"]
 
-_PARAM_TABLES = {"plant", "controller", "estimator", "daq"}
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning"}  # [tuning]: written by `ehservo tune`, ignored here
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "u0_v", "daq", "load_n", "seed", "versions",
@@ -53,8 +53,8 @@ class RunSpec:
     duration: float = 10.0
     ts: float = 1e-3
     substeps: int | None = None
-    estimator: Estimator = field(default_factory=FullState)
-    daq: Daq = field(default_factory=Daq)
+    estimator: Estimator | None = None  # None: the plant's default
+    daq: Daq | None = None  # None: the plant's default
     model: SystemParameters | None = None
     seed: int | None = 0
 

@@ -38,6 +38,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
@@ -170,14 +171,15 @@ class LinearPlant(Plant):
         )
 
     def discretize(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact zero-order-hold discretisation ``(Ad, Bd)`` at period ``ts`` [s]."""
+        """Exact zero-order-hold discretisation ``(Ad, Bd)`` at period ``ts`` [s].
+
+        Results are cached per (plant, ts): a tuning run simulates the same
+        plant thousands of times.
+        """
         if not (np.isfinite(ts) and ts > 0):
             raise ValueError(f"ts: must be finite and > 0 (got {ts!r})")
-        n = self.n_states
-        ad, bd, *_ = cont2discrete(
-            (self.A, self.B, np.eye(n), np.zeros((n, 1))), ts, method="zoh"
-        )
-        return np.ascontiguousarray(ad), np.ascontiguousarray(bd[:, 0])
+        ad, bd = _zoh(self, float(ts))
+        return ad.copy(), bd.copy()
 
     def pack(self, ts: float) -> np.ndarray:
         """``[n, Ad (row-major), Bd]`` for ``lti_step``."""
@@ -231,6 +233,13 @@ class Linear5Plant(LinearPlant):
     def B(self) -> np.ndarray:
         p = self.params
         return np.array([[0.0], [0.0], [0.0], [0.0], [p.omega_sv**2 * p.Ka]])
+
+
+@functools.lru_cache(maxsize=256)
+def _zoh(plant: LinearPlant, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    n = plant.n_states
+    ad, bd, *_ = cont2discrete((plant.A, plant.B, np.eye(n), np.zeros((n, 1))), ts, method="zoh")
+    return np.ascontiguousarray(ad), np.ascontiguousarray(bd[:, 0])
 
 
 #: plant name -> class, for the CLI and configuration files

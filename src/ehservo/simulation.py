@@ -23,16 +23,14 @@ editing a compiled function in another module delete the caches
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+import os
 import platform
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
-
-import functools
-import os
+from typing import Any, Sequence
 
 import numba
 import numpy as np
@@ -45,8 +43,8 @@ from .controllers.pid import CTRL_PID, pid_step
 from .controllers.smc import (
     CTRL_ISMC, CTRL_SMC, CTRL_STSMC, CTRL_TSMC, ismc_step, smc_step, stsmc_step, tsmc_step,
 )
-from .daq import MAX_DELAY, Daq
 from .bench import PLANT_BENCH, bench_mech, bench_step
+from .daq import Daq
 from .estimators import (
     EST_FD, EST_FULL, EST_LEVANT, EST_OBSERVER, Estimator, FullState, fd_update, levant_update,
     observer_predict, observer_update,
@@ -640,9 +638,12 @@ def simulate_batch(
         Integrator sub-steps per period for nonlinear plants (default: the
         plant's own); linear plants are integrated exactly and ignore it.
     estimator : Estimator, optional
-        Source of ``[y, y', y'']`` (default ``FullState()``).
+        Source of ``[y, y', y'']`` (default: the plant's own,
+        ``plant.default_estimator()``: the true state on linear plants, an
+        observer on the bench, where only the position is measured).
     daq : Daq, optional
-        Sensor, converters, delay (default: ideal).
+        Sensor, converters, delay (default: ``plant.default_daq()``: ideal on
+        linear plants, the 12-bit DAQ with one sample of delay on the bench).
     model : SystemParameters or sequence, optional
         The nominal model the controllers are designed on (default: each plant's
         own parameters); its ``u0`` is the actuator limit.
@@ -679,8 +680,8 @@ def simulate_batch(
         models = list(model)
         if len(models) != b:
             raise ValueError("model: one per batch member")
-    estimator = FullState() if estimator is None else estimator
-    daq = Daq() if daq is None else daq
+    estimator = plants[0].default_estimator() if estimator is None else estimator
+    daq = plants[0].default_daq() if daq is None else daq
     seed = rng if isinstance(rng, (int, type(None))) else "generator"
     prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
                     estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng)
