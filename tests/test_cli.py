@@ -117,3 +117,26 @@ def test_help_and_version(capsys):
     assert code == 0 and "simulate" in out
     code, out, _ = run_cli(capsys, "--version")
     assert code == 0 and "ehservo" in out
+
+
+def test_bench_load_round_trips_through_run_json(tmp_path, capsys):
+    first, second = tmp_path / "a", tmp_path / "b"
+    code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--load", "step:final=1.5kN,at=0.5s",
+                           "--duration", "1", "--out", str(first))
+    assert code == 0, err
+    run = json.loads((first / "run.json").read_text())
+    assert run["load_n"] == {"kind": "step", "final": 1500.0, "at": 0.5, "initial": 0.0}
+    header = (first / "timeseries.csv").read_text().splitlines()[0].split(",")
+    data = np.loadtxt(first / "timeseries.csv", delimiter=",", skiprows=1)
+    f_l = data[:, header.index("F_L")]
+    t = data[:, 0]
+    np.testing.assert_array_equal(f_l, np.where(t >= 0.5, 1500.0, 0.0))
+    code, *_ = run_cli(capsys, "simulate", "--config", str(first / "run.json"), "--out", str(second))
+    assert code == 0
+    assert (first / "timeseries.csv").read_bytes() == (second / "timeseries.csv").read_bytes()
+
+
+@pytest.mark.parametrize("load", ["5kg", "500", "step:final=2mm"])
+def test_bad_load_is_one_line_error(tmp_path, capsys, load):
+    code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--load", load, "--out", str(tmp_path))
+    assert code == 2 and err.startswith("error: --load:") and len(err.strip().splitlines()) == 1

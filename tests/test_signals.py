@@ -474,3 +474,15 @@ def test_reference_from_dict_errors(data: dict, key: str, problem: str) -> None:
 def test_reference_from_dict_rejects_non_mapping() -> None:
     with pytest.raises(ValueError, match="^reference: expected a mapping"):
         reference_from_dict([("kind", "step")])  # type: ignore[arg-type]
+
+
+def test_parse_load_forms():
+    from ehservo.signals import Sine, Step, parse_load
+
+    assert parse_load("500N") == Step(final=500.0)
+    assert parse_load("step:final=1.5kN,at=2s,initial=100N") == Step(final=1500.0, at=2.0, initial=100.0)
+    assert parse_load("sine:amp=200N,omega=2pi") == Sine(amplitude=200.0, omega=2 * np.pi)
+    with pytest.raises(ValueError, match="unknown force unit 'mm'"):
+        parse_load("step:final=20mm")
+    with pytest.raises(ValueError, match="has no unit"):
+        parse_load("500")

@@ -37,6 +37,7 @@ _path = click.Path(path_type=Path, dir_okay=False)
 @click.option("--estimator", help="State source: full (default on linear plants), fd, ...")
 @click.option("--substeps", type=int, help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--seed", type=int, help="Seed of the sensor noise (default 0).")
+@click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
 @click.option("--params", type=_path, help="TOML: [plant] parameters, optional [controller], [estimator], [daq].")
 @click.option("--config", type=_path, help="Repeat a run from its run.json (other options override it).")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-run"),
@@ -51,6 +52,7 @@ def simulate(
     estimator: Optional[str],
     substeps: Optional[int],
     seed: Optional[int],
+    load: Optional[str],
     params: Optional[Path],
     config: Optional[Path],
     out: Path,
@@ -60,7 +62,7 @@ def simulate(
     from .controllers import CONTROLLERS, make_controller, parse_gains
     from .estimators import make_estimator
     from .plants import PLANTS, make_plant
-    from .signals import parse_reference
+    from .signals import parse_load, parse_reference
     from .units import parse_time_option
 
     base = read_run_json(config) if config is not None else None
@@ -113,6 +115,7 @@ def simulate(
         daq=daq,
         model=base.model if base else None,
         seed=seed if seed is not None else (base.seed if base else 0),
+        load=_option(parse_load, "--load", load) if load else (base.load if base else None),
     )
     result = spec.run()
     files = result.write(out)

@@ -57,6 +57,7 @@ class RunSpec:
     daq: Daq | None = None  # None: the plant's default
     model: SystemParameters | None = None
     seed: int | None = 0
+    load: Reference | float | None = None  # F_L(t) [N], for the bench
 
     def run(self):
         """Simulate; returns a ``SimulationResult``."""
@@ -65,7 +66,7 @@ class RunSpec:
         return simulate(
             self.plant, self.controller, self.reference, duration=self.duration, ts=self.ts,
             substeps=self.substeps, estimator=self.estimator, daq=self.daq, model=self.model,
-            rng=self.seed,
+            rng=self.seed, load=self.load,
         )
 
     def replace(self, **changes: Any) -> "RunSpec":
@@ -143,9 +144,10 @@ def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
     """The JSON form of a run (without versions); inverse of ``read_run_json``."""
     from .simulation import _config  # the loop writes the same form
 
-    return _config(spec.plant, spec.controller, spec.reference, spec.estimator, spec.daq,
+    return _config(spec.plant, spec.controller, spec.reference,
+                   spec.estimator or spec.plant.default_estimator(), spec.daq or spec.plant.default_daq(),
                    spec.model or spec.plant.params, spec.duration, spec.ts, spec.substeps,
-                   spec.seed, None)
+                   spec.seed, spec.load)
 
 
 def read_run_json(path: str | Path) -> RunSpec:
@@ -175,13 +177,21 @@ def read_run_json(path: str | Path) -> RunSpec:
                  if data.get("model") else None)
     except (TypeError, KeyError) as exc:
         raise ValueError(f"{path}: malformed run description ({exc})") from None
-    if data.get("load_n") not in (None, 0, 0.0):
-        raise ValueError(f"{path}: load_n: a load force is not supported by --config yet")
+    load = data.get("load_n")
+    if isinstance(load, dict):
+        try:
+            load = reference_from_dict(load)
+        except ValueError as exc:
+            raise ValueError(f"{path}: load_n: {exc}") from None
+    elif isinstance(load, str):
+        raise ValueError(f"{path}: load_n: {load} cannot be rebuilt from a file")
+    elif load is not None and (isinstance(load, bool) or not isinstance(load, (int, float))):
+        raise ValueError(f"{path}: load_n: must be null, a number [N] or a reference table")
     return RunSpec(
         plant=plant, controller=controller, reference=reference,
         duration=float(data.get("duration_s", 10.0)), ts=float(data.get("ts_s", 1e-3)),
         substeps=data.get("substeps"), estimator=estimator, daq=daq, model=model,
-        seed=data.get("seed", 0),
+        seed=data.get("seed", 0), load=load,
     )
 
 

@@ -66,6 +66,7 @@ __all__ = [
     "SmoothedStep",
     "Step",
     "parse_reference",
+    "parse_load",
     "reference_from_dict",
 ]
 
@@ -414,7 +415,7 @@ _CLASSES: Mapping[str, type[Reference]] = MappingProxyType(
 )
 
 
-def parse_reference(spec: str) -> Reference:
+def parse_reference(spec: str, *, quantity: str = "length") -> Reference:
     """Parse a CLI reference spec such as ``'step:final=20mm,at=1s'``.
 
     Grammar: ``kind:key=value,key=value,...`` (whitespace around kind, keys
@@ -436,6 +437,10 @@ def parse_reference(spec: str) -> Reference:
     ----------
     spec : str
         The spec string.
+    quantity : str
+        The :mod:`ehservo.units` kind of the signal's values (``final``,
+        ``initial``, ``amp``, ``offset``): ``"length"`` for position
+        references, ``"force"`` for load forces (``'step:final=500N,at=2s'``).
 
     Returns
     -------
@@ -463,9 +468,30 @@ def parse_reference(spec: str) -> Reference:
     if not isinstance(spec, str):
         raise TypeError(f"reference: expected a string, got {type(spec).__name__}")
     try:
-        return _parse_reference(spec)
+        return _parse_reference(spec, quantity)
     except ValueError as err:
         raise ValueError(f"reference {spec!r}: {err}") from None
+
+
+def parse_load(spec: str) -> Reference:
+    """Parse an external load force F_L(t) for the bench (positive opposes extension).
+
+    ``'500N'`` is a constant (a step to 500 N at t = 0), ``'step:final=1.5kN,at=2s'``
+    and ``'sine:amp=200N,omega=2pi'`` are the step and sine forms of
+    :func:`parse_reference` with forces in place of lengths.
+
+    Examples
+    --------
+    >>> parse_load("500N")
+    Step(final=500.0, at=0.0, initial=0.0)
+    >>> parse_load("sine:amp=0.2kN,omega=2pi").amplitude
+    200.0
+    """
+    if not isinstance(spec, str):
+        raise TypeError(f"load: expected a string, got {type(spec).__name__}")
+    if ":" not in spec:
+        return Step(final=parse_quantity(spec, "force", name="load"))
+    return parse_reference(spec, quantity="force")
 
 
 def reference_from_dict(data: Mapping[str, Any]) -> Reference:
@@ -522,7 +548,7 @@ def reference_from_dict(data: Mapping[str, Any]) -> Reference:
     return _CLASSES[kind](**values)
 
 
-def _parse_reference(spec: str) -> Reference:
+def _parse_reference(spec: str, quantity: str = "length") -> Reference:
     """Parse `spec`; errors name the key but not the whole spec."""
     head, colon, body = spec.partition(":")
     kind = head.strip()
@@ -551,7 +577,8 @@ def _parse_reference(spec: str) -> Reference:
                 raise ValueError(f"{name}: {text.strip()!r} is not an integer")
             parsed: float | int = int(text)
         else:
-            parsed = parse_quantity(text, key.quantity, name=name)
+            kind_of_value = quantity if key.quantity == "length" else key.quantity
+            parsed = parse_quantity(text, kind_of_value, name=name)
         values[key.field] = _check_rule(key.rule, name, parsed)
     missing = [key.key for key in keys if key.required and key.field not in values]
     if missing:

@@ -347,6 +347,8 @@ def _prepare(
         raise ValueError("reference: evaluate(t) must give finite values of shape (N, 4)")
     if load is None:
         dist = np.zeros(t.size)
+    elif hasattr(load, "evaluate"):  # a signals.Reference holding forces
+        dist = np.ascontiguousarray(load.evaluate(t)[:, 0])
     elif callable(load):
         dist = np.ascontiguousarray(np.broadcast_to(np.asarray(load(t), dtype=np.float64), t.shape))
     else:
@@ -440,7 +442,8 @@ class SimulationResult:
         (``s``, ``p`` ...), ``clamped`` (1 where the actuator limit engaged),
         ``y_meas`` [m] when the data-acquisition path is not ideal, the
         estimator's ``est_pos, est_vel, est_acc`` [m, m/s, m/s^2] when an
-        estimator is used, and the plant states (``x_pos`` ...).
+        estimator is used, the plant states (``x_pos`` ...) and the load force
+        ``F_L`` [N] when one is applied.
     config : dict
         The full configuration (what ``run.json`` holds).
     reference : object
@@ -554,6 +557,15 @@ class BatchResult:
 
 
 # --------------------------------------------------------------------------- API
+def _load_to_json(load):
+    """``run.json`` form of a load: null, newtons, a reference dict, or a description."""
+    if load is None or isinstance(load, (int, float)):
+        return load
+    if hasattr(load, "to_dict"):
+        return load.to_dict()
+    return f"python callable {load!r}"
+
+
 def _config(plant, controller, reference, estimator, daq, model, duration, ts, nsub, seed, load):
     return {
         "plant": plant.to_dict(),
@@ -566,7 +578,7 @@ def _config(plant, controller, reference, estimator, daq, model, duration, ts, n
         "substeps": nsub,
         "u0_v": model.u0,
         "daq": daq.to_dict(),
-        "load_n": load if isinstance(load, (int, float)) or load is None else repr(load),
+        "load_n": _load_to_json(load),
         "seed": seed,
         "versions": versions(),
     }
@@ -595,6 +607,8 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
                     signals[name] = out["xh"][i, :, j]
             for j, name in enumerate(plant.state_names):
                 signals[name] = out["x"][i, :, j]
+            if load is not None:
+                signals["F_L"] = prep.dist
             runs.append(
                 SimulationResult(
                     t=t, r=r, y=y[i], u=out["u"][i], e=e[i], signals=signals,
@@ -647,8 +661,10 @@ def simulate_batch(
     model : SystemParameters or sequence, optional
         The nominal model the controllers are designed on (default: each plant's
         own parameters); its ``u0`` is the actuator limit.
-    load : float or callable, optional
-        External load force F_L(t) [N] for plants that model it.
+    load : float, Reference or callable, optional
+        External load force F_L(t) [N] for plants that model it (the bench):
+        a constant, a ``signals`` reference holding forces (``parse_load``),
+        or a function of the time array. Held over each controller period.
     x0 : ndarray, optional
         Initial plant state (default: at rest at 0).
     rng : int or numpy.random.Generator
