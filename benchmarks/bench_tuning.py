@@ -1,0 +1,134 @@
+"""Wall time of a GWO tuning run (issue 6), split into simulation and overhead.
+
+For each plant, one ``ehservo.tuning.tune`` run of ``agents x iterations``
+candidates on the paper's two scenarios (20 mm step, 20 mm / 0.4 pi rad/s sine,
+``--duration`` s each) is timed, after a warm-up call that loads or compiles the
+numba loop (its time is reported separately, it is not part of the run). The
+wall time is split into
+
+* simulation: inside ``simulation.simulate_batch`` (one call per scenario and
+  iteration), of which the compiled loop (``simulation._execute``) and the
+  Python preparation of the batch (packing plants and controllers, the
+  reference, result objects);
+* cost bookkeeping: inside the cost function but outside the simulator
+  (building the controller objects, metrics);
+* optimizer: the GWO update and everything else outside the cost function.
+
+"Overhead" is everything that is not simulation. Targets (issue 6): under 10 s
+on the linear plant and under 2 minutes on the bench for 30 x 100, overhead
+under 5 %.
+
+Usage::
+
+    python benchmarks/bench_tuning.py                       # smc, linear3 and bench, 30 x 100
+    python benchmarks/bench_tuning.py --plants linear3 --controller pid
+    python benchmarks/bench_tuning.py --plants bench --duration 5 --substeps 5
+
+Always run with a private numba cache dir on a shared machine
+(``NUMBA_CACHE_DIR=/tmp/numba-$NAME``).
+
+OpenBLAS threads: the script sets ``OPENBLAS_NUM_THREADS=1`` unless the variable
+is already set. With OpenBLAS's default (one thread per core) and the two cores
+also busy with other jobs, its threads (woken by every small LAPACK call, e.g.
+the ``expm`` of each plant's ZOH discretisation in ``simulate_batch``) competed
+with numba's loop threads: in one measurement on the shared development machine
+20 cost evaluations took 10.5 s instead of 2.7 s, each 4x4 ``expm`` 4 ms instead
+of 0.05 ms. On an idle machine the setting makes no measurable difference.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is imported (see above)
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ehservo import simulation  # noqa: E402
+from ehservo.plants import make_plant  # noqa: E402
+from ehservo.tuning import make_problem, tune  # noqa: E402
+
+
+class _LoopTimer:
+    """Wraps ``simulation._execute`` (the compiled loop) to accumulate its wall time."""
+
+    def __init__(self) -> None:
+        self.real = simulation._execute
+        self.total = 0.0
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self.real(*args, **kwargs)
+        finally:
+            self.total += time.perf_counter() - t0
+
+    def __enter__(self):
+        simulation._execute = self
+        return self
+
+    def __exit__(self, *exc):
+        simulation._execute = self.real
+
+
+def run(controller: str, plant_name: str, agents: int, iterations: int, seed: int, duration: float,
+        substeps: int | None, method: str) -> dict[str, float]:
+    plant = make_plant(plant_name)
+    problem = make_problem(controller, plant, duration=duration, substeps=substeps)
+    t0 = time.perf_counter()
+    problem.cost(problem.from_unit(np.zeros((2, problem.dim))))  # load/compile the loop
+    warmup = time.perf_counter() - t0
+    with _LoopTimer() as loop:
+        res = tune(problem, method, n_agents=agents, n_iter=iterations, rng=seed)
+    return {
+        "plant": plant_name,
+        "warmup": warmup,
+        "wall": res.wall_time,
+        "sim": res.sim_time,
+        "loop": loop.total,
+        "prep": res.sim_time - loop.total,
+        "cost": res.cost_time,
+        "opt": res.optimizer_time,
+        "overhead": 100.0 * res.overhead_fraction,
+        "best": res.cost,
+        "runs": res.n_runs,
+        "nfev": res.nfev,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--controller", default="smc")
+    ap.add_argument("--plants", default="linear3,bench", help="comma-separated plant names")
+    ap.add_argument("--agents", type=int, default=30)
+    ap.add_argument("--iterations", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--duration", type=float, default=10.0, help="scenario length [s]")
+    ap.add_argument("--substeps", type=int, default=None, help="integrator sub-steps (nonlinear plants)")
+    ap.add_argument("--method", default="gwo", choices=("gwo", "de", "random"))
+    args = ap.parse_args(argv)
+
+    print(f"# {args.method} tuning of {args.controller}: {args.agents} x {args.iterations} candidates, "
+          f"2 scenarios of {args.duration:g} s at 1 ms, seed {args.seed}")
+    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"numba {numba.__version__} threads {numba.config.NUMBA_NUM_THREADS}, "
+          f"layer {numba.config.THREADING_LAYER}, OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
+    print()
+    print("| plant | runs | wall [s] | simulation [s] | of which loop [s] | of which batch prep [s] | "
+          "cost bookkeeping [s] | optimizer [s] | overhead [%] | best cost | warm-up [s] |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name in args.plants.split(","):
+        r = run(args.controller, name.strip(), args.agents, args.iterations, args.seed, args.duration,
+                args.substeps, args.method)
+        print(f"| {r['plant']} | {r['runs']} | {r['wall']:.2f} | {r['sim']:.2f} | {r['loop']:.2f} | "
+              f"{r['prep']:.2f} | {r['cost']:.3f} | {r['opt']:.3f} | {r['overhead']:.2f} | "
+              f"{r['best']:.6g} | {r['warmup']:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
