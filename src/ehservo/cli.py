@@ -6,11 +6,18 @@ printed as one line ``error: ...`` on stderr with exit status 2.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Optional
 
-import click
+# Before numpy loads: on a busy 2-core machine OpenBLAS's threads (woken by each
+# small LAPACK call: ZOH expm, Lyapunov solves, observer design) compete with the
+# numba loop, up to 4x slower cost evaluations (benchmarks/bench_tuning.py); one
+# BLAS thread avoids that for every command. The user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import click  # noqa: E402
 
 
 class UserError(Exception):
@@ -29,12 +36,12 @@ _path = click.Path(path_type=Path, dir_okay=False)
 
 @app.command()
 @click.option("--plant", help="Plant model: linear3 (default), linear5, bench.")
-@click.option("--controller", help="Controller name (default pid, or the one in --params).")
+@click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
 @click.option("--reference", help="'step:final=20mm,at=1s' (default) or 'sine:amp=20mm,omega=0.4pi'.")
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
-@click.option("--estimator", help="State source: full (default on linear plants), fd, ...")
+@click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own; observer on the bench).")
 @click.option("--substeps", type=int, help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--seed", type=int, help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
@@ -173,15 +180,7 @@ def tune(
     20 mm / 0.4 pi rad/s sine; run the result with
     'ehservo simulate --params DIR/tuned.toml'.
     """
-    import os
     import shlex
-
-    # Before numpy loads: on a busy 2-core machine OpenBLAS's threads (woken by
-    # each small LAPACK call, e.g. the plants' ZOH expm in simulate_batch)
-    # competed with the numba loop, up to 4x slower cost evaluations; one BLAS
-    # thread avoids that (benchmarks/bench_tuning.py). No effect if numpy is
-    # already imported, none measurable on an idle machine.
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
     from .config import read_params_file
     from .controllers import parse_gains

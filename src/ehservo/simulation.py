@@ -46,7 +46,7 @@ from .controllers.smc import (
 from .bench import PLANT_BENCH, bench_mech, bench_step
 from .daq import Daq
 from .estimators import (
-    EST_FD, EST_FULL, EST_LEVANT, EST_OBSERVER, Estimator, FullState, fd_update, levant_update,
+    EST_FD, EST_FULL, EST_LEVANT, EST_OBSERVER, Estimator, fd_update, levant_update,
     observer_predict, observer_update,
 )
 from .parameters import SystemParameters
@@ -78,7 +78,7 @@ class SimulationError(RuntimeError):
 
 
 # --------------------------------------------------------------------------- dispatch
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _plant_step(code, pp, x, u, d, ts, nsub, work):
     if code == PLANT_LINEAR:
         lti_step(pp, x, u, work)
@@ -86,7 +86,7 @@ def _plant_step(code, pp, x, u, d, ts, nsub, work):
         bench_step(pp, x, u, d, ts, nsub, work)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _plant_mech(code, pp, x, d, mech):
     """Physical position, velocity, acceleration of the plant state."""
     if code == PLANT_LINEAR:
@@ -97,7 +97,7 @@ def _plant_mech(code, pp, x, d, mech):
         bench_mech(pp, x, d, mech)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _controller_step(code, cp, cs, rd, xh, ts, log):
     if code == CTRL_PID:
         return pid_step(cp, cs, rd, xh, ts, log)
@@ -116,7 +116,7 @@ def _controller_step(code, cp, cs, rd, xh, ts, log):
     return np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _estimator_update(code, ep, es, y, ts, xh):
     if code == EST_FD:
         fd_update(ep, es, y, ts, xh)
@@ -126,13 +126,13 @@ def _estimator_update(code, ep, es, y, ts, xh):
         levant_update(ep, es, y, ts, xh)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _estimator_predict(code, ep, es, u, ts):
     if code == EST_OBSERVER:
         observer_predict(ep, es, u, ts)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _quantize(v, bits, full_scale):
     if bits <= 0.0:
         return v
@@ -205,7 +205,8 @@ def _run_one(
             head = (head + 1) % delay
         else:
             ua = uc
-        _estimator_predict(est_code, ep, es, ua, ts)
+        if est_code != EST_FULL:
+            _estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
         if log_full:
