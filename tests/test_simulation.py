@@ -198,3 +198,14 @@ def test_metrics_undefined_on_too_short_records_are_null():
     m = res.metrics()
     assert m["amplitude_attenuation_pct"] is None and m["phase_lag_deg"] is None
     assert m["iae"] > 0
+
+
+def test_single_period_sine_is_fitted_over_the_whole_record():
+    """The paper's 0.2 pi rad/s sine holds one period in 10 s: still measured."""
+    w = 0.2 * np.pi
+    res = simulate(Linear3Plant(P), PID(kp=5.0), Sine(0.02, w), duration=10.0)
+    m = res.metrics()
+    wc = 5.0 * P.Kv
+    # the 0.17-s start-up transient of the P loop biases a whole-record fit only slightly
+    assert m["phase_lag_deg"] == pytest.approx(np.degrees(np.arctan(w / wc)), abs=0.3)
+    assert m["amplitude_attenuation_pct"] == pytest.approx((1 / np.hypot(1, w / wc) - 1) * 100, abs=0.3)

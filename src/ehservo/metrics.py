@@ -58,6 +58,7 @@ __all__ = [
     "EffortMetrics",
     "step_metrics",
     "sine_metrics",
+    "sine_fit_start",
     "tracking_metrics",
     "effort_metrics",
     "iae",
@@ -495,6 +496,33 @@ def step_metrics(
 def _wrap_deg(x: float) -> float:
     """Wrap an angle in degrees to (-180, 180]."""
     return 180.0 - (180.0 - x) % 360.0
+
+
+def sine_fit_start(t_first: float, t_last: float, omega: float) -> float | None:
+    """Default start of the sine fit for a record on ``[t_first, t_last]``.
+
+    A record holding ``n >= 2`` whole periods is fitted over its last ``n - 1``
+    periods (the first one is taken as the transient); a record holding exactly
+    one period is fitted over all of it (the paper's 0.2 pi rad/s sine in a
+    10-s run); a shorter one gives ``None`` (no fit possible).
+
+    Examples
+    --------
+    >>> import math
+    >>> sine_fit_start(0.0, 10.0, 0.4 * math.pi)
+    5.0
+    >>> sine_fit_start(0.0, 10.0, 0.2 * math.pi)
+    0.0
+    >>> print(sine_fit_start(0.0, 4.0, 0.4 * math.pi))
+    None
+    """
+    period = 2.0 * math.pi / omega
+    n = math.floor((t_last - t_first) / period + 1e-9)
+    if n >= 2:
+        return t_last - (n - 1) * period
+    if n == 1:
+        return t_first
+    return None
 
 
 def sine_metrics(

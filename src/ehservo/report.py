@@ -175,14 +175,8 @@ def resolve_controllers(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry]
 
 # --------------------------------------------------------------------------- metrics
 def _sine_window(duration: float, omega: float) -> float | None:
-    """Start of the sine fit: the last n - 1 whole periods of a run holding n >= 2, else all of it."""
-    period = 2.0 * math.pi / omega
-    n = math.floor(duration / period + 1e-9)
-    if n >= 2:
-        return duration - (n - 1) * period
-    if n == 1:
-        return 0.0
-    return None
+    """Start of the sine fit (``metrics.sine_fit_start`` on a run from 0 s)."""
+    return _m.sine_fit_start(0.0, duration, omega)
 
 
 def run_metrics(result, case: Case) -> dict[str, float | None]:

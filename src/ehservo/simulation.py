@@ -499,7 +499,9 @@ class SimulationResult:
         """The metrics of spec section 7 that apply to this reference, as a dict.
 
         Step-like references give the step metrics, sines the attenuation and
-        phase lag; tracking and effort metrics are always present.
+        phase lag (fitted over the whole periods after the first, or over the
+        whole record when it holds a single period: ``metrics.sine_fit_start``);
+        tracking and effort metrics are always present.
         """
         from . import metrics as m
 
@@ -509,9 +511,10 @@ class SimulationResult:
             keys, compute = m.StepMetrics, lambda: m.step_metrics(
                 self.t, self.y, final_value=self.reference.final_value, t0=self.reference.at, band=band)
         elif kind == "sine":
+            start = m.sine_fit_start(float(self.t[0]), float(self.t[-1]), self.reference.omega)
             keys, compute = m.SineMetrics, lambda: m.sine_metrics(
                 self.t, self.y, amplitude=self.reference.amplitude, omega=self.reference.omega,
-                phase=self.reference.phase)
+                phase=self.reference.phase, t_start=start)
         else:
             keys, compute = None, None
         if compute is not None:
