@@ -80,6 +80,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import metrics as _metrics
+from ._checks import check_finite
 from .controllers import CONTROLLERS, Controller
 from .daq import Daq
 from .estimators import Estimator
@@ -125,15 +126,6 @@ _INFEASIBLE_ERRORS = (ValueError, ArithmeticError)
 
 
 # --------------------------------------------------------------------------- pieces
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: must be a real number (got {value!r})")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name}: must be finite (got {value!r})")
-    return value
-
-
 @dataclass(frozen=True)
 class Parameter:
     """One tuned parameter: a name, a physical range and the scale of the search.
@@ -167,8 +159,8 @@ class Parameter:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name: must be a non-empty string (got {self.name!r})")
-        low = _finite(f"{self.name}: low", self.low)
-        high = _finite(f"{self.name}: high", self.high)
+        low = check_finite(f"{self.name}: low", self.low)
+        high = check_finite(f"{self.name}: high", self.high)
         if not low < high:
             raise ValueError(f"{self.name}: needs low < high (got low={low!r}, high={high!r})")
         if self.scale not in ("log", "linear"):
@@ -228,10 +220,10 @@ class Scenario:
     def __post_init__(self) -> None:
         if not isinstance(self.reference, Reference):
             raise ValueError(f"reference: must be an ehservo.signals reference (got {self.reference!r})")
-        duration = _finite("duration", self.duration)
+        duration = check_finite("duration", self.duration)
         if not duration > 0:
             raise ValueError(f"duration: must be > 0 (got {duration!r})")
-        weight = _finite("weight", self.weight)
+        weight = check_finite("weight", self.weight)
         if not weight > 0:
             raise ValueError(f"weight: must be > 0 (got {weight!r})")
         object.__setattr__(self, "duration", duration)
@@ -394,15 +386,15 @@ class TuningProblem:
         if self.index not in INDICES:
             raise ValueError(f"index: must be one of {', '.join(INDICES)} (got {self.index!r})")
         for name in ("overshoot_weight", "tv_weight"):
-            value = _finite(name, getattr(self, name))
+            value = check_finite(name, getattr(self, name))
             if value < 0:
                 raise ValueError(f"{name}: must be >= 0 (got {value!r})")
             object.__setattr__(self, name, value)
-        penalty = _finite("penalty", self.penalty)
+        penalty = check_finite("penalty", self.penalty)
         if not penalty > 0:
             raise ValueError(f"penalty: must be > 0 (got {penalty!r})")
         object.__setattr__(self, "penalty", penalty)
-        ts = _finite("ts", self.ts)
+        ts = check_finite("ts", self.ts)
         if not ts > 0:
             raise ValueError(f"ts: must be > 0 (got {ts!r})")
         object.__setattr__(self, "ts", ts)
