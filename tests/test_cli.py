@@ -140,3 +140,21 @@ def test_bench_load_round_trips_through_run_json(tmp_path, capsys):
 def test_bad_load_is_one_line_error(tmp_path, capsys, load):
     code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--load", load, "--out", str(tmp_path))
     assert code == 2 and err.startswith("error: --load:") and len(err.strip().splitlines()) == 1
+
+
+def test_bench_table_in_params_file(tmp_path, capsys):
+    params = tmp_path / "b.toml"
+    params.write_text("[plant]\nmt = 30.0\n[bench]\nfriction = false\ncoulomb_force = 150.0\nstatic_force = 190.0\n")
+    code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--params", str(params), "--duration", "1",
+                           "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    plant = json.loads((tmp_path / "o" / "run.json").read_text())["plant"]
+    assert plant["bench"]["friction"] is False and plant["bench"]["coulomb_force"] == 150.0
+    assert plant["parameters"]["mt"] == 30.0
+    code, _, err = run_cli(capsys, "simulate", "--plant", "linear3", "--params", str(params),
+                           "--out", str(tmp_path / "p"))
+    assert code == 2 and "[bench] table applies to the bench plant only" in err
+    params.write_text("[bench]\nfrixion = false\n")
+    code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--params", str(params),
+                           "--out", str(tmp_path / "q"))
+    assert code == 2 and "b.toml [bench]: unknown key(s) frixion" in err and len(err.strip().splitlines()) == 1

@@ -45,7 +45,7 @@ _path = click.Path(path_type=Path, dir_okay=False)
 @click.option("--substeps", type=int, help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--seed", type=int, help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
-@click.option("--params", type=_path, help="TOML: [plant] parameters, optional [controller], [estimator], [daq].")
+@click.option("--params", type=_path, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench].")
 @click.option("--config", type=_path, help="Repeat a run from its run.json (other options override it).")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-run"),
               show_default=True, help="Output folder.")
@@ -65,10 +65,10 @@ def simulate(
     out: Path,
 ) -> None:
     """Simulate one closed loop; write timeseries.csv, metrics.json, run.json, response.png."""
-    from .config import RunSpec, read_params_file, read_run_json
+    from .config import RunSpec, build_plant, read_params_file, read_run_json
     from .controllers import CONTROLLERS, make_controller, parse_gains
     from .estimators import make_estimator
-    from .plants import PLANTS, make_plant
+    from .plants import PLANTS
     from .signals import parse_load, parse_reference
     from .units import parse_time_option
 
@@ -79,8 +79,9 @@ def simulate(
     if plant_name not in PLANTS:
         raise UserError(f"--plant: unknown plant {plant_name!r}; known: {', '.join(sorted(PLANTS))}")
     plant_params = file.get("params") or (base.plant.params if base else None)
-    plant_obj = make_plant(plant_name, plant_params)
-    if base is not None and plant is None and plant_params is base.plant.params:
+    plant_obj = build_plant(plant_name, plant_params, file.get("bench"), source=f"--params: {params}")
+    if (base is not None and plant is None and plant_params is base.plant.params
+            and file.get("bench") is None):
         plant_obj = base.plant  # keep plant options stored in run.json
 
     file_ctrl = file.get("controller")
@@ -182,9 +183,9 @@ def tune(
     """
     import shlex
 
-    from .config import read_params_file
+    from .config import build_plant, read_params_file
     from .controllers import parse_gains
-    from .plants import PLANTS, make_plant
+    from .plants import PLANTS
     from .tuning import PROBLEMS, make_problem, plot_convergence, write_convergence_csv, write_tuned_toml
     from .tuning import tune as run_tuning
     from .units import parse_time_option
@@ -201,7 +202,7 @@ def tune(
     except ValueError as exc:
         raise UserError(f"--gains: {exc}") from None
     dur = _option(parse_time_option, "--duration", duration) if duration else 10.0
-    plant_obj = make_plant(plant, file.get("params"))
+    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     problem = make_problem(
         controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
         tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"), daq=file.get("daq"),

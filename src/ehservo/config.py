@@ -6,7 +6,8 @@ the timing and the noise seed. ``run.json`` written by ``ehservo simulate`` is
 ``RunSpec.to_dict()`` plus the package versions, and ``RunSpec.from_dict``
 reads it back, so every run can be repeated from its folder.
 
-Parameter files (``--params FILE.toml``) hold any of these tables::
+Parameter files (``--params FILE.toml``) hold any of these tables (and
+``[bench]``, the ``ehservo.bench.BenchParameters`` of the bench plant)::
 
     [plant]                 # Table 1 parameters (SI); missing ones keep defaults
     mt = 30.0
@@ -36,7 +37,8 @@ from .signals import Reference, reference_from_dict
 
 __all__ = ["RunSpec", "read_params_file", "read_run_json"]
 
-_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning"}  # [tuning]: written by `ehservo tune`, ignored here
+# [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "u0_v", "daq", "load_n", "seed", "versions",
@@ -84,7 +86,7 @@ def _toml(path: Path) -> dict[str, Any]:
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a parameter file into ``{"params", "controller", "estimator", "daq"}``.
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench"}``.
 
     Absent tables give ``None`` entries. Raises ``ValueError`` naming the file
     and the key on unknown tables, keys or invalid values.
@@ -96,7 +98,8 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         raise ValueError(
             f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
         )
-    out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None}
+    out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
+                           "bench": None}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
@@ -108,7 +111,24 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         out["estimator"] = _estimator(data["estimator"], f"{path} [estimator]")
     if "daq" in data:
         out["daq"] = Daq.from_dict(data["daq"], source=f"{path} [daq]")
+    if "bench" in data:
+        from .bench import BenchParameters
+
+        out["bench"] = BenchParameters.from_dict(data["bench"], source=f"{path} [bench]")
     return out
+
+
+def build_plant(name: str, params: SystemParameters | None, bench=None, *, source: str = "--params") -> Plant:
+    """The plant ``name`` with Table 1 ``params`` and, for the bench, its ``[bench]`` options."""
+    from .bench import BenchPlant
+    from .plants import make_plant
+
+    plant = make_plant(name, params)
+    if bench is not None:
+        if not isinstance(plant, BenchPlant):
+            raise ValueError(f"{source}: a [bench] table applies to the bench plant only, not {name!r}")
+        plant = BenchPlant(plant.params, bench=bench)
+    return plant
 
 
 def _controller(table: Mapping[str, Any], source: str) -> Controller:
