@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 from .daq import Daq
 from .estimators import ESTIMATORS, Estimator, make_estimator
@@ -448,6 +448,26 @@ def _string(ctx: _Ctx, key: str, value: Any) -> str:
     return value
 
 
+def _entries(ctx, kind: str, raws: list, allowed) -> Iterator[tuple[Mapping, str, str]]:
+    """Check an array of tables ``[[kind]]``: each a table with a unique ``id`` and known keys.
+
+    Yields ``(raw table, id, "kind.id")``.
+    """
+    seen: set[str] = set()
+    for i, raw in enumerate(raws):
+        if not isinstance(raw, Mapping):
+            raise ctx.error(f"{kind}[{i}]", f"must be a table ([[{kind}]])")
+        if "id" not in raw:
+            raise ctx.error(f"{kind}[{i}].id", f"missing; every {kind} needs an id")
+        ident = _identifier(ctx, f"{kind}[{i}].id", raw["id"])
+        where = f"{kind}.{ident}"
+        if ident in seen:
+            raise ctx.error(f"{where}.id", f"duplicate {kind} id")
+        seen.add(ident)
+        _unknown(ctx, where, raw, allowed)
+        yield raw, ident, where
+
+
 def _identifier(ctx: _Ctx, key: str, value: Any) -> str:
     text = _string(ctx, key, value)
     if not text or not all(ch.isalnum() or ch in "_-" for ch in text):
@@ -644,18 +664,7 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
     if not isinstance(raw_cases, list) or not raw_cases:
         raise ctx.error("case", "must be an array of tables [[case]] with at least one entry")
     cases: list[Case] = []
-    seen: set[str] = set()
-    for i, raw in enumerate(raw_cases):
-        if not isinstance(raw, Mapping):
-            raise ctx.error(f"case[{i}]", "must be a table ([[case]])")
-        if "id" not in raw:
-            raise ctx.error(f"case[{i}].id", "missing; every case needs an id")
-        cid = _identifier(ctx, f"case[{i}].id", raw["id"])
-        where = f"case.{cid}"
-        if cid in seen:
-            raise ctx.error(f"{where}.id", "duplicate case id")
-        seen.add(cid)
-        _unknown(ctx, where, raw, _CASE_KEYS)
+    for raw, cid, where in _entries(ctx, "case", raw_cases, _CASE_KEYS):
 
         def pick(name: str, _raw=raw):
             return _raw[name] if name in _raw else defaults.get(name)
@@ -723,19 +732,9 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
     raw_tables = data.get("table", [])
     if not isinstance(raw_tables, list):
         raise ctx.error("table", "must be an array of tables [[table]]")
+    case_ids = {case.id for case in cases}
     tables: list[TableSpec] = []
-    table_ids: set[str] = set()
-    for i, raw in enumerate(raw_tables):
-        if not isinstance(raw, Mapping):
-            raise ctx.error(f"table[{i}]", "must be a table ([[table]])")
-        if "id" not in raw:
-            raise ctx.error(f"table[{i}].id", "missing; every table needs an id")
-        tid = _identifier(ctx, f"table[{i}].id", raw["id"])
-        where = f"table.{tid}"
-        if tid in table_ids:
-            raise ctx.error(f"{where}.id", "duplicate table id")
-        table_ids.add(tid)
-        _unknown(ctx, where, raw, _TABLE_KEYS_ALLOWED)
+    for raw, tid, where in _entries(ctx, "table", raw_tables, _TABLE_KEYS_ALLOWED):
         for req in ("cases", "metrics"):
             if req not in raw:
                 raise ctx.error(f"{where}.{req}", "missing")
@@ -743,7 +742,7 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
         if not isinstance(tcases, list) or not tcases:
             raise ctx.error(f"{where}.cases", "must be a non-empty list of case ids")
         for j, cid in enumerate(tcases):
-            if cid not in seen:
+            if cid not in case_ids:
                 raise ctx.error(f"{where}.cases[{j}]", f"unknown case {cid!r}")
         tmetrics = raw["metrics"]
         if not isinstance(tmetrics, list) or not tmetrics:
