@@ -9,7 +9,7 @@ what a GWO tuner pays per candidate.
 
 Run::
 
-    NUMBA_CACHE_DIR=/tmp/numba-$NAME /work/venv/bin/python benchmarks/bench_smc_chattering.py
+    python benchmarks/bench_smc_chattering.py
 """
 
 from __future__ import annotations
