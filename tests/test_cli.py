@@ -158,3 +158,26 @@ def test_bench_table_in_params_file(tmp_path, capsys):
     code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--params", str(params),
                            "--out", str(tmp_path / "q"))
     assert code == 2 and "b.toml [bench]: unknown key(s) frixion" in err and len(err.strip().splitlines()) == 1
+
+
+def test_tuned_flag_uses_the_shipped_gains(tmp_path, capsys):
+    import tomllib
+    from importlib.resources import files
+
+    shipped = tomllib.loads(files("ehservo").joinpath("data/tuned.toml").read_text())
+    code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc", "--tuned",
+                           "--duration", "2", "--out", str(tmp_path / "t"))
+    assert code == 0, err
+    gains = json.loads((tmp_path / "t" / "run.json").read_text())["controller"]["gains"]
+    assert gains == pytest.approx(shipped["dsvsc"]["gains"])
+    # the hand-set defaults are designed on the linear model and chatter on the bench; the shipped
+    # bench-tuned gains do not
+    code, *_ = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc", "--duration", "2",
+                       "--out", str(tmp_path / "d"))
+    assert code == 0
+    tv_tuned = json.loads((tmp_path / "t" / "metrics.json").read_text())["control_total_variation_v"]
+    tv_default = json.loads((tmp_path / "d" / "metrics.json").read_text())["control_total_variation_v"]
+    print(f"bench, 20 mm step, 2 s: control TV tuned {tv_tuned:.1f} V, hand-set default {tv_default:.1f} V")
+    assert tv_tuned < tv_default / 10
+    code, _, err = run_cli(capsys, "simulate", "--controller", "pid", "--tuned", "--out", str(tmp_path / "p"))
+    assert code == 2 and "no shipped tuned gains for 'pid'" in err

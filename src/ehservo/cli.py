@@ -38,6 +38,8 @@ _path = click.Path(path_type=Path, dir_okay=False)
 @click.option("--plant", help="Plant model: linear3 (default), linear5, bench.")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
+@click.option("--tuned", is_flag=True,
+              help="Start from the GWO-tuned gains shipped with ehservo (smc, dsvsc; tuned on the bench).")
 @click.option("--reference", help="'step:final=20mm,at=1s' (default) or 'sine:amp=20mm,omega=0.4pi'.")
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
@@ -53,6 +55,7 @@ def simulate(
     plant: Optional[str],
     controller: Optional[str],
     gains: Optional[str],
+    tuned: bool,
     reference: Optional[str],
     duration: Optional[str],
     ts: Optional[str],
@@ -95,6 +98,17 @@ def simulate(
         raise UserError(f"--params: {params} holds gains for {file_ctrl.name!r}, not {ctrl_name!r}")
     start = file_ctrl or (base.controller if base and base.controller.name == ctrl_name else None)
     merged = dict(start.gains()) if start is not None else {}
+    if tuned:
+        from .scenarios import load_tuned
+
+        if file_ctrl is not None:
+            raise UserError(f"--tuned: {params} already holds gains for {file_ctrl.name!r}; give one or the other")
+        shipped = load_tuned()
+        if ctrl_name not in shipped:
+            raise UserError(
+                f"--tuned: no shipped tuned gains for {ctrl_name!r}; shipped: {', '.join(sorted(shipped)) or 'none'}"
+            )
+        merged = dict(shipped[ctrl_name].gains)
     if gains:
         try:
             merged.update(parse_gains(gains))
