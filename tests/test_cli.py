@@ -177,7 +177,8 @@ def test_tuned_flag_uses_the_shipped_gains(tmp_path, capsys):
     assert code == 0
     tv_tuned = json.loads((tmp_path / "t" / "metrics.json").read_text())["control_total_variation_v"]
     tv_default = json.loads((tmp_path / "d" / "metrics.json").read_text())["control_total_variation_v"]
-    print(f"bench, 20 mm step, 2 s: control TV tuned {tv_tuned:.1f} V, hand-set default {tv_default:.1f} V")
+    with capsys.disabled():
+        print(f"\nbench, 20 mm step, 2 s: control TV tuned {tv_tuned:.1f} V, hand-set default {tv_default:.1f} V")
     assert tv_tuned < tv_default / 10
     code, _, err = run_cli(capsys, "simulate", "--controller", "pid", "--tuned", "--out", str(tmp_path / "p"))
     assert code == 2 and "no shipped tuned gains for 'pid'" in err
