@@ -96,6 +96,10 @@ def test_errors_are_one_line_exit_2(tmp_path, capsys, args, fragment):
     ("[plnt]\n", "unknown table(s) plnt"),
     ("[plant\n", "not valid TOML"),
     ('[controller]\nkind = "pid"\ngains = { kp = "x" }\n', "kp: must be a real number"),
+    ('[controller]\nkind = "pid"\ngains = 3\n', "[controller]: gains must be a table"),
+    ('[estimator]\nkind = "kalman"\n', "[estimator]: kind must be one of"),
+    ('[estimator]\nkind = "observer"\noptions = 3\n', "[estimator]: options must be a table"),
+    ('[estimator]\nkind = "fd"\norder = 3\n', "[estimator]: unknown key(s) order"),
 ])
 def test_bad_params_file_names_file_and_key(tmp_path, capsys, content, fragment):
     path = tmp_path / "bad.toml"

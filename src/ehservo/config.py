@@ -131,33 +131,30 @@ def build_plant(name: str, params: SystemParameters | None, bench=None, *, sourc
     return plant
 
 
-def _controller(table: Mapping[str, Any], source: str) -> Controller:
-    unknown = sorted(set(table) - {"kind", "gains"})
+def _from_kind_table(table: Mapping[str, Any], source: str, registry: Mapping[str, Any], make,
+                     settings: str):
+    """Build ``make(kind, table[settings])`` from a ``{kind, <settings>}`` table, errors naming ``source``."""
+    unknown = sorted(set(table) - {"kind", settings})
     if unknown:
-        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: gains, kind")
+        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: kind, {settings}")
     kind = table.get("kind")
-    if kind not in CONTROLLERS:
-        raise ValueError(f"{source}: kind must be one of {', '.join(sorted(CONTROLLERS))} (got {kind!r})")
-    gains = table.get("gains", {})
-    if not isinstance(gains, Mapping):
-        raise ValueError(f"{source}: gains must be a table")
+    if kind not in registry:
+        raise ValueError(f"{source}: kind must be one of {', '.join(sorted(registry))} (got {kind!r})")
+    values = table.get(settings, {})
+    if not isinstance(values, Mapping):
+        raise ValueError(f"{source}: {settings} must be a table")
     try:
-        return make_controller(kind, gains)
+        return make(kind, values)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{source}: {exc}") from None
+
+
+def _controller(table: Mapping[str, Any], source: str) -> Controller:
+    return _from_kind_table(table, source, CONTROLLERS, make_controller, "gains")
 
 
 def _estimator(table: Mapping[str, Any], source: str) -> Estimator:
-    unknown = sorted(set(table) - {"kind", "options"})
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: kind, options")
-    kind = table.get("kind")
-    if kind not in ESTIMATORS:
-        raise ValueError(f"{source}: kind must be one of {', '.join(sorted(ESTIMATORS))} (got {kind!r})")
-    try:
-        return make_estimator(kind, table.get("options", {}))
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: {exc}") from None
+    return _from_kind_table(table, source, ESTIMATORS, make_estimator, "options")
 
 
 def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
