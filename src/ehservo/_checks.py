@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+from dataclasses import fields
+from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["check_finite", "check_positive", "check_nonnegative"]
+__all__ = ["check_finite", "check_positive", "check_nonnegative", "dataclass_from_dict"]
 
 
 def check_finite(name: str, value: float) -> float:
@@ -33,3 +35,16 @@ def check_nonnegative(name: str, value: float) -> float:
     if not value >= 0:
         raise ValueError(f"{name}: must be >= 0 (got {value!r})")
     return value
+
+
+def dataclass_from_dict(cls, data: Mapping[str, Any], source: str, *, noun: str = "key(s)"):
+    """``cls(**data)`` for a dataclass; unknown names and invalid values raise
+    ``ValueError`` prefixed with ``source`` (a file and table, or a dict key)."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{source}: unknown {noun} {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    try:
+        return cls(**dict(data))
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from None

@@ -68,13 +68,13 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
 from numba import njit
 
-from ._checks import check_finite, check_nonnegative, check_positive
+from ._checks import check_finite, check_nonnegative, check_positive, dataclass_from_dict
 from .parameters import SystemParameters
 from .plants import PLANTS, Linear3Plant, Linear5Plant, LinearPlant, Plant
 
@@ -244,14 +244,7 @@ class BenchParameters:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "bench") -> "BenchParameters":
         """Build from a mapping; unknown keys raise ``ValueError`` naming them."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        try:
-            return cls(**dict(data))
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+        return dataclass_from_dict(cls, data, source)
 
 
 @dataclass(frozen=True)

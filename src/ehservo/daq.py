@@ -18,12 +18,12 @@ The loop applies, per controller period ``k``::
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
-from ._checks import check_nonnegative, check_positive
+from ._checks import check_nonnegative, check_positive, dataclass_from_dict
 
 __all__ = ["Daq", "MAX_DELAY"]
 
@@ -89,11 +89,7 @@ class Daq:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "daq") -> "Daq":
         """Build from a mapping; unknown keys raise ``ValueError``."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**dict(data))
+        return dataclass_from_dict(cls, data, source)
 
     def pack(self) -> np.ndarray:
         """``[delay, noise_rms, adc_bits, adc_range, dac_bits, dac_range]``."""

@@ -26,6 +26,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ._checks import dataclass_from_dict
+
 __all__ = ["SystemParameters", "PARAMETER_DOC"]
 
 #: name -> (unit, meaning, rule) for every primary parameter; ``rule`` is
@@ -175,16 +177,7 @@ class SystemParameters:
 
         Missing keys keep their Table 1 defaults.
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(
-                f"{source}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
-            )
-        try:
-            return cls(**dict(data))
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+        return dataclass_from_dict(cls, data, source, noun="parameter(s)")
 
     def replace(self, **changes: float) -> "SystemParameters":
         """A copy with some fields changed (validated again)."""
