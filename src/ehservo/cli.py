@@ -292,7 +292,7 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
     import tempfile
     import time
 
-    from .report import check_output_dir
+    from .report import check_output_dir, scenario_tuned_gains
     from .report import reproduce as run_reproduce
     from .scenarios import load_scenarios, load_tuned
 
@@ -316,12 +316,8 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
         for f in tuned_files:
             tuned.update(load_tuned(f))
         source = ", ".join(str(f) for f in tuned_files)
-    elif study.tuned == "none":
-        tuned, source = {}, "none (controller defaults)"
-    elif study.tuned == "package":
-        tuned, source = load_tuned(None), "packaged ehservo/data/tuned.toml"
     else:
-        tuned, source = load_tuned(study.tuned), study.tuned
+        tuned, source = scenario_tuned_gains(study)
     show = not quiet and sys.stdout.isatty()
 
     with tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:

@@ -255,6 +255,15 @@ def _ours(study: Study, case: Case, label: str) -> dict[str, float | None]:
 
 
 # --------------------------------------------------------------------------- running
+def scenario_tuned_gains(scenarios) -> tuple[dict, str]:
+    """The base gains a scenario file asks for (its ``tuned`` setting) and their source."""
+    if scenarios.tuned == "none":
+        return {}, "none (controller defaults)"
+    if scenarios.tuned == "package":
+        return load_tuned(None), "packaged ehservo/data/tuned.toml"
+    return load_tuned(scenarios.tuned), scenarios.tuned
+
+
 def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = None, *,
               tuned_source: str = "", progress: Callable[[int, int, str], None] | None = None,
               command: str = "ehservo reproduce") -> Study:
@@ -280,12 +289,7 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
     from .simulation import simulate_batch
 
     if tuned is None:
-        if scenarios.tuned == "none":
-            tuned, tuned_source = {}, "none (controller defaults)"
-        elif scenarios.tuned == "package":
-            tuned, tuned_source = load_tuned(None), "packaged ehservo/data/tuned.toml"
-        else:
-            tuned, tuned_source = load_tuned(scenarios.tuned), scenarios.tuned
+        tuned, tuned_source = scenario_tuned_gains(scenarios)
     controllers = resolve_controllers(scenarios, tuned)
     total = len(controllers)
     start = time.perf_counter()
