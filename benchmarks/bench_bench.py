@@ -36,10 +36,10 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ehservo.bench import BenchPlant, bench_rhs
-from ehservo.controllers import PID
-from ehservo.signals import Step
-from ehservo.simulation import _execute, _prepare, simulate, simulate_batch
+from ehservo.model.bench import BenchPlant, bench_rhs
+from ehservo.control import PID
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import _execute, _prepare, simulate, simulate_batch
 
 
 def best_of(fn, repeat: int) -> float:

@@ -27,8 +27,8 @@ import time
 
 import numpy as np
 
-from ehservo.gwo import minimize
-from ehservo.testfunctions import PAPER_GWO, UNIMODAL, step_reference_code
+from ehservo.optimize.gwo import minimize
+from ehservo.optimize.testfunctions import PAPER_GWO, UNIMODAL, step_reference_code
 
 
 def _rows(dim: int) -> list[tuple[str, object, np.ndarray, str]]:
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         "--leader-update",
         choices=["best_so_far", "reference_code", "both"],
         default="best_so_far",
-        help="leader_update variant of ehservo.gwo.minimize (default best_so_far)",
+        help="leader_update variant of ehservo.optimize.gwo.minimize (default best_so_far)",
     )
     ns = parser.parse_args(argv)
     if ns.runs < 1:

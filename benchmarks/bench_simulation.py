@@ -5,7 +5,7 @@ fifth-order linear plant with a PI(D) controller and the +/-10 V clamp. The
 same loop is run (1) by ehservo's compiled loop, single and as a batch of 30,
 (2) by python-control's ``input_output_response`` on the identical sampled-data
 interconnection (ZOH plant + discrete PI with anti-windup and clamp), and (3) by
-the plain-Python reference loop ``ehservo.reference_loop``. All three outputs
+the plain-Python reference loop ``ehservo.sim.reference_loop``. All three outputs
 are compared, then timed in the same process, and ratios printed.
 
 It also measures JIT start-up: a new process with an empty numba cache
@@ -28,12 +28,12 @@ import time
 import control
 import numpy as np
 
-from ehservo.controllers import PID
-from ehservo.parameters import SystemParameters
-from ehservo.plants import Linear5Plant
-from ehservo.reference_loop import simulate_python
-from ehservo.signals import Step
-from ehservo.simulation import simulate, simulate_batch
+from ehservo.control import PID
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear5Plant
+from ehservo.sim.reference_loop import simulate_python
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate, simulate_batch
 
 KP, KI = 5.0, 2.0
 
@@ -71,8 +71,8 @@ def python_control_loop(plant: Linear5Plant, ts: float):
 def startup_times() -> tuple[float, float]:
     code = (
         "import time; t0 = time.perf_counter();"
-        "from ehservo.simulation import simulate; from ehservo.plants import Linear5Plant;"
-        "from ehservo.controllers import PID; from ehservo.signals import Step;"
+        "from ehservo.sim.simulation import simulate; from ehservo.model.linear import Linear5Plant;"
+        "from ehservo.control import PID; from ehservo.sim.signals import Step;"
         "simulate(Linear5Plant(), PID(kp=5.0), Step(0.02, at=1.0), duration=10.0);"
         "print(time.perf_counter() - t0)"
     )

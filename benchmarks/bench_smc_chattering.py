@@ -19,11 +19,11 @@ import time
 
 import numpy as np
 
-from ehservo.controllers import IntegralSMC, SMC, SuperTwistingSMC, TerminalSMC
-from ehservo.metrics import chattering_index, sine_metrics, step_metrics, total_variation
-from ehservo.plants import Linear3Plant, Linear5Plant
-from ehservo.signals import Sine, Step
-from ehservo.simulation import simulate, simulate_batch
+from ehservo.control import IntegralSMC, SMC, SuperTwistingSMC, TerminalSMC
+from ehservo.analysis.metrics import chattering_index, sine_metrics, step_metrics, total_variation
+from ehservo.model.linear import Linear3Plant, Linear5Plant
+from ehservo.sim.signals import Sine, Step
+from ehservo.sim.simulation import simulate, simulate_batch
 
 CONTROLLERS = {
     "smc sign (paper)": SMC(),

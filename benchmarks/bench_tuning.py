@@ -1,6 +1,6 @@
 """Wall time of a GWO tuning run (issue 6), split into simulation and overhead.
 
-For each plant, one ``ehservo.tuning.tune`` run of ``agents x iterations``
+For each plant, one ``ehservo.optimize.tuning.tune`` run of ``agents x iterations``
 candidates on the paper's two scenarios (20 mm step, 20 mm / 0.4 pi rad/s sine,
 ``--duration`` s each) is timed, after a warm-up call that loads or compiles the
 numba loop (its time is reported separately, it is not part of the run). The
@@ -49,9 +49,9 @@ import time  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ehservo import simulation  # noqa: E402
-from ehservo.plants import make_plant  # noqa: E402
-from ehservo.tuning import make_problem, tune  # noqa: E402
+from ehservo.sim import simulation  # noqa: E402
+from ehservo.model.linear import make_plant  # noqa: E402
+from ehservo.optimize.tuning import make_problem, tune  # noqa: E402
 
 
 class _LoopTimer:

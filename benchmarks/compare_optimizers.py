@@ -1,9 +1,9 @@
 """GWO vs differential evolution vs random search on the controller-tuning problems.
 
 For each controller (default: smc and dsvsc) the standard tuning problem of
-``ehservo.tuning`` (the paper's 20 mm step and 20 mm / 0.4 pi rad/s sine, IAE,
+``ehservo.optimize.tuning`` (the paper's 20 mm step and 20 mm / 0.4 pi rad/s sine, IAE,
 ``--plant``) is solved by each method with each seed at the same budget of
-``agents x iterations`` candidates (counted by ``ehservo.tuning``, not taken
+``agents x iterations`` candidates (counted by ``ehservo.optimize.tuning``, not taken
 from scipy's ``nfev``). The script prints, as markdown:
 
 1. the comparison table per controller (final best cost: mean, std, median,
@@ -34,8 +34,8 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 
-from ehservo.plants import make_plant  # noqa: E402
-from ehservo.tuning import (  # noqa: E402
+from ehservo.model.linear import make_plant  # noqa: E402
+from ehservo.optimize.tuning import (  # noqa: E402
     METHODS,
     compare,
     comparison_table,
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> None:
             pickle.dump({name: {m: [(r.history, r.nfev_history, r.cost, r.wall_time) for r in runs]
                                 for m, runs in res.items()} for name, (_, res) in all_results.items()}, fh)
     if args.plot:
-        from ehservo.plotting import _pyplot
+        from ehservo.sim.plotting import _pyplot
 
         plt = _pyplot()
         fig, axes = plt.subplots(1, len(controllers), figsize=(4.6 * len(controllers), 3.4),

@@ -30,13 +30,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ehservo.bench import BenchParameters, BenchPlant  # noqa: E402
-from ehservo.controllers import PID  # noqa: E402
-from ehservo.daq import Daq  # noqa: E402
-from ehservo.estimators import FiniteDifference, FullState, Levant, Observer  # noqa: E402
-from ehservo.plants import Linear3Plant  # noqa: E402
-from ehservo.signals import Sine, Step  # noqa: E402
-from ehservo.simulation import simulate  # noqa: E402
+from ehservo.model.bench import BenchParameters, BenchPlant  # noqa: E402
+from ehservo.control import PID  # noqa: E402
+from ehservo.sim.daq import Daq  # noqa: E402
+from ehservo.sim.estimators import FiniteDifference, FullState, Levant, Observer  # noqa: E402
+from ehservo.model.linear import Linear3Plant  # noqa: E402
+from ehservo.sim.signals import Sine, Step  # noqa: E402
+from ehservo.sim.simulation import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -123,7 +123,7 @@ def estimator_table() -> None:
 def controller_table() -> None:
     """Every registered controller (default gains) on the bench with the bench DAQ and each state source:
     rms tracking error [mm] / control total variation [V] over 3 s."""
-    from ehservo.controllers import CONTROLLERS, make_controller
+    from ehservo.control import CONTROLLERS, make_controller
 
     bench = BenchPlant()
     sources = [("true state", FullState()), ("Observer(3)", Observer()), ("Observer(3, q=0.1)", Observer(input_noise_rms=0.1)),

@@ -13,15 +13,16 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, fsolve
 
-from ehservo.bench import BENCH_FLAGS, BenchParameters, BenchPlant, bench_rhs
+from ehservo.model.bench import BENCH_FLAGS, BenchParameters, BenchPlant, bench_rhs
 from ehservo.cli import app
-from ehservo.controllers import CONTROLLERS, PID
-from ehservo.daq import Daq
-from ehservo.estimators import FullState, Observer
-from ehservo.parameters import SystemParameters
-from ehservo.plants import PLANTS, Linear3Plant, Linear5Plant, plant_from_dict
-from ehservo.signals import Step
-from ehservo.simulation import SimulationError, simulate
+from ehservo.control import CONTROLLERS, PID
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import FullState, Observer
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear3Plant, Linear5Plant
+from ehservo.model.registry import PLANTS, plant_from_dict
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import SimulationError, simulate
 
 P = SystemParameters()
 NAMES = BenchPlant.state_names
@@ -36,7 +37,7 @@ def states(res):
 def reference_rhs(plant: BenchPlant, x, u, load):
     """The bench equations written out again from the docs, in plain Python.
 
-    Independent of ``ehservo.bench`` except for the documented derived values
+    Independent of ``ehservo.model.bench`` except for the documented derived values
     (V0, rest pressure, Kor), which are recomputed here from their formulas.
     """
     p, b = plant.params, plant.bench

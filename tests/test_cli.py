@@ -168,7 +168,7 @@ def test_tuned_flag_uses_the_shipped_gains(tmp_path, capsys):
     import tomllib
     from importlib.resources import files
 
-    shipped = tomllib.loads(files("ehservo").joinpath("data/tuned.toml").read_text())
+    shipped = tomllib.loads(files("ehservo.study").joinpath("data/tuned.toml").read_text())
     code, _, err = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc", "--tuned",
                            "--duration", "2", "--out", str(tmp_path / "t"))
     assert code == 0, err

@@ -4,7 +4,7 @@ Every reference value here is computed independently of the code under test:
 the error model is rebuilt from spec sections 2-5, ``R`` from a Kronecker
 solve, poles with python-control, the selection strategy's r from the formula
 in docs/dsvsc.md, its exact integration with scipy's Radau, the plant with
-``scipy.linalg.expm`` and metrics with ``ehservo.metrics`` (tested elsewhere).
+``scipy.linalg.expm`` and metrics with ``ehservo.analysis.metrics`` (tested elsewhere).
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from ehservo.config import read_params_file
-from ehservo.controllers import CONTROLLERS, make_controller, parse_gains
-from ehservo.controllers.dsvsc import (
+from ehservo.sim.config import read_params_file
+from ehservo.control import CONTROLLERS, make_controller, parse_gains
+from ehservo.control.dsvsc import (
     DSVSC,
     dsvsc_advance,
     dsvsc_r,
@@ -30,13 +30,13 @@ from ehservo.controllers.dsvsc import (
     dsvsc_selection,
     dsvsc_step,
 )
-from ehservo.controllers.smc import SMC
-from ehservo.dsvsc_design import OutsideEllipsoidWarning, design_dsvsc
-from ehservo.metrics import chattering_index, sine_metrics, step_metrics, total_variation
-from ehservo.parameters import SystemParameters
-from ehservo.plants import Linear3Plant, Linear5Plant
-from ehservo.signals import Sine, Step
-from ehservo.simulation import simulate
+from ehservo.control.smc import SMC
+from ehservo.control.dsvsc_design import OutsideEllipsoidWarning, design_dsvsc
+from ehservo.analysis.metrics import chattering_index, sine_metrics, step_metrics, total_variation
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear3Plant, Linear5Plant
+from ehservo.sim.signals import Sine, Step
+from ehservo.sim.simulation import simulate
 
 M = SystemParameters()
 CTRL = DSVSC()

@@ -10,17 +10,17 @@ from hypothesis import strategies as st
 from scipy.linalg import solve_discrete_are
 from scipy.signal import cont2discrete
 
-from ehservo.bench import BenchPlant
-from ehservo.controllers import PID
-from ehservo.daq import Daq
-from ehservo.estimators import (
+from ehservo.model.bench import BenchPlant
+from ehservo.control import PID
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import (
     ESTIMATORS, EST_LEVANT, EST_OBSERVER, FiniteDifference, FullState, Levant, Observer, levant_update,
     make_estimator, observer_predict, observer_update,
 )
-from ehservo.parameters import SystemParameters
-from ehservo.plants import Linear3Plant, Linear5Plant
-from ehservo.signals import Sine, Step
-from ehservo.simulation import simulate
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear3Plant, Linear5Plant
+from ehservo.sim.signals import Sine, Step
+from ehservo.sim.simulation import simulate
 
 P = SystemParameters()
 TS = 1e-3

@@ -1,4 +1,4 @@
-"""Tests of the Grey Wolf Optimizer (ehservo.gwo) and the F1-F7 benchmarks."""
+"""Tests of the Grey Wolf Optimizer (ehservo.optimize.gwo) and the F1-F7 benchmarks."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import Bounds, OptimizeResult
 
-from ehservo.gwo import GWOResult, Leaders, minimize
-from ehservo.testfunctions import (
+from ehservo.optimize.gwo import GWOResult, Leaders, minimize
+from ehservo.optimize.testfunctions import (
     PAPER_GWO,
     UNIMODAL,
     quartic_noise,

@@ -1,4 +1,4 @@
-"""Tests of ehservo.metrics (spec section 7) against independent computations.
+"""Tests of ehservo.analysis.metrics (spec section 7) against independent computations.
 
 Reference values come from closed forms, from root finding on analytic
 expressions (scipy.optimize.brentq) and from python-control's step_info,
@@ -18,8 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from ehservo import metrics as M
-from ehservo.metrics import (
+from ehservo.analysis import metrics as M
+from ehservo.analysis.metrics import (
     chattering_index,
     effort_metrics,
     iae,

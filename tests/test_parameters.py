@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ehservo.parameters import PARAMETER_DOC, SystemParameters
+from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
 
 
 def test_derived_values_match_spec():

@@ -7,11 +7,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from ehservo.controllers.openloop import OpenLoop
-from ehservo.parameters import SystemParameters
-from ehservo.plants import Linear3Plant, Linear5Plant, make_plant, plant_from_dict
-from ehservo.signals import Step
-from ehservo.simulation import simulate
+from ehservo.control.openloop import OpenLoop
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear3Plant, Linear5Plant
+from ehservo.model.registry import make_plant, plant_from_dict
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate
 
 P = SystemParameters()
 

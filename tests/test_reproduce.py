@@ -21,8 +21,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ehservo.cli import main
-from ehservo.report import MARKER, Study, check_claims, resolve_controllers, run_metrics
-from ehservo.scenarios import METRICS, load_scenarios, load_tuned, parse_scenarios
+from ehservo.study.report import MARKER, Study, check_claims, resolve_controllers, run_metrics
+from ehservo.study.scenarios import METRICS, load_scenarios, load_tuned, parse_scenarios
 
 DATA = Path(__file__).parent / "data"
 SMALL = DATA / "reproduce_small.toml"
@@ -245,7 +245,7 @@ def test_case_gain_override_wins(tmp_path):
     assert ctrls[("step_late", "pid")][0].kp == 2.0  # case override
     assert ctrls[("step", "pid")][0].kp == 5.0       # [controllers.pid] gains
     assert ctrls[("step", "smc")][0].c1 == 1234.0 and ctrls[("step", "smc")][0].eps == 7.0  # tuned
-    from ehservo.controllers import SMC
+    from ehservo.control import SMC
 
     assert resolve_controllers(sc, {})[("step", "smc")][0].c1 == SMC().c1 != 1234.0  # defaults
     # [controllers.smc] gains win over the tuned ones, case gains over both
@@ -369,7 +369,7 @@ def test_refuses_a_foreign_folder_and_replaces_a_previous_report(tmp_path, capsy
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
-    import ehservo.report as rep
+    import ehservo.study.report as rep
 
     scen = _tiny(tmp_path)
     out = tmp_path / "rep"
@@ -435,8 +435,8 @@ def test_sine_metrics_over_a_single_period_match_a_scipy_fit():
     """0.2 pi rad/s in 10 s is one period: the fit covers the whole record (scipy curve_fit here)."""
     from scipy.optimize import curve_fit
 
-    from ehservo.controllers import PID
-    from ehservo.simulation import simulate
+    from ehservo.control import PID
+    from ehservo.sim.simulation import simulate
 
     text = ('format = 1\n[[case]]\nid = "e"\nplant = "linear3"\nreference = "sine:amp=20mm,omega=0.2pi"\n'
             'duration = "10s"\ncontrollers = ["pid"]\n')
@@ -457,7 +457,7 @@ def test_tuned_files_both_layouts(tmp_path):
     assert entry.gains["c1"] == 1234.0 and entry.tuning["seed"] == 3
     assert entry.tuning["command"].startswith("ehservo tune --controller smc")
     multi = tmp_path / "multi.toml"
-    from ehservo.scenarios import write_tuned
+    from ehservo.study.scenarios import write_tuned
 
     write_tuned({"smc": entry}, multi, header="test")
     again = load_tuned(multi)["smc"]
@@ -528,7 +528,7 @@ def test_a_diverged_run_is_reported_not_hidden(tmp_path, capsys, monkeypatch):
     """A run whose state becomes non-finite is marked failed: no metrics, no claims, a warning."""
     import dataclasses
 
-    import ehservo.simulation as simulation
+    import ehservo.sim.simulation as simulation
 
     real = simulation.simulate_batch
 

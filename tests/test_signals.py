@@ -1,4 +1,4 @@
-"""Tests of ehservo.signals against independent computations.
+"""Tests of ehservo.sim.signals against independent computations.
 
 Sine: closed form ``A w^k sin(w t + phi + k pi/2)`` and central finite
 differences. SmoothedStep: the prefilter ``1/(tau s + 1)^n`` simulated with
@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from numpy.polynomial import Polynomial
 from scipy import signal
 
-from ehservo.signals import (
+from ehservo.sim.signals import (
     REFERENCE_KINDS,
     Reference,
     Sine,
@@ -477,7 +477,7 @@ def test_reference_from_dict_rejects_non_mapping() -> None:
 
 
 def test_parse_load_forms():
-    from ehservo.signals import Sine, Step, parse_load
+    from ehservo.sim.signals import Sine, Step, parse_load
 
     assert parse_load("500N") == Step(final=500.0)
     assert parse_load("step:final=1.5kN,at=2s,initial=100N") == Step(final=1500.0, at=2.0, initial=100.0)

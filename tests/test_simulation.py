@@ -8,15 +8,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ehservo.controllers import PID
-from ehservo.controllers.openloop import OpenLoop
-from ehservo.daq import Daq
-from ehservo.estimators import FiniteDifference
-from ehservo.parameters import SystemParameters
-from ehservo.plants import Linear3Plant, Linear5Plant
-from ehservo.reference_loop import simulate_python
-from ehservo.signals import Sine, Step
-from ehservo.simulation import SimulationError, simulate, simulate_batch, time_grid
+from ehservo.control import PID
+from ehservo.control.openloop import OpenLoop
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import FiniteDifference
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear3Plant, Linear5Plant
+from ehservo.sim.reference_loop import simulate_python
+from ehservo.sim.signals import Sine, Step
+from ehservo.sim.simulation import SimulationError, simulate, simulate_batch, time_grid
 
 P = SystemParameters()
 

@@ -19,9 +19,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ehservo.config import read_params_file
-from ehservo.controllers import CONTROLLERS, make_controller, parse_gains
-from ehservo.controllers.smc import (
+from ehservo.sim.config import read_params_file
+from ehservo.control import CONTROLLERS, make_controller, parse_gains
+from ehservo.control.smc import (
     SMC,
     IntegralSMC,
     SuperTwistingSMC,
@@ -31,12 +31,12 @@ from ehservo.controllers.smc import (
     stsmc_step,
     tsmc_step,
 )
-from ehservo.estimators import FiniteDifference
-from ehservo.metrics import chattering_index, sine_metrics, step_metrics, total_variation
-from ehservo.parameters import SystemParameters
-from ehservo.plants import Linear3Plant
-from ehservo.signals import Sine, Step
-from ehservo.simulation import simulate, simulate_batch
+from ehservo.sim.estimators import FiniteDifference
+from ehservo.analysis.metrics import chattering_index, sine_metrics, step_metrics, total_variation
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.linear import Linear3Plant
+from ehservo.sim.signals import Sine, Step
+from ehservo.sim.simulation import simulate, simulate_batch
 
 P = SystemParameters()
 KF = P.Kf

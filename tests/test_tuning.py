@@ -1,4 +1,4 @@
-"""Tests of ehservo.tuning (issue 6): costs, penalties, optimizers, CLI.
+"""Tests of ehservo.optimize.tuning (issue 6): costs, penalties, optimizers, CLI.
 
 The cost is checked against an independent computation: the closed loop of a
 P controller on the third-order plant, discretised here with
@@ -19,14 +19,14 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 from scipy.signal import dlsim
 
-from ehservo import simulation as sim_mod
+from ehservo.sim import simulation as sim_mod
 from ehservo.cli import main
-from ehservo.config import read_params_file
-from ehservo.controllers import DSVSC
-from ehservo.dsvsc_design import error_model
-from ehservo.parameters import SystemParameters
-from ehservo.signals import Sine, Step
-from ehservo.tuning import (
+from ehservo.sim.config import read_params_file
+from ehservo.control import DSVSC
+from ehservo.control.dsvsc_design import error_model
+from ehservo.model.parameters import SystemParameters
+from ehservo.sim.signals import Sine, Step
+from ehservo.optimize.tuning import (
     METHODS,
     PROBLEMS,
     Parameter,
@@ -344,7 +344,7 @@ def test_budget_history_and_reproducibility(method):
 
 def test_bench_tuning_is_reproducible_with_fixed_sensor_noise():
     """On the bench (sensor noise, ADC, delay) the noise seed is part of the problem."""
-    from ehservo.plants import make_plant
+    from ehservo.model.registry import make_plant
 
     prob = smc_problem(make_plant("bench"), scenarios=paper_scenarios(1.2))
     assert not prob.plant.default_daq().is_ideal

@@ -1,4 +1,4 @@
-"""Tests of ehservo.units against independently computed values."""
+"""Tests of ehservo.core.units against independently computed values."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ehservo.units import (
+from ehservo.core.units import (
     KINDS,
     accepted_units,
     format_quantity,

@@ -1,0 +1,76 @@
+"""The plant contract: physical parameters, state names and units, packed arrays.
+
+Every plant (``linear.py``, ``bench.py``) subclasses ``Plant``; ``registry.py``
+maps plant names to classes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from ehservo.model.parameters import SystemParameters
+
+__all__ = ["Plant"]
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Base of all plants: holds the physical parameters.
+
+    Subclasses define ``name``, ``state_names``, ``state_units`` and ``code``
+    and implement ``pack(ts)``, the float64 parameter array the compiled loop
+    reads, and ``initial_state()``.
+    """
+
+    params: SystemParameters = field(default_factory=SystemParameters)
+
+    name: ClassVar[str] = "plant"
+    code: ClassVar[int] = -1
+    state_names: ClassVar[tuple[str, ...]] = ()
+    state_units: ClassVar[tuple[str, ...]] = ()
+    #: default number of integrator sub-steps per controller period
+    default_substeps: ClassVar[int] = 1
+
+    @property
+    def n_states(self) -> int:
+        """Number of plant states."""
+        return len(self.state_names)
+
+    def initial_state(self, position: float = 0.0) -> np.ndarray:
+        """State at rest at ``position`` [m]."""
+        x = np.zeros(self.n_states)
+        x[0] = position
+        return x
+
+    def default_estimator(self):
+        """The state source a run on this plant uses unless told otherwise."""
+        from ehservo.sim.estimators import FullState
+
+        return FullState()
+
+    def default_daq(self):
+        """The data-acquisition path a run on this plant uses unless told otherwise."""
+        from ehservo.sim.daq import Daq
+
+        return Daq()
+
+    def pack(self, ts: float) -> np.ndarray:  # pragma: no cover - abstract
+        """Parameter array of the plant for the compiled loop at period ``ts``."""
+        raise NotImplementedError
+
+    def to_dict(self) -> dict:
+        """JSON-able description: the plant kind and its parameters."""
+        return {"kind": self.name, "parameters": self.params.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict, *, source: str = "plant") -> "Plant":
+        """Inverse of ``to_dict`` (the ``kind`` key is checked by ``plant_from_dict``)."""
+        unknown = sorted(set(data) - {"kind", "parameters"})
+        if unknown:
+            raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}")
+        return cls(SystemParameters.from_dict(data.get("parameters", {}), source=f"{source}.parameters"))
+
+

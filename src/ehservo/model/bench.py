@@ -1,0 +1,728 @@
+"""The virtual test bench: a nonlinear valve-controlled cylinder (spec section 8).
+
+``BenchPlant`` (``--plant bench``) adds to the linear models of
+``ehservo.model.linear`` the effects that the paper's simulations ignore and its test
+bench has. It runs in the same compiled loop as the linear plants, integrated
+by classic Runge-Kutta (RK4) with ``substeps`` sub-steps per controller period
+(default 10) and the command held over the period (zero-order hold).
+
+States (SI; CSV column names in brackets)::
+
+    x_pos [x_pos]  piston position [m], 0 = mid-stroke, + extends chamber 1
+    x_vel [x_vel]  piston velocity [m/s]
+    P1, P2 [P1, P2] chamber pressures [Pa] (tank = 0, supply = Ps)
+    xv    [spool_pos] spool position, normalised: 1 = the opening of the rated current
+    xv'   [spool_vel] spool velocity [1/s]
+
+Equations (every effect can be switched off by a flag of ``BenchParameters``)::
+
+    amplifier     xv_cmd = clip(Ka u / i_rated, -1, 1)                  (spec 8; paper Eq. 2)
+    spool         xv'' = w_sv^2 (xv_cmd - xv) - 2 xi_sv w_sv xv'       (paper Eq. 3)
+                  |xv| <= xv_max (inelastic stop)
+    orifices      xv >= 0:  Q1 = Kor xv ssqrt(Ps - P1),  Q2 = -Kor xv ssqrt(P2)
+                  xv <  0:  Q1 = Kor xv ssqrt(P1),       Q2 = -Kor xv ssqrt(Ps - P2)
+                  ssqrt(dp) = dp / (dp^2 + dp_t^2)^(1/4)   (signed root, laminar near 0)
+                  Kor = 2 Ksv i_rated / (ssqrt(Ps - P0) + ssqrt(P0))  -> dQL/dxv = Ksv i_rated
+    land leakage  Q1 += Kc (Ps - 2 P1),  Q2 += Kc (Ps - 2 P2)          -> dQL/dPL = -Kc
+    leakage       Q1 -= Cip (P1 - P2) + Cep P1,  Q2 -= Cip (P2 - P1) + Cep P2
+                  Cip + Cep / 2 = Ctp (Table 1)
+    chambers      V1 = V0 + Ap x,  V2 = V0 - Ap x,  V0 = Vt / 2 + V_dead
+                  P1' = beta_e / V1 (Q1 - Ap x'),  P2' = beta_e / V2 (Q2 + Ap x')   (spec 8)
+                  0 <= P1, P2 <= Ps (cavitation below, relief above: see below)
+    force         mt x'' = Ap (P1 - P2) - Bp x' - F_f(x') - F_L             (paper Eq. 4)
+                  F_f(v) = (Fc + (Fs - Fc) exp(-(v / v_s)^2)) tanh(v / v_t)
+    end stops     |x| <= stroke (inelastic stop)
+
+With the nonlinear effects off (``BenchParameters.linear()``), at mid-stroke
+and for small signals, the bench linearises exactly to the paper's Eq. (5)
+behind the valve, with ``Vt`` replaced by ``2 V0 = Vt + 2 V_dead``, and so to
+the fifth-order model of spec section 3 with that ``Vt``
+(``BenchPlant.linear_equivalent()``; its omega_h / xi_h formulas drop the term
+``Kce Bp / Ap^2`` ~ 2e-4): the orifice coefficient ``Kor`` is derived so that
+the flow gain at the rest pressures is ``Ksv`` per ampere, the land leakage
+gives ``Kc`` and the piston leakage ``Ctp``. ``docs/bench.md`` gives the
+defaults and where each comes from.
+
+Limits (stops, pressure bounds) are unilateral constraints: inside the
+right-hand side a state at its bound with a derivative pointing outwards gets
+that derivative set to zero (the contact or relief force absorbs it). A
+sub-step in which the piston or the spool reaches its stop is split at the
+contact (inelastic impact: the outward velocity is lost), and after every
+sub-step the state is projected back onto the admissible set. The right-hand
+side stays bounded, so RK4 is well posed; the stiffness left is bounded by the
+laminar transition ``dp_t`` of the orifices, the friction smoothing velocity
+``v_t`` and the dead volume (``BenchPlant.stiffness``), and a sub-step beyond
+RK4's stability limit makes the run fail (NaN, ``SimulationError``) rather
+than return a result the projections would only make look plausible.
+
+Examples
+--------
+>>> plant = BenchPlant()
+>>> plant.state_names
+('x_pos', 'x_vel', 'P1', 'P2', 'spool_pos', 'spool_vel')
+>>> lin = plant.linear_equivalent()
+>>> lin.name, round(lin.params.omega_h, 1)
+('linear5', 683.1)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+from numba import njit
+
+from ehservo.core.checks import check_finite, check_nonnegative, check_positive, dataclass_from_dict
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.base import Plant
+from ehservo.model.linear import Linear3Plant, Linear5Plant, LinearPlant
+
+__all__ = [
+    "BenchParameters",
+    "BenchPlant",
+    "PLANT_BENCH",
+    "BENCH_FLAGS",
+    "bench_step",
+    "bench_mech",
+    "bench_rhs",
+    "RK4_LIMIT",
+]
+
+#: integer code of the bench in the compiled loop
+PLANT_BENCH = 1
+
+#: the switchable effects, in the order of ``BenchParameters``
+BENCH_FLAGS: tuple[str, ...] = (
+    "amplifier_limit",
+    "valve_dynamics",
+    "spool_limit",
+    "orifice",
+    "leakage",
+    "friction",
+    "end_stops",
+    "pressure_limits",
+)
+
+# ---------------------------------------------------------------- packed layout
+# indices into the float64 array of BenchPlant.pack (read by the compiled code);
+# _MT, _VS and _VT hold reciprocals (1/mt, 1/v_s, 1/v_t): multiplications are cheaper
+_PS, _BETA, _AP, _V0, _MT, _BP, _KC, _CIP, _CEP, _KOR, _QR, _DPT = range(12)
+_WSV, _XISV, _GCMD, _AMP, _XVMAX, _FC, _FS, _VS, _VT, _STROKE = range(12, 22)
+_F_VALVE, _F_SPOOL, _F_ORIFICE, _F_LEAK, _F_FRICTION, _F_STOPS, _F_PLIM = range(22, 29)
+_LMAX = 29  # largest eigenvalue estimate [1/s] (BenchPlant.stiffness), for the RK4 step check
+_N_PACK = 30
+
+#: RK4's stability limit on the negative real axis, h |lambda| (2.785...)
+RK4_LIMIT = 2.78
+#: states smaller than this (in SI) are set to 0 after each period (no subnormals)
+_TINY = 1e-150
+
+
+@dataclass(frozen=True)
+class BenchParameters:
+    """Effects of the virtual bench beyond the linear model, and their parameters.
+
+    Every effect has a flag (``True`` = modelled). Values are SI. Where a value
+    comes from is stated per field; "assumption" means an engineering choice of
+    this project within the ranges of spec section 8, not a number of the paper.
+
+    Parameters
+    ----------
+    amplifier_limit : bool
+        Servo amplifier output limited to the rated current ``+/-rated_current``.
+    valve_dynamics : bool
+        Second-order spool (``omega_sv``, ``xi_sv`` of Table 1); off: the spool
+        follows the amplifier current instantly (proportional valve).
+    spool_limit : bool
+        Mechanical spool stops at ``+/-spool_max``.
+    orifice : bool
+        Four-orifice flow with signed square roots of the pressure drops; off:
+        flow proportional to the spool position (``Q = Ksv i``, the linear model).
+    leakage : bool
+        Internal (across the piston) and external (to drain) leakage; off: none.
+        The valve's flow-pressure coefficient ``Kc`` stays (it is part of the
+        linear model of Table 1).
+    friction : bool
+        Coulomb and Stribeck friction; the viscous part ``Bp`` (Table 1, part of
+        the linear model) always acts.
+    end_stops : bool
+        Inelastic end stops at ``+/-stroke`` (Table 1: +/-100 mm).
+    pressure_limits : bool
+        Chamber pressures kept in ``[0, Ps]`` (cavitation at 0, relief at Ps).
+    rated_current : float
+        Rated valve current [A]; default 0.04 A = Ka u0 of Table 1 (spec 8).
+    spool_max : float
+        Spool travel at the stops as a multiple of the rated opening [-];
+        default 1.1 (assumption: stop 10 % beyond the rated opening).
+    dead_volume : float
+        Dead volume of each chamber (ports, hoses, end clearance) [m^3]; must be
+        > 0 so a chamber never empties at a stroke end (Ap * 0.2 m = Vt).
+        Default 2e-5 m^3, 10 % of Vt per chamber (assumption).
+    transition_pressure : float
+        Pressure drop below which the orifice flow turns from the square root
+        to laminar (linear) [Pa]; default 1e5 Pa = 1 bar (assumption, as in
+        common orifice models; it also bounds the stiffness for RK4).
+    external_leakage_fraction : float
+        Share f of Table 1's total leakage ``Ctp`` that is external:
+        ``Cep = 2 f Ctp``, ``Cip = (1 - f) Ctp`` (so ``Cip + Cep/2 = Ctp``).
+        Default 0.5 (assumption: the paper gives only the total).
+    coulomb_force : float
+        Coulomb friction Fc [N]; default 100 N (spec 8: 50-250 N).
+    static_force : float
+        Break-away (static) friction Fs >= Fc [N]; default 130 N = 1.3 Fc
+        (spec 8: 1.2-1.5 Fc).
+    stribeck_velocity : float
+        Stribeck velocity v_s [m/s]; default 0.01 m/s (spec 8: 5-20 mm/s).
+    smoothing_velocity : float
+        Velocity v_t of the tanh that smooths sgn(v) in the friction [m/s];
+        default 1e-3 m/s (assumption: keeps the friction slope Fs/v_t =
+        1.3e5 N s/m integrable by RK4 at 0.1 ms sub-steps).
+
+    Examples
+    --------
+    >>> BenchParameters(coulomb_force=-1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: coulomb_force: must be >= 0 (got -1.0)
+    >>> BenchParameters.linear().friction
+    False
+    """
+
+    amplifier_limit: bool = True
+    valve_dynamics: bool = True
+    spool_limit: bool = True
+    orifice: bool = True
+    leakage: bool = True
+    friction: bool = True
+    end_stops: bool = True
+    pressure_limits: bool = True
+    rated_current: float = 0.04
+    spool_max: float = 1.1
+    dead_volume: float = 2.0e-5
+    transition_pressure: float = 1.0e5
+    external_leakage_fraction: float = 0.5
+    coulomb_force: float = 100.0
+    static_force: float = 130.0
+    stribeck_velocity: float = 0.01
+    smoothing_velocity: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        for name in BENCH_FLAGS:
+            value = getattr(self, name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{name}: must be true or false (got {value!r})")
+            object.__setattr__(self, name, bool(value))
+        for name in ("rated_current", "spool_max", "dead_volume", "transition_pressure",
+                     "stribeck_velocity", "smoothing_velocity"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("coulomb_force", "static_force"):
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)))
+        f = check_finite("external_leakage_fraction", self.external_leakage_fraction)
+        if not 0.0 <= f <= 1.0:
+            raise ValueError(f"external_leakage_fraction: must be in [0, 1] (got {f!r})")
+        object.__setattr__(self, "external_leakage_fraction", f)
+        if self.static_force < self.coulomb_force:
+            raise ValueError(
+                f"static_force: must be >= coulomb_force ({self.coulomb_force!r}) "
+                f"(got {self.static_force!r})"
+            )
+
+    @classmethod
+    def linear(cls, **changes: Any) -> "BenchParameters":
+        """Every nonlinear effect off; the (linear) valve dynamics stay on.
+
+        The bench then linearises exactly to ``linear5`` at mid-stroke; pass
+        ``valve_dynamics=False`` for ``linear3``.
+        """
+        return cls(**{**{name: False for name in BENCH_FLAGS}, "valve_dynamics": True, **changes})
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, JSON-able dict of all fields."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "bench") -> "BenchParameters":
+        """Build from a mapping; unknown keys raise ``ValueError`` naming them."""
+        return dataclass_from_dict(cls, data, source)
+
+
+@dataclass(frozen=True)
+class BenchPlant(Plant):
+    """The nonlinear virtual bench (see the module docstring for the equations).
+
+    Parameters
+    ----------
+    params : SystemParameters
+        Table 1 parameters (Ps, beta_e, stroke, Ap, Vt, Ctp, mt, Bp, Kc, Ksv,
+        omega_sv, xi_sv, Kf, Ka).
+    bench : BenchParameters
+        Effects, their switches and parameters.
+
+    Notes
+    -----
+    The default data-acquisition path of a bench run is ``Daq.bench()``
+    (12-bit ADC and DAC, one LSB of sensor noise, one sample delay) and the
+    default state source the Kalman ``Observer()`` on the third-order model (see
+    ``default_estimator``).
+    """
+
+    bench: BenchParameters = field(default_factory=BenchParameters)
+
+    name: ClassVar[str] = "bench"
+    code: ClassVar[int] = PLANT_BENCH
+    state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "P1", "P2", "spool_pos", "spool_vel")
+    state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "Pa", "Pa", "1", "1/s")
+    default_substeps: ClassVar[int] = 10
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, SystemParameters):
+            raise ValueError(f"params: must be SystemParameters (got {type(self.params).__name__})")
+        if not isinstance(self.bench, BenchParameters):
+            raise ValueError(f"bench: must be BenchParameters (got {type(self.bench).__name__})")
+
+    # ------------------------------------------------------------ derived values
+    @property
+    def V0(self) -> float:
+        """Chamber volume at mid-stroke ``Vt/2 + V_dead`` [m^3]."""
+        return 0.5 * self.params.Vt + self.bench.dead_volume
+
+    @property
+    def leakage_coefficients(self) -> tuple[float, float]:
+        """``(Cip, Cep)`` [m^3/(s Pa)], zeros when leakage is switched off."""
+        if not self.bench.leakage:
+            return 0.0, 0.0
+        f = self.bench.external_leakage_fraction
+        return (1.0 - f) * self.params.Ctp, 2.0 * f * self.params.Ctp
+
+    @property
+    def rest_pressure(self) -> float:
+        """Chamber pressure P0 at rest with the spool centred [Pa].
+
+        Each chamber balances the land leakage ``Kc (Ps - 2 P)`` against the
+        external leakage ``Cep P``: ``P0 = Kc Ps / (2 Kc + Cep)``.
+        """
+        kc = self.params.Kc
+        cep = self.leakage_coefficients[1]
+        if 2.0 * kc + cep == 0.0:
+            return 0.5 * self.params.Ps
+        return kc * self.params.Ps / (2.0 * kc + cep)
+
+    def _ssqrt(self, dp: float) -> float:
+        dpt = self.bench.transition_pressure
+        return dp / (dp * dp + dpt * dpt) ** 0.25
+
+    @property
+    def orifice_coefficient(self) -> float:
+        """``Kor`` [m^3/s per unit spool opening per sqrt(Pa)].
+
+        Chosen so that the load flow gain at the rest pressures equals
+        ``Ksv * rated_current`` per unit opening, i.e. ``Ksv`` per ampere.
+        """
+        p0 = self.rest_pressure
+        q_rated = self.params.Ksv * self.bench.rated_current
+        return 2.0 * q_rated / (self._ssqrt(self.params.Ps - p0) + self._ssqrt(p0))
+
+    def stiffness(self, substeps: int | None = None, ts: float = 1e-3) -> dict[str, float]:
+        """Worst-case eigenvalue magnitudes [1/s] of the fast effects and ``h * lambda``.
+
+        RK4 is stable for ``h |lambda| < 2.78`` (real axis; 2.83 on the
+        imaginary axis). The compiled step refuses a sub-step ``h = ts /
+        substeps`` with ``h * max(lambda) > 2.78``: it sets the state to NaN,
+        so the run fails with ``SimulationError`` instead of returning a
+        result that the projections onto the limits would only make look
+        plausible.
+
+        Returns
+        -------
+        dict
+            ``orifice``: ``beta_e / V_dead * Kor * spool_max / sqrt(dp_t)``, a
+            fully open valve with a pressure drop near zero and the chamber at
+            its dead volume (the piston pressed against a stop);
+            ``friction``: ``Fs / (mt v_t)``; ``valve``: ``omega_sv``;
+            ``hydraulic``: the hydraulic natural frequency at a stroke end,
+            ``sqrt(beta_e Ap^2 / mt (1/V_dead + 1/(Vt + V_dead)))``; and
+            ``h_lambda_max`` for ``h = ts / substeps``.
+        """
+        p, bp = self.params, self.bench
+        h = ts / (self.default_substeps if substeps is None else substeps)
+        vd = bp.dead_volume
+        out = {
+            "orifice": (p.beta_e / vd * self.orifice_coefficient * bp.spool_max
+                        / math.sqrt(bp.transition_pressure)) if bp.orifice else 0.0,
+            "friction": bp.static_force / (p.mt * bp.smoothing_velocity) if bp.friction else 0.0,
+            "valve": p.omega_sv if bp.valve_dynamics else 0.0,
+            "hydraulic": math.sqrt(p.beta_e * p.Ap**2 / p.mt * (1.0 / vd + 1.0 / (p.Vt + vd))),
+        }
+        out["h_lambda_max"] = h * max(out.values())
+        return out
+
+    def linear_parameters(self) -> SystemParameters:
+        """Table 1 parameters of the linear model this bench linearises to at mid-stroke.
+
+        ``Vt`` becomes ``2 V0 = Vt + 2 V_dead`` (the chamber stiffness sees the
+        dead volume) and ``Ctp`` becomes ``Cip + Cep/2`` (0 with leakage off).
+        """
+        cip, cep = self.leakage_coefficients
+        return self.params.replace(Vt=2.0 * self.V0, Ctp=cip + 0.5 * cep)
+
+    def linear_equivalent(self) -> LinearPlant:
+        """``Linear5Plant`` (or ``Linear3Plant`` without valve dynamics) of the linearisation."""
+        cls = Linear5Plant if self.bench.valve_dynamics else Linear3Plant
+        return cls(self.linear_parameters())
+
+    # ------------------------------------------------------------ plant interface
+    def initial_state(self, position: float = 0.0) -> np.ndarray:
+        """At rest at ``position`` [m]: pressures ``rest_pressure``, spool centred."""
+        position = check_finite("position", position)
+        if abs(position) > self.params.stroke:
+            raise ValueError(f"position: must be within +/-stroke = {self.params.stroke} m (got {position!r})")
+        p0 = self.rest_pressure
+        return np.array([position, 0.0, p0, p0, 0.0, 0.0])
+
+    def default_estimator(self):
+        """``Observer()``: the Kalman filter on the nominal third-order model.
+
+        Chosen by running every registered controller on the bench (bench DAQ,
+        20-mm step and 20-mm / 1-Hz sine; docs/bench.md): with it the sliding
+        mode controllers track without chattering, while with the true state,
+        the fifth-order observer or finite differences they chatter at the
+        +/-10 V limit, and with the Levant differentiator they track with
+        larger errors. Its y' and y'' follow the third-order model's immediate
+        response to the applied command (the model the SMC-type laws are
+        designed on) instead of the valve-lagged true motion.
+        """
+        from ehservo.sim.estimators import Observer
+
+        return Observer()
+
+    def default_daq(self):
+        """``Daq.bench()``: 12-bit ADC and DAC, one LSB of sensor noise, one sample delay."""
+        from ehservo.sim.daq import Daq
+
+        return Daq.bench()
+
+    def pack(self, ts: float) -> np.ndarray:
+        """Float64 parameter array of the compiled right-hand side (``ts`` unused)."""
+        p, bp = self.params, self.bench
+        cip, cep = self.leakage_coefficients
+        inf = math.inf
+        pp = np.zeros(_N_PACK)
+        pp[_PS] = p.Ps
+        pp[_BETA] = p.beta_e
+        pp[_AP] = p.Ap
+        pp[_V0] = self.V0
+        pp[_MT] = 1.0 / p.mt
+        pp[_BP] = p.Bp
+        pp[_KC] = p.Kc
+        pp[_CIP] = cip
+        pp[_CEP] = cep
+        pp[_KOR] = self.orifice_coefficient
+        pp[_QR] = p.Ksv * bp.rated_current
+        pp[_DPT] = bp.transition_pressure
+        pp[_WSV] = p.omega_sv
+        pp[_XISV] = p.xi_sv
+        pp[_GCMD] = p.Ka / bp.rated_current
+        pp[_AMP] = 1.0 if bp.amplifier_limit else inf
+        pp[_XVMAX] = bp.spool_max if bp.spool_limit else inf
+        pp[_FC] = bp.coulomb_force
+        pp[_FS] = bp.static_force
+        pp[_VS] = 1.0 / bp.stribeck_velocity
+        pp[_VT] = 1.0 / bp.smoothing_velocity
+        pp[_STROKE] = p.stroke if bp.end_stops else inf
+        pp[_F_VALVE] = float(bp.valve_dynamics)
+        pp[_F_SPOOL] = float(bp.spool_limit)
+        pp[_F_ORIFICE] = float(bp.orifice)
+        pp[_F_LEAK] = float(bp.leakage)
+        pp[_F_FRICTION] = float(bp.friction)
+        pp[_F_STOPS] = float(bp.end_stops)
+        pp[_F_PLIM] = float(bp.pressure_limits)
+        pp[_LMAX] = self.stiffness(1, 1.0)["h_lambda_max"]  # h = 1 s: the largest lambda
+        return pp
+
+    def derivatives(self, x: np.ndarray, u: float, load: float = 0.0) -> np.ndarray:
+        """Right-hand side ``x'`` at state ``x`` with command ``u`` [V] and load [N].
+
+        The same compiled function RK4 integrates (``bench_rhs``); for use with
+        external integrators and for linearisation.
+        """
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        dx = np.empty(6)
+        bench_rhs(self.pack(0.0), x, float(u), float(load), dx)
+        return dx
+
+    def step(self, x: np.ndarray, u: float, ts: float, *, load: float = 0.0,
+             substeps: int | None = None) -> np.ndarray:
+        """A copy of ``x`` advanced over one period ``ts`` with ``u`` held (the loop's step)."""
+        x = np.array(x, dtype=np.float64)
+        nsub = self.default_substeps if substeps is None else int(substeps)
+        bench_step(self.pack(ts), x, float(u), float(load), float(ts), nsub, np.zeros(16))
+        return x
+
+    def acceleration(self, x: np.ndarray, load: float = 0.0) -> float:
+        """Piston acceleration [m/s^2] from the force balance (with the stops)."""
+        mech = np.zeros(3)
+        bench_mech(self.pack(0.0), np.ascontiguousarray(x, dtype=np.float64), float(load), mech)
+        return float(mech[2])
+
+    def replace(self, **bench_changes: Any) -> "BenchPlant":
+        """A copy with some ``BenchParameters`` fields changed."""
+        return replace(self, bench=replace(self.bench, **bench_changes))
+
+    def to_dict(self) -> dict:
+        """``{"kind": "bench", "parameters": {...}, "bench": {...}}``."""
+        return {"kind": self.name, "parameters": self.params.to_dict(), "bench": self.bench.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict, *, source: str = "plant") -> "BenchPlant":
+        """Inverse of ``to_dict``; unknown keys raise ``ValueError``."""
+        unknown = sorted(set(data) - {"kind", "parameters", "bench"})
+        if unknown:
+            raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}")
+        return cls(
+            SystemParameters.from_dict(data.get("parameters", {}), source=f"{source}.parameters"),
+            BenchParameters.from_dict(data.get("bench", {}), source=f"{source}.bench"),
+        )
+
+
+
+# ======================================================================== compiled
+@njit(cache=True, inline="always")
+def _ssqrt(dp, dpt):
+    """Signed square root, linear for |dp| << dpt: ``dp / (dp^2 + dpt^2)^(1/4)``."""
+    return dp / math.sqrt(math.sqrt(dp * dp + dpt * dpt))
+
+
+@njit(cache=True, inline="always")
+def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
+    """Right-hand side on scalars; ``xcmd`` is the (amplifier-limited) spool command."""
+    ps = pp[_PS]
+    # ---- spool (paper Eq. 3 with the spool as state), inelastic stops
+    xvmax = pp[_XVMAX]
+    if pp[_F_VALVE] != 0.0:
+        w = pp[_WSV]
+        ddxv = w * w * (xcmd - xv) - 2.0 * pp[_XISV] * w * dxv
+        if xv >= xvmax and dxv >= 0.0 and ddxv > 0.0:
+            ddxv = 0.0
+        elif xv <= -xvmax and dxv <= 0.0 and ddxv < 0.0:
+            ddxv = 0.0
+        d_xv = dxv
+        xo = xv
+    else:
+        ddxv = 0.0
+        d_xv = 0.0
+        xo = xcmd
+    if xo > xvmax:
+        xo = xvmax
+    elif xo < -xvmax:
+        xo = -xvmax
+    # ---- valve flows into the chambers (spec 8: four orifices, signed roots)
+    if pp[_F_ORIFICE] != 0.0:
+        kor = pp[_KOR]
+        dpt = pp[_DPT]
+        if xo >= 0.0:
+            q1 = kor * xo * _ssqrt(ps - p1, dpt)
+            q2 = -kor * xo * _ssqrt(p2, dpt)
+        else:
+            q1 = kor * xo * _ssqrt(p1, dpt)
+            q2 = -kor * xo * _ssqrt(ps - p2, dpt)
+    else:
+        q1 = pp[_QR] * xo
+        q2 = -q1
+    kc = pp[_KC]
+    q1 += kc * (ps - 2.0 * p1)  # land leakage: dQL/dPL = -Kc (Table 1)
+    q2 += kc * (ps - 2.0 * p2)
+    if pp[_F_LEAK] != 0.0:
+        qi = pp[_CIP] * (p1 - p2)
+        q1 -= qi + pp[_CEP] * p1
+        q2 += qi - pp[_CEP] * p2
+    # ---- chambers (spec 8: P' = beta_e / V (Q_in - Ap x' - leakage))
+    ap = pp[_AP]
+    v1 = pp[_V0] + ap * x
+    v2 = pp[_V0] - ap * x
+    if v1 <= 0.0 or v2 <= 0.0:  # a chamber collapsed (end stops off): no solution
+        nan = math.nan
+        return nan, nan, nan, nan, nan, nan
+    g = pp[_BETA] / (v1 * v2)  # one division for beta/V1 = g V2 and beta/V2 = g V1
+    dp1 = g * v2 * (q1 - ap * v)
+    dp2 = g * v1 * (q2 + ap * v)
+    if pp[_F_PLIM] != 0.0:
+        if (p1 >= ps and dp1 > 0.0) or (p1 <= 0.0 and dp1 < 0.0):
+            dp1 = 0.0
+        if (p2 >= ps and dp2 > 0.0) or (p2 <= 0.0 and dp2 < 0.0):
+            dp2 = 0.0
+    # ---- force balance (paper Eq. 4 with friction and load)
+    force = ap * (p1 - p2) - pp[_BP] * v - load
+    if pp[_F_FRICTION] != 0.0:
+        r = v * pp[_VS]  # packed as 1/v_s
+        fc = pp[_FC]
+        # tanh(v / v_t) through exp: 15 % faster in the loop than math.tanh, and
+        # exact to 1e-16 absolute (relative 1e-13 for |v| > 1e-3 v_t)
+        z = v * pp[_VT]  # packed as 1/v_t
+        e = math.exp(-2.0 * abs(z))
+        th = (1.0 - e) / (1.0 + e)
+        if z < 0.0:
+            th = -th
+        force -= (fc + (pp[_FS] - fc) * math.exp(-r * r)) * th
+    acc = force * pp[_MT]  # packed as 1/mt
+    stroke = pp[_STROKE]
+    if x >= stroke and v >= 0.0 and acc > 0.0:
+        acc = 0.0
+    elif x <= -stroke and v <= 0.0 and acc < 0.0:
+        acc = 0.0
+    return v, acc, dp1, dp2, d_xv, ddxv
+
+
+@njit(cache=True)
+def _spool_command(pp, u):
+    """Amplifier: normalised spool command ``Ka u / i_rated``, limited to +/-1 if on."""
+    xc = pp[_GCMD] * u
+    lim = pp[_AMP]
+    if xc > lim:
+        xc = lim
+    elif xc < -lim:
+        xc = -lim
+    return xc
+
+
+@njit(cache=True)
+def bench_rhs(pp, x, u, load, dx):
+    """``dx = f(x, u, load)`` on arrays (the right-hand side RK4 integrates)."""
+    xc = _spool_command(pp, u)
+    d = _derivs(pp, x[0], x[1], x[2], x[3], x[4], x[5], xc, load)
+    for i in range(6):
+        dx[i] = d[i]
+    if pp[_F_VALVE] == 0.0:
+        dx[4] = 0.0
+        dx[5] = 0.0
+
+
+@njit(cache=True)
+def bench_mech(pp, x, load, mech):
+    """Position, velocity and acceleration (force balance) of the bench state."""
+    d = _derivs(pp, x[0], x[1], x[2], x[3], x[4], x[5], 0.0, load)
+    mech[0] = x[0]
+    mech[1] = x[1]
+    mech[2] = d[1]
+
+
+@njit(cache=True, inline="always")
+def _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h):
+    """One classic Runge-Kutta step of length ``h`` on the scalar state."""
+    a0, a1, a2, a3, a4, a5 = _derivs(pp, x0, x1, x2, x3, x4, x5, xc, load)
+    hh = 0.5 * h
+    b0, b1, b2, b3, b4, b5 = _derivs(pp, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
+                                     x4 + hh * a4, x5 + hh * a5, xc, load)
+    c0, c1, c2, c3, c4, c5 = _derivs(pp, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
+                                     x4 + hh * b4, x5 + hh * b5, xc, load)
+    d0, d1, d2, d3, d4, d5 = _derivs(pp, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+                                     x4 + h * c4, x5 + h * c5, xc, load)
+    s = h / 6.0
+    return (x0 + s * (a0 + 2.0 * (b0 + c0) + d0), x1 + s * (a1 + 2.0 * (b1 + c1) + d1),
+            x2 + s * (a2 + 2.0 * (b2 + c2) + d2), x3 + s * (a3 + 2.0 * (b3 + c3) + d3),
+            x4 + s * (a4 + 2.0 * (b4 + c4) + d4), x5 + s * (a5 + 2.0 * (b5 + c5) + d5))
+
+
+@njit(cache=True, inline="always")
+def _project(pp, x0, x1, x2, x3, x4, x5):
+    """Projection onto the constraints: inelastic stops, pressures in [0, Ps].
+
+    Comparisons rather than min/max, so that a NaN stays a NaN.
+    """
+    stroke = pp[_STROKE]
+    if x0 > stroke:
+        x0 = stroke
+        if x1 > 0.0:
+            x1 = 0.0
+    elif x0 < -stroke:
+        x0 = -stroke
+        if x1 < 0.0:
+            x1 = 0.0
+    xvmax = pp[_XVMAX]
+    if x4 > xvmax:
+        x4 = xvmax
+        if x5 > 0.0:
+            x5 = 0.0
+    elif x4 < -xvmax:
+        x4 = -xvmax
+        if x5 < 0.0:
+            x5 = 0.0
+    if pp[_F_PLIM] != 0.0:
+        ps = pp[_PS]
+        if x2 < 0.0:
+            x2 = 0.0
+        elif x2 > ps:
+            x2 = ps
+        if x3 < 0.0:
+            x3 = 0.0
+        elif x3 > ps:
+            x3 = ps
+    return x0, x1, x2, x3, x4, x5
+
+
+@njit(cache=True, inline="always")
+def _crossing(old, new, lim):
+    """Fraction in (0, 1] of a step at which ``old -> new`` reaches ``+/-lim`` from inside, else 2."""
+    if new > lim and old < lim:
+        return (lim - old) / (new - old)
+    if new < -lim and old > -lim:
+        return (-lim - old) / (new - old)
+    return 2.0
+
+
+@njit(cache=True)
+def bench_step(pp, x, u, load, ts, nsub, work):
+    """Advance ``x`` in place over ``ts`` by ``nsub`` RK4 sub-steps, ``u`` and ``load`` held.
+
+    A sub-step in which the piston or the spool reaches its stop is split at
+    the contact (located by linear interpolation of the trial step): RK4 up
+    to the contact, the inelastic impact (outward velocity set to zero), RK4
+    over the rest. After every sub-step the state is projected onto the
+    admissible set (stops, pressures in [0, Ps]).
+    """
+    xc = _spool_command(pp, u)
+    h = ts / nsub
+    if h * pp[_LMAX] > RK4_LIMIT:  # RK4 would be unstable: fail loudly (see stiffness)
+        for i in range(6):
+            x[i] = math.nan
+        return
+    x0 = x[0]
+    x1 = x[1]
+    x2 = x[2]
+    x3 = x[3]
+    x4 = x[4]
+    x5 = x[5]
+    if pp[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
+        x4 = xc
+        x5 = 0.0
+    stroke = pp[_STROKE]
+    xvmax = pp[_XVMAX]
+    for _ in range(nsub):
+        n0, n1, n2, n3, n4, n5 = _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h)
+        tp = _crossing(x0, n0, stroke)
+        tv = _crossing(x4, n4, xvmax)
+        theta = min(tp, tv)
+        if theta <= 1.0:  # contact inside the sub-step: split it there
+            m0, m1, m2, m3, m4, m5 = _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, theta * h)
+            m0, m1, m2, m3, m4, m5 = _project(pp, m0, m1, m2, m3, m4, m5)
+            if tp == theta:  # the impact: at the stop, outward velocity lost
+                m0 = stroke if n0 > 0.0 else -stroke
+                m1 = 0.0
+            if tv == theta:
+                m4 = xvmax if n4 > 0.0 else -xvmax
+                m5 = 0.0
+            n0, n1, n2, n3, n4, n5 = _rk4(pp, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
+        x0, x1, x2, x3, x4, x5 = _project(pp, n0, n1, n2, n3, n4, n5)
+    x[0] = x0
+    x[1] = x1
+    x[2] = x2
+    x[3] = x3
+    x[4] = x4
+    x[5] = x5
+    # Flush values that are physically zero: a state decaying towards 0 (the spool
+    # under a held zero command: rate xi_sv omega_sv = 314 1/s) reaches subnormal
+    # numbers within seconds, and subnormal arithmetic is 10-100x slower.
+    for i in range(6):
+        if abs(x[i]) < _TINY:
+            x[i] = 0.0

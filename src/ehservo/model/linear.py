@@ -1,0 +1,194 @@
+"""Linear plant models of the valve-controlled cylinder (spec section 3).
+
+Two models, both driven by the controller output ``u`` [V] (servo amplifier
+input) and both with physical states in SI:
+
+``Linear3Plant`` (third order, servo valve taken as proportional, the paper's
+design model)::
+
+    Uf(s)/u(s) = Kv / ( s (s^2/omega_h^2 + 2 xi_h s/omega_h + 1) )        (spec 3)
+    states  x = [x_pos, x_vel, x_acc]           (m, m/s, m/s^2)
+    x_pos''' = -a2 x_pos' - a3 x_pos'' + (b / Kf) u
+
+``Linear5Plant`` (fifth order): the same, driven through the second-order servo
+valve ``1/(s^2/omega_sv^2 + 2 xi_sv s/omega_sv + 1)``::
+
+    states  x = [x_pos, x_vel, x_acc, i_valve, di_valve]   (m, m/s, m/s^2, A, A/s)
+    i_valve'' = omega_sv^2 (Ka u - i_valve) - 2 xi_sv omega_sv i_valve'
+    x_pos'''  = -a2 x_pos' - a3 x_pos'' + omega_h^2 Ksv i_valve / Ap
+
+``i_valve`` is the valve's flow-equivalent current (its flow is ``Ksv i_valve``);
+in steady state it equals the amplifier current ``Ka u``. The feedback voltage is
+``Uf = Kf x_pos``, so ``b / Kf = Ka Ksv omega_h^2 / Ap`` and the spec's volt-scaled
+state ``[y, y', y'']`` is ``Kf`` times ``[x_pos, x_vel, x_acc]``.
+
+Inside the compiled simulation loop a linear plant is advanced exactly over one
+controller period by its zero-order-hold discretisation ``x+ = Ad x + Bd u``.
+
+Examples
+--------
+>>> from ehservo.model.parameters import SystemParameters
+>>> plant = Linear3Plant(SystemParameters())
+>>> sys = plant.to_control()
+>>> sys.nstates, sys.ninputs, sys.noutputs
+(3, 1, 1)
+>>> sorted(round(float(abs(z)), 2) for z in sys.poles())
+[0.0, 748.33, 748.33]
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+import numpy as np
+from numba import njit
+from scipy.signal import cont2discrete
+
+from ehservo.model.base import Plant
+
+__all__ = [
+    "LinearPlant",
+    "Linear3Plant",
+    "Linear5Plant",
+    "PLANT_LINEAR",
+    "lti_step",
+]
+
+#: integer code of linear (ZOH-discretised) plants in the compiled loop
+PLANT_LINEAR = 0
+
+
+@dataclass(frozen=True)
+class LinearPlant(Plant):
+    """A linear time-invariant plant ``x' = A x + B u``, output ``Uf = Kf x_pos``."""
+
+    code: ClassVar[int] = PLANT_LINEAR
+
+    @property
+    def A(self) -> np.ndarray:  # pragma: no cover - abstract
+        """State matrix."""
+        raise NotImplementedError
+
+    @property
+    def B(self) -> np.ndarray:  # pragma: no cover - abstract
+        """Input matrix, shape (n, 1)."""
+        raise NotImplementedError
+
+    def C(self, output: Literal["feedback", "position"] = "feedback") -> np.ndarray:
+        """Output matrix: ``Uf = Kf x_pos`` [V] (``"feedback"``) or ``x_pos`` [m]."""
+        c = np.zeros((1, self.n_states))
+        if output == "feedback":
+            c[0, 0] = self.params.Kf
+        elif output == "position":
+            c[0, 0] = 1.0
+        else:
+            raise ValueError(f"output: must be 'feedback' or 'position' (got {output!r})")
+        return c
+
+    def to_control(self, output: Literal["feedback", "position"] = "feedback"):
+        """The plant as a ``control.StateSpace`` (input u [V]).
+
+        Parameters
+        ----------
+        output : {"feedback", "position"}
+            ``"feedback"`` (default) gives the spec's ``Uf(s)/u(s)`` in V/V;
+            ``"position"`` gives ``x_pos`` in metres.
+        """
+        import control
+
+        return control.ss(
+            self.A,
+            self.B,
+            self.C(output),
+            np.zeros((1, 1)),
+            inputs=["u"],
+            outputs=["Uf" if output == "feedback" else "x_pos"],
+            states=list(self.state_names),
+        )
+
+    def discretize(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold discretisation ``(Ad, Bd)`` at period ``ts`` [s].
+
+        Results are cached per (plant, ts): a tuning run simulates the same
+        plant thousands of times.
+        """
+        if not (np.isfinite(ts) and ts > 0):
+            raise ValueError(f"ts: must be finite and > 0 (got {ts!r})")
+        ad, bd = _zoh(self, float(ts))
+        return ad.copy(), bd.copy()
+
+    def pack(self, ts: float) -> np.ndarray:
+        """``[n, Ad (row-major), Bd]`` for ``lti_step``."""
+        ad, bd = self.discretize(ts)
+        return np.concatenate(([float(self.n_states)], ad.ravel(), bd))
+
+
+@dataclass(frozen=True)
+class Linear3Plant(LinearPlant):
+    """Third-order model: proportional servo valve (spec section 3)."""
+
+    name: ClassVar[str] = "linear3"
+    state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc")
+    state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2")
+
+    @property
+    def A(self) -> np.ndarray:
+        p = self.params
+        return np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -p.a2, -p.a3]])
+
+    @property
+    def B(self) -> np.ndarray:
+        p = self.params
+        return np.array([[0.0], [0.0], [p.b / p.Kf]])
+
+
+@dataclass(frozen=True)
+class Linear5Plant(LinearPlant):
+    """Fifth-order model: third-order cylinder behind the second-order valve."""
+
+    name: ClassVar[str] = "linear5"
+    state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc", "i_valve", "di_valve")
+    state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2", "A", "A/s")
+
+    @property
+    def A(self) -> np.ndarray:
+        p = self.params
+        wsv = p.omega_sv
+        k = p.omega_h**2 * p.Ksv / p.Ap
+        return np.array(
+            [
+                [0.0, 1.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0, 0.0],
+                [0.0, -p.a2, -p.a3, k, 0.0],
+                [0.0, 0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, -(wsv**2), -2.0 * p.xi_sv * wsv],
+            ]
+        )
+
+    @property
+    def B(self) -> np.ndarray:
+        p = self.params
+        return np.array([[0.0], [0.0], [0.0], [0.0], [p.omega_sv**2 * p.Ka]])
+
+
+@functools.lru_cache(maxsize=256)
+def _zoh(plant: LinearPlant, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    n = plant.n_states
+    ad, bd, *_ = cont2discrete((plant.A, plant.B, np.eye(n), np.zeros((n, 1))), ts, method="zoh")
+    return np.ascontiguousarray(ad), np.ascontiguousarray(bd[:, 0])
+
+
+@njit(cache=True)
+def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
+    """Advance ``x`` in place by ``x = Ad x + Bd u`` (layout of ``LinearPlant.pack``)."""
+    n = int(pp[0])
+    for i in range(n):
+        acc = pp[1 + n * n + i] * u
+        row = 1 + i * n
+        for j in range(n):
+            acc += pp[row + j] * x[j]
+        tmp[i] = acc
+    for i in range(n):
+        x[i] = tmp[i]

@@ -1,0 +1,645 @@
+"""Reference signals with analytic derivatives.
+
+The SMC and DSVSC laws need ``r, r', r'', r'''`` at every sample (the
+feed-forward term ``z = a2 r' + a3 r'' + r'''`` of spec section 4). Every
+reference here is a frozen dataclass in SI units (m, s, rad/s, rad) whose
+:meth:`~Reference.evaluate` returns all four exactly, without numerical
+differentiation.
+
+Kinds
+-----
+``step``
+    Ideal step. Its derivatives are Dirac impulses at the step instant; they
+    are **reported as 0** (an impulse cannot be sampled). A controller that
+    needs finite derivatives should use ``smoothstep``.
+``sine``
+    ``r = offset + amplitude sin(omega t + phase)``, exact derivatives.
+``smoothstep``
+    The ideal step passed through the prefilter ``1/(tau s + 1)^order``:
+    with ``x = (t - at)/tau`` and ``P`` the regularised lower incomplete gamma
+    function, ``r = initial + (final - initial) P(order, x)`` for ``t >= at``,
+    i.e. ``1 - exp(-x) sum_{k<order} x^k/k!``. The k-th derivative of the
+    prefilter's step response is continuous for ``k <= order - 1``;
+    ``order >= 3`` keeps ``r'''`` finite, ``order >= 4`` (the default) makes it
+    continuous.
+
+Spec strings (for the CLI) are parsed by :func:`parse_reference`; values with
+physical dimension must carry a unit (see :mod:`ehservo.core.units`)::
+
+    step:final=20mm,at=1s,initial=0m
+    sine:amp=20mm,omega=0.4pi,phase=0rad,offset=0m
+    smoothstep:final=20mm,at=1s,tau=5ms,order=4,initial=0m
+
+Examples
+--------
+>>> ref = parse_reference("sine:amp=20mm,omega=0.4pi")
+>>> ref
+Sine(amplitude=0.02, omega=1.2566370614359172, phase=0.0, offset=0.0)
+>>> ref.evaluate([0.0]).shape
+(1, 4)
+>>> ref.spec()
+'sine:amp=0.02m,omega=1.2566370614359172rad/s,phase=0rad,offset=0m'
+>>> reference_from_dict(ref.to_dict()) == ref
+True
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping, overload
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import gammainc, gammaln, xlogy
+
+from ehservo.core.units import format_quantity, parse_quantity
+
+__all__ = [
+    "REFERENCE_KINDS",
+    "Reference",
+    "Sine",
+    "SmoothedStep",
+    "Step",
+    "parse_reference",
+    "parse_load",
+    "reference_from_dict",
+]
+
+
+@dataclass(frozen=True)
+class _Key:
+    """One parameter of a reference kind.
+
+    Attributes
+    ----------
+    key : str
+        Name in the spec string (``amp``).
+    field : str
+        Dataclass field and ``to_dict`` key (``amplitude``).
+    quantity : str
+        :mod:`ehservo.core.units` kind, or ``"integer"``.
+    required : bool
+        Whether the spec string must give it (otherwise the dataclass
+        default applies).
+    rule : str
+        ``"finite"``, ``"positive"``, ``"nonnegative"`` or ``"order"``
+        (an integer >= 3).
+    """
+
+    key: str
+    field: str
+    quantity: str
+    required: bool
+    rule: str = "finite"
+
+
+_KEYS: Mapping[str, tuple[_Key, ...]] = MappingProxyType(
+    {
+        "step": (
+            _Key("final", "final", "length", True),
+            _Key("at", "at", "time", False),
+            _Key("initial", "initial", "length", False),
+        ),
+        "sine": (
+            _Key("amp", "amplitude", "length", True, "nonnegative"),
+            _Key("omega", "omega", "angular_frequency", True, "positive"),
+            _Key("phase", "phase", "angle", False),
+            _Key("offset", "offset", "length", False),
+        ),
+        "smoothstep": (
+            _Key("final", "final", "length", True),
+            _Key("at", "at", "time", False),
+            _Key("tau", "tau", "time", False, "positive"),
+            _Key("order", "order", "integer", False, "order"),
+            _Key("initial", "initial", "length", False),
+        ),
+    }
+)
+
+#: Reference kinds understood by :func:`parse_reference` and
+#: :func:`reference_from_dict`.
+REFERENCE_KINDS: tuple[str, ...] = tuple(_KEYS)
+
+_MIN_ORDER = 3
+_INTEGER = re.compile(r"\s*[+-]?\d+\s*")
+
+
+class Reference(ABC):
+    """Common interface of the reference signals.
+
+    Subclasses are frozen dataclasses whose fields are SI floats. Validation
+    runs in ``__post_init__``: every field must be finite, plus the rules of
+    the kind (e.g. ``omega > 0``); a violation raises ``ValueError`` naming
+    the field.
+
+    Attributes
+    ----------
+    kind : str
+        ``"step"``, ``"sine"`` or ``"smoothstep"`` (a class attribute).
+    """
+
+    kind: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        for key in _KEYS[self.kind]:
+            checked = _check_rule(key.rule, key.field, getattr(self, key.field))
+            object.__setattr__(self, key.field, checked)
+        self._check_scale()
+
+    def _check_scale(self) -> None:
+        """Reject parameters whose derivatives would overflow (hook)."""
+
+    @abstractmethod
+    def evaluate(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Evaluate the reference and its first three time derivatives.
+
+        Parameters
+        ----------
+        t : array_like
+            Times in seconds, a scalar or a 1-D array of N finite values.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N, 4), float64, C-contiguous; columns r, r', r'', r'''.
+
+        Raises
+        ------
+        ValueError
+            If `t` is not 1-D (or scalar) or holds a non-finite value.
+        """
+
+    @property
+    @abstractmethod
+    def final_value(self) -> float | None:
+        """Value the reference settles at (step kinds), None for a sine."""
+
+    @overload
+    def value(self, t: float) -> float: ...
+
+    @overload
+    def value(self, t: ArrayLike) -> float | NDArray[np.float64]: ...
+
+    def value(self, t: ArrayLike) -> float | NDArray[np.float64]:
+        """Return r(t) only.
+
+        Parameters
+        ----------
+        t : float or array_like
+            A time in seconds, or a 1-D array of times.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            A float for scalar `t`, else a 1-D float64 array.
+        """
+        r = self.evaluate(t)[:, 0]
+        if np.ndim(t) == 0:
+            return float(r[0])
+        return np.ascontiguousarray(r)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return a JSON-able dict: ``kind`` plus the fields in SI units.
+
+        :func:`reference_from_dict` turns it back into an equal object.
+        """
+        out: dict[str, Any] = {"kind": self.kind}
+        for key in _KEYS[self.kind]:
+            out[key.field] = getattr(self, key.field)
+        return out
+
+    def spec(self) -> str:
+        """Return the canonical spec string, all keys written, SI units.
+
+        :func:`parse_reference` turns it back into an equal object; floats
+        are written with ``repr`` so the round trip is bit-exact.
+        """
+        items = []
+        for key in _KEYS[self.kind]:
+            value = getattr(self, key.field)
+            if key.quantity == "integer":
+                text = str(value)
+            else:
+                text = format_quantity(value, key.quantity)
+            items.append(f"{key.key}={text}")
+        return f"{self.kind}:{','.join(items)}"
+
+
+@dataclass(frozen=True)
+class Step(Reference):
+    """Ideal step: ``r = initial`` for ``t < at``, ``final`` for ``t >= at``.
+
+    The derivatives are Dirac impulses at `at` and are reported as 0. A
+    controller that needs finite derivatives should use :class:`SmoothedStep`.
+
+    Parameters
+    ----------
+    final : float
+        Value after the step, m.
+    at : float, optional
+        Step instant, s (default 0).
+    initial : float, optional
+        Value before the step, m (default 0).
+
+    Examples
+    --------
+    >>> Step(0.02, at=1.0).evaluate([0.5, 1.0]).tolist()
+    [[0.0, 0.0, 0.0, 0.0], [0.02, 0.0, 0.0, 0.0]]
+    >>> Step(0.02, at=1.0).spec()
+    'step:final=0.02m,at=1s,initial=0m'
+    """
+
+    kind: ClassVar[str] = "step"
+
+    final: float
+    at: float = 0.0
+    initial: float = 0.0
+
+    @property
+    def final_value(self) -> float:
+        """The value after the step, m."""
+        return self.final
+
+    def evaluate(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Evaluate r and its derivatives (reported as 0); see :class:`Reference`."""
+        times = _as_times(t)
+        out = np.zeros((times.size, 4))
+        out[:, 0] = np.where(times >= self.at, self.final, self.initial)
+        return out
+
+
+@dataclass(frozen=True)
+class Sine(Reference):
+    """Sinusoid ``r = offset + amplitude sin(omega t + phase)``.
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude, m, >= 0.
+    omega : float
+        Angular frequency, rad/s, > 0.
+    phase : float, optional
+        Phase, rad (default 0).
+    offset : float, optional
+        Constant offset, m (default 0).
+
+    Examples
+    --------
+    >>> s = Sine(amplitude=0.02, omega=2.0)
+    >>> s.evaluate(0.0).tolist()
+    [[0.0, 0.04, -0.0, -0.16]]
+    >>> s.final_value is None
+    True
+    """
+
+    kind: ClassVar[str] = "sine"
+
+    amplitude: float
+    omega: float
+    phase: float = 0.0
+    offset: float = 0.0
+
+    def _check_scale(self) -> None:
+        _require_finite_scale(
+            "omega", self.amplitude * self.omega * self.omega * self.omega,
+            "amplitude*omega**3 (the r''' amplitude)",
+        )
+
+    @property
+    def final_value(self) -> None:
+        """None: a sine has no final value."""
+        return None
+
+    def evaluate(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Evaluate r, r', r'', r''' exactly; see :class:`Reference`."""
+        times = _as_times(t)
+        arg = self.omega * times + self.phase
+        sin, cos = np.sin(arg), np.cos(arg)
+        a, w = self.amplitude, self.omega
+        out = np.empty((times.size, 4))
+        out[:, 0] = self.offset + a * sin
+        out[:, 1] = (a * w) * cos
+        out[:, 2] = -(a * w * w) * sin
+        out[:, 3] = -(a * w * w * w) * cos
+        return out
+
+
+@dataclass(frozen=True)
+class SmoothedStep(Reference):
+    """Step through the prefilter ``1/(tau s + 1)^order``.
+
+    For ``t >= at``, with ``x = (t - at)/tau``, ``d = final - initial`` and
+    ``f_m(x) = x^(m-1) exp(-x) / (m-1)!`` (the Gamma(m) density)::
+
+        r    = initial + d * P(order, x)      P = 1 - exp(-x) sum_{k<order} x^k/k!
+        r'   = d / tau    * f_n(x)                             (n = order)
+        r''  = d / tau**2 * (f_{n-1} - f_n)
+        r''' = d / tau**3 * (f_{n-2} - 2 f_{n-1} + f_n)
+
+    using ``dP/dx = f_n`` and ``df_m/dx = f_{m-1} - f_m``; ``P`` is evaluated
+    as ``scipy.special.gammainc`` (no cancellation near ``x = 0``, no overflow
+    for large ``x``). For ``t < at`` the reference is `initial` with zero
+    derivatives. The derivative of order k is continuous at `at` for
+    ``k <= order - 1``; with ``order = 3`` ``r'''`` jumps by ``d/tau**3``.
+
+    Parameters
+    ----------
+    final : float
+        Final value, m.
+    at : float, optional
+        Instant the ideal step enters the prefilter, s (default 0).
+    tau : float, optional
+        Time constant of each of the `order` first-order lags, s, > 0
+        (default 5 ms).
+    order : int, optional
+        Number of lags, an integer >= 3 (default 4).
+    initial : float, optional
+        Initial value, m (default 0).
+
+    Examples
+    --------
+    >>> ref = SmoothedStep(0.02, at=1.0, tau=0.005)
+    >>> ref.value(1.0), ref.value(2.0)
+    (0.0, 0.02)
+    >>> parse_reference(ref.spec()) == ref
+    True
+    """
+
+    kind: ClassVar[str] = "smoothstep"
+
+    final: float
+    at: float = 0.0
+    tau: float = 0.005
+    order: int = 4
+    initial: float = 0.0
+
+    def _check_scale(self) -> None:
+        delta = self.final - self.initial
+        _require_finite_scale("final", delta, "final - initial")
+        _require_finite_scale(
+            "tau", abs(delta) / self.tau / self.tau / self.tau,
+            "(final - initial)/tau**3 (the r''' scale)",
+        )
+
+    @property
+    def final_value(self) -> float:
+        """The value the filtered step settles at, m."""
+        return self.final
+
+    def evaluate(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Evaluate r, r', r'', r''' exactly; see :class:`Reference`."""
+        times = _as_times(t)
+        after = times >= self.at
+        x = np.where(after, (times - self.at) / self.tau, 0.0)
+        n = self.order
+        f_n, f_n1, f_n2 = (_gamma_density(m, x) for m in (n, n - 1, n - 2))
+        delta = self.final - self.initial
+        tau = self.tau
+        out = np.empty((times.size, 4))
+        out[:, 0] = self.initial + delta * gammainc(n, x)
+        out[:, 1] = (delta / tau) * f_n
+        out[:, 2] = (delta / tau / tau) * (f_n1 - f_n)
+        out[:, 3] = (delta / tau / tau / tau) * (f_n2 - 2.0 * f_n1 + f_n)
+        out[~after, 0] = self.initial
+        out[~after, 1:] = 0.0
+        return out
+
+
+_CLASSES: Mapping[str, type[Reference]] = MappingProxyType(
+    {"step": Step, "sine": Sine, "smoothstep": SmoothedStep}
+)
+
+
+def parse_reference(spec: str, *, quantity: str = "length") -> Reference:
+    """Parse a CLI reference spec such as ``'step:final=20mm,at=1s'``.
+
+    Grammar: ``kind:key=value,key=value,...`` (whitespace around kind, keys
+    and values allowed). Keys and their quantities:
+
+    * ``step``: ``final`` [length, required], ``at`` [time, default 0s],
+      ``initial`` [length, default 0m];
+    * ``sine``: ``amp`` [length, required, >= 0], ``omega``
+      [angular frequency, required, > 0; rad/s, Hz or a pi factor such as
+      ``0.4pi``], ``phase`` [angle, default 0rad], ``offset`` [length,
+      default 0m];
+    * ``smoothstep``: ``final`` [length, required], ``at`` [time, default
+      0s], ``tau`` [time, default 5ms, > 0], ``order`` [integer >= 3,
+      default 4], ``initial`` [length, default 0m].
+
+    Lengths, times, angles and angular frequencies must carry a unit.
+
+    Parameters
+    ----------
+    spec : str
+        The spec string.
+    quantity : str
+        The :mod:`ehservo.core.units` kind of the signal's values (``final``,
+        ``initial``, ``amp``, ``offset``): ``"length"`` for position
+        references, ``"force"`` for load forces (``'step:final=500N,at=2s'``).
+
+    Returns
+    -------
+    Reference
+        A :class:`Step`, :class:`Sine` or :class:`SmoothedStep`.
+
+    Raises
+    ------
+    ValueError
+        One line naming the key and the problem: unknown kind, unknown key,
+        missing required key, duplicate key, malformed ``key=value``, a value
+        without unit, or a value breaking a rule (e.g. ``omega`` <= 0).
+
+    Examples
+    --------
+    >>> parse_reference("step:final=20mm,at=1s")
+    Step(final=0.02, at=1.0, initial=0.0)
+    >>> parse_reference("smoothstep:final=20mm,at=1s,tau=5ms,order=4")
+    SmoothedStep(final=0.02, at=1.0, tau=0.005, order=4, initial=0.0)
+    >>> parse_reference("step:final=20")
+    Traceback (most recent call last):
+    ...
+    ValueError: reference 'step:final=20': final: '20' has no unit; write e.g. 20mm or 0.02m
+    """
+    if not isinstance(spec, str):
+        raise TypeError(f"reference: expected a string, got {type(spec).__name__}")
+    try:
+        return _parse_reference(spec, quantity)
+    except ValueError as err:
+        raise ValueError(f"reference {spec!r}: {err}") from None
+
+
+def parse_load(spec: str) -> Reference:
+    """Parse an external load force F_L(t) for the bench (positive opposes extension).
+
+    ``'500N'`` is a constant (a step to 500 N at t = 0), ``'step:final=1.5kN,at=2s'``
+    and ``'sine:amp=200N,omega=2pi'`` are the step and sine forms of
+    :func:`parse_reference` with forces in place of lengths.
+
+    Examples
+    --------
+    >>> parse_load("500N")
+    Step(final=500.0, at=0.0, initial=0.0)
+    >>> parse_load("sine:amp=0.2kN,omega=2pi").amplitude
+    200.0
+    """
+    if not isinstance(spec, str):
+        raise TypeError(f"load: expected a string, got {type(spec).__name__}")
+    if ":" not in spec:
+        return Step(final=parse_quantity(spec, "force", name="load"))
+    return parse_reference(spec, quantity="force")
+
+
+def reference_from_dict(data: Mapping[str, Any]) -> Reference:
+    """Rebuild a reference from the output of :meth:`Reference.to_dict`.
+
+    Parameters
+    ----------
+    data : Mapping
+        ``{"kind": ..., <field>: <SI number>, ...}``; fields with a default
+        may be left out. Values are plain numbers in SI units (no unit
+        strings); ``order`` is an integer.
+
+    Returns
+    -------
+    Reference
+        An object equal to the one that produced `data`.
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is missing or unknown, a key is unknown, a required field
+        is missing, or a value breaks its rule; the message names the key.
+
+    Examples
+    --------
+    >>> reference_from_dict({"kind": "step", "final": 0.02, "at": 1.0})
+    Step(final=0.02, at=1.0, initial=0.0)
+    """
+    if not isinstance(data, Mapping):
+        raise ValueError(f"reference: expected a mapping, got {type(data).__name__}")
+    if "kind" not in data:
+        raise ValueError("kind: missing; a reference dict needs 'kind' "
+                         f"(one of {', '.join(REFERENCE_KINDS)})")
+    kind = data["kind"]
+    keys = _keys_of(kind)
+    fields = {key.field: key for key in keys}
+    values: dict[str, Any] = {}
+    for name, value in data.items():
+        if name == "kind":
+            continue
+        if name not in fields:
+            raise ValueError(
+                f"{name}: unknown key for a {kind} reference; accepted keys: "
+                f"kind, {', '.join(fields)}"
+            )
+        if isinstance(value, str):
+            raise ValueError(
+                f"{name}: expected a number in SI units, got the string {value!r}"
+            )
+        values[name] = value
+    for key in keys:
+        if key.required and key.field not in values:
+            raise ValueError(f"{key.field}: missing required key for a {kind} reference")
+    return _CLASSES[kind](**values)
+
+
+def _parse_reference(spec: str, quantity: str = "length") -> Reference:
+    """Parse `spec`; errors name the key but not the whole spec."""
+    head, colon, body = spec.partition(":")
+    kind = head.strip()
+    keys = _keys_of(kind)
+    by_key = {key.key: key for key in keys}
+    values: dict[str, Any] = {}
+    items = body.split(",") if body.strip() else []
+    for item in items:
+        name, equals, text = item.partition("=")
+        name = name.strip()
+        if not item.strip():
+            raise ValueError("empty item (stray comma?); expected key=value")
+        if not equals or not name:
+            raise ValueError(f"{item.strip()!r}: malformed item; expected key=value")
+        if name not in by_key:
+            raise ValueError(
+                f"{name}: unknown key for {kind}; accepted keys: {', '.join(by_key)}"
+            )
+        key = by_key[name]
+        if key.field in values:
+            raise ValueError(f"{name}: given more than once")
+        if not text.strip():
+            raise ValueError(f"{name}: empty value; expected {name}=<value>")
+        if key.quantity == "integer":
+            if not _INTEGER.fullmatch(text):
+                raise ValueError(f"{name}: {text.strip()!r} is not an integer")
+            parsed: float | int = int(text)
+        else:
+            kind_of_value = quantity if key.quantity == "length" else key.quantity
+            parsed = parse_quantity(text, kind_of_value, name=name)
+        values[key.field] = _check_rule(key.rule, name, parsed)
+    missing = [key.key for key in keys if key.required and key.field not in values]
+    if missing:
+        raise ValueError(
+            f"{missing[0]}: missing required key; {kind} needs "
+            f"{', '.join(k.key for k in keys if k.required)}"
+        )
+    return _CLASSES[kind](**values)
+
+
+def _keys_of(kind: object) -> tuple[_Key, ...]:
+    """Parameter table of `kind`, or raise naming the accepted kinds."""
+    if isinstance(kind, str) and kind in _KEYS:
+        return _KEYS[kind]
+    raise ValueError(
+        f"kind: unknown reference kind {kind!r}; accepted: {', '.join(REFERENCE_KINDS)}"
+    )
+
+
+def _check_rule(rule: str, label: str, value: object) -> float | int:
+    """Validate and coerce one parameter; raise ValueError naming `label`."""
+    if rule == "order":
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ValueError(f"{label}: must be an integer >= {_MIN_ORDER}, got {value!r}")
+        order = int(value)
+        if order < _MIN_ORDER:
+            raise ValueError(
+                f"{label}: must be an integer >= {_MIN_ORDER} (so that r''' is "
+                f"finite), got {order}"
+            )
+        return order
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{label}: must be a real number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{label}: must be finite, got {number!r}")
+    if rule == "positive" and not number > 0.0:
+        raise ValueError(f"{label}: must be > 0, got {number!r}")
+    if rule == "nonnegative" and not number >= 0.0:
+        raise ValueError(f"{label}: must be >= 0, got {number!r}")
+    return number
+
+
+def _require_finite_scale(label: str, scale: float, what: str) -> None:
+    """Raise if a derived scale overflowed."""
+    if not math.isfinite(scale):
+        raise ValueError(f"{label}: {what} overflows; choose smaller values")
+
+
+def _as_times(t: ArrayLike) -> NDArray[np.float64]:
+    """Validate times: scalar or 1-D, finite; return a 1-D float64 array."""
+    times = np.asarray(t, dtype=np.float64)
+    if times.ndim == 0:
+        times = times.reshape(1)
+    if times.ndim != 1:
+        raise ValueError(f"t: must be a scalar or a 1-D array, got shape {times.shape}")
+    if not np.all(np.isfinite(times)):
+        raise ValueError("t: all times must be finite")
+    return times
+
+
+def _gamma_density(m: int, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x^(m-1) exp(-x) / (m-1)!`` for x >= 0 and integer m >= 1."""
+    return np.exp(xlogy(m - 1, x) - x - gammaln(m))

@@ -1,0 +1,777 @@
+"""Closed-loop simulation: the compiled hot loop and its Python front end.
+
+One controller period ``ts`` of the loop (all batch members alike)::
+
+    measure   y_meas = Q_adc(Kf x_pos + noise)                (ehservo.sim.daq)
+    estimate  xh = [y, y', y'']   (true state, or an estimator fed y_meas)
+    control   u = controller(Kf [r, r', r'', r'''], xh)       (ehservo.control)
+    limit     u = Q_dac(clip(u, -u0, u0)), flag ``clamped``
+    delay     the plant receives the command of ``delay_samples`` periods ago
+    integrate the plant over [t_k, t_k + ts] with that command held (ZOH):
+              exactly for linear plants (x+ = Ad x + Bd u), RK4 sub-steps otherwise
+
+The loop is compiled with numba (``cache=True``, so a new process loads it from
+disk) and has a batch form: ``simulate_batch`` runs B parameter sets of the same
+plant and controller types in one call, spread over the cores with ``prange``.
+Plants, controllers and estimators are selected by integer codes (one compiled
+loop, no closures), each with a float64 parameter array and a state array.
+
+Notes for developers: numba's on-disk cache is keyed on this file only, so after
+editing a compiled function in another module delete the caches
+(``find src -name '*.nbi' -delete``) before trusting a run.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from ehservo.control.base import Controller
+from ehservo.control.dsvsc import CTRL_DSVSC, dsvsc_step
+from ehservo.control.openloop import CTRL_OPENLOOP, openloop_step
+from ehservo.control.pid import CTRL_PID, pid_step
+from ehservo.control.smc import (
+    CTRL_ISMC, CTRL_SMC, CTRL_STSMC, CTRL_TSMC, ismc_step, smc_step, stsmc_step, tsmc_step,
+)
+from ehservo.model.bench import PLANT_BENCH, bench_mech, bench_step
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import (
+    EST_FD, EST_FULL, EST_LEVANT, EST_OBSERVER, Estimator, fd_update, levant_update,
+    observer_predict, observer_update,
+)
+from ehservo.model.parameters import SystemParameters
+from ehservo.model.base import Plant
+from ehservo.model.linear import PLANT_LINEAR, lti_step
+
+__all__ = [
+    "simulate",
+    "simulate_batch",
+    "SimulationResult",
+    "BatchResult",
+    "SimulationError",
+    "time_grid",
+    "versions",
+]
+
+# fail codes written by the loop
+_OK = -1
+
+# Threading layer of the batch loop. numba's default (OpenMP) pool makes later
+# OpenBLAS calls in the same process (scipy's expm, Lyapunov solvers ...) up to
+# 200x slower on a 2-core machine; the "workqueue" layer is as fast for this
+# loop and leaves BLAS alone. NUMBA_THREADING_LAYER in the environment wins.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
+
+
+class SimulationError(RuntimeError):
+    """The integration produced a non-finite value."""
+
+
+# --------------------------------------------------------------------------- dispatch
+@njit(cache=True, inline="always")
+def _plant_step(code, pp, x, u, d, ts, nsub, work):
+    if code == PLANT_LINEAR:
+        lti_step(pp, x, u, work)
+    elif code == PLANT_BENCH:
+        bench_step(pp, x, u, d, ts, nsub, work)
+
+
+@njit(cache=True, inline="always")
+def _plant_mech(code, pp, x, d, mech):
+    """Physical position, velocity, acceleration of the plant state."""
+    if code == PLANT_LINEAR:
+        mech[0] = x[0]
+        mech[1] = x[1]
+        mech[2] = x[2]
+    elif code == PLANT_BENCH:
+        bench_mech(pp, x, d, mech)
+
+
+@njit(cache=True, inline="always")
+def _controller_step(code, cp, cs, rd, xh, ts, log):
+    if code == CTRL_PID:
+        return pid_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_SMC:
+        return smc_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_STSMC:
+        return stsmc_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_ISMC:
+        return ismc_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_TSMC:
+        return tsmc_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_DSVSC:
+        return dsvsc_step(cp, cs, rd, xh, ts, log)
+    if code == CTRL_OPENLOOP:
+        return openloop_step(cp, cs, rd, xh, ts, log)
+    return np.nan
+
+
+@njit(cache=True, inline="always")
+def _estimator_update(code, ep, es, y, ts, xh):
+    if code == EST_FD:
+        fd_update(ep, es, y, ts, xh)
+    elif code == EST_OBSERVER:
+        observer_update(ep, es, y, ts, xh)
+    elif code == EST_LEVANT:
+        levant_update(ep, es, y, ts, xh)
+
+
+@njit(cache=True, inline="always")
+def _estimator_predict(code, ep, es, u, ts):
+    if code == EST_OBSERVER:
+        observer_predict(ep, es, u, ts)
+
+
+@njit(cache=True, inline="always")
+def _quantize(v, bits, full_scale):
+    if bits <= 0.0:
+        return v
+    q = 2.0 * full_scale / 2.0**bits
+    v = np.rint(v / q) * q
+    if v > full_scale:
+        v = full_scale
+    elif v < -full_scale:
+        v = -full_scale
+    return v
+
+
+# --------------------------------------------------------------------------- the loop
+@njit(cache=True)
+def _run_one(
+    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
+    ref, dist, noise, ts, nsub, log_full,
+    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
+):
+    """Simulate one parameter set; return the failing sample index or -1.
+
+    The loop is inlined once per plant family with the plant code as a
+    constant, so that the compiler drops the other family's branches from the
+    hot path (1.5x faster on the linear plants).
+    """
+    if plant_code == PLANT_LINEAR:
+        return _loop(
+            PLANT_LINEAR, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts,
+            nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
+        )
+    return _loop(
+        PLANT_BENCH, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts,
+        nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
+    )
+
+
+@njit(cache=True, inline="always")
+def _loop(
+    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
+    ref, dist, noise, ts, nsub, log_full,
+    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
+):
+    n = ref.shape[0]
+    nx = x0.shape[0]
+    kf = cfg[0]
+    u0 = cfg[1]
+    delay = int(cfg[2])
+    noise_rms = cfg[3]
+    adc_bits = cfg[4]
+    adc_range = cfg[5]
+    dac_bits = cfg[6]
+    dac_range = cfg[7]
+
+    x = x0.copy()
+    cs = cs0.copy()
+    es = es0.copy()
+    work = np.zeros(max(8 * nx, 16))
+    mech = np.zeros(3)
+    xh = np.zeros(3)
+    rd = np.zeros(4)
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = _OK
+    for k in range(n):
+        d = dist[k]
+        _plant_mech(plant_code, pp, x, d, mech)
+        ym = _quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        if est_code == EST_FULL:
+            xh[0] = kf * mech[0]
+            xh[1] = kf * mech[1]
+            xh[2] = kf * mech[2]
+        else:
+            _estimator_update(est_code, ep, es, ym, ts, xh)
+        for j in range(4):
+            rd[j] = kf * ref[k, j]
+        uc = _controller_step(ctrl_code, cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        uc = _quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            _estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(nx):
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            _plant_step(plant_code, pp, x, ua, d, ts, nsub, work)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != _OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def _run_batch(
+    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
+    ref, dist, noise, ts, nsub, log_full,
+    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail,
+):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = _run_one(
+            plant_code, pp[b], x0[b], ctrl_code, cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b],
+            ref, dist, noise, ts, nsub, log_full,
+            out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b],
+        )
+
+
+# --------------------------------------------------------------------------- helpers
+def time_grid(duration: float, ts: float) -> np.ndarray:
+    """Sample instants ``0, ts, ..., duration``; ``ts`` must divide ``duration``.
+
+    Examples
+    --------
+    >>> time_grid(0.003, 0.001)
+    array([0.   , 0.001, 0.002, 0.003])
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration: must be finite and > 0 (got {duration!r})")
+    if not (math.isfinite(ts) and ts > 0):
+        raise ValueError(f"ts: must be finite and > 0 (got {ts!r})")
+    steps = duration / ts
+    n = round(steps)
+    if n < 1 or abs(steps - n) > 1e-9 * max(1.0, steps):
+        raise ValueError(f"ts: {ts!r} s does not divide duration {duration!r} s into whole periods")
+    return np.arange(n + 1) * ts
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> tuple[tuple[str, str], ...]:
+    import importlib.metadata as md
+
+    out = [("python", platform.python_version())]
+    for dist in ("ehservo", "numpy", "scipy", "numba", "control", "matplotlib"):
+        try:
+            out.append((dist, md.version(dist)))
+        except md.PackageNotFoundError:  # pragma: no cover
+            out.append((dist, "not installed"))
+    return tuple(out)
+
+
+def versions() -> dict[str, str]:
+    """Versions of ehservo, Python and the numerical dependencies (for ``run.json``)."""
+    return dict(_versions())
+
+
+def _as_rng(rng) -> np.random.Generator:
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """Everything the compiled loop needs for one batch (internal)."""
+
+    t: np.ndarray
+    ts: float
+    ref: np.ndarray
+    dist: np.ndarray
+    noise: np.ndarray
+    nsub: int
+    plant_code: int
+    pp: np.ndarray
+    x0: np.ndarray
+    ctrl_code: int
+    cp: np.ndarray
+    cs0: np.ndarray
+    est_code: int
+    ep: np.ndarray
+    es0: np.ndarray
+    cfg: np.ndarray
+
+
+def _stack(rows: Sequence[np.ndarray], what: str) -> np.ndarray:
+    lengths = {len(r) for r in rows}
+    if len(lengths) != 1:
+        raise ValueError(f"{what}: batch members pack to different lengths {sorted(lengths)}")
+    return np.ascontiguousarray(np.vstack([np.asarray(r, dtype=np.float64) for r in rows]))
+
+
+def _prepare(
+    plants: Sequence[Plant],
+    controllers: Sequence[Controller],
+    reference,
+    *,
+    duration: float,
+    ts: float,
+    substeps: int | None,
+    estimator: Estimator,
+    daq: Daq,
+    models: Sequence[SystemParameters],
+    load,
+    x0,
+    rng,
+) -> _Prepared:
+    if len({type(p) for p in plants}) != 1:
+        raise ValueError("plant: all batch members must be the same plant type")
+    if len({type(c) for c in controllers}) != 1:
+        raise ValueError("controller: all batch members must be the same controller type")
+    t = time_grid(duration, ts)
+    plant0 = plants[0]
+    nsub = plant0.default_substeps if substeps is None else substeps
+    if isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer)) or nsub < 1:
+        raise ValueError(f"substeps: must be an integer >= 1 (got {nsub!r})")
+    ref = np.ascontiguousarray(reference.evaluate(t), dtype=np.float64)
+    if ref.shape != (t.size, 4) or not np.all(np.isfinite(ref)):
+        raise ValueError("reference: evaluate(t) must give finite values of shape (N, 4)")
+    if load is None:
+        dist = np.zeros(t.size)
+    elif hasattr(load, "evaluate"):  # a signals.Reference holding forces
+        dist = np.ascontiguousarray(load.evaluate(t)[:, 0])
+    elif callable(load):
+        dist = np.ascontiguousarray(np.broadcast_to(np.asarray(load(t), dtype=np.float64), t.shape))
+    else:
+        dist = np.full(t.size, float(load))
+    noise = _as_rng(rng).standard_normal(t.size) if daq.noise_rms > 0 else np.zeros(t.size)
+    if x0 is None:
+        x0s = [p.initial_state() for p in plants]
+    else:
+        x0 = np.asarray(x0, dtype=np.float64)
+        x0s = [x0] * len(plants) if x0.ndim == 1 else list(x0)
+    for p, x in zip(plants, x0s):
+        if np.shape(x) != (p.n_states,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x0: must be {p.n_states} finite values ({', '.join(p.state_names)})")
+    b = len(plants)
+    cfg = np.array(
+        [np.concatenate(([p.params.Kf, m.u0], daq.pack())) for p, m in zip(plants, models)]
+    )
+    return _Prepared(
+        t=t,
+        ts=float(ts),
+        ref=ref,
+        dist=dist,
+        noise=noise,
+        nsub=int(nsub),
+        plant_code=plant0.code,
+        pp=_stack([p.pack(ts) for p in plants], "plant"),
+        x0=_stack(x0s, "x0"),
+        ctrl_code=controllers[0].code,
+        cp=_stack([c.pack(m) for c, m in zip(controllers, models)], "controller"),
+        cs0=_stack([np.atleast_1d(c.initial_state(m)) if c.n_state else np.zeros(1)
+                    for c, m in zip(controllers, models)], "controller state"),
+        est_code=estimator.code,
+        ep=_stack([estimator.pack(m, ts) for m in models], "estimator"),
+        es0=_stack([estimator.initial_state()] * b, "estimator state"),
+        cfg=np.ascontiguousarray(cfg),
+    )
+
+
+def _execute(prep: _Prepared, n_log: int, log_full: bool) -> dict[str, np.ndarray]:
+    b, n, nx = prep.pp.shape[0], prep.t.size, prep.x0.shape[1]
+    full = (b, n) if log_full else (b, 1)
+    out = {
+        "y": np.empty((b, n)),
+        "u": np.empty((b, n)),
+        "y_meas": np.zeros(full),
+        "clamped": np.zeros(full),
+        "x": np.zeros(full + (nx,)),
+        "xh": np.zeros(full + (3,)),
+        "log": np.zeros(full + (n_log,)),
+        "fail": np.full(b, _OK, dtype=np.int64),
+    }
+    common = (prep.ref, prep.dist, prep.noise, prep.ts, prep.nsub, log_full)
+    if b == 1:  # a single run: no thread-pool start-up
+        out["fail"][0] = _run_one(
+            prep.plant_code, prep.pp[0], prep.x0[0], prep.ctrl_code, prep.cp[0], prep.cs0[0],
+            prep.est_code, prep.ep[0], prep.es0[0], prep.cfg[0], *common,
+            out["y"][0], out["y_meas"][0], out["u"][0], out["clamped"][0], out["x"][0],
+            out["xh"][0], out["log"][0],
+        )
+    else:
+        _run_batch(
+            prep.plant_code, prep.pp, prep.x0, prep.ctrl_code, prep.cp, prep.cs0,
+            prep.est_code, prep.ep, prep.es0, prep.cfg, *common,
+            out["y"], out["y_meas"], out["u"], out["clamped"], out["x"], out["xh"],
+            out["log"], out["fail"],
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- results
+def _metric_keys(cls) -> list[str]:
+    """JSON keys of a metrics result class (its ``to_dict`` keys)."""
+    from dataclasses import fields as dc_fields
+
+    names = [f.name for f in dc_fields(cls)]
+    probe = cls(**dict.fromkeys(names, float("nan")))
+    return list(probe.to_dict())
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    t, r, y, u, e : ndarray
+        Time [s], reference [m], true position [m], controller output after the
+        actuator limit [V] and tracking error ``r - y`` [m].
+    signals : dict of str to ndarray
+        Every other recorded signal, in CSV column order: controller internals
+        (``s``, ``p`` ...), ``clamped`` (1 where the actuator limit engaged),
+        ``y_meas`` [m] when the data-acquisition path is not ideal, the
+        estimator's ``est_pos, est_vel, est_acc`` [m, m/s, m/s^2] when an
+        estimator is used, the plant states (``x_pos`` ...) and the load force
+        ``F_L`` [N] when one is applied.
+    config : dict
+        The full configuration (what ``run.json`` holds).
+    reference : object
+        The reference signal object.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    e: np.ndarray
+    signals: dict[str, np.ndarray]
+    config: dict[str, Any]
+    reference: Any = field(repr=False)
+
+    @property
+    def columns(self) -> dict[str, np.ndarray]:
+        """All columns of ``to_csv`` in order."""
+        return {"t": self.t, "r": self.r, "y": self.y, "u": self.u, "e": self.e, **self.signals}
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the time series (SI units, header ``t,r,y,u,e,...``)."""
+        path = Path(path)
+        cols = self.columns
+        data = np.column_stack(list(cols.values()))
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
+        return path
+
+    def metrics(self, *, band: float = 0.05, cutoff_hz: float = 50.0) -> dict[str, float | None]:
+        """The metrics of spec section 7 that apply to this reference, as a dict.
+
+        Step-like references give the step metrics, sines the attenuation and
+        phase lag (fitted over the whole periods after the first, or over the
+        whole record when it holds a single period: ``metrics.sine_fit_start``);
+        tracking and effort metrics are always present.
+        """
+        from ehservo.analysis import metrics as m
+
+        out: dict[str, float | None] = {}
+        kind = getattr(self.reference, "kind", None)
+        if kind in ("step", "smoothstep"):
+            keys, compute = m.StepMetrics, lambda: m.step_metrics(
+                self.t, self.y, final_value=self.reference.final_value, t0=self.reference.at, band=band)
+        elif kind == "sine":
+            start = m.sine_fit_start(float(self.t[0]), float(self.t[-1]), self.reference.omega)
+            keys, compute = m.SineMetrics, lambda: m.sine_metrics(
+                self.t, self.y, amplitude=self.reference.amplitude, omega=self.reference.omega,
+                phase=self.reference.phase, t_start=start)
+        else:
+            keys, compute = None, None
+        if compute is not None:
+            try:
+                out.update(compute().to_dict())
+            except ValueError:  # record too short for the metric (e.g. less than one period)
+                out.update(dict.fromkeys(_metric_keys(keys)))
+        out.update(m.tracking_metrics(self.t, self.e).to_dict())
+        out.update(m.effort_metrics(self.t, self.u, cutoff_hz=cutoff_hz).to_dict())
+        return out
+
+    def plot(self, path: str | Path | None = None, *, title: str | None = None):
+        """Reference vs output [mm], error [mm] and control [V]; saved to ``path`` if given."""
+        from ehservo.sim.plotting import plot_response
+
+        return plot_response(self, path, title=title)
+
+    def write(self, out_dir: str | Path) -> dict[str, Path]:
+        """Write ``timeseries.csv``, ``metrics.json``, ``run.json`` and ``response.png``."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        files = {
+            "timeseries": self.to_csv(out_dir / "timeseries.csv"),
+            "metrics": out_dir / "metrics.json",
+            "run": out_dir / "run.json",
+            "response": out_dir / "response.png",
+        }
+        files["metrics"].write_text(json.dumps(self.metrics(), indent=2) + "\n", encoding="utf-8")
+        files["run"].write_text(json.dumps(self.config, indent=2) + "\n", encoding="utf-8")
+        self.plot(files["response"])
+        return files
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """B runs of the same plant and controller types on a common time grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+    r : ndarray, shape (N,)
+    y, u, e : ndarray, shape (B, N)
+    failed : ndarray of bool, shape (B,)
+        True where the integration became non-finite (y, u are NaN from there).
+    fail_time : ndarray, shape (B,)
+        Time of the first non-finite sample, NaN where the run succeeded.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    e: np.ndarray
+    failed: np.ndarray
+    fail_time: np.ndarray
+    runs: tuple[SimulationResult, ...] = field(default=(), repr=False)
+
+    def __len__(self) -> int:
+        return self.y.shape[0]
+
+    def __getitem__(self, i: int) -> SimulationResult:
+        """The i-th run with all its signals (only when logged)."""
+        if not self.runs:
+            raise IndexError("run the batch with log=True to get per-run results")
+        return self.runs[i]
+
+
+# --------------------------------------------------------------------------- API
+def _load_to_json(load):
+    """``run.json`` form of a load: null, newtons, a reference dict, or a description."""
+    if load is None or isinstance(load, (int, float)):
+        return load
+    if hasattr(load, "to_dict"):
+        return load.to_dict()
+    return f"python callable {load!r}"
+
+
+def _config(plant, controller, reference, estimator, daq, model, duration, ts, nsub, seed, load):
+    return {
+        "plant": plant.to_dict(),
+        "controller": controller.to_dict(),
+        "model": None if model == plant.params else model.to_dict(),
+        "estimator": estimator.to_dict(),
+        "reference": reference.to_dict(),
+        "duration_s": duration,
+        "ts_s": ts,
+        "substeps": nsub,
+        "u0_v": model.u0,
+        "daq": daq.to_dict(),
+        "load_n": _load_to_json(load),
+        "seed": seed,
+        "versions": versions(),
+    }
+
+
+def _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts, seed, load,
+             log: bool):
+    t = prep.t
+    r = prep.ref[:, 0]
+    y = out["y"]
+    e = r[None, :] - y
+    fail = out["fail"]
+    failed = fail != _OK
+    fail_time = np.where(failed, t[np.clip(fail, 0, t.size - 1)], np.nan)
+    runs: list[SimulationResult] = []
+    if log:
+        for i, (plant, ctrl, model) in enumerate(zip(plants, controllers, models)):
+            signals: dict[str, np.ndarray] = {}
+            for j, name in enumerate(ctrl.signal_names):
+                signals[name] = out["log"][i, :, j]
+            signals["clamped"] = out["clamped"][i]
+            if not daq.is_ideal:
+                signals["y_meas"] = out["y_meas"][i]
+            if estimator.logs_estimate:
+                for j, name in enumerate(("est_pos", "est_vel", "est_acc")):
+                    signals[name] = out["xh"][i, :, j]
+            for j, name in enumerate(plant.state_names):
+                signals[name] = out["x"][i, :, j]
+            if load is not None:
+                signals["F_L"] = prep.dist
+            runs.append(
+                SimulationResult(
+                    t=t, r=r, y=y[i], u=out["u"][i], e=e[i], signals=signals,
+                    config=_config(plant, ctrl, reference, estimator, daq, model, duration, ts,
+                                   prep.nsub, seed, load),
+                    reference=reference,
+                )
+            )
+    return BatchResult(t=t, r=r, y=y, u=out["u"], e=e, failed=failed, fail_time=fail_time,
+                       runs=tuple(runs))
+
+
+def simulate_batch(
+    plants: Plant | Sequence[Plant],
+    controllers: Controller | Sequence[Controller],
+    reference,
+    *,
+    duration: float = 10.0,
+    ts: float = 1e-3,
+    substeps: int | None = None,
+    estimator: Estimator | None = None,
+    daq: Daq | None = None,
+    model: SystemParameters | Sequence[SystemParameters] | None = None,
+    load: float | Any | None = None,
+    x0: np.ndarray | None = None,
+    rng: int | np.random.Generator | None = 0,
+    log: bool = False,
+) -> BatchResult:
+    """Simulate B closed loops in one compiled, multi-core call.
+
+    Parameters
+    ----------
+    plants, controllers : Plant or Controller, or sequences of them
+        One of each per batch member (a single object is broadcast). All plants
+        must be of one type, and all controllers of one type.
+    reference : Reference
+        The position reference (``ehservo.sim.signals``), common to the batch.
+    duration, ts : float
+        Run length and controller period [s]; ``ts`` must divide ``duration``.
+    substeps : int, optional
+        Integrator sub-steps per period for nonlinear plants (default: the
+        plant's own); linear plants are integrated exactly and ignore it.
+    estimator : Estimator, optional
+        Source of ``[y, y', y'']`` (default: the plant's own,
+        ``plant.default_estimator()``: the true state on linear plants, an
+        observer on the bench, where only the position is measured).
+    daq : Daq, optional
+        Sensor, converters, delay (default: ``plant.default_daq()``: ideal on
+        linear plants, the 12-bit DAQ with one sample of delay on the bench).
+    model : SystemParameters or sequence, optional
+        The nominal model the controllers are designed on (default: each plant's
+        own parameters); its ``u0`` is the actuator limit.
+    load : float, Reference or callable, optional
+        External load force F_L(t) [N] for plants that model it (the bench):
+        a constant, a ``signals`` reference holding forces (``parse_load``),
+        or a function of the time array. Held over each controller period.
+    x0 : ndarray, optional
+        Initial plant state (default: at rest at 0).
+    rng : int or numpy.random.Generator
+        Seed of the sensor noise (one sequence shared by the batch: common
+        random numbers make candidates comparable).
+    log : bool
+        Record every internal signal and return per-run ``SimulationResult``
+        objects (default False: only y and u, as tuning needs).
+
+    Returns
+    -------
+    BatchResult
+    """
+    if not isinstance(plants, Plant):
+        plants = list(plants)
+    if not isinstance(controllers, Controller):
+        controllers = list(controllers)
+    b = max(1 if isinstance(plants, Plant) else len(plants),
+            1 if isinstance(controllers, Controller) else len(controllers))
+    plants = [plants] * b if isinstance(plants, Plant) else plants
+    controllers = [controllers] * b if isinstance(controllers, Controller) else controllers
+    if len(plants) != b or len(controllers) != b or b == 0:
+        raise ValueError("plants, controllers: need equal, non-zero batch sizes (or single objects)")
+    if model is None:
+        models = [p.params for p in plants]
+    elif isinstance(model, SystemParameters):
+        models = [model] * b
+    else:
+        models = list(model)
+        if len(models) != b:
+            raise ValueError("model: one per batch member")
+    estimator = plants[0].default_estimator() if estimator is None else estimator
+    daq = plants[0].default_daq() if daq is None else daq
+    seed = rng if isinstance(rng, (int, type(None))) else "generator"
+    prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
+                    estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng)
+    out = _execute(prep, len(controllers[0].signal_names), log)
+    return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
+                    seed, load, log)
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    reference,
+    *,
+    duration: float = 10.0,
+    ts: float = 1e-3,
+    substeps: int | None = None,
+    estimator: Estimator | None = None,
+    daq: Daq | None = None,
+    model: SystemParameters | None = None,
+    load: float | Any | None = None,
+    x0: np.ndarray | None = None,
+    rng: int | np.random.Generator | None = 0,
+) -> SimulationResult:
+    """Simulate one closed loop and record every signal.
+
+    The arguments are those of ``simulate_batch`` for a single member.
+
+    Raises
+    ------
+    SimulationError
+        If the integration became non-finite (the message gives the time).
+
+    Examples
+    --------
+    >>> from ehservo.model.linear import Linear3Plant
+    >>> from ehservo.control import PID
+    >>> from ehservo.sim.signals import Step
+    >>> res = simulate(Linear3Plant(), PID(kp=5.0), Step(final=0.02, at=0.1), duration=2.0)
+    >>> round(float(res.y[-1]) * 1e3, 3)  # mm
+    20.0
+    """
+    batch = simulate_batch(plant, controller, reference, duration=duration, ts=ts, substeps=substeps,
+                           estimator=estimator, daq=daq, model=model, load=load, x0=x0, rng=rng,
+                           log=True)
+    if batch.failed[0]:
+        raise SimulationError(
+            f"simulation: the state became non-finite at t = {batch.fail_time[0]:.6g} s "
+            f"(unstable loop or too few integrator sub-steps)"
+        )
+    return batch[0]
