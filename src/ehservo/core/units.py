@@ -94,6 +94,10 @@ _UNITS: Mapping[str, Mapping[str, _Unit]] = MappingProxyType(
         "angle": MappingProxyType({"rad": _Unit(0), "deg": _Unit(0, math.pi / 180.0)}),
         "force": MappingProxyType({"N": _Unit(0), "kN": _Unit(3)}),
         "voltage": MappingProxyType({"V": _Unit(0), "mV": _Unit(-3)}),
+        "mass": MappingProxyType({"kg": _Unit(0), "g": _Unit(-3)}),
+        "pressure": MappingProxyType(
+            {"Pa": _Unit(0), "kPa": _Unit(3), "MPa": _Unit(6), "GPa": _Unit(9), "bar": _Unit(5)}
+        ),
         "dimensionless": MappingProxyType({"": _Unit(0)}),
     }
 )
@@ -115,6 +119,8 @@ _EXAMPLES: Mapping[str, str] = MappingProxyType(
         "angle": "0.5pi, 1.5708rad or 90deg",
         "force": "2kN or 2000N",
         "voltage": "10V or 500mV",
+        "mass": "25kg or 500g",
+        "pressure": "700MPa or 50bar",
     }
 )
 

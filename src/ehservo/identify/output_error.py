@@ -1,0 +1,377 @@
+"""Gray-box output-error fit of the cylinder model to one experiment.
+
+The model is the compiled simulator: for open-loop data the plant is driven
+by the logged command ``u`` (``OpenLoop``), for closed-loop data the loop is
+closed with the controller that ran and the logged reference ``r``, through
+the rig's computation delay but without sensor noise and converters (both
+are in the data). The free parameters ``p`` enter as ``theta = log(p /
+p_start)`` (every parameter is positive and known to tens of percent, so a
+step in ``theta`` is a relative change). The residual stacks, per logged
+channel c (position, and the pressures when logged), ``(sim_c - data_c) /
+sigma_c``, sigma_c the channel's noise level. Steps:
+
+1. global start: a short Grey Wolf search (``ehservo.optimize.gwo``) of the
+   cost in the log box, one batched simulation per iteration, the start
+   point among the first wolves;
+2. channel scales ``sigma_c`` re-estimated from the residuals at the best
+   wolf (so that a channel counts by how well the model can fit it);
+3. ``scipy.optimize.least_squares`` (trust-region reflective, bounds) from
+   there. Every residual evaluation is one ``simulate_batch`` call of the
+   nominal plant and one forward-perturbed plant per free parameter, which
+   gives the residual and the forward-difference Jacobian at once; the
+   Jacobian callable returns the cached one.
+
+``ehservo.identify.uncertainty`` turns the Jacobian at the optimum into
+standard errors, intervals and correlations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ehservo.control.base import Controller
+from ehservo.control.openloop import OpenLoop
+from ehservo.identify.data import Dataset, require_samples
+from ehservo.identify.parameters import FreeParameter, apply_values, free_parameters
+from ehservo.model.base import Plant
+from ehservo.model.parameters import SystemParameters
+from ehservo.optimize import gwo
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import Estimator
+from ehservo.sim.signals import SampledReference, Step
+from ehservo.sim.simulation import simulate_batch
+
+__all__ = ["Experiment", "FitProgress", "fit", "simulate_experiment", "fit_percent"]
+
+#: scaled residual given to every sample of a failed (non-finite) simulation
+_FAILED = 1e3
+#: forward-difference step in theta = log(p / p_start)
+DIFF_STEP = 1e-4
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """How the model is driven to reproduce one record.
+
+    Attributes
+    ----------
+    plant : Plant
+        The plant with every fixed parameter at its value (free ones at their start).
+    controller : Controller or None
+        The controller that ran (closed-loop data, needs ``r``), None for open loop.
+    estimator : Estimator or None
+        The controller's state source (default: the plant's own).
+    daq : Daq or None
+        The rig's data-acquisition path (default: the plant's own). The
+        simulation keeps its computation delay and drops noise and
+        converters: both are in the data, and a quantiser in the simulated
+        loop makes the residual piecewise constant in the parameters (the
+        finite-difference Jacobian then points the wrong way).
+    model : SystemParameters or None
+        The nominal parameters the controller and estimator were designed on
+        (default: the start plant's; they do not move with the fit).
+    substeps : int or None
+        Integrator sub-steps (nonlinear plants).
+    """
+
+    plant: Plant
+    controller: Controller | None = None
+    estimator: Estimator | None = None
+    daq: Daq | None = None
+    model: SystemParameters | None = None
+    substeps: int | None = None
+
+    @property
+    def closed_loop(self) -> bool:
+        """True when the loop is closed with ``controller``."""
+        return self.controller is not None
+
+    def noiseless_daq(self) -> Daq:
+        """The DAQ of the simulation: the rig's delay, no noise, ideal converters."""
+        daq = self.daq if self.daq is not None else self.plant.default_daq()
+        return Daq(delay_samples=daq.delay_samples)
+
+    def position_noise(self) -> float:
+        """Position measurement noise [m rms] of the DAQ: noise and ADC step (uniform)."""
+        daq = self.daq if self.daq is not None else self.plant.default_daq()
+        q = 2.0 * daq.adc_range / 2.0**daq.adc_bits if daq.adc_bits else 0.0
+        return math.sqrt(daq.noise_rms**2 + q * q / 12.0) / self.plant.params.Kf
+
+
+def simulate_experiment(experiment: Experiment, data: Dataset, plants: Sequence[Plant],
+                        channels: Sequence[str] = ("y",), *, noisy: bool = False,
+                        rng: int | np.random.Generator | None = 0,
+                        ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Simulate ``plants`` through ``experiment`` on the time grid of ``data``.
+
+    Returns ``({channel: array (B, N)}, failed (B,))``; ``channels`` are
+    ``y`` (position, m) and the plant states by name (``P1``, ``P2``). By
+    default the DAQ is the rig's without noise and ``y`` the true position;
+    with ``noisy=True`` the rig's DAQ with its noise (seed ``rng``, one noise
+    sequence for the whole batch) and ``y`` the measured position.
+    """
+    if experiment.closed_loop:
+        if data.r is None:
+            raise ValueError(f"{data.source}: closed-loop data needs the reference column r")
+        controller = experiment.controller
+        reference = SampledReference(data.t, data.r, source=data.source)
+    else:
+        controller = OpenLoop(u=tuple(data.u))
+        reference = Step(0.0)
+    load = data.load
+    load_fn = None if load is None else (lambda t, f=load, tt=data.t: np.interp(t, tt, f))
+    stroke = plants[0].params.stroke
+    y0 = float(np.clip(data.y[0], -stroke, stroke))
+    x0 = np.array([p.initial_state(y0) for p in plants])
+    need_states = [c for c in channels if c != "y"]
+    daq = (experiment.daq or experiment.plant.default_daq()) if noisy else experiment.noiseless_daq()
+    batch = simulate_batch(
+        list(plants), controller, reference, duration=data.duration, ts=data.ts,
+        substeps=experiment.substeps, estimator=experiment.estimator,
+        daq=daq, model=experiment.model or experiment.plant.params,
+        load=load_fn, x0=x0, rng=rng, log=bool(need_states) or noisy,
+    )
+    out = {"y": batch.y}
+    if noisy and not daq.is_ideal:
+        out["y"] = np.array([run.signals["y_meas"] for run in batch.runs])
+    for name in need_states:
+        out[name] = np.array([run.signals[name] for run in batch.runs])
+    return out, batch.failed
+
+
+def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
+    """NRMSE fit [%] as MATLAB's ``compare``: ``100 (1 - ||y - yhat|| / ||y - mean(y)||)``."""
+    measured = np.asarray(measured, dtype=np.float64)
+    simulated = np.asarray(simulated, dtype=np.float64)
+    if not np.all(np.isfinite(simulated)):
+        return -math.inf
+    spread = float(np.linalg.norm(measured - measured.mean()))
+    if spread == 0.0:
+        return math.nan
+    return 100.0 * (1.0 - float(np.linalg.norm(measured - simulated)) / spread)
+
+
+@dataclass
+class FitProgress:
+    """What a progress callback receives: stage, simulations so far, best cost."""
+
+    stage: str
+    nsim: int
+    cost: float
+
+
+@dataclass
+class _Problem:
+    """The residual of one fit on the compiled simulator (internal, mutable counters)."""
+
+    experiment: Experiment
+    data: Dataset
+    free: list[FreeParameter]
+    channels: list[str]
+    sigma: dict[str, float]
+    callback: Callable[[FitProgress], Any] | None = None
+    stage: str = "start"
+    nsim: int = 0
+    ncall: int = 0
+    sim_time: float = 0.0
+    best: float = math.inf
+    _cache: dict = field(default_factory=dict)
+
+    @property
+    def start(self) -> np.ndarray:
+        return np.array([p.start for p in self.free])
+
+    def values(self, theta: np.ndarray) -> np.ndarray:
+        return self.start * np.exp(theta)
+
+    def plants(self, thetas: np.ndarray) -> tuple[list[Plant], np.ndarray]:
+        """Plants at ``thetas``; rows whose values are invalid get the start plant and a fail flag."""
+        plants, bad = [], np.zeros(len(thetas), dtype=bool)
+        for i, theta in enumerate(thetas):
+            try:
+                plants.append(apply_values(self.experiment.plant, self.free, self.values(theta)))
+            except ValueError:
+                plants.append(self.experiment.plant)
+                bad[i] = True
+        return plants, bad
+
+    def simulate(self, thetas: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        plants, bad = self.plants(np.atleast_2d(thetas))
+        t0 = time.perf_counter()
+        out, failed = simulate_experiment(self.experiment, self.data, plants, self.channels)
+        self.sim_time += time.perf_counter() - t0
+        self.nsim += len(plants)
+        self.ncall += 1
+        return out, failed | bad
+
+    def measured(self, channel: str) -> np.ndarray:
+        return self.data.y if channel == "y" else self.data.channels[channel]
+
+    def residuals(self, out: dict[str, np.ndarray], failed: np.ndarray) -> np.ndarray:
+        """Scaled residuals, shape (B, channels * N)."""
+        parts = [(out[c] - self.measured(c)[None, :]) / self.sigma[c] for c in self.channels]
+        res = np.concatenate(parts, axis=1)
+        res[failed] = _FAILED
+        res[~np.isfinite(res)] = _FAILED
+        return res
+
+    def costs(self, thetas: np.ndarray) -> np.ndarray:
+        """``0.5 ||residual||^2`` per row (GWO objective, vectorised)."""
+        res = self.residuals(*self.simulate(thetas))
+        cost = 0.5 * np.einsum("ij,ij->i", res, res)
+        self._report(float(cost.min()))
+        return cost
+
+    def _report(self, cost: float) -> None:
+        self.best = min(self.best, cost)
+        if self.callback is not None:
+            self.callback(FitProgress(self.stage, self.nsim, self.best))
+
+    def steps(self, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """Signed forward-difference steps that stay inside the bounds."""
+        h = np.full(theta.size, DIFF_STEP)
+        return np.where(theta + h > upper, -h, h)
+
+    def fun(self, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """Residual at ``theta``; the same batch gives the Jacobian (cached for ``jac``)."""
+        h = self.steps(theta, lower, upper)
+        thetas = np.vstack([theta, theta + np.diag(h)])
+        res = self.residuals(*self.simulate(thetas))
+        jac = (res[1:] - res[0][None, :]).T / h[None, :]
+        self._cache = {"theta": theta.copy(), "jac": jac}
+        self._report(0.5 * float(res[0] @ res[0]))
+        return res[0]
+
+    def jac(self, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        cached = self._cache
+        if not cached or not np.array_equal(cached["theta"], theta):
+            self.fun(theta, lower, upper)
+        return self._cache["jac"]
+
+    def channel_rms(self, theta: np.ndarray) -> dict[str, float]:
+        """Unscaled residual rms per channel at ``theta``."""
+        out, failed = self.simulate(theta[None, :])
+        if failed[0]:
+            return {}
+        return {c: float(np.sqrt(np.mean((out[c][0] - self.measured(c)) ** 2))) for c in self.channels}
+
+
+def _initial_sigma(experiment: Experiment, data: Dataset, channels: Sequence[str]) -> dict[str, float]:
+    from ehservo.identify.data import noise_floor
+
+    sigma = {"y": experiment.position_noise() or max(noise_floor(data.y), 1e-9)}
+    for c in channels:
+        if c != "y":
+            values = data.channels[c]
+            sigma[c] = max(noise_floor(values), 1e-6 * max(float(np.ptp(values)), 1.0))
+    return sigma
+
+
+def fit(
+    data: Dataset,
+    experiment: Experiment,
+    free: Sequence[str],
+    *,
+    bounds: dict[str, tuple[float, float]] | None = None,
+    use_pressures: bool = True,
+    global_start: str = "gwo",
+    n_agents: int = 20,
+    n_iter: int = 15,
+    max_nfev: int = 60,
+    max_rounds: int = 4,
+    rng: int | np.random.Generator | None = 0,
+    callback: Callable[[FitProgress], Any] | None = None,
+):
+    """Fit the free parameters of ``experiment.plant`` to ``data``.
+
+    Parameters
+    ----------
+    data : Dataset
+        The estimation record (``ehservo.identify.data``).
+    experiment : Experiment
+        Plant (fixed parameters, start values), controller, estimator, DAQ.
+    free : sequence of str
+        Names of the free parameters (fields of ``SystemParameters`` or, on
+        the bench, ``BenchParameters``).
+    bounds : dict, optional
+        ``name -> (low, high)`` in SI (``parse_bounds``); default a factor 3
+        either side of the start value.
+    use_pressures : bool
+        Put the logged pressure channels into the residual (default True).
+    global_start : {"gwo", "none"}
+        Grey Wolf search before the local fit (``n_agents`` x ``n_iter``
+        simulations), or start the local fit at the start values.
+    max_nfev : int
+        Largest number of residual evaluations of ``least_squares`` over all
+        rounds (each one batched call of ``len(free) + 1`` simulations).
+    max_rounds : int
+        Restarts of ``least_squares`` (channel scales renewed each round)
+        while the estimate still moves.
+    rng : int or Generator
+        Seed of the Grey Wolf search.
+    callback : callable, optional
+        Called with a ``FitProgress`` after every batched simulation.
+
+    Returns
+    -------
+    FitResult
+        See ``ehservo.identify.uncertainty.FitResult``.
+    """
+    from ehservo.identify.uncertainty import summarise
+
+    t_start = time.perf_counter()
+    free_pars = free_parameters(experiment.plant, list(free), bounds)
+    require_samples(data, len(free_pars))
+    if global_start not in ("gwo", "none"):
+        raise ValueError(f"global_start: must be 'gwo' or 'none' (got {global_start!r})")
+    channels = ["y"] + (sorted(data.pressures) if use_pressures else [])
+    problem = _Problem(experiment, data, free_pars, channels, _initial_sigma(experiment, data, channels),
+                       callback=callback)
+    lower = np.log([p.low / p.start for p in free_pars])
+    upper = np.log([p.high / p.start for p in free_pars])
+    theta = np.zeros(len(free_pars))
+    gwo_result = None
+    if global_start == "gwo":
+        problem.stage = "global"
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        init = lower + (upper - lower) * gen.random((n_agents, theta.size))
+        init[0] = theta  # the start values are one of the wolves
+        gwo_result = gwo.minimize(problem.costs, list(zip(lower, upper)), n_agents=n_agents,
+                                  n_iter=n_iter, rng=gen, vectorized=True, init=init)
+        if np.all(np.isfinite(gwo_result.x)):
+            theta = np.clip(gwo_result.x, lower, upper)
+    # scales from the residuals at the global start (floors: the initial estimates)
+    sigma0 = dict(problem.sigma)
+    rms = problem.channel_rms(theta)
+    if rms:
+        problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in channels}
+    problem.best = math.inf
+    problem.stage = "local"
+    ls, nfev = None, 0
+    for _ in range(max_rounds):
+        # a round ends when the trust region collapses (the finite-difference Jacobian of the
+        # quantised loop is noisy near the optimum); a new round re-scales the channels by
+        # their residual rms and restarts with a fresh trust region
+        new = least_squares(problem.fun, theta, jac=problem.jac, bounds=(lower, upper), method="trf",
+                            x_scale=1.0, max_nfev=max(max_nfev - nfev, 1), args=(lower, upper),
+                            xtol=1e-6, ftol=1e-8)
+        nfev += new.nfev
+        moved = ls is None or float(np.max(np.abs(new.x - ls.x))) > 1e-3
+        ls, theta = new, new.x
+        rms = problem.channel_rms(theta)
+        if rms:
+            problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in channels}
+        if not moved or nfev >= max_nfev:
+            break
+    ls.nfev = nfev
+    ls.fun = problem.fun(ls.x, lower, upper)
+    ls.cost = 0.5 * float(ls.fun @ ls.fun)
+    jac = problem.jac(ls.x, lower, upper)
+    return summarise(problem, ls, jac, gwo_result=gwo_result,
+                     wall_time=time.perf_counter() - t_start)
