@@ -133,7 +133,7 @@ def simulate_experiment(experiment: Experiment, data: Dataset, plants: Sequence[
     daq = (experiment.daq or experiment.plant.default_daq()) if noisy else experiment.noiseless_daq()
     batch = simulate_batch(
         list(plants), controller, reference, duration=data.duration, ts=data.ts,
-        substeps=experiment.substeps, estimator=experiment.estimator,
+        substeps=stable_substeps(experiment, plants, data.ts), estimator=experiment.estimator,
         daq=daq, model=experiment.model or experiment.plant.params,
         load=load_fn, x0=x0, rng=rng, log=bool(need_states) or noisy,
     )
@@ -260,6 +260,23 @@ class _Problem:
         if failed[0]:
             return {}
         return {c: float(np.sqrt(np.mean((out[c][0] - self.measured(c)) ** 2))) for c in self.channels}
+
+
+def stable_substeps(experiment: Experiment, plants: Sequence[Plant], ts: float) -> int | None:
+    """Sub-steps for one batch: the experiment's, or on the bench enough for RK4 to be stable.
+
+    The bench refuses a sub-step beyond RK4's stability limit (the run turns
+    NaN), and a fit moves ``beta_e``, ``Ksv``, ``mt`` ... far enough to
+    cross it; each batched call takes the plant's default sub-steps or,
+    when its stiffest member needs more, that many with a 10 % margin. The
+    members of one call (the nominal and its perturbed copies) share it.
+    """
+    from ehservo.model.bench import RK4_LIMIT, BenchPlant
+
+    if experiment.substeps is not None or not isinstance(plants[0], BenchPlant):
+        return experiment.substeps
+    lam = max(p.stiffness(1, 1.0)["h_lambda_max"] for p in plants)
+    return max(plants[0].default_substeps, int(math.ceil(1.1 * lam * ts / RK4_LIMIT)))
 
 
 def _initial_sigma(experiment: Experiment, data: Dataset, channels: Sequence[str]) -> dict[str, float]:

@@ -1,0 +1,156 @@
+"""Outputs of ``ehservo identify``: validation, identified.toml, fit.json, fit.png."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ehservo.identify.data import Dataset
+from ehservo.identify.output_error import fit_percent, simulate_experiment
+from ehservo.identify.uncertainty import FitResult
+from ehservo.model.bench import BenchPlant
+
+__all__ = ["validate", "write_params", "write_fit_json", "plot_fit", "atomic_folder"]
+
+
+def validate(result: FitResult, data: Dataset) -> dict[str, float]:
+    """NRMSE fit [%] per channel of the identified model on another record.
+
+    The record is driven as the estimation data were (same experiment:
+    controller, estimator, DAQ); its channels are those the fit used that
+    ``data`` has.
+    """
+    channels = [c for c in result.fit_percent if c == "y" or c in data.channels]
+    out, failed = simulate_experiment(result.experiment, data, [result.plant], channels)
+    if failed[0]:
+        return {c: -math.inf for c in channels}
+    return {c: fit_percent(data.y if c == "y" else data.channels[c], out[c][0]) for c in channels}
+
+
+def write_params(result: FitResult, path: Path, *, command: str = "") -> Path:
+    """``identified.toml``: ``[plant]`` (all Table 1 fields) and ``[bench]`` on the bench.
+
+    ``ehservo simulate --params`` and ``ehservo tune --params`` read it as it is.
+    """
+    import tomli_w
+
+    tables: dict[str, Any] = {"plant": result.plant.params.to_dict()}
+    if isinstance(result.plant, BenchPlant):
+        tables["bench"] = result.plant.bench.to_dict()
+    lines = [f"# identified by ehservo from {getattr(result.data, 'source', '?')}"]
+    if command:
+        lines.append(f"# {command}")
+    for p in result.free:
+        lines.append(f"# {p.name} = {result.estimate[p.name]:.6g} {p.unit} "
+                     f"(95 % interval {result.ci_low[p.name]:.6g} .. {result.ci_high[p.name]:.6g})")
+    path.write_text("\n".join(lines) + "\n" + tomli_w.dumps(tables), encoding="utf-8")
+    return path
+
+
+def _clean(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def write_fit_json(result: FitResult, path: Path, *, validation: dict[str, float] | None = None,
+                   validation_source: str | None = None) -> Path:
+    """``fit.json``: estimates, intervals, correlations, fit %, counts and times."""
+    data = result.to_dict()
+    if validation is not None:
+        data["validation"] = {"data": validation_source, "fit_percent": validation}
+    path.write_text(json.dumps(_clean(data), indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def plot_fit(result: FitResult, path: Path) -> Path:
+    """Measured vs simulated and the residual, one row per channel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = result.data
+    channels = list(result.simulated)
+    scale = {"y": (1e3, "mm")}
+    fig, axes = plt.subplots(len(channels), 2, figsize=(11, 2.6 * len(channels)), squeeze=False,
+                             sharex=True)
+    for row, c in zip(axes, channels):
+        factor, unit = scale.get(c, (1e-6, "MPa"))
+        meas = data.y if c == "y" else data.channels[c]
+        sim = result.simulated[c]
+        row[0].plot(data.t, meas * factor, lw=0.8, label="measured")
+        row[0].plot(data.t, sim * factor, lw=0.8, label="simulated")
+        row[0].set_ylabel(f"{c} [{unit}]")
+        row[0].set_title(f"{c}: fit {result.fit_percent[c]:.1f} %", fontsize=9)
+        row[0].legend(fontsize=8, loc="upper right")
+        row[1].plot(data.t, (meas - sim) * factor, lw=0.6, color="C3")
+        row[1].set_ylabel(f"residual [{unit}]")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def atomic_folder(out: Path, marker: str) -> tuple[Path, Any]:
+    """A partial folder to build ``out`` in, and a function that moves it into place.
+
+    ``out`` is replaced only if it does not exist or holds ``marker`` (a file
+    this command writes); otherwise ``ValueError``. (Local until the shared
+    ``core/atomic.py`` lands.)
+    """
+    out = Path(out)
+    if out.exists() and not (out / marker).exists():
+        raise ValueError(f"--out: {out} exists and was not written by this command; choose another folder")
+    partial = out.with_name(out.name + ".partial")
+    if partial.exists():
+        shutil.rmtree(partial)
+    partial.mkdir(parents=True)
+
+    def commit() -> Path:
+        if out.exists():
+            old = out.with_name(out.name + ".old")
+            if old.exists():
+                shutil.rmtree(old)
+            out.rename(old)
+            partial.rename(out)
+            shutil.rmtree(old)
+        else:
+            partial.rename(out)
+        return out
+
+    return partial, commit
+
+
+def summary_lines(result: FitResult, validation: dict[str, float] | None = None) -> list[str]:
+    """Human-readable summary of a fit (the CLI prints it)."""
+    lines = []
+    for p in result.free:
+        est = result.estimate[p.name]
+        rel = 100 * result.std_error[p.name] / est if est else math.nan
+        lines.append(f"  {p.name:22s} {est:12.6g} {p.unit:12s} +/- {rel:5.2f} %  "
+                     f"95 % [{result.ci_low[p.name]:.6g}, {result.ci_high[p.name]:.6g}]")
+    lines.append("  fit: " + ", ".join(f"{c} {v:.1f} %" for c, v in result.fit_percent.items()))
+    if validation is not None:
+        lines.append("  validation: " + ", ".join(f"{c} {v:.1f} %" for c, v in validation.items()))
+    for a, b, c in result.flagged_pairs:
+        lines.append(f"  warning: {a} and {b} correlated {c:+.3f}: the data hardly separate them")
+    for text in result.unidentifiable:
+        lines.append(f"  warning: not identifiable from these data: {text}")
+    return lines
+
+
+def finite(values: dict[str, float]) -> bool:
+    """True when every value is finite."""
+    return all(np.isfinite(v) for v in values.values())
