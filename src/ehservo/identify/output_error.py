@@ -127,7 +127,9 @@ def simulate_experiment(experiment: Experiment, data: Dataset, plants: Sequence[
     load = data.load
     load_fn = None if load is None else (lambda t, f=load, tt=data.t: np.interp(t, tt, f))
     stroke = plants[0].params.stroke
-    y0 = float(np.clip(data.y[0], -stroke, stroke))
+    # the rig is at rest at the start: the initial position is the mean of the first samples
+    # (one noisy sample would offset the whole simulated record)
+    y0 = float(np.clip(np.mean(data.y[:max(1, min(20, data.n // 20))]), -stroke, stroke))
     x0 = np.array([p.initial_state(y0) for p in plants])
     need_states = [c for c in channels if c != "y"]
     daq = (experiment.daq or experiment.plant.default_daq()) if noisy else experiment.noiseless_daq()
@@ -290,6 +292,36 @@ def _initial_sigma(experiment: Experiment, data: Dataset, channels: Sequence[str
     return sigma
 
 
+def _local(problem: _Problem, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+           sigma0: dict[str, float], max_nfev: int, max_rounds: int):
+    """Rounds of ``least_squares`` from ``theta``; returns the last result and the channel scales."""
+    ls, nfev = None, 0
+    for _ in range(max_rounds):
+        # a round ends when the trust region collapses; a new round re-scales the channels by
+        # their residual rms and restarts with a fresh trust region
+        new = least_squares(problem.fun, theta, jac=problem.jac, bounds=(lower, upper), method="trf",
+                            x_scale=1.0, max_nfev=max(max_nfev - nfev, 1), args=(lower, upper),
+                            xtol=1e-6, ftol=1e-8)
+        nfev += new.nfev
+        moved = ls is None or float(np.max(np.abs(new.x - ls.x))) > 1e-3
+        ls, theta = new, new.x
+        rms = problem.channel_rms(theta)
+        if rms:
+            problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in problem.channels}
+        if not moved or nfev >= max_nfev:
+            break
+    ls.nfev = nfev
+    return ls, dict(problem.sigma)
+
+
+def _log_likelihood_score(problem: _Problem, theta: np.ndarray) -> float:
+    """``sum_c log(rms_c)``: minus the Gaussian log-likelihood per sample with unknown channel variances."""
+    rms = problem.channel_rms(theta)
+    if not rms:
+        return math.inf
+    return float(sum(math.log(max(v, 1e-300)) for v in rms.values()))
+
+
 def fit(
     data: Dataset,
     experiment: Experiment,
@@ -368,25 +400,20 @@ def fit(
     rms = problem.channel_rms(theta)
     if rms:
         problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in channels}
-    problem.best = math.inf
+    sigma_start = dict(problem.sigma)
     problem.stage = "local"
-    ls, nfev = None, 0
-    for _ in range(max_rounds):
-        # a round ends when the trust region collapses (the finite-difference Jacobian of the
-        # quantised loop is noisy near the optimum); a new round re-scales the channels by
-        # their residual rms and restarts with a fresh trust region
-        new = least_squares(problem.fun, theta, jac=problem.jac, bounds=(lower, upper), method="trf",
-                            x_scale=1.0, max_nfev=max(max_nfev - nfev, 1), args=(lower, upper),
-                            xtol=1e-6, ftol=1e-8)
-        nfev += new.nfev
-        moved = ls is None or float(np.max(np.abs(new.x - ls.x))) > 1e-3
-        ls, theta = new, new.x
-        rms = problem.channel_rms(theta)
-        if rms:
-            problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in channels}
-        if not moved or nfev >= max_nfev:
-            break
-    ls.nfev = nfev
+    starts = [theta] if not np.any(theta) else [theta, np.zeros_like(theta)]
+    best, total_nfev = None, 0
+    for x0 in starts:  # from the best wolf and from the start values: keep the better
+        problem.sigma = dict(sigma_start)
+        problem.best = math.inf
+        ls, rounds_sigma = _local(problem, x0, lower, upper, sigma0, max_nfev, max_rounds)
+        score = _log_likelihood_score(problem, ls.x)
+        if best is None or score < best[0]:
+            best = (score, ls, rounds_sigma)
+        total_nfev += ls.nfev
+    _, ls, problem.sigma = best
+    ls.nfev = total_nfev
     ls.fun = problem.fun(ls.x, lower, upper)
     ls.cost = 0.5 * float(ls.fun @ ls.fun)
     jac = problem.jac(ls.x, lower, upper)

@@ -1,0 +1,130 @@
+"""The data contract of `ehservo identify`, the sampled reference and `ehservo excite`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ehservo.cli import main
+from ehservo.identify.data import DataError, dataset_from_arrays, read_dataset
+from ehservo.identify.excite import design
+from ehservo.identify.parameters import parse_bounds
+from ehservo.sim.signals import SampledReference, Sine, parse_reference, reference_from_dict
+
+
+def _write(path, header, rows):
+    path.write_text(header + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    return path
+
+
+def _good_rows(n=20):
+    return [[k * 1e-3, 0.1 * np.sin(k / 3), 0.001 * k / n] for k in range(n)]
+
+
+def test_read_dataset_reads_columns_and_restarts_time(tmp_path):
+    rows = [[1.0 + r[0], r[1], r[2], 0.5e6, 0.4e6] for r in _good_rows()]
+    data = read_dataset(_write(tmp_path / "a.csv", "t,u,y,P1,P2", rows))
+    assert data.n == 20 and data.t[0] == 0.0 and data.ts == pytest.approx(1e-3)
+    assert set(data.pressures) == {"P1", "P2"} and data.r is None
+
+
+@pytest.mark.parametrize(
+    "header, edit, words",
+    [
+        ("t,u", None, ["column y", "missing column"]),
+        ("t,u,y", (5, 0, 0.0), ["column t", "row 6", "not increasing"]),
+        ("t,u,y", (5, 0, 0.00502), ["column t", "row 6", "non-uniform"]),
+        ("t,u,y", (7, 2, "nan"), ["column y", "row 8", "non-finite"]),
+        ("t,u,y", (7, 1, "abc"), ["column u", "row 8", "not a number"]),
+        ("t,u,y", (9, 2, 12.0), ["column y", "row 10", "millimetres"]),
+    ],
+)
+def test_bad_files_name_file_column_row(tmp_path, capsys, header, edit, words):
+    rows = _good_rows()
+    if header == "t,u":
+        rows = [r[:2] for r in rows]
+    if edit is not None:
+        k, j, value = edit
+        rows[k][j] = value
+    path = _write(tmp_path / "bad.csv", header, rows)
+    with pytest.raises(DataError) as err:
+        read_dataset(path)
+    for word in words + [str(path)]:
+        assert word in str(err.value)
+    # the CLI: one line, exit 2
+    with pytest.raises(SystemExit) as code:
+        main(["identify", "--data", str(path), "--free", "mt", "--out", str(tmp_path / "o")])
+    assert code.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and words[0] in lines[0]
+
+
+def test_pressures_in_bar_and_too_few_samples(tmp_path, capsys):
+    rows = [r + [50.0, 40.0] for r in _good_rows()]
+    with pytest.raises(DataError, match="column P1.*bar or MPa"):
+        read_dataset(_write(tmp_path / "p.csv", "t,u,y,P1,P2", rows))
+    path = _write(tmp_path / "short.csv", "t,u,y", _good_rows(3))
+    with pytest.raises(SystemExit) as code:
+        main(["identify", "--data", str(path), "--plant", "linear3", "--free", "mt,Bp,Ksv",
+              "--out", str(tmp_path / "o")])
+    assert code.value.code == 2
+    assert "3 samples, fewer than needed for 3 free parameter(s)" in capsys.readouterr().err
+
+
+def test_dataset_from_arrays_rejects_length_mismatch():
+    with pytest.raises(DataError, match="column u: 3 values, but t has 4"):
+        dataset_from_arrays({"t": np.arange(4.0), "u": np.zeros(3), "y": np.zeros(4)})
+
+
+def test_sampled_reference_matches_sine_derivatives(tmp_path):
+    sine = Sine(amplitude=0.01, omega=2 * np.pi * 2.0)
+    t = np.arange(2001) * 1e-3
+    path = tmp_path / "r.csv"
+    np.savetxt(path, np.column_stack([t, sine.value(t)]), delimiter=",", header="t,r", comments="",
+               fmt="%.15g")
+    ref = parse_reference(f"file:{path}")
+    probe = np.linspace(0.1, 1.9, 37) + 0.37e-3  # between samples
+    got, exact = ref.evaluate(probe), sine.evaluate(probe)
+    for k in range(4):
+        scale = np.max(np.abs(exact[:, k]))
+        assert np.max(np.abs(got[:, k] - exact[:, k])) < 1e-4 * scale, k
+    assert reference_from_dict(ref.to_dict()).spec() == ref.spec()
+    held = ref.evaluate([-1.0, 5.0])
+    assert held[:, 1:].tolist() == [[0, 0, 0], [0, 0, 0]] and held[0, 0] == 0.0
+    assert held[1, 0] == ref.values[-1]
+    with pytest.raises(ValueError, match="strictly increasing"):
+        SampledReference([0, 1, 1, 2, 3, 4], [0] * 6)
+
+
+@pytest.mark.parametrize("kind", ["chirp", "multisine", "prbs"])
+def test_excitation_peak_band_and_ends(kind):
+    sig = design(kind, amplitude=0.01, band=(1.0, 10.0), duration=8.0, ts=1e-3)
+    x = sig.values
+    assert np.max(np.abs(x)) == pytest.approx(0.01) and x[0] == 0.0 and x[-1] == 0.0
+    power = np.abs(np.fft.rfft(x)) ** 2
+    f = np.fft.rfftfreq(x.size, 1e-3)
+    inside = power[(f >= 0.5) & (f <= 20.0)].sum() / power.sum()
+    assert inside > 0.8  # most of the power where it was asked for (fades and PRBS edges leak)
+
+
+def test_excite_cli_writes_reference_and_refuses_beyond_stroke(tmp_path, capsys):
+    out = tmp_path / "cmd.csv"
+    with pytest.raises(SystemExit) as code:
+        main(["excite", "--kind", "chirp", "--amp", "10mm", "--band", "0.5..5Hz", "--duration", "2s",
+              "--out", str(out)])
+    assert code.value.code == 0
+    ref = SampledReference.from_csv(str(out))
+    assert ref.times.size == 2001 and np.max(np.abs(ref.values)) == pytest.approx(0.01)
+    with pytest.raises(SystemExit) as code:
+        main(["excite", "--kind", "chirp", "--amp", "150mm", "--band", "0.5..5Hz", "--duration", "2s",
+              "--out", str(out)])
+    assert code.value.code == 2 and "half stroke" in capsys.readouterr().err
+
+
+def test_parse_bounds_units():
+    assert parse_bounds("mt=10..100kg,beta_e=0.3GPa..1.5GPa,Ksv=0.003..0.01") == {
+        "mt": (10.0, 100.0), "beta_e": (3e8, 1.5e9), "Ksv": (0.003, 0.01)}
+    with pytest.raises(ValueError, match="mt: '10' has no unit"):
+        parse_bounds("mt=10..100")
+    with pytest.raises(ValueError, match="0 < low < high"):
+        parse_bounds("Bp=500..100")
