@@ -34,7 +34,7 @@ one; the correlations are those of the Monte Carlo covariance when it ran.
 
 Identifiability: pairs with ``|corr| > 0.95`` are flagged, and the right
 singular vectors of the column-normalised ``J`` whose singular value is below
-``1e-3`` of the largest are reported as combinations the data do not see
+``1e-2`` of the largest are reported as combinations the data do not see
 (``beta_e^0.71 Vt^0.71``: raising both by the same factor changes nothing,
 only ``beta_e / Vt`` is seen).
 """
@@ -55,7 +55,7 @@ __all__ = ["FitResult", "summarise", "hac_covariance", "CORR_FLAG", "SINGULAR_FL
 #: correlation magnitude above which a pair is flagged
 CORR_FLAG = 0.95
 #: relative singular value below which a direction counts as not identifiable
-SINGULAR_FLAG = 1e-3
+SINGULAR_FLAG = 1e-2
 _Z95 = 1.959963984540054
 
 
@@ -250,7 +250,7 @@ def _unidentifiable(jac: np.ndarray, names: list[str]) -> tuple[list[str], float
     for s, v in zip(sv, vt):
         if s / sv[0] < SINGULAR_FLAG:
             v = v / norms  # back to theta: the direction along which the residual does not change
-            v = v / np.max(np.abs(v))
+            v = v / v[np.argmax(np.abs(v))]  # largest exponent +1
             terms = [f"{n}^{c:.2g}" for n, c in zip(names, v) if abs(c) > 0.05]
             out.append(" ".join(terms) + f" (relative singular value {s / sv[0]:.1e})")
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
