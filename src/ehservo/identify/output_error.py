@@ -128,7 +128,7 @@ def simulate_experiment(experiment: Experiment, data: Dataset, plants: Sequence[
     load_fn = None if load is None else (lambda t, f=load, tt=data.t: np.interp(t, tt, f))
     stroke = plants[0].params.stroke
     # the rig is at rest at the start: the initial position is the mean of the first samples
-    # (one noisy sample would offset the whole simulated record)
+    # (one noisy sample would offset the whole simulated record; open loop, see below)
     y0 = float(np.clip(np.mean(data.y[:max(1, min(20, data.n // 20))]), -stroke, stroke))
     x0 = np.array([p.initial_state(y0) for p in plants])
     need_states = [c for c in channels if c != "y"]
@@ -142,6 +142,11 @@ def simulate_experiment(experiment: Experiment, data: Dataset, plants: Sequence[
     out = {"y": batch.y}
     if noisy and not daq.is_ideal:
         out["y"] = np.array([run.signals["y_meas"] for run in batch.runs])
+    if not experiment.closed_loop:
+        # open loop the initial position only shifts the record (the plant integrates): it is a
+        # nuisance, eliminated by least squares (each simulated record gets the offset that
+        # best matches the data), so that sensor noise on the first samples biases nothing
+        out["y"] = out["y"] + np.mean(data.y[None, :] - out["y"], axis=1, keepdims=True)
     for name in need_states:
         out[name] = np.array([run.signals[name] for run in batch.runs])
     return out, batch.failed
