@@ -189,10 +189,10 @@ def test_malformed_rejected(text: str, kind: str, pattern: str) -> None:
 
 
 def test_unknown_kind_rejected() -> None:
-    with pytest.raises(ValueError, match=r"^kind: unknown quantity kind 'mass'; accepted: length"):
-        parse_quantity("1kg", "mass")
+    with pytest.raises(ValueError, match=r"^kind: unknown quantity kind 'current'; accepted: length"):
+        parse_quantity("1A", "current")
     with pytest.raises(ValueError, match="^kind: "):
-        format_quantity(1.0, "mass")
+        format_quantity(1.0, "current")
 
 
 def test_non_string_rejected() -> None:
@@ -261,7 +261,15 @@ def test_accepted_units() -> None:
     assert accepted_units("angular_frequency") == ("rad/s", "Hz")
     assert accepted_units("dimensionless") == ("",)
     assert set(KINDS) == {"length", "time", "angular_frequency", "angle", "force",
-                          "voltage", "dimensionless"}
+                          "voltage", "dimensionless", "mass", "pressure"}
+
+
+@pytest.mark.parametrize(("text", "kind", "si"), [
+    ("300MPa", "pressure", 3e8), ("0.7GPa", "pressure", 7e8), ("50bar", "pressure", 5e6),
+    ("2.5kPa", "pressure", 2500.0), ("25kg", "mass", 25.0), ("500g", "mass", 0.5)])
+def test_mass_and_pressure_units(text, kind, si) -> None:
+    assert parse_quantity(text, kind) == si
+    assert parse_quantity(format_quantity(si, kind), kind) == si
 
 
 # --- parse_time_option ---------------------------------------------------------

@@ -61,7 +61,7 @@ def _fade(t: np.ndarray, duration: float) -> np.ndarray:
 
 
 def design(kind: str, *, amplitude: float, band: tuple[float, float], duration: float,
-           ts: float = 1e-3, n_sines: int = 12, column: str = "r", limit: float | None = None,
+           ts: float = 1e-3, n_sines: int = 5, column: str = "r", limit: float | None = None,
            rng: int | np.random.Generator | None = 0) -> Excitation:
     """Design an excitation (see the module docstring).
 

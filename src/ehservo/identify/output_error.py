@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import qmc
 
 from ehservo.control.base import Controller
 from ehservo.control.openloop import OpenLoop
@@ -298,25 +299,44 @@ def _initial_sigma(experiment: Experiment, data: Dataset, channels: Sequence[str
 
 
 def _local(problem: _Problem, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-           sigma0: dict[str, float], max_nfev: int, max_rounds: int):
+           sigma0: dict[str, float], max_nfev: int, max_rounds: int, reweight: bool = False):
     """Rounds of ``least_squares`` from ``theta``; returns the last result and the channel scales."""
     ls, nfev = None, 0
     for _ in range(max_rounds):
-        # a round ends when the trust region collapses; a new round re-scales the channels by
-        # their residual rms and restarts with a fresh trust region
+        # a round ends when the trust region collapses; a new round restarts with a fresh trust
+        # region (and, with reweight, channel scales from the residual rms)
         new = least_squares(problem.fun, theta, jac=problem.jac, bounds=(lower, upper), method="trf",
                             x_scale=1.0, max_nfev=max(max_nfev - nfev, 1), args=(lower, upper),
                             xtol=1e-6, ftol=1e-8)
         nfev += new.nfev
         moved = ls is None or float(np.max(np.abs(new.x - ls.x))) > 1e-3
         ls, theta = new, new.x
-        rms = problem.channel_rms(theta)
-        if rms:
-            problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in problem.channels}
+        if reweight:
+            rms = problem.channel_rms(theta)
+            if rms:
+                problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in problem.channels}
         if not moved or nfev >= max_nfev:
             break
     ls.nfev = nfev
     return ls, dict(problem.sigma)
+
+
+def _seed(rng) -> int | None:
+    if isinstance(rng, np.random.Generator):
+        return int(rng.integers(2**31))
+    return rng
+
+
+def _segment_lengths(duration: float, first: float) -> list[float]:
+    """``first, 2 first, 4 first, ...`` below ``duration``, then ``duration``."""
+    if not first > 0:
+        raise ValueError(f"first_segment: must be > 0 (got {first!r})")
+    out = []
+    length = first
+    while length < duration * (1 - 1e-9):
+        out.append(length)
+        length *= 2.0
+    return out + [duration]
 
 
 def _log_likelihood_score(problem: _Problem, theta: np.ndarray) -> float:
@@ -339,6 +359,9 @@ def fit(
     n_iter: int = 15,
     max_nfev: int = 60,
     max_rounds: int = 4,
+    first_segment: float = 1.5,
+    n_starts: int = 4,
+    start_nfev: int = 15,
     rng: int | np.random.Generator | None = 0,
     callback: Callable[[FitProgress], Any] | None = None,
 ):
@@ -367,8 +390,19 @@ def fit(
     max_rounds : int
         Restarts of ``least_squares`` (channel scales renewed each round)
         while the estimate still moves.
+    first_segment : float
+        Length [s] of the first segment: the global search and the first
+        local fits use the record's first ``first_segment`` seconds, then the
+        local fit is repeated on segments of twice the length, up to the whole
+        record, each from the previous optimum (continuation: a short record
+        has fewer local minima, and the search is cheaper).
+    n_starts : int
+        Extra local starts: the best ``n_starts`` of 64 scrambled Sobol points
+        of the box (``scipy.stats.qmc``), besides the best wolf and the start
+        values. Each start gets a short local fit (``start_nfev``
+        evaluations) on the first segment; the likeliest is continued.
     rng : int or Generator
-        Seed of the Grey Wolf search.
+        Seed of the Grey Wolf search and the Sobol design.
     callback : callable, optional
         Called with a ``FitProgress`` after every batched simulation.
 
@@ -385,7 +419,9 @@ def fit(
     if global_start not in ("gwo", "none"):
         raise ValueError(f"global_start: must be 'gwo' or 'none' (got {global_start!r})")
     channels = ["y"] + (sorted(data.pressures) if use_pressures else [])
-    problem = _Problem(experiment, data, free_pars, channels, _initial_sigma(experiment, data, channels),
+    lengths = _segment_lengths(data.duration, first_segment)
+    first = data.segment(0.0, lengths[0]) if lengths[0] < data.duration else data
+    problem = _Problem(experiment, first, free_pars, channels, _initial_sigma(experiment, data, channels),
                        callback=callback)
     lower = np.log([p.low / p.start for p in free_pars])
     upper = np.log([p.high / p.start for p in free_pars])
@@ -400,24 +436,33 @@ def fit(
                                   n_iter=n_iter, rng=gen, vectorized=True, init=init)
         if np.all(np.isfinite(gwo_result.x)):
             theta = np.clip(gwo_result.x, lower, upper)
-    # scales from the residuals at the global start (floors: the initial estimates)
     sigma0 = dict(problem.sigma)
-    rms = problem.channel_rms(theta)
-    if rms:
-        problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in channels}
-    sigma_start = dict(problem.sigma)
     problem.stage = "local"
     starts = [theta] if not np.any(theta) else [theta, np.zeros_like(theta)]
+    if n_starts > 0:  # the best points of a scrambled Sobol design of the box
+        design = qmc.Sobol(theta.size, seed=_seed(rng)).random(64)
+        points = lower + (upper - lower) * design
+        costs = problem.costs(points)
+        starts += [points[i] for i in np.argsort(costs)[:n_starts]]
     best, total_nfev = None, 0
-    for x0 in starts:  # from the best wolf and from the start values: keep the better
-        problem.sigma = dict(sigma_start)
+    for x0 in starts:  # short local fits from every start: keep the likeliest, continue it
         problem.best = math.inf
-        ls, rounds_sigma = _local(problem, x0, lower, upper, sigma0, max_nfev, max_rounds)
+        ls, _ = _local(problem, x0, lower, upper, sigma0, start_nfev, 2)
+        total_nfev += ls.nfev
         score = _log_likelihood_score(problem, ls.x)
         if best is None or score < best[0]:
-            best = (score, ls, rounds_sigma)
+            best = (score, ls)
+    _, ls = best
+    ls, _ = _local(problem, ls.x, lower, upper, sigma0, max_nfev, max_rounds)
+    total_nfev += ls.nfev
+    for length in lengths[1:]:  # continuation: longer records from the shorter one's optimum
+        problem.data = data.segment(0.0, length) if length < data.duration else data
+        problem._cache = {}
+        problem.best = math.inf
+        ls, problem.sigma = _local(problem, ls.x, lower, upper, sigma0, max_nfev, max_rounds)
         total_nfev += ls.nfev
-    _, ls, problem.sigma = best
+    problem.data = data
+    problem._cache = {}
     ls.nfev = total_nfev
     ls.fun = problem.fun(ls.x, lower, upper)
     ls.cost = 0.5 * float(ls.fun @ ls.fun)

@@ -144,6 +144,11 @@ def summary_lines(result: FitResult, validation: dict[str, float] | None = None)
     lines.append("  fit: " + ", ".join(f"{c} {v:.1f} %" for c, v in result.fit_percent.items()))
     if validation is not None:
         lines.append("  validation: " + ", ".join(f"{c} {v:.1f} %" for c, v in validation.items()))
+    for p in result.free:
+        est = result.estimate[p.name]
+        if np.isclose(est, p.low, rtol=1e-6) or np.isclose(est, p.high, rtol=1e-6):
+            lines.append(f"  warning: {p.name} ended at its bound ({est:.6g} {p.unit}): widen --bounds, or "
+                         "the record does not excite what separates it (see docs/identify.md)")
     for a, b, c in result.flagged_pairs:
         lines.append(f"  warning: {a} and {b} correlated {c:+.3f}: the data hardly separate them")
     for text in result.unidentifiable:
