@@ -194,7 +194,7 @@ def dataset_from_arrays(columns: dict[str, np.ndarray], *, source: str = "data",
             raise _fail(source, names.get(key, key), None, f"{value.size} values, but t has {n}")
         bad = np.flatnonzero(~np.isfinite(value))
         if bad.size:
-            raise _fail(source, names.get(key, key), int(bad[0]) + 1, f"non-finite value {value[bad[0]]!r}")
+            raise _fail(source, names.get(key, key), int(bad[0]) + 1, f"non-finite value {float(value[bad[0]])}")
     _check_time(source, cols["t"])
     _check_scale(source, cols, names, stroke=stroke, u0=u0, supply_pressure=supply_pressure)
     t = cols.pop("t")
@@ -210,13 +210,13 @@ def _check_time(source: str, t: np.ndarray) -> None:
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
         k = int(bad[0])
-        raise _fail(source, "t", k + 2, f"not increasing ({t[k + 1]!r} s after {t[k]!r} s)")
+        raise _fail(source, "t", k + 2, f"not increasing ({float(t[k + 1]):.9g} s after {float(t[k]):.9g} s)")
     period = (t[-1] - t[0]) / (t.size - 1)
     off = np.flatnonzero(np.abs(dt - period) > _DT_RTOL * period)
     if off.size:
         k = int(off[0])
         raise _fail(source, "t", k + 2,
-                    f"non-uniform sampling: step {dt[k]!r} s, the mean period is {period:.6g} s")
+                    f"non-uniform sampling: step {float(dt[k]):.6g} s, the mean period is {period:.6g} s")
 
 
 def _check_scale(source: str, cols: dict[str, np.ndarray], names: dict[str, str], *, stroke: float,
