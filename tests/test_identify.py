@@ -132,3 +132,24 @@ def test_identified_file_runs_in_simulate_and_tune(tmp_path, capsys):
     with pytest.raises(SystemExit) as code:
         main(base[:-1] + [str(tmp_path / "other")])
     assert code.value.code == 2 and "not written by this command" in capsys.readouterr().err
+
+
+def test_calibrate_to_metric_targets_recovers_a_valve_gain():
+    from ehservo.analysis.metrics import step_metrics
+    from ehservo.identify.calibrate import MetricRun, calibrate
+    from ehservo.sim.signals import Step
+
+    ref = Step(0.02, at=0.1)
+
+    def metrics(res):
+        return {"rise_time_s": step_metrics(res.t, res.y, final_value=0.02, t0=0.1).rise_time_s}
+
+    true = Linear3Plant(Linear3Plant().params.replace(Ksv=0.0075))
+    target = metrics(simulate(true, PID(kp=5.0), ref, duration=1.5))["rise_time_s"]
+    run = MetricRun(name="step", controller=PID(kp=5.0), reference=ref, duration=1.5, metrics=metrics,
+                    targets={"rise_time_s": target}, scales={"rise_time_s": 1e-3})
+    res = calibrate(Linear3Plant(), [run], ["Ksv"], bounds={"Ksv": (0.003, 0.012)}, n_agents=6, n_iter=5)
+    # the rise time of this loop is ~2.2 / (Kv kp), Kv = Ka Ksv Kf / Ap: one Ksv per rise time
+    assert res.estimate["Ksv"] == pytest.approx(0.0075, rel=0.02)
+    assert res.table[0]["value"] == pytest.approx(target, abs=2e-3)
+    assert res.start_table[0]["value"] > target + 0.05  # Table 1's valve is slower

@@ -279,10 +279,17 @@ def stable_substeps(experiment: Experiment, plants: Sequence[Plant], ts: float) 
     when its stiffest member needs more, that many with a 10 % margin. The
     members of one call (the nominal and its perturbed copies) share it.
     """
+    if experiment.substeps is not None:
+        return experiment.substeps
+    return rk4_substeps(plants, ts)
+
+
+def rk4_substeps(plants: Sequence[Plant], ts: float) -> int | None:
+    """Bench plants: the default sub-steps, or more when the stiffest member needs them; else None."""
     from ehservo.model.bench import RK4_LIMIT, BenchPlant
 
-    if experiment.substeps is not None or not isinstance(plants[0], BenchPlant):
-        return experiment.substeps
+    if not isinstance(plants[0], BenchPlant):
+        return None
     lam = max(p.stiffness(1, 1.0)["h_lambda_max"] for p in plants)
     return max(plants[0].default_substeps, int(math.ceil(1.1 * lam * ts / RK4_LIMIT)))
 
