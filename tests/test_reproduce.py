@@ -21,7 +21,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ehservo.cli import main
-from ehservo.study.report import MARKER, Study, check_claims, resolve_controllers, run_metrics
+from ehservo.study.claims import check_claims
+from ehservo.study.output import MARKER
+from ehservo.study.run import Study, resolve_controllers, run_metrics
 from ehservo.study.scenarios import METRICS, load_scenarios, load_tuned, parse_scenarios
 
 DATA = Path(__file__).parent / "data"
@@ -369,7 +371,7 @@ def test_refuses_a_foreign_folder_and_replaces_a_previous_report(tmp_path, capsy
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
-    import ehservo.study.report as rep
+    import ehservo.study.output as rep
 
     scen = _tiny(tmp_path)
     out = tmp_path / "rep"

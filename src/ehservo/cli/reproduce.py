@@ -29,8 +29,9 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
     import shlex
     import tempfile
 
-    from ehservo.study.report import check_output_dir, scenario_tuned_gains
+    from ehservo.study.output import check_output_dir
     from ehservo.study.report import reproduce as run_reproduce
+    from ehservo.study.run import scenario_tuned_gains
     from ehservo.study.scenarios import load_scenarios, load_tuned
 
     started = time.perf_counter()

@@ -1,0 +1,85 @@
+"""A tiny document model rendered both to Markdown and to self-contained HTML."""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+from typing import Sequence
+
+from ehservo.study.tables import TableData
+
+__all__ = ["Document"]
+
+
+def _md_escape(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _md_table(t: TableData) -> str:
+    lines = ["| " + " | ".join(_md_escape(h) for h in t.header) + " |",
+             "|" + "|".join("---" for _ in t.header) + "|"]
+    lines += ["| " + " | ".join(_md_escape(c) for c in row) + " |" for row in t.rows]
+    return "\n".join(lines)
+
+
+def _html_table(t: TableData) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in t.header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in t.rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+class Document:
+    """A tiny document model rendered both to Markdown and to self-contained HTML."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.md: list[str] = []
+        self.html: list[str] = []
+
+    def heading(self, level: int, text: str, anchor: str = "") -> None:
+        self.md.append(f"{'#' * level} {text}")
+        aid = f' id="{html.escape(anchor)}"' if anchor else ""
+        self.html.append(f"<h{level}{aid}>{html.escape(text)}</h{level}>")
+
+    def para(self, text: str) -> None:
+        self.md.append(text)
+        self.html.append(f"<p>{html.escape(text)}</p>")
+
+    def code(self, text: str) -> None:
+        self.md.append(f"```\n{text}\n```")
+        self.html.append(f"<pre>{html.escape(text)}</pre>")
+
+    def bullets(self, items: Sequence[str]) -> None:
+        if not items:
+            return
+        self.md.append("\n".join(f"* {i}" for i in items))
+        self.html.append("<ul>" + "".join(f"<li>{html.escape(i)}</li>" for i in items) + "</ul>")
+
+    def table(self, t: TableData, level: int = 3) -> None:
+        self.heading(level, t.title, t.id)
+        self.md.append(_md_table(t))
+        self.html.append(_html_table(t))
+        if t.note:
+            self.md.append(f"*{t.note}*")
+            self.html.append(f'<p class="note">{html.escape(t.note)}</p>')
+
+    def image(self, rel: str, caption: str) -> None:
+        self.md.append(f"![{caption}]({rel})")
+        data = base64.b64encode((self.root / rel).read_bytes()).decode("ascii")
+        self.html.append(f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+                         f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+    def render_md(self) -> str:
+        return "\n\n".join(self.md) + "\n"
+
+    def render_html(self, title: str) -> str:
+        style = ("body{font-family:sans-serif;max-width:1150px;margin:2em auto;padding:0 1em;color:#222}"
+                 "table{border-collapse:collapse;margin:0.5em 0;font-size:0.85em}"
+                 "th,td{border:1px solid #bbb;padding:3px 7px;text-align:right}"
+                 "th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
+                 "img{max-width:100%}figure{margin:1em 0}figcaption{font-size:0.85em;color:#555}"
+                 "pre{background:#f6f6f6;padding:0.6em;overflow-x:auto}.note{font-size:0.85em;color:#555}")
+        return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+                f"<title>{html.escape(title)}</title><style>{style}</style></head><body>\n"
+                + "\n".join(self.html) + "\n</body></html>\n")

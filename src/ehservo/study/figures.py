@@ -1,0 +1,187 @@
+"""The report's figures: one per case in the paper's layout, one overview per study (matplotlib)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ehservo.core.plot import pyplot as _pyplot
+from ehservo.study.run import RunRecord, Study
+from ehservo.study.scenarios import Case
+
+__all__ = ["plot_case", "plot_overview"]
+
+_INTERNAL = ("s", "p")  # the sliding variable (SMC family) and the DSVSC selection parameter
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = 1200) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max per bucket, interleaved ("peak detect"): what a long line looks like at figure size.
+
+    A chattering command switching every sample draws as a band either way; drawing the
+    envelope instead of 10^4 segments makes the figures several times faster.
+    """
+    n = t.size
+    if n <= 2 * buckets:
+        return t, y
+    k = n // buckets
+    m = k * buckets
+    yb = y[:m].reshape(buckets, k)
+    tb = t[:m].reshape(buckets, k)
+    lo_i, hi_i = np.argmin(yb, axis=1), np.argmax(yb, axis=1)
+    first = np.minimum(lo_i, hi_i)
+    second = np.maximum(lo_i, hi_i)
+    rows = np.arange(buckets)
+    tt = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    yy = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.concatenate([tt, t[m:]]), np.concatenate([yy, y[m:]])
+
+
+def _line(ax, t, y, *args, **kwargs):
+    ax.plot(*_envelope(t, y), *args, **kwargs)
+
+
+_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
+
+
+def _crest(case: Case, t: np.ndarray, r: np.ndarray) -> float:
+    """Time of the highest reference sample in the last period of a sine."""
+    period = 2.0 * math.pi / case.reference.omega
+    last = np.flatnonzero(t >= t[-1] - period)
+    return float(t[last[np.argmax(r[last])]]) if last.size else float(t[-1])
+
+
+def _zoom_window(case: Case, runs: Sequence[RunRecord]) -> slice:
+    """Samples shown in the zoom panel: after the step, or around a crest of the last period."""
+    t = runs[0].result.t
+    if case.kind == "step":
+        return slice(int(np.searchsorted(t, case.reference.at)), None)
+    tc = _crest(case, t, runs[0].result.r)
+    win = 2.0 * math.pi / case.reference.omega / 40.0
+    return slice(int(np.searchsorted(t, tc - win)), int(np.searchsorted(t, tc + win, side="right")))
+
+
+def _zoom(ax, case: Case, runs: Sequence[RunRecord]) -> None:
+    t = runs[0].result.t
+    r = runs[0].result.r
+    ref = case.reference
+    if case.kind == "step":
+        final = ref.final_value
+        span = abs(final - ref.initial)
+        lo, hi = final - 0.03 * span, final + 0.03 * span
+        for run in runs:
+            ss = run.metrics.get("steady_state_value_m")
+            if ss is not None:
+                lo, hi = min(lo, ss - 0.01 * span), max(hi, ss + 0.01 * span)
+        ax.set_xlim(ref.at, t[-1])
+        ax.set_ylim(lo * 1e3, hi * 1e3)
+        ax.set_title("zoom: steady state", fontsize=9)
+    else:
+        sel = _zoom_window(case, runs)
+        tc = _crest(case, t, r)
+        win = 2.0 * math.pi / ref.omega / 40.0
+        crest, amp = float(r[sel].max()), ref.amplitude
+        lo, hi = crest - 0.02 * amp, crest + 0.01 * amp
+        for run in runs:  # widen to show the outputs, but not beyond +/-10 % of the amplitude
+            if not run.failed:
+                lo = max(min(lo, float(np.nanmin(run.result.y[sel]))), crest - 0.1 * amp)
+                hi = min(max(hi, float(np.nanmax(run.result.y[sel]))), crest + 0.1 * amp)
+        ax.set_xlim(tc - win, tc + win)
+        ax.set_ylim(lo * 1e3, hi * 1e3)
+        ax.set_title("zoom: a crest of the last period", fontsize=9)
+
+
+def plot_case(case: Case, runs: Sequence[RunRecord], path: str | Path, *, dpi: int = 90) -> Path:
+    """The paper's layout for one case: responses, zoom, error, control, s and p.
+
+    Panels: reference and every controller's position [mm]; the same zoomed
+    on the steady state (step) or a crest (sine); the error r - y [mm]; the
+    control u [V]; then one panel per controller that logs ``s`` (SMC family)
+    or ``p`` (DSVSC).
+    """
+    plt = _pyplot()
+    internal = []  # one internal signal per controller: s (SMC family) or p (DSVSC)
+    for run in runs:
+        name = next((n for n in _INTERNAL if n in run.result.signals), None)
+        if name is not None:
+            internal.append((run, name))
+    nrows = 2 + (len(internal) + 1) // 2
+    fig, axes = plt.subplots(nrows, 2, figsize=(11, 2.6 * nrows + 0.6))
+    fig.subplots_adjust(left=0.085, right=0.985, top=1 - 0.75 / (2.6 * nrows + 0.6), bottom=0.06,
+                        hspace=0.5, wspace=0.25)
+    axes = np.atleast_2d(axes)
+    t = runs[0].result.t
+    zoom = _zoom_window(case, runs)
+    for ax, sel in ((axes[0, 0], slice(None)), (axes[0, 1], zoom)):
+        # the full view draws envelopes, the zoom the samples of its window
+        draw = _line if sel == slice(None) else (lambda a, x, y, *p, **k: a.plot(x, y, *p, **k))
+        draw(ax, t[sel], runs[0].result.r[sel] * 1e3, "k--", lw=1.0, label="reference")
+        for i, run in enumerate(runs):
+            draw(ax, t[sel], run.result.y[sel] * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.1,
+                 label=run.label.upper() + (" (failed)" if run.failed else ""))
+        ax.set_ylabel("position [mm]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[0, 0].set_title("response", fontsize=9)
+    _zoom(axes[0, 1], case, runs)
+    for i, run in enumerate(runs):
+        color = _COLORS[i % len(_COLORS)]
+        _line(axes[1, 0], t, run.result.e * 1e3, color=color, lw=0.8, label=run.label.upper())
+        _line(axes[1, 1], t, run.result.u, color=color, lw=0.6, label=run.label.upper())
+    axes[1, 0].set_ylabel("error r - y [mm]")
+    axes[1, 0].set_title("error", fontsize=9)
+    axes[1, 1].set_ylabel("control u [V]")
+    axes[1, 1].set_title("control signal", fontsize=9)
+    axes[1, 1].legend(loc="best", fontsize=8)
+    if case.kind == "step":
+        # the error of a step is dominated by the step itself: show the tracking phase
+        ref = case.reference
+        span = abs(ref.final_value - ref.initial) * 1e3
+        axes[1, 0].set_ylim(-0.1 * span, 0.1 * span)
+    slots = [axes[2 + k // 2, k % 2] for k in range(2 * (nrows - 2))]
+    for ax, (run, name) in zip(slots, internal):
+        color = _COLORS[list(runs).index(run) % len(_COLORS)]
+        _line(ax, t, run.result.signals[name], color=color, lw=0.7)
+        ax.set_title(f"{name} ({run.label.upper()})", fontsize=9)
+        ax.set_ylabel(name)
+    for ax in slots[len(internal):]:
+        ax.set_visible(False)
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("time [s]", fontsize=8)
+    fig.suptitle(f"{case.figure + ': ' if case.figure else ''}{case.title}", fontsize=10, y=0.995)
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: str, *, dpi: int = 80) -> Path:
+    """The responses of several cases side by side (the paper's Fig. 8 / Fig. 10 grid)."""
+    plt = _pyplot()
+    n = len(cases)
+    ncols = 2 if n > 1 else 1
+    nrows = (n + ncols - 1) // ncols
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.5 * ncols, 2.8 * nrows + 0.5), squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.98, top=1 - 0.7 / (2.8 * nrows + 0.5), bottom=0.07,
+                        hspace=0.55, wspace=0.2)
+    for ax, case in zip(axes.flat, cases):
+        runs = [study.run(case.id, label) for label in case.controllers]
+        runs = [r for r in runs if r is not None]
+        t = runs[0].result.t
+        _line(ax, t, runs[0].result.r * 1e3, "k--", lw=1.0, label="reference")
+        for i, run in enumerate(runs):
+            _line(ax, t, run.result.y * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.0, label=run.label.upper())
+        ax.set_title(f"{case.figure or case.id}: {case.reference_text}", fontsize=9)
+        ax.set_xlabel("time [s]", fontsize=8)
+        ax.set_ylabel("position [mm]", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes.flat[0].legend(loc="best", fontsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle(title, fontsize=10, y=0.995)
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

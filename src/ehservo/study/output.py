@@ -1,0 +1,314 @@
+"""Writing the report folder: runs, figures, tables, ``report.md`` / ``.html`` / ``.json``.
+
+The folder (default ``./ehservo-report``)::
+
+    report.md, report.html     the report (the HTML embeds every figure as base64 PNG)
+    report.json                every number of the report: cases, metrics, tables, claims
+    figures/<case>.png         per case: responses, steady-state zoom, error, control, s / p
+    figures/overview-<study>.png  the responses of a study side by side (the paper's Fig. 8 / 10)
+    runs/<case>/<controller>/  timeseries.csv (SimulationResult.to_csv), metrics.json, run.json
+    scenarios.toml, tuned.toml the scenario file and the gains used (with their provenance)
+    .ehservo-report            marker: this folder is an ehservo report (see write_report)
+
+:func:`write_report` builds it in a partial folder next to the target and
+moves it into place only when complete.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from ehservo.study.claims import Claim, check_claims
+from ehservo.study.document import Document
+from ehservo.study.figures import plot_case, plot_overview
+from ehservo.study.run import Study
+from ehservo.study.scenarios import TunedEntry
+from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table,
+                                  paper_tables, report_notes)
+
+__all__ = ["MARKER", "check_output_dir", "write_report"]
+
+#: name of the marker file that identifies a report folder
+MARKER = ".ehservo-report"
+
+
+def check_output_dir(out: str | Path) -> Path:
+    """Check that ``out`` may be (re)written: absent, empty, or a previous ehservo report.
+
+    Raises
+    ------
+    ValueError
+        One line, if ``out`` is a file or a non-empty folder without the
+        ``.ehservo-report`` marker (a user's folder is never replaced).
+    """
+    out = Path(out)
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise ValueError(f"--out: {out} exists and is not a folder; choose another --out")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
+        raise ValueError(f"--out: {out} exists and is not an ehservo report (no {MARKER} marker); "
+                         f"choose another --out or remove it")
+    return out
+
+
+def _json_safe(obj: Any) -> Any:
+    """Non-finite floats -> None (``null``), recursively, so every JSON file is strict JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def _dump(obj: Any) -> str:
+    return json.dumps(_json_safe(obj), indent=2, allow_nan=False) + "\n"
+
+
+def _write_runs(study: Study, root: Path) -> dict[tuple[str, str], dict[str, str]]:
+    files = {}
+    for r in study.runs:
+        d = root / "runs" / r.case.id / r.label
+        d.mkdir(parents=True, exist_ok=True)
+        r.result.to_csv(d / "timeseries.csv")
+        (d / "metrics.json").write_text(_dump(dict(r.metrics)), encoding="utf-8")
+        config = dict(r.result.config)
+        config["case"] = r.case.id
+        config["label"] = r.label
+        config["failed"] = r.failed
+        config["fail_time_s"] = r.fail_time
+        (d / "run.json").write_text(_dump(config), encoding="utf-8")
+        rel = d.relative_to(root).as_posix()
+        files[(r.case.id, r.label)] = {"timeseries": f"{rel}/timeseries.csv", "metrics": f"{rel}/metrics.json",
+                                       "run": f"{rel}/run.json"}
+    return files
+
+
+def _write_figures(study: Study, root: Path, progress: Callable[[int, int, str], None] | None
+                   ) -> tuple[dict[str, str], dict[str, str]]:
+    """One figure per case and one overview per study; their paths relative to ``root``."""
+    sc = study.scenarios
+    (root / "figures").mkdir()
+    figures: dict[str, str] = {}
+    for i, case in enumerate(sc.cases):
+        runs = [study.run(case.id, label) for label in case.controllers]
+        figures[case.id] = plot_case(case, [r for r in runs if r is not None],
+                                     root / "figures" / f"{case.id}.png").relative_to(root).as_posix()
+        if progress is not None:
+            progress(i + 1, len(sc.cases), f"figure {case.id}")
+    overviews: dict[str, str] = {}
+    for stud in ("simulation", "bench"):
+        cases = [c for c in sc.cases if c.study == stud]
+        if cases:
+            figs = sorted({c.figure.split("(")[0].strip() for c in cases if c.figure})
+            plants = ", ".join(sorted({c.plant.name for c in cases}))
+            title = f"{', '.join(figs) + ': ' if figs else ''}{stud} study, plant {plants}"
+            overviews[stud] = plot_overview(cases, study, root / "figures" / f"overview-{stud}.png",
+                                            title).relative_to(root).as_posix()
+    return figures, overviews
+
+
+def _write_inputs(study: Study, root: Path, extra: Mapping[str, Path] | None) -> None:
+    """``scenarios.toml``, ``tuned.toml`` (the gains used) and the ``extra`` files."""
+    from ehservo.study.scenarios import write_tuned
+
+    (root / "scenarios.toml").write_text(study.scenarios.text or "", encoding="utf-8")
+    used = {r.controller.name: TunedEntry(r.controller.name, r.controller.gains(),
+                                          study.tuned[r.controller.name].tuning
+                                          if r.controller.name in study.tuned else {},
+                                          study.tuned_source)
+            for r in study.runs}
+    write_tuned(used, root / "tuned.toml", header=(
+        f"Gains used by this report (before per-case overrides), from: {study.tuned_source}.\n"
+        "The [KIND.tuning] tables record the `ehservo tune` run that produced them."))
+    for rel, src in (extra or {}).items():
+        dest = root / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if Path(src).is_dir():
+            shutil.copytree(src, dest)
+        else:
+            shutil.copy2(src, dest)
+
+
+@dataclass(frozen=True)
+class _Content:
+    """Everything the report shows, computed once for the document and the JSON."""
+
+    created: str
+    claims: Sequence[Claim]
+    tables: Sequence[TableData]
+    effort: TableData
+    allm: TableData
+    gains: TableData
+    notes: list[str]
+    figures: Mapping[str, str]
+    overviews: Mapping[str, str]
+    files: Mapping[tuple[str, str], Mapping[str, str]]
+
+
+_METRIC_NOTES = [
+    "Step metrics follow spec section 7: 10-90 % rise time, peak time and settling time "
+    "(band Delta of the step) measured from the step instant t0; the 'abs' rows add t0 back, "
+    "as the paper's section 5 and Table 4 print absolute times. Table 4's row 'Amplitude "
+    "attenuation (%)' holds the steady-state value in mm and its row 'Phase lag' the rise "
+    "time; they are shown under those names.",
+    "Sine metrics: least-squares fit of a sin + b cos + c over whole periods after the first "
+    "period; attenuation = (A_out - A)/A * 100 (negative: smaller output), phase lag positive "
+    "when the output lags.",
+    "Every run's time series (SI units), metrics and configuration are under runs/<case>/<controller>/.",
+]
+
+
+def _document(study: Study, root: Path, c: _Content) -> Document:
+    """The report as a :class:`Document` (rendered to ``report.md`` and ``report.html``)."""
+    from ehservo import __version__
+
+    sc = study.scenarios
+    doc = Document(root)
+    doc.heading(1, sc.title)
+    if sc.description:
+        doc.para(sc.description)
+    doc.para(f"Generated by ehservo {__version__} on {c.created} from {sc.source}; gains: "
+             f"{study.tuned_source}. {len(study.runs)} runs simulated in {study.elapsed_s:.1f} s (including the "
+             f"one-time compilation of the simulation loop, if any).")
+    doc.code(study.command)
+    doc.table(claims_table(c.claims), 2)
+    doc.heading(2, "Tables in the paper's layout: the paper's values beside ours", "tables")
+    for t in c.tables:
+        doc.table(t)
+    doc.heading(2, "Claims in detail", "claims")
+    for claim in c.claims:
+        doc.heading(3, claim.statement, f"claim-{claim.id}")
+        doc.para(f"Paper: {claim.source}. Checked: {claim.method}. Our runs: {claim.ours.verdict} "
+                 f"({claim.ours.score}); the paper's own numbers: {claim.paper.verdict} ({claim.paper.score}).")
+        doc.bullets([f"ours: {'holds' if x.holds else 'fails'}: {x.text}" for x in claim.ours.comparisons]
+                    + [f"paper: {'holds' if x.holds else 'fails'}: {x.text}" for x in claim.paper.comparisons])
+    doc.heading(2, "Control effort and chattering", "effort")
+    doc.table(c.effort)
+    doc.heading(2, "Setup", "setup")
+    doc.table(c.gains)
+    doc.table(c.allm)
+    doc.heading(2, "Figures", "figures")
+    for stud, rel in c.overviews.items():
+        doc.image(rel, f"Responses of the {stud} cases")
+    for case in sc.cases:
+        doc.image(c.figures[case.id], f"{case.figure + ': ' if case.figure else ''}{case.title} "
+                                      f"({case.plant.name}, {case.duration:g} s at {case.ts * 1e3:g} ms)")
+    doc.heading(2, "Notes", "notes")
+    doc.bullets(c.notes + _METRIC_NOTES)
+    doc.heading(2, "Files", "files")
+    doc.bullets([f"{cid}/{label}: {v['timeseries']}, {v['metrics']}, {v['run']}"
+                 for (cid, label), v in c.files.items()])
+    return doc
+
+
+def _report_json(study: Study, c: _Content) -> dict[str, Any]:
+    """The content of ``report.json``."""
+    from ehservo import __version__
+    from ehservo.sim.simulation import versions
+
+    sc = study.scenarios
+    return {
+        "title": sc.title,
+        "created": c.created,
+        "ehservo": __version__,
+        "versions": versions(),
+        "command": study.command,
+        "scenarios": sc.source,
+        "tuned": study.tuned_source,
+        "elapsed_s": study.elapsed_s,
+        "cases": [
+            {"id": case.id, "title": case.title, "label": case.label, "figure": case.figure,
+             "study": case.study, "plant": case.plant.name, "reference": case.reference.to_dict(),
+             "reference_text": case.reference_text, "duration_s": case.duration, "ts_s": case.ts,
+             "band": case.band, "figure_file": c.figures[case.id],
+             "runs": {r.label: {"kind": r.controller.name, "gains": r.controller.gains(),
+                                "gains_source": r.gains_source, "failed": r.failed,
+                                "fail_time_s": r.fail_time, "metrics": dict(r.metrics),
+                                "paper": dict(case.paper.get(r.label, {})),
+                                "files": c.files[(case.id, r.label)]}
+                      for r in study.runs if r.case.id == case.id}}
+            for case in sc.cases],
+        "tables": [t.to_dict() for t in (*c.tables, c.effort, c.allm, c.gains)],
+        "claims": [claim.to_dict() for claim in c.claims],
+        "notes": c.notes,
+    }
+
+
+def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
+           progress: Callable[[int, int, str], None] | None = None) -> dict[str, Any]:
+    """Write every file of the report into ``root`` (a fresh folder)."""
+    from ehservo import __version__
+
+    files = _write_runs(study, root)
+    figures, overviews = _write_figures(study, root, progress)
+    content = _Content(
+        created=_dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+        claims=check_claims(study), tables=paper_tables(study), effort=effort_table(study),
+        allm=metrics_table(study), gains=gains_table(study), notes=report_notes(study),
+        figures=figures, overviews=overviews, files=files)
+    _write_inputs(study, root, extra)
+    doc = _document(study, root, content)
+    (root / "report.md").write_text(doc.render_md(), encoding="utf-8")
+    (root / "report.html").write_text(doc.render_html(study.scenarios.title), encoding="utf-8")
+    report = _report_json(study, content)
+    (root / "report.json").write_text(_dump(report), encoding="utf-8")
+    (root / MARKER).write_text(json.dumps({"generator": "ehservo reproduce", "ehservo": __version__,
+                                           "created": content.created}) + "\n", encoding="utf-8")
+    return report
+
+
+def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | None = None,
+                 progress: Callable[[int, int, str], None] | None = None) -> dict[str, Any]:
+    """Write the report folder atomically; return the ``report.json`` content.
+
+    The report is built in a temporary folder next to ``out`` and moved into
+    place only when complete. A previous report in ``out`` (a folder holding
+    the ``.ehservo-report`` marker) is replaced; an empty folder is used; any
+    other existing path is refused (``ValueError``) and left untouched. On any
+    error the temporary folder is removed and ``out`` is unchanged.
+
+    Parameters
+    ----------
+    study : Study
+    out : str or Path
+    extra : Mapping, optional
+        Relative path in the report -> file or folder to copy there (tuning outputs).
+    progress : callable, optional
+        ``progress(done, total, what)`` after each case figure.
+    """
+    out = check_output_dir(Path(out).absolute())
+    parent = out.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private; a report folder is an ordinary folder
+    try:
+        report = _build(study, tmp, extra, progress)
+        check_output_dir(out)  # still safe to replace (nothing appeared meanwhile)?
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+            os.rmdir(old)
+            os.replace(out, old)
+        try:
+            os.replace(tmp, out)
+        except BaseException:
+            if old is not None:  # put the previous report back
+                os.replace(old, out)
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return report

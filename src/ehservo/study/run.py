@@ -1,0 +1,277 @@
+"""The study run: gains per (case, controller), one simulation per pair, the runs' metrics.
+
+Pipeline step 1 of ``ehservo reproduce`` (:mod:`ehservo.study.report`):
+``resolve_controllers`` merges tuned gains and overrides, ``run_study``
+simulates every case with every compared controller and records a
+:class:`RunRecord` with the report's metrics (``scenarios.METRICS`` keys).
+
+Metric conventions (spec section 7, ``docs/reproduce.md``): step times are
+durations from the step instant t0, and the ``*_abs_s`` keys add t0 back as
+the paper's Table 4 and section 5 print them; the sine fit uses the whole
+periods after the first one (or the whole record when it holds only one
+period, as the paper's 0.2 pi rad/s sine in 10 s does).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ehservo.analysis import metrics as _m
+from ehservo.control import Controller, make_controller
+from ehservo.study.scenarios import METRICS, Case, ScenarioSet, TunedEntry, load_tuned
+
+__all__ = [
+    "RunRecord",
+    "Study",
+    "resolve_controllers",
+    "scenario_tuned_gains",
+    "run_study",
+    "run_metrics",
+    "paper_metrics",
+    "our_metrics",
+    "short_name",
+]
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One simulated (case, controller) pair.
+
+    Attributes
+    ----------
+    case : Case
+    label : str
+        Controller label.
+    controller : Controller
+        The controller simulated (gains resolved).
+    gains_source : str
+        Where the gains came from (tuned file, overrides).
+    result : SimulationResult
+        The full record (NaN after a failure).
+    failed : bool
+        True if the state became non-finite.
+    fail_time : float or None
+    metrics : dict
+        JSON metric key (``scenarios.METRICS``) -> value, ``None`` where undefined.
+    """
+
+    case: Case
+    label: str
+    controller: Controller
+    gains_source: str
+    result: Any
+    failed: bool
+    fail_time: float | None
+    metrics: Mapping[str, float | None]
+
+
+@dataclass(frozen=True)
+class Study:
+    """All runs of a scenario file plus what is needed to write the report."""
+
+    scenarios: ScenarioSet
+    runs: tuple[RunRecord, ...]
+    tuned: Mapping[str, TunedEntry]
+    tuned_source: str
+    elapsed_s: float
+    command: str = "ehservo reproduce"
+
+    def run(self, case_id: str, label: str) -> RunRecord | None:
+        """The run of a case and controller label, if it exists."""
+        for r in self.runs:
+            if r.case.id == case_id and r.label == label:
+                return r
+        return None
+
+
+def resolve_controllers(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry]
+                        ) -> dict[tuple[str, str], tuple[Controller, str]]:
+    """Build every (case, controller label) controller: tuned gains, then overrides.
+
+    Gains are merged in this order (later wins): the gains of the controller's
+    kind in ``tuned`` (pass ``{}`` for the controllers' defaults, as a scenario
+    file with ``tuned = "none"`` asks), the ``[controllers.LABEL] gains`` of the
+    file, the ``[case.gains.LABEL]`` of the case. Returns
+    ``{(case id, label): (controller, description of the source)}``.
+
+    Raises
+    ------
+    ValueError
+        ``FILE: KEY: PROBLEM`` when a gain is unknown or invalid.
+    """
+    out: dict[tuple[str, str], tuple[Controller, str]] = {}
+    for case in scenarios.cases:
+        for label in case.controllers:
+            spec = scenarios.controllers[label]
+            merged: dict[str, Any] = {}
+            parts = []
+            entry = tuned.get(spec.kind)
+            if entry is not None:
+                merged.update(entry.gains)
+                parts.append(f"tuned ({Path(entry.source).name})")
+            else:
+                parts.append("defaults")
+            if spec.gains:
+                merged.update(spec.gains)
+                parts.append(f"controllers.{label}.gains")
+            if label in case.gains:
+                merged.update(case.gains[label])
+                parts.append(f"case.{case.id}.gains.{label}")
+            key = (f"case.{case.id}.gains.{label}" if label in case.gains
+                   else f"controllers.{label}.gains" if spec.gains else f"controllers.{label}")
+            try:
+                ctrl = make_controller(spec.kind, merged)
+            except (TypeError, ValueError) as exc:
+                base = f" (base gains from {entry.source})" if entry is not None else ""
+                raise ValueError(f"{scenarios.source}: {key}: {' '.join(str(exc).split())}{base}") from None
+            out[(case.id, label)] = (ctrl, " + ".join(parts))
+    return out
+
+
+def _sine_window(duration: float, omega: float) -> float | None:
+    """Start of the sine fit (``metrics.sine_fit_start`` on a run from 0 s)."""
+    return _m.sine_fit_start(0.0, duration, omega)
+
+
+def run_metrics(result, case: Case) -> dict[str, float | None]:
+    """The report's metrics (``scenarios.METRICS`` keys) of one run, in JSON units.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    case : Case
+        Supplies the reference, the settling band and the run length.
+    """
+    out: dict[str, float | None] = dict.fromkeys(METRICS)
+    t, y, u, e = result.t, result.y, result.u, result.e
+    ref = case.reference
+    if case.kind == "sine":
+        start = _sine_window(case.duration, ref.omega)
+        if start is not None:
+            sm = _m.sine_metrics(t, y, amplitude=ref.amplitude, omega=ref.omega, phase=ref.phase,
+                                 t_start=start)
+            out["amplitude_attenuation_pct"] = sm.amplitude_attenuation_pct
+            out["amplitude_error_pct"] = abs(sm.amplitude_attenuation_pct)
+            out["phase_lag_deg"] = sm.phase_lag_deg
+    else:
+        st = _m.step_metrics(t, y, final_value=ref.final_value, t0=ref.at, initial_value=ref.initial,
+                             band=case.band)
+        d = st.to_dict()
+        out.update({k: d[k] for k in ("rise_time_s", "peak_time_s", "overshoot_pct", "settling_time_s",
+                                      "steady_state_value_m", "steady_state_error_m")})
+        sse = d["steady_state_error_m"]
+        out["steady_state_abs_error_m"] = None if sse is None else abs(sse)
+        for k in ("rise_time", "peak_time", "settling_time"):
+            v = d[f"{k}_s"]
+            out[f"{k}_abs_s"] = None if v is None else ref.at + v  # absolute, as the paper prints
+    out.update({k: v for k, v in _m.tracking_metrics(t, e).to_dict().items() if k in out})
+    out.update(_m.effort_metrics(t, u).to_dict())
+    tail = t >= t[0] + 0.8 * (t[-1] - t[0])
+    out["steady_total_variation_v"] = float(_m.total_variation(u[tail]))
+    if case.kind == "step":
+        out["output_steady_variation_m"] = float(_m.total_variation(y[tail]))
+    clamped = result.signals.get("clamped")
+    out["clamp_share_pct"] = None if clamped is None else 100.0 * float(np.mean(clamped))
+    return {k: (None if v is None or not math.isfinite(float(v)) else float(v)) for k, v in out.items()}
+
+
+def _complete(values: Mapping[str, float | None], case: Case) -> dict[str, float | None]:
+    """Fill derived keys both ways (durations <-> absolute times, |error| from values)."""
+    out = dict(values)
+    ref = case.reference
+    if case.kind == "step":
+        for k in ("rise_time", "peak_time", "settling_time"):
+            dur, ab = f"{k}_s", f"{k}_abs_s"
+            if out.get(dur) is None and out.get(ab) is not None:
+                out[dur] = out[ab] - ref.at
+            if out.get(ab) is None and out.get(dur) is not None:
+                out[ab] = out[dur] + ref.at
+        if out.get("steady_state_error_m") is None and out.get("steady_state_value_m") is not None:
+            out["steady_state_error_m"] = ref.final_value - out["steady_state_value_m"]
+        sse = out.get("steady_state_error_m")
+        if out.get("steady_state_abs_error_m") is None:
+            out["steady_state_abs_error_m"] = None if sse is None else abs(sse)
+    elif out.get("amplitude_error_pct") is None and out.get("amplitude_attenuation_pct") is not None:
+        out["amplitude_error_pct"] = abs(out["amplitude_attenuation_pct"])
+    return out
+
+
+def paper_metrics(case: Case, label: str) -> dict[str, float | None]:
+    """The paper's published values of a case and controller, with the derived keys."""
+    return _complete(case.paper.get(label, {}), case)
+
+
+def our_metrics(study: Study, case: Case, label: str) -> dict[str, float | None]:
+    """Our metrics of a case and controller label with the derived keys (``{}`` if failed or absent)."""
+    run = study.run(case.id, label)
+    if run is None or run.failed:
+        return {}
+    return _complete(run.metrics, case)
+
+
+def short_name(case: Case) -> str:
+    """The case's name in tables and claims: its figure, else its id."""
+    return case.figure or case.id
+
+
+def scenario_tuned_gains(scenarios) -> tuple[dict, str]:
+    """The base gains a scenario file asks for (its ``tuned`` setting) and their source."""
+    if scenarios.tuned == "none":
+        return {}, "none (controller defaults)"
+    if scenarios.tuned == "package":
+        return load_tuned(None), "packaged ehservo/study/data/tuned.toml"
+    return load_tuned(scenarios.tuned), scenarios.tuned
+
+
+def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = None, *,
+              tuned_source: str = "", progress: Callable[[int, int, str], None] | None = None,
+              command: str = "ehservo reproduce") -> Study:
+    """Simulate every case of a scenario set with every compared controller.
+
+    Parameters
+    ----------
+    scenarios : ScenarioSet
+    tuned : Mapping, optional
+        kind -> :class:`~ehservo.study.scenarios.TunedEntry`; default: the file named by
+        ``scenarios.tuned`` (the packaged ``tuned.toml`` for ``"package"``).
+    tuned_source : str
+        Description of where ``tuned`` came from (for the report).
+    progress : callable, optional
+        ``progress(done, total, what)`` after each run.
+    command : str
+        The command line to print in the report.
+
+    Returns
+    -------
+    Study
+    """
+    from ehservo.sim.simulation import simulate_batch
+
+    if tuned is None:
+        tuned, tuned_source = scenario_tuned_gains(scenarios)
+    controllers = resolve_controllers(scenarios, tuned)
+    total = len(controllers)
+    start = time.perf_counter()
+    runs: list[RunRecord] = []
+    for case in scenarios.cases:
+        estimator = case.estimator or case.plant.default_estimator()
+        daq = case.daq or case.plant.default_daq()
+        for label in case.controllers:
+            ctrl, source = controllers[(case.id, label)]
+            batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
+                                   estimator=estimator, daq=daq, rng=case.seed, log=True)
+            result = batch[0]
+            failed = bool(batch.failed[0])
+            metrics = dict.fromkeys(METRICS) if failed else run_metrics(result, case)
+            runs.append(RunRecord(case, label, ctrl, source, result, failed,
+                                  float(batch.fail_time[0]) if failed else None, metrics))
+            if progress is not None:
+                progress(len(runs), total, f"{case.id}/{label}")
+    return Study(scenarios, tuple(runs), dict(tuned), tuned_source, time.perf_counter() - start,
+                 command)

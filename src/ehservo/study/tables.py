@@ -1,0 +1,157 @@
+"""The report's tables (paper layout, effort, all metrics, gains, claims) and notes."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+from ehservo.analysis.metrics import sine_fit_start
+from ehservo.study.claims import Claim
+from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
+from ehservo.study.scenarios import METRICS
+
+__all__ = ["TableData", "paper_tables", "effort_table", "metrics_table", "gains_table", "claims_table",
+           "report_notes"]
+
+
+@dataclass(frozen=True)
+class TableData:
+    """A rendered table: title, header, rows of strings, note."""
+
+    id: str
+    title: str
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "title": self.title, "header": list(self.header),
+                "rows": [list(r) for r in self.rows], "note": self.note}
+
+
+def _cell(value: float | None, key: str, digits: int) -> str:
+    if value is None:
+        return "-"
+    m = METRICS[key]
+    return f"{value * m.scale:.{digits}g}"
+
+
+def paper_tables(study: Study) -> list[TableData]:
+    """The tables of the scenario file, in the paper's layout, paper's values beside ours.
+
+    Rows: metric x case (the case's ``label``); columns: for each controller
+    of the tables' cases, the paper's value and ours. A metric that does not
+    apply to a case's reference (a step metric for a sine) gives no row.
+    """
+    out = []
+    sc = study.scenarios
+    for spec in sc.tables:
+        cases = [sc.case(i) for i in spec.cases]
+        labels: list[str] = []
+        for c in cases:
+            for label in c.controllers:
+                if label not in labels:
+                    labels.append(label)
+        # the paper's DSVSC column comes first, as in Tables 3 and 4
+        roles = [sc.claims.dsvsc, sc.claims.smc]
+        labels.sort(key=lambda x: roles.index(x) if x in roles else len(roles))
+        header = ("Evaluating indicator", "Case") + tuple(
+            f"{label.upper()} {src}" for label in labels for src in ("paper", "ours"))
+        rows = []
+        for key in spec.metrics:
+            m = METRICS[key]
+            for c in cases:
+                if m.applies not in ("any", c.kind):
+                    continue
+                row = [m.label, c.label]
+                for label in labels:
+                    p = paper_metrics(c, label).get(key) if label in c.controllers else None
+                    o = our_metrics(study, c, label).get(key) if label in c.controllers else None
+                    row += [_cell(p, key, 6), _cell(o, key, 4)]
+                rows.append(tuple(row))
+        out.append(TableData(spec.id, spec.title, header, tuple(rows), spec.note))
+    return out
+
+
+def effort_table(study: Study) -> TableData:
+    """Chattering and effort of every run: total variation, chattering index, clamp share."""
+    keys = ("control_total_variation_v", "steady_total_variation_v", "chattering_index", "clamp_share_pct")
+    header = ("Case", "Study", "Controller", "TV of u (V)", "TV of u, last 20 % (V)",
+              "Chattering index", "Clamp share (%)")
+    rows = []
+    for r in study.runs:
+        cells = [_cell(r.metrics.get(k), k, 4) for k in keys]
+        rows.append((_short(r.case), r.case.study, r.label + (" (failed)" if r.failed else ""), *cells))
+    return TableData("effort", "Chattering and control effort", header, tuple(rows),
+                     "TV: total variation sum |u[k+1] - u[k]|; chattering index: share of the power of u "
+                     "above 50 Hz (metrics.chattering_index); clamp share: samples with |u| at the "
+                     "actuator limit u0.")
+
+
+def metrics_table(study: Study) -> TableData:
+    """Our main metrics of every run."""
+    keys = ("amplitude_attenuation_pct", "phase_lag_deg", "rise_time_s", "overshoot_pct",
+            "settling_time_s", "steady_state_error_m", "rmse_m", "max_abs_error_m", "iae")
+    header = ("Case", "Controller") + tuple(METRICS[k].label for k in keys)
+    rows = []
+    for r in study.runs:
+        rows.append((_short(r.case), r.label + (" (failed)" if r.failed else ""),
+                     *(_cell(r.metrics.get(k), k, 4) for k in keys)))
+    return TableData("metrics", "All metrics of our runs", header, tuple(rows),
+                     "Step times are measured from the step instant t0; '-' = not applicable or undefined.")
+
+
+def gains_table(study: Study) -> TableData:
+    """The controllers simulated: label, kind, gains and their source."""
+    rows = []
+    seen: dict[tuple[str, str], list[str]] = {}
+    for r in study.runs:
+        gains = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                          for k, v in r.controller.gains().items())
+        seen.setdefault((r.label, r.controller.name, gains, r.gains_source), []).append(r.case.id)
+    for (label, kind, gains, source), ids in seen.items():
+        rows.append((label, kind, gains, source, ", ".join(ids)))
+    return TableData("controllers", "Controllers and gains", ("Label", "Kind", "Gains", "Source", "Cases"),
+                     tuple(rows))
+
+
+
+def claims_table(claims: Sequence[Claim]) -> TableData:
+    """The summary table of the claims' verdicts."""
+    rows = tuple((c.statement, f"{c.ours.verdict} ({c.ours.score})", f"{c.paper.verdict} ({c.paper.score})")
+                 for c in claims)
+    return TableData("claims-summary", "Claims of the paper: verdicts",
+                     ("Claim", "Our runs", "The paper's own numbers"), rows,
+                     "supported: every comparison holds; partly: some do; not supported: none does; "
+                     "not checked: no comparison possible (k/n: comparisons that hold / made).")
+
+
+def report_notes(study: Study) -> list[str]:
+    """Per-case notes: single-period sine fits, rise-time bounds of the actuator limit."""
+    notes = []
+    for case in study.scenarios.cases:
+        if case.kind == "sine":
+            start = sine_fit_start(0.0, case.duration, case.reference.omega)
+            period = 2.0 * math.pi / case.reference.omega
+            if start == 0.0:
+                notes.append(f"{_short(case)}: the run holds only one period ({period:.4g} s), so the sine "
+                             f"fit covers the whole record, start-up transient included.")
+            elif start is None:
+                notes.append(f"{_short(case)}: the run is shorter than one period ({period:.4g} s): "
+                             f"no amplitude attenuation or phase lag.")
+        else:
+            p = case.plant.params
+            vmax = p.Kv * p.u0 / p.Kf  # no-load speed at the actuator limit [m/s]
+            span = abs(case.reference.final_value - case.reference.initial)
+            bound = 0.8 * span / vmax
+            below = [f"{label.upper()} {v['rise_time_s']:.4g} s" for label in case.controllers
+                     if (v := paper_metrics(case, label)).get("rise_time_s") is not None
+                     and v["rise_time_s"] < bound]
+            paper = (f" The paper's rise time{'s' if len(below) > 1 else ''} ({', '.join(below)}) "
+                     f"{'are' if len(below) > 1 else 'is'} below this bound.") if below else ""
+            notes.append(f"{_short(case)}: at |u| <= u0 = {p.u0:g} V the linear model moves at most "
+                         f"Kv u0 / Kf = {vmax * 1e3:.4g} mm/s, so a 10-90 % rise over {span * 1e3:.4g} mm takes "
+                         f"at least {bound:.4g} s (t0 + {bound:.4g} s = {case.reference.at + bound:.4g} s)."
+                         + paper)
+    return notes
