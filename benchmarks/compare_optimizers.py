@@ -34,7 +34,7 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 
-from ehservo.model.linear import make_plant  # noqa: E402
+from ehservo.model.registry import make_plant  # noqa: E402
 from ehservo.optimize.tuning import (  # noqa: E402
     METHODS,
     compare,
@@ -116,9 +116,9 @@ def main(argv: list[str] | None = None) -> None:
             pickle.dump({name: {m: [(r.history, r.nfev_history, r.cost, r.wall_time) for r in runs]
                                 for m, runs in res.items()} for name, (_, res) in all_results.items()}, fh)
     if args.plot:
-        from ehservo.sim.plotting import _pyplot
+        from ehservo.core.plot import pyplot
 
-        plt = _pyplot()
+        plt = pyplot()
         fig, axes = plt.subplots(1, len(controllers), figsize=(4.6 * len(controllers), 3.4),
                                  constrained_layout=True, squeeze=False)
         for ax, name in zip(axes[0], controllers):

@@ -26,25 +26,22 @@ from ehservo.control import DSVSC
 from ehservo.control.dsvsc_design import error_model
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim.signals import Sine, Step
+from ehservo.control.poles import dsvsc_point
 from ehservo.optimize.tuning import (
     METHODS,
-    PROBLEMS,
     Parameter,
     Scenario,
     TuningProblem,
-    _overshoot,
     compare,
     comparison_table,
-    dsvsc_point,
-    dsvsc_problem,
     make_problem,
     paper_scenarios,
-    pid_problem,
     plot_convergence,
-    smc_problem,
+    tunable_controllers,
     tune,
     validation_scenarios,
 )
+from ehservo.optimize.tuning.problem import _overshoot
 
 TS = 1e-3
 
@@ -212,7 +209,7 @@ def test_failed_simulation_gets_the_penalty(monkeypatch):
         return sim_mod.BatchResult(t=res.t, r=res.r, y=y, u=u, e=res.r[None, :] - y, failed=failed,
                                    fail_time=res.fail_time)
 
-    prob = pid_problem(duration=2.0)
+    prob = make_problem("pid", duration=2.0)
     X = np.array([[5.0, 0.01, 0.001], [6.0, 0.01, 0.001], [7.0, 0.01, 0.001]])
     honest = prob.cost(X)
     monkeypatch.setattr(sim_mod, "simulate_batch", failing)
@@ -226,21 +223,21 @@ def test_failed_simulation_gets_the_penalty(monkeypatch):
 @given(st.lists(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), min_size=1, max_size=6))
 def test_cost_is_finite_for_any_candidate_in_the_box(Z):
     """Whatever the optimizer proposes: a finite cost in (0, penalty], never NaN."""
-    prob = pid_problem(duration=1.5, penalty=50.0)
+    prob = make_problem("pid", duration=1.5, penalty=50.0)
     J = prob.cost(prob.from_unit(np.array(Z)))
     assert J.shape == (len(Z),)
     assert np.all(np.isfinite(J)) and np.all(J > 0.0) and np.all(J <= 50.0)
 
 
 def test_batch_cost_equals_one_by_one():
-    prob = smc_problem(scenarios=paper_scenarios(2.0))
+    prob = make_problem("smc", scenarios=paper_scenarios(2.0))
     X = prob.from_unit(np.random.default_rng(3).uniform(-1, 1, (5, prob.dim)))
     batch = prob.cost(X)
     single = np.array([prob.cost(x) for x in X])
     assert batch.tolist() == single.tolist()
 
 
-@pytest.mark.parametrize("name", sorted(PROBLEMS))
+@pytest.mark.parametrize("name", tunable_controllers())
 def test_every_standard_problem_is_usable(name):
     """Bounds hold the hand-set defaults' tuned gains, corners are feasible or penalised."""
     prob = make_problem(name, duration=1.5)
@@ -257,7 +254,7 @@ def test_every_standard_problem_is_usable(name):
 
 
 def test_smc_problem_tunes_phi_only_with_a_boundary_layer():
-    assert "phi" not in smc_problem().names
+    assert "phi" not in make_problem("smc").names
     prob = make_problem("smc", fixed={"switching": "sat"})
     assert prob.names == ("c1", "c2", "eps", "k", "phi")
     assert prob.to_controller(prob.from_unit([0.0] * 5)).switching == "sat"
@@ -271,7 +268,7 @@ def test_dsvsc_parameters_place_the_closed_loop_poles(lam, zeta, lam_f, zeta_f):
     from scipy.signal import place_poles
 
     prm = SystemParameters()
-    prob = dsvsc_problem()
+    prob = make_problem("dsvsc")
     x = {**dsvsc_point(DSVSC()), "lam": lam, "zeta": zeta, "lam_fast": lam_f, "zeta_fast": zeta_f}
     ctrl = prob.to_controller([x[n] for n in prob.names])
     A, B = error_model(prm.a2, prm.a3, prm.b)
@@ -289,7 +286,7 @@ def test_dsvsc_parameters_place_the_closed_loop_poles(lam, zeta, lam_f, zeta_f):
 
 def test_dsvsc_default_lies_in_the_search_box_and_fixed_parameters():
     """The hand-set DSVSC() is a point of the search box: the mapping reproduces it."""
-    prob = dsvsc_problem()
+    prob = make_problem("dsvsc")
     assert prob.dim == 10
     default = prob.default_controller()
     point = dsvsc_point(default)
@@ -302,12 +299,12 @@ def test_dsvsc_default_lies_in_the_search_box_and_fixed_parameters():
     assert back.gains()["Q2"] == default.Q2 and back.P == default.P
     with pytest.raises(ValueError, match="are not -lam and omega_h"):
         dsvsc_point(DSVSC.paper_preset())
-    fixed = dsvsc_problem(fixed={"P": 2.0, "zeta": 0.4})
+    fixed = make_problem("dsvsc", fixed={"P": 2.0, "zeta": 0.4})
     assert "P" not in fixed.names and "zeta" not in fixed.names and fixed.dim == 8
     ctrl = fixed.to_controller(fixed.from_unit(np.zeros(8)))
     assert ctrl.P == 2.0
     with pytest.raises(ValueError, match="fixed: k1 cannot be fixed"):
-        dsvsc_problem(fixed={"k1": -1.0})
+        make_problem("dsvsc", fixed={"k1": -1.0})
 
 
 def test_design_infeasible_candidate_is_penalised_not_simulated():
@@ -325,7 +322,7 @@ def test_design_infeasible_candidate_is_penalised_not_simulated():
 # --------------------------------------------------------------------------- optimizers
 @pytest.mark.parametrize("method", METHODS)
 def test_budget_history_and_reproducibility(method):
-    prob = pid_problem(duration=1.5)
+    prob = make_problem("pid", duration=1.5)
     a = tune(prob, method, n_agents=6, n_iter=4, rng=7)
     b = tune(prob, method, n_agents=6, n_iter=4, rng=7)
     c = tune(prob, method, n_agents=6, n_iter=4, rng=8)
@@ -346,7 +343,7 @@ def test_bench_tuning_is_reproducible_with_fixed_sensor_noise():
     """On the bench (sensor noise, ADC, delay) the noise seed is part of the problem."""
     from ehservo.model.registry import make_plant
 
-    prob = smc_problem(make_plant("bench"), scenarios=paper_scenarios(1.2))
+    prob = make_problem("smc", make_plant("bench"), scenarios=paper_scenarios(1.2))
     assert not prob.plant.default_daq().is_ideal
     a = tune(prob, "gwo", n_agents=4, n_iter=2, rng=3)
     b = tune(prob, "gwo", n_agents=4, n_iter=2, rng=3)
@@ -356,13 +353,13 @@ def test_bench_tuning_is_reproducible_with_fixed_sensor_noise():
 
 
 def test_de_budget_counts_candidates_not_calls():
-    prob = smc_problem(scenarios=paper_scenarios(1.5))
+    prob = make_problem("smc", scenarios=paper_scenarios(1.5))
     res = tune(prob, "de", n_agents=8, n_iter=5, rng=1)
     assert res.nfev == 40 and res.nit == 5 and res.n_runs == 80
 
 
 def test_callback_sees_progress_and_can_stop():
-    prob = pid_problem(duration=1.5)
+    prob = make_problem("pid", duration=1.5)
     seen = []
 
     def cb(p):
@@ -378,7 +375,7 @@ def test_callback_sees_progress_and_can_stop():
 
 
 def test_tune_rejects_bad_arguments():
-    prob = pid_problem(duration=1.5)
+    prob = make_problem("pid", duration=1.5)
     with pytest.raises(ValueError, match="method: must be one of gwo, de, random"):
         tune(prob, "pso")
     with pytest.raises(ValueError, match="n_agents: must be an integer >= 1"):
@@ -390,7 +387,7 @@ def test_tune_rejects_bad_arguments():
 
 
 def test_compare_and_table():
-    prob = pid_problem(duration=1.5)
+    prob = make_problem("pid", duration=1.5)
     results = compare(prob, seeds=(1, 2), n_agents=5, n_iter=3)
     assert list(results) == list(METHODS)
     assert all(r.nfev == 15 for runs in results.values() for r in runs)
@@ -406,7 +403,7 @@ def test_compare_and_table():
 
 
 def test_plot_convergence_writes_png(tmp_path):
-    prob = pid_problem(duration=1.5)
+    prob = make_problem("pid", duration=1.5)
     res = tune(prob, n_agents=4, n_iter=3, rng=1)
     path = tmp_path / "c.png"
     plot_convergence({"gwo": [res, res]}, path)
@@ -423,7 +420,7 @@ def _tuned_vs_default(prob):
 
 
 def test_tuned_smc_beats_hand_set_defaults_inside_and_outside_the_tuning_set():
-    prob = smc_problem()  # the paper's scenarios, 10 s, linear3, IAE
+    prob = make_problem("smc")  # the paper's scenarios, 10 s, linear3, IAE
     res, inside, outside = _tuned_vs_default(prob)
     assert inside[1] == res.cost
     assert inside[1] < inside[0]
@@ -431,7 +428,7 @@ def test_tuned_smc_beats_hand_set_defaults_inside_and_outside_the_tuning_set():
 
 
 def test_tuned_dsvsc_beats_hand_set_defaults_inside_and_outside_the_tuning_set():
-    prob = dsvsc_problem()
+    prob = make_problem("dsvsc")
     res, inside, outside = _tuned_vs_default(prob)
     assert inside[1] == res.cost
     assert inside[1] < inside[0]

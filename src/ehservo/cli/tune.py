@@ -60,12 +60,13 @@ def tune(
     from ehservo.sim.config import build_plant, read_params_file
     from ehservo.control import parse_gains
     from ehservo.model.registry import PLANTS
-    from ehservo.optimize.tuning import PROBLEMS, make_problem, plot_convergence, write_convergence_csv, write_tuned_toml
+    from ehservo.optimize.tuning import (make_problem, plot_convergence, tunable_controllers, write_convergence_csv,
+                                         write_tuned_toml)
     from ehservo.optimize.tuning import tune as run_tuning
     from ehservo.core.units import parse_time_option
 
-    if controller not in PROBLEMS:
-        raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(sorted(PROBLEMS))}")
+    if controller not in tunable_controllers():
+        raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(tunable_controllers())}")
     if plant not in PLANTS:
         raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
     file = read_params_file(params) if params is not None else {}

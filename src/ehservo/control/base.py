@@ -28,6 +28,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from ehservo.core.checks import check_finite, check_nonnegative, check_positive
+from ehservo.control.space import SearchSpace
 from ehservo.model.parameters import SystemParameters
 
 __all__ = ["Controller", "check_finite", "check_positive", "check_nonnegative"]
@@ -44,6 +45,8 @@ class Controller:
     signal_names: ClassVar[tuple[str, ...]] = ()
     #: length of the controller state array ``cs``
     n_state: ClassVar[int] = 0
+    #: tunable gains and their ranges (ehservo.control.space); None: not tuned
+    search_space: ClassVar[SearchSpace | None] = None
 
     def pack(self, model: SystemParameters) -> np.ndarray:  # pragma: no cover - abstract
         """Float64 gain array for the compiled step, designed on ``model``."""

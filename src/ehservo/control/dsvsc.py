@@ -66,6 +66,8 @@ from numba import njit
 from ehservo.control.dsvsc_design import DSVSCDesign, design_dsvsc, error_model
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_finite, check_positive
+from ehservo.control.poles import DSVSC_SPACE
+from ehservo.control.space import SearchSpace
 
 __all__ = [
     "DSVSC",
@@ -328,6 +330,7 @@ class DSVSC(Controller):
     code: ClassVar[int] = CTRL_DSVSC
     signal_names: ClassVar[tuple[str, ...]] = ("p", "alpha", "beta", "V")
     n_state: ClassVar[int] = 1
+    search_space: ClassVar[SearchSpace] = DSVSC_SPACE  # closed-loop poles (ehservo.control.poles)
 
     def __post_init__(self) -> None:
         for f in fields(self):

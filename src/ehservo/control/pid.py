@@ -22,6 +22,7 @@ from numba import njit
 
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_nonnegative
+from ehservo.control.space import Parameter, SearchSpace
 
 __all__ = ["PID", "CTRL_PID", "pid_step"]
 
@@ -60,6 +61,9 @@ class PID(Controller):
     code: ClassVar[int] = CTRL_PID
     signal_names: ClassVar[tuple[str, ...]] = ("integral",)
     n_state: ClassVar[int] = 1
+    # kp below the P-only stability limit 2 xi_h omega_h / Kv (19.6 on Table 1); low ki, kd stand for off
+    search_space: ClassVar[SearchSpace] = SearchSpace((Parameter("kp", 0.5, 19.0), Parameter("ki", 1e-3, 10.0),
+                                                       Parameter("kd", 1e-4, 0.05)))
 
     def __post_init__(self) -> None:
         for gain in ("kp", "ki", "kd"):

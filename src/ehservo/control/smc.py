@@ -52,6 +52,7 @@ from numba import njit
 
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_finite, check_nonnegative, check_positive
+from ehservo.control.space import Parameter, SearchSpace
 
 __all__ = [
     "SMC",
@@ -216,6 +217,9 @@ class SMC(Controller):
     code: ClassVar[int] = CTRL_SMC
     signal_names: ClassVar[tuple[str, ...]] = ("s", "u_eq", "u_reach")
     n_state: ClassVar[int] = 0
+    search_space: ClassVar[SearchSpace] = SearchSpace((  # docs/tuning.md; phi only with a boundary layer
+        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("eps", 1.0, 1e6),
+        Parameter("k", 1.0, 3e3), Parameter("phi", 0.1, 1e4)), unless=(("phi", "switching", "sign"),))
 
     def __post_init__(self) -> None:
         c1, c2 = _check_surface(self.c1, self.c2)
@@ -315,6 +319,9 @@ class SuperTwistingSMC(Controller):
     code: ClassVar[int] = CTRL_STSMC
     signal_names: ClassVar[tuple[str, ...]] = ("s", "v", "u_eq", "u_reach")
     n_state: ClassVar[int] = 1
+    search_space: ClassVar[SearchSpace] = SearchSpace((
+        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("k1", 1.0, 1e4),
+        Parameter("k2", 10.0, 1e7), Parameter("k3", 1.0, 3e3)))
 
     def __post_init__(self) -> None:
         c1, c2 = _check_surface(self.c1, self.c2)
@@ -424,6 +431,9 @@ class IntegralSMC(Controller):
     code: ClassVar[int] = CTRL_ISMC
     signal_names: ClassVar[tuple[str, ...]] = ("s", "s0", "u_eq", "u_reach")
     n_state: ClassVar[int] = 2
+    search_space: ClassVar[SearchSpace] = SearchSpace((
+        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("k", 1.0, 3e3),
+        Parameter("eps", 1.0, 1e6), Parameter("phi", 0.1, 1e4)))
 
     def __post_init__(self) -> None:
         c1, c2 = _check_surface(self.c1, self.c2)
@@ -534,6 +544,9 @@ class TerminalSMC(Controller):
     code: ClassVar[int] = CTRL_TSMC
     signal_names: ClassVar[tuple[str, ...]] = ("s", "sigma", "u_eq", "u_reach")
     n_state: ClassVar[int] = 0
+    search_space: ClassVar[SearchSpace] = SearchSpace((
+        Parameter("lam", 2.0, 500.0), Parameter("beta", 1.0, 1e5), Parameter("gamma", 1.05, 1.95, "linear"),
+        Parameter("eta", 1.0, 1e6), Parameter("phi", 1e-3, 10.0)))
 
     def __post_init__(self) -> None:
         _set(self, "lam", check_positive("lam", self.lam))

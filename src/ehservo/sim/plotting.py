@@ -5,19 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ehservo.core.plot import pyplot
+
 if TYPE_CHECKING:  # pragma: no cover
     from ehservo.sim.simulation import SimulationResult
 
 __all__ = ["plot_response"]
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_response(result: "SimulationResult", path: str | Path | None = None, *, title: str | None = None):
@@ -26,7 +19,7 @@ def plot_response(result: "SimulationResult", path: str | Path | None = None, *,
     Controller internals ``s`` or ``p`` get a fourth panel when present.
     Returns the figure (closed after saving when ``path`` is given).
     """
-    plt = _pyplot()
+    plt = pyplot()
     extra = [name for name in ("s", "p") if name in result.signals]
     n = 3 + (1 if extra else 0)
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 0.6), sharex=True, constrained_layout=True)

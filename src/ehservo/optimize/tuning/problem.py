@@ -1,0 +1,566 @@
+"""Tuning problems: a vector of parameters -> a controller -> closed-loop runs -> a cost.
+
+A :class:`TuningProblem` turns a vector of controller parameters into a number:
+it builds the controller (:meth:`TuningProblem.to_controller`), simulates it on
+every scenario (a reference and a duration) and sums a tracking-error index
+over the scenarios (spec section 6). :func:`make_problem` builds the standard
+problem of any controller from the search space the controller class declares
+(``search_space``, :mod:`ehservo.control.space`).
+
+Cost
+----
+For a candidate ``x`` and scenarios ``s`` with weights ``w_s``::
+
+    J(x) = sum_s w_s * ( I_s + w_os * OS_s + w_tv * TV_s )
+
+* ``I_s`` the error index of the run, ``e = r - y`` in metres
+  (:func:`ehservo.analysis.metrics.iae` or :func:`ehservo.analysis.metrics.itae`, trapezoid rule):
+  ``"iae"``: ``int |e| dt`` [m s]; ``"itae"``: ``int t |e| dt`` [m s^2] with
+  ``t`` measured from the start of the run (not from the step instant);
+* ``OS_s`` the overshoot [m] of a step-like reference: the largest excursion
+  of ``y`` beyond the final value in the direction of the step, 0 if none,
+  taken from ``y`` directly; 0 for a sine;
+* ``TV_s`` the total variation of the command ``sum |u[k+1] - u[k]|`` [V]
+  (:func:`ehservo.analysis.metrics.total_variation`), a chattering penalty;
+* ``w_os`` [s for IAE] and ``w_tv`` [m s / V for IAE] are the optional weights
+  ``overshoot_weight`` and ``tv_weight`` (default 0: the pure error index).
+
+Infeasible candidates get the finite ``penalty`` (default 1e3, far above any
+cost a run can reach: the actuator limit bounds the speed of the cylinder to
+``Kv u0 / Kf``, about 0.23 m/s on Table 1, so a 10 s IAE stays below 12 m s)
+and never NaN: a controller whose constructor or design raises ``ValueError``
+(non-Hurwitz ...) is not simulated, a run the loop reports as failed
+(non-finite state) and a non-finite cost are penalised. The feasible candidates of a population are
+simulated as one batch per scenario (``simulate_batch(..., log=False)``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from functools import partial
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ehservo.analysis import metrics as _metrics
+from ehservo.control import CONTROLLERS, Controller
+from ehservo.control.space import Parameter, class_defaults
+from ehservo.core.checks import check_finite
+from ehservo.model.base import Plant
+from ehservo.model.linear import Linear3Plant
+from ehservo.model.parameters import SystemParameters
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import Estimator
+from ehservo.sim.signals import Reference, Sine, Step
+
+__all__ = [
+    "INDICES",
+    "Scenario",
+    "CostBreakdown",
+    "TuningProblem",
+    "paper_scenarios",
+    "validation_scenarios",
+    "tunable_controllers",
+    "make_problem",
+]
+
+#: selectable error indices of the cost
+INDICES: tuple[str, ...] = ("iae", "itae")
+
+_INFEASIBLE_ERRORS = (ValueError, ArithmeticError)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop run of the cost: a reference, its duration and a weight.
+
+    Parameters
+    ----------
+    reference : Reference
+        Position reference (:mod:`ehservo.sim.signals`), metres.
+    duration : float
+        Run length [s], > 0 (a multiple of the problem's ``ts``).
+    weight : float
+        Factor of this scenario's term in the cost, > 0.
+    name : str, optional
+        Label in tables; default the reference's spec string.
+
+    Examples
+    --------
+    >>> Scenario(Step(0.02, at=1.0), duration=5.0).name
+    'step:final=0.02m,at=1s,initial=0m'
+    """
+
+    reference: Reference
+    duration: float = 10.0
+    weight: float = 1.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.reference, Reference):
+            raise ValueError(f"reference: must be an ehservo.sim.signals reference (got {self.reference!r})")
+        duration = check_finite("duration", self.duration)
+        if not duration > 0:
+            raise ValueError(f"duration: must be > 0 (got {duration!r})")
+        weight = check_finite("weight", self.weight)
+        if not weight > 0:
+            raise ValueError(f"weight: must be > 0 (got {weight!r})")
+        object.__setattr__(self, "duration", duration)
+        object.__setattr__(self, "weight", weight)
+        if not self.name:
+            object.__setattr__(self, "name", self.reference.spec())
+
+
+def paper_scenarios(duration: float = 10.0) -> tuple[Scenario, Scenario]:
+    """The paper's two test signals: 20 mm step at 1 s and 20 mm / 0.4 pi rad/s sine.
+
+    Parameters
+    ----------
+    duration : float
+        Length of each run [s]; the paper's is 10 s. Shorter runs make tuning
+        faster (the step at 1 s needs ``duration > 1``).
+    """
+    return (
+        Scenario(Step(0.02, at=1.0), duration=duration, name="step 20 mm"),
+        Scenario(Sine(amplitude=0.02, omega=0.4 * math.pi), duration=duration,
+                 name="sine 20 mm 0.4pi rad/s"),
+    )
+
+
+def validation_scenarios(duration: float = 10.0) -> tuple[Scenario, Scenario]:
+    """Two scenarios outside the tuning set: 30 mm step at 1 s, 20 mm / 0.2 pi rad/s sine."""
+    return (
+        Scenario(Step(0.03, at=1.0), duration=duration, name="step 30 mm"),
+        Scenario(Sine(amplitude=0.02, omega=0.2 * math.pi), duration=duration,
+                 name="sine 20 mm 0.2pi rad/s"),
+    )
+
+
+@dataclass(frozen=True)
+class CostBreakdown:
+    """The cost of a batch of candidates, term by term.
+
+    Attributes
+    ----------
+    total : ndarray, shape (n,)
+        The cost ``J`` of each candidate (``penalty`` where infeasible).
+    index, overshoot, tv : dict of str to ndarray, shape (n,)
+        Per scenario name: error index, overshoot [m], control total variation
+        [V] (NaN where the candidate was not simulated or the run failed).
+    feasible : ndarray of bool, shape (n,)
+        Controller built and designed without error.
+    failed : ndarray of bool, shape (n,)
+        Feasible but a run failed or gave a non-finite cost.
+    n_runs : int
+        Closed-loop runs executed (feasible candidates times scenarios).
+    sim_time : float
+        Wall time spent inside ``simulate_batch`` [s].
+    """
+
+    total: NDArray[np.float64]
+    index: dict[str, NDArray[np.float64]]
+    overshoot: dict[str, NDArray[np.float64]]
+    tv: dict[str, NDArray[np.float64]]
+    feasible: NDArray[np.bool_]
+    failed: NDArray[np.bool_]
+    n_runs: int
+    sim_time: float
+
+    @property
+    def penalised(self) -> NDArray[np.bool_]:
+        """Candidates that got the penalty."""
+        return ~self.feasible | self.failed
+
+
+def _overshoot(reference: Reference, y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Overshoot [m] of each row of ``y`` beyond a step-like reference's final value."""
+    final = reference.final_value
+    if final is None:
+        return np.zeros(y.shape[0])
+    initial = float(getattr(reference, "initial", 0.0))
+    direction = 1.0 if final >= initial else -1.0
+    with np.errstate(invalid="ignore"):
+        return np.maximum(np.max((y - final) * direction, axis=-1), 0.0)
+
+
+# --------------------------------------------------------------------------- the problem
+@dataclass(frozen=True)
+class TuningProblem:
+    """A controller-tuning problem: parameters, plant, scenarios and cost.
+
+    Parameters
+    ----------
+    controller : str
+        Controller name in :data:`ehservo.control.CONTROLLERS`.
+    parameters : sequence of Parameter
+        The tuned parameters, in the order of the vector ``x``.
+    plant : Plant
+        The plant simulated (default the third-order linear model).
+    scenarios : sequence of Scenario
+        The runs whose terms are summed (default :func:`paper_scenarios`).
+    index : {"iae", "itae"}
+        Error index of the cost (module docstring).
+    overshoot_weight, tv_weight : float
+        Weights ``w_os`` and ``w_tv`` (>= 0) of the overshoot [m] and of the
+        control total variation [V] terms.
+    fixed : mapping, optional
+        Controller gains that are not tuned (e.g. ``{"switching": "sat"}``).
+    gains_map : callable, optional
+        ``gains_map(values) -> gains`` turns the dict ``{parameter name: value}``
+        into controller gains (e.g. closed-loop poles into a gain vector);
+        default: the parameters are gains. May raise ``ValueError`` for an
+        infeasible candidate.
+    ts : float
+        Controller period [s].
+    estimator, daq : optional
+        State source and data-acquisition path (default: the plant's own).
+    model : SystemParameters, optional
+        Nominal design model of the controller (default the plant's parameters).
+    substeps : int, optional
+        Integrator sub-steps for nonlinear plants (default the plant's).
+    noise_seed : int
+        Seed of the sensor noise, the same for every candidate and call (common
+        random numbers: candidates see the same noise, results are repeatable).
+    penalty : float
+        Cost of an infeasible candidate, finite and > 0.
+    """
+
+    controller: str
+    parameters: tuple[Parameter, ...]
+    plant: Plant = field(default_factory=Linear3Plant)
+    scenarios: tuple[Scenario, ...] = field(default_factory=paper_scenarios)
+    index: str = "iae"
+    overshoot_weight: float = 0.0
+    tv_weight: float = 0.0
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    gains_map: Callable[[dict[str, float]], Mapping[str, Any]] | None = field(default=None, compare=False)
+    ts: float = 1e-3
+    estimator: Estimator | None = None
+    daq: Daq | None = None
+    model: SystemParameters | None = None
+    substeps: int | None = None
+    noise_seed: int = 0
+    penalty: float = 1e3
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ValueError(
+                f"controller: unknown controller {self.controller!r}; known: {', '.join(sorted(CONTROLLERS))}"
+            )
+        params = tuple(self.parameters)
+        if not params or not all(isinstance(p, Parameter) for p in params):
+            raise ValueError("parameters: need at least one ehservo.control.space.Parameter")
+        names = [p.name for p in params]
+        if len(set(names)) != len(names):
+            raise ValueError(f"parameters: names must be unique (got {names})")
+        object.__setattr__(self, "parameters", params)
+        if not isinstance(self.plant, Plant):
+            raise ValueError(f"plant: must be an ehservo.model.linear.Plant (got {self.plant!r})")
+        scen = tuple(self.scenarios)
+        if not scen or not all(isinstance(s, Scenario) for s in scen):
+            raise ValueError("scenarios: need at least one ehservo.optimize.tuning.Scenario")
+        if len({s.name for s in scen}) != len(scen):
+            raise ValueError("scenarios: names must be unique")
+        object.__setattr__(self, "scenarios", scen)
+        if self.index not in INDICES:
+            raise ValueError(f"index: must be one of {', '.join(INDICES)} (got {self.index!r})")
+        for name in ("overshoot_weight", "tv_weight"):
+            value = check_finite(name, getattr(self, name))
+            if value < 0:
+                raise ValueError(f"{name}: must be >= 0 (got {value!r})")
+            object.__setattr__(self, name, value)
+        penalty = check_finite("penalty", self.penalty)
+        if not penalty > 0:
+            raise ValueError(f"penalty: must be > 0 (got {penalty!r})")
+        object.__setattr__(self, "penalty", penalty)
+        ts = check_finite("ts", self.ts)
+        if not ts > 0:
+            raise ValueError(f"ts: must be > 0 (got {ts!r})")
+        object.__setattr__(self, "ts", ts)
+        fixed = dict(self.fixed)
+        clash = sorted(set(fixed) & set(names))
+        if clash and self.gains_map is None:
+            raise ValueError(f"fixed: {', '.join(clash)} is also a tuned parameter")
+        object.__setattr__(self, "fixed", MappingProxyType(fixed))
+        if self.gains_map is not None and not callable(self.gains_map):
+            raise ValueError("gains_map: must be callable or None")
+        if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, (int, np.integer)) \
+                or self.noise_seed < 0:
+            raise ValueError(f"noise_seed: must be an int >= 0 (got {self.noise_seed!r})")
+
+    # ----------------------------------------------------------------- the vector
+    @property
+    def dim(self) -> int:
+        """Number of tuned parameters."""
+        return len(self.parameters)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the tuned parameters, in vector order."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def bounds(self) -> NDArray[np.float64]:
+        """Physical bounds, shape ``(dim, 2)``."""
+        return np.array([(p.low, p.high) for p in self.parameters])
+
+    @property
+    def unit_bounds(self) -> list[tuple[float, float]]:
+        """The search box of the optimizers, ``[(-1, 1)] * dim``."""
+        return [(-1.0, 1.0)] * self.dim
+
+    def from_unit(self, Z: ArrayLike) -> NDArray[np.float64]:
+        """Physical parameters of unit coordinates, shape ``(..., dim)``."""
+        Z = np.asarray(Z, dtype=float)
+        if Z.shape[-1:] != (self.dim,):
+            raise ValueError(f"Z: last axis must have length dim = {self.dim} (got shape {Z.shape})")
+        return np.stack([p.from_unit(Z[..., j]) for j, p in enumerate(self.parameters)], axis=-1)
+
+    def to_unit(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Unit coordinates of physical parameters, shape ``(..., dim)``."""
+        X = np.asarray(X, dtype=float)
+        if X.shape[-1:] != (self.dim,):
+            raise ValueError(f"X: last axis must have length dim = {self.dim} (got shape {X.shape})")
+        return np.stack([p.to_unit(X[..., j]) for j, p in enumerate(self.parameters)], axis=-1)
+
+    def gains(self, x: ArrayLike) -> dict[str, Any]:
+        """Controller gains of a parameter vector ``x`` (fixed gains included)."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size != self.dim:
+            raise ValueError(f"x: must have dim = {self.dim} values (got {x.size})")
+        values = {p.name: float(v) for p, v in zip(self.parameters, x)}
+        mapped = dict(self.gains_map(values)) if self.gains_map is not None else values
+        return {**self.fixed, **mapped}
+
+    def to_controller(self, x: ArrayLike) -> Controller:
+        """The controller of parameter vector ``x``; ``ValueError`` if infeasible."""
+        return CONTROLLERS[self.controller].from_gains(self.gains(x))
+
+    def default_controller(self) -> Controller:
+        """The controller with its hand-set default gains (plus ``fixed``)."""
+        return CONTROLLERS[self.controller].from_gains(dict(self.fixed))
+
+    # ----------------------------------------------------------------- simulation
+    @property
+    def design_model(self) -> SystemParameters:
+        """The nominal model the controllers are designed on."""
+        return self.model if self.model is not None else self.plant.params
+
+    def _feasible(self, controller: Controller) -> bool:
+        model = self.design_model
+        try:
+            controller.pack(model)
+            controller.initial_state(model)
+        except _INFEASIBLE_ERRORS:
+            return False
+        return True
+
+    def _simulate(self, scen: Scenario, pool: "_Pool", estimator, daq):
+        """``simulate_batch`` of the pool's valid controllers on one scenario (``None`` if none).
+
+        Designs are checked lazily: the batch is packed by simulate_batch; only if
+        that raises (a candidate's design is invalid) is every candidate checked
+        on its own and the batch retried without the infeasible ones.
+        """
+        from ehservo.sim.simulation import simulate_batch
+
+        while pool.valid:
+            t0 = time.perf_counter()
+            try:
+                batch = simulate_batch(
+                    self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
+                    substeps=self.substeps, estimator=estimator, daq=daq, model=self.model,
+                    rng=int(self.noise_seed), log=False,
+                )
+            except _INFEASIBLE_ERRORS:
+                if pool.checked:
+                    raise  # not a candidate's fault
+                pool.check(self._feasible)
+                continue
+            return batch, time.perf_counter() - t0
+        return None, 0.0
+
+    def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True) -> CostBreakdown:
+        """Cost of given controller objects (``None`` = infeasible), term by term.
+
+        Every feasible controller is simulated on each scenario in one
+        ``simulate_batch`` call per scenario. With ``all_terms=False`` (the
+        optimizers' fast path) the overshoot and total-variation terms are only
+        computed when their weight is non-zero (NaN in the breakdown otherwise);
+        the total is the same.
+        """
+        pool = _Pool(list(controllers))
+        n = len(pool.controllers)
+        total = np.zeros(n)
+        failed = np.zeros(n, dtype=bool)
+        index: dict[str, NDArray[np.float64]] = {}
+        overshoot: dict[str, NDArray[np.float64]] = {}
+        tv: dict[str, NDArray[np.float64]] = {}
+        sim_time = 0.0
+        n_runs = 0
+        index_fn = _metrics.iae if self.index == "iae" else _metrics.itae
+        want_os = all_terms or self.overshoot_weight > 0.0
+        want_tv = all_terms or self.tv_weight > 0.0
+        estimator = self.estimator if self.estimator is not None else self.plant.default_estimator()
+        daq = self.daq if self.daq is not None else self.plant.default_daq()
+        for scen in self.scenarios:
+            idx_s, os_s, tv_s = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+            batch, elapsed = self._simulate(scen, pool, estimator, daq)
+            if batch is not None:
+                sim_time += elapsed
+                n_runs += len(pool.valid)
+                idx = pool.idx
+                i_v, os_v, tv_v, bad = _batch_terms(batch, scen.reference, index_fn, want_os, want_tv)
+                idx_s[idx] = i_v
+                if want_os:
+                    os_s[idx] = os_v
+                if want_tv:
+                    tv_s[idx] = tv_v
+                failed[idx[bad]] = True
+            index[scen.name], overshoot[scen.name], tv[scen.name] = idx_s, os_s, tv_s
+            term = idx_s.copy()
+            with np.errstate(invalid="ignore", over="ignore"):
+                if self.overshoot_weight > 0.0:
+                    term += self.overshoot_weight * os_s
+                if self.tv_weight > 0.0:
+                    term += self.tv_weight * tv_s
+                total += scen.weight * term
+        feasible = pool.feasible
+        failed |= feasible & ~np.isfinite(total)
+        total = np.where(feasible & ~failed, total, self.penalty)
+        return CostBreakdown(total=total, index=index, overshoot=overshoot, tv=tv,
+                             feasible=feasible, failed=failed, n_runs=n_runs, sim_time=sim_time)
+
+    def controllers(self, X: ArrayLike) -> list[Controller | None]:
+        """Controllers of the rows of ``X`` (physical), ``None`` where infeasible."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        out: list[Controller | None] = []
+        for x in X:
+            try:
+                out.append(self.to_controller(x))
+            except _INFEASIBLE_ERRORS:
+                out.append(None)
+        return out
+
+    def breakdown(self, X: ArrayLike, *, all_terms: bool = True) -> CostBreakdown:
+        """:meth:`evaluate` of the controllers of the rows of ``X`` (physical)."""
+        return self.evaluate(self.controllers(X), all_terms=all_terms)
+
+    def cost(self, X: ArrayLike) -> NDArray[np.float64] | float:
+        """The cost ``J`` of each row of ``X`` (physical parameters), shape ``(n,)``.
+
+        A single vector of shape ``(dim,)`` gives a float. Always finite:
+        infeasible candidates get ``penalty``.
+        """
+        X = np.asarray(X, dtype=float)
+        out = self.breakdown(X, all_terms=False).total
+        return float(out[0]) if X.ndim == 1 else out
+
+    def with_scenarios(self, scenarios: Sequence[Scenario]) -> "TuningProblem":
+        """The same problem on other scenarios (e.g. for validation)."""
+        return replace(self, scenarios=tuple(scenarios))
+
+    def describe(self) -> str:
+        """One line: controller, plant, index, parameters."""
+        ranges = ", ".join(f"{p.name} in [{p.low:g}, {p.high:g}]{' (log)' if p.scale == 'log' else ''}"
+                           for p in self.parameters)
+        return f"{self.controller} on {self.plant.name}, {self.index.upper()}; {ranges}"
+
+
+class _Pool:
+    """The candidates of one evaluation: which are feasible, and the valid ones to simulate."""
+
+    def __init__(self, controllers: list[Controller | None]) -> None:
+        self.controllers = controllers
+        self.feasible = np.array([c is not None for c in controllers], dtype=bool)
+        self.checked = False
+        self._select()
+
+    def _select(self) -> None:
+        self.valid = [c for c, ok in zip(self.controllers, self.feasible) if ok]
+        self.idx = np.flatnonzero(self.feasible)
+
+    def check(self, feasible: Callable[[Controller], bool]) -> None:
+        """Check every candidate's design on its own (once) and drop the infeasible ones."""
+        self.checked = True
+        self.feasible &= np.array([c is not None and feasible(c) for c in self.controllers])
+        self._select()
+
+
+def _batch_terms(batch, reference: Reference, index_fn, want_os: bool, want_tv: bool):
+    """Error index, overshoot, total variation of a batch's rows, NaN where a run failed; and the failures."""
+    e, u, y = batch.e, batch.u, batch.y
+    if batch.failed.any():  # failed rows are NaN from the failure on
+        keep = ~batch.failed[:, None]
+        e, u, y = np.where(keep, e, 0.0), np.where(keep, u, 0.0), np.where(keep, y, 0.0)
+    zeros = np.zeros(y.shape[0])
+    i_v = np.asarray(index_fn(batch.t, e), dtype=float)
+    os_v = _overshoot(reference, y) if want_os else zeros
+    tv_v = np.asarray(_metrics.total_variation(u), dtype=float) if want_tv else zeros
+    bad = batch.failed | ~np.isfinite(i_v) | ~np.isfinite(os_v) | ~np.isfinite(tv_v)
+    i_v[bad] = np.nan
+    if want_os:
+        os_v[bad] = np.nan
+    if want_tv:
+        tv_v[bad] = np.nan
+    return i_v, os_v, tv_v, bad
+
+
+# --------------------------------------------------------------------------- standard problems
+def tunable_controllers() -> tuple[str, ...]:
+    """Names of the registered controllers that declare a ``search_space``, sorted."""
+    return tuple(sorted(name for name, cls in CONTROLLERS.items() if cls.search_space is not None))
+
+
+def _mapped_gains(to_gains: Callable, model: SystemParameters, fixed: Mapping[str, Any],
+                  values: Mapping[str, float]) -> dict[str, Any]:
+    return to_gains(model, {**fixed, **values})
+
+
+def make_problem(controller: str, plant: Plant | None = None, *, duration: float = 10.0,
+                 scenarios: Sequence[Scenario] | None = None, fixed: Mapping[str, Any] | None = None,
+                 **options: Any) -> TuningProblem:
+    """The standard tuning problem of a controller, from the class's ``search_space``.
+
+    Parameters
+    ----------
+    controller : str
+        A name in :data:`ehservo.control.CONTROLLERS` whose class declares a
+        ``search_space`` (:func:`tunable_controllers`).
+    plant : Plant, optional
+        Default the third-order linear model.
+    duration : float
+        Length of each of :func:`paper_scenarios` [s] (ignored with ``scenarios``).
+    scenarios : sequence of Scenario, optional
+    fixed : mapping, optional
+        Gains (or, for a mapped space such as the DSVSC's poles, space
+        parameters and ``fixable`` gains) that are not tuned. A fixed
+        ``switching`` of the SMC selects whether ``phi`` is tuned.
+    **options
+        Further :class:`TuningProblem` fields (``index``, ``model``, ``estimator`` ...).
+    """
+    cls = CONTROLLERS.get(controller)
+    if cls is None or cls.search_space is None:
+        raise ValueError(
+            f"controller: no tuning problem for {controller!r}; known: {', '.join(tunable_controllers())}"
+        )
+    space = cls.search_space
+    plant = plant if plant is not None else Linear3Plant()
+    fixed = dict(fixed or {})
+    tuned = space.tuned(fixed, class_defaults(cls))
+    scen = tuple(scenarios) if scenarios is not None else paper_scenarios(duration)
+    if space.to_gains is None:
+        return TuningProblem(controller, tuned, plant=plant, scenarios=scen, fixed=fixed, **options)
+    unknown = sorted(set(fixed) - set(space.names) - set(space.fixable))
+    if unknown:
+        raise ValueError(f"fixed: {', '.join(unknown)} cannot be fixed in the {controller} problem; "
+                         f"use {', '.join(space.names)} or {', '.join(space.fixable)}")
+    model = options.get("model") or plant.params
+    ctrl_fixed = {k: v for k, v in fixed.items() if k in space.fixable}
+    return TuningProblem(controller, tuned, plant=plant, scenarios=scen, fixed=ctrl_fixed,
+                         gains_map=partial(_mapped_gains, space.to_gains, model, fixed), **options)
