@@ -24,7 +24,8 @@ from ehservo.cli import main
 from ehservo.study.claims import check_claims
 from ehservo.study.output import MARKER
 from ehservo.study.run import Study, resolve_controllers, run_metrics
-from ehservo.study.scenarios import METRICS, load_scenarios, load_tuned, parse_scenarios
+from ehservo.analysis.vocabulary import METRICS
+from ehservo.study.scenarios import load_scenarios, load_tuned, parse_scenarios
 
 DATA = Path(__file__).parent / "data"
 SMALL = DATA / "reproduce_small.toml"

@@ -66,7 +66,7 @@ from numba import njit
 from ehservo.control.dsvsc_design import DSVSCDesign, design_dsvsc, error_model
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_finite, check_positive
-from ehservo.control.poles import DSVSC_SPACE
+from ehservo.control.poles import DSVSC_SPACE, hydraulic_poles, place
 from ehservo.control.space import SearchSpace
 
 __all__ = [
@@ -385,16 +385,8 @@ class DSVSC(Controller):
     # ------------------------------------------------------------ constructors
     @staticmethod
     def gains_from_poles(model: SystemParameters, poles: Sequence[complex]) -> np.ndarray:
-        """``k`` with ``eig(A - B k^T) = poles`` on the error model (``scipy.signal.place_poles``)."""
-        from scipy.signal import place_poles
-
-        A, B = error_model(model.a2, model.a3, model.b)
-        poles = np.asarray(poles, dtype=np.complex128)
-        if poles.size != 3 or not np.all(np.isfinite(poles)):
-            raise ValueError(f"poles: need 3 finite values (got {poles.tolist()})")
-        if np.any(poles.real >= 0.0):
-            raise ValueError(f"poles: must have negative real parts (got {poles.tolist()})")
-        return place_poles(A, B[:, None], poles).gain_matrix[0]
+        """``k`` with ``eig(A - B k^T) = poles`` on the error model (:func:`ehservo.control.poles.place`)."""
+        return place(*error_model(model.a2, model.a3, model.b), poles)
 
     @classmethod
     def from_poles(
@@ -417,9 +409,7 @@ class DSVSC(Controller):
     @staticmethod
     def hydraulic_poles(lam: float, zeta: float, model: SystemParameters) -> list[complex]:
         """``[-lam, omega_h (-zeta +/- j sqrt(1 - zeta^2))]``: a real pole plus a damped hydraulic pair."""
-        w = model.omega_h
-        s = math.sqrt(1.0 - zeta * zeta)
-        return [complex(-lam), complex(-zeta * w, s * w), complex(-zeta * w, -s * w)]
+        return hydraulic_poles(lam, zeta, model)
 
     @classmethod
     def paper_preset(cls, model: SystemParameters | None = None, **gains: float) -> "DSVSC":

@@ -443,15 +443,6 @@ def _execute(prep: _Prepared, n_log: int, log_full: bool) -> dict[str, np.ndarra
 
 
 # --------------------------------------------------------------------------- results
-def _metric_keys(cls) -> list[str]:
-    """JSON keys of a metrics result class (its ``to_dict`` keys)."""
-    from dataclasses import fields as dc_fields
-
-    names = [f.name for f in dc_fields(cls)]
-    probe = cls(**dict.fromkeys(names, float("nan")))
-    return list(probe.to_dict())
-
-
 @dataclass(frozen=True)
 class SimulationResult:
     """One closed-loop run.
@@ -504,28 +495,9 @@ class SimulationResult:
         whole record when it holds a single period: ``metrics.sine_fit_start``);
         tracking and effort metrics are always present.
         """
-        from ehservo.analysis import metrics as m
+        from ehservo.analysis.select import reference_metrics
 
-        out: dict[str, float | None] = {}
-        kind = getattr(self.reference, "kind", None)
-        if kind in ("step", "smoothstep"):
-            keys, compute = m.StepMetrics, lambda: m.step_metrics(
-                self.t, self.y, final_value=self.reference.final_value, t0=self.reference.at, band=band)
-        elif kind == "sine":
-            start = m.sine_fit_start(float(self.t[0]), float(self.t[-1]), self.reference.omega)
-            keys, compute = m.SineMetrics, lambda: m.sine_metrics(
-                self.t, self.y, amplitude=self.reference.amplitude, omega=self.reference.omega,
-                phase=self.reference.phase, t_start=start)
-        else:
-            keys, compute = None, None
-        if compute is not None:
-            try:
-                out.update(compute().to_dict())
-            except ValueError:  # record too short for the metric (e.g. less than one period)
-                out.update(dict.fromkeys(_metric_keys(keys)))
-        out.update(m.tracking_metrics(self.t, self.e).to_dict())
-        out.update(m.effort_metrics(self.t, self.u, cutoff_hz=cutoff_hz).to_dict())
-        return out
+        return reference_metrics(self.t, self.y, self.u, self.e, self.reference, band=band, cutoff_hz=cutoff_hz)
 
     def plot(self, path: str | Path | None = None, *, title: str | None = None):
         """Reference vs output [mm], error [mm] and control [V]; saved to ``path`` if given."""

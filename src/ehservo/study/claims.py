@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
-from ehservo.study.scenarios import METRICS, Case, ClaimSettings
+from ehservo.analysis.vocabulary import METRICS
+from ehservo.study.scenarios import Case, ClaimSettings
 
 __all__ = ["Comparison", "Verdict", "Claim", "ClaimContext", "ClaimSpec", "CLAIMS", "check_claims"]
 

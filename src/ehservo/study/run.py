@@ -3,28 +3,22 @@
 Pipeline step 1 of ``ehservo reproduce`` (:mod:`ehservo.study.report`):
 ``resolve_controllers`` merges tuned gains and overrides, ``run_study``
 simulates every case with every compared controller and records a
-:class:`RunRecord` with the report's metrics (``scenarios.METRICS`` keys).
+:class:`RunRecord` with the report's metrics (``ehservo.analysis.vocabulary.METRICS`` keys).
 
-Metric conventions (spec section 7, ``docs/reproduce.md``): step times are
-durations from the step instant t0, and the ``*_abs_s`` keys add t0 back as
-the paper's Table 4 and section 5 print them; the sine fit uses the whole
-periods after the first one (or the whole record when it holds only one
-period, as the paper's 0.2 pi rad/s sine in 10 s does).
+The metric conventions (step times from t0, the ``*_abs_s`` keys, the sine
+fit window) are those of :mod:`ehservo.analysis.vocabulary`.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-import numpy as np
-
-from ehservo.analysis import metrics as _m
+from ehservo.analysis.vocabulary import METRICS, complete_metrics, study_metrics
 from ehservo.control import Controller, make_controller
-from ehservo.study.scenarios import METRICS, Case, ScenarioSet, TunedEntry, load_tuned
+from ehservo.study.scenarios import Case, ScenarioSet, TunedEntry, load_tuned
 
 __all__ = [
     "RunRecord",
@@ -58,7 +52,7 @@ class RunRecord:
         True if the state became non-finite.
     fail_time : float or None
     metrics : dict
-        JSON metric key (``scenarios.METRICS``) -> value, ``None`` where undefined.
+        JSON metric key (``analysis.vocabulary.METRICS``) -> value, ``None`` where undefined.
     """
 
     case: Case
@@ -134,77 +128,22 @@ def resolve_controllers(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry]
     return out
 
 
-def _sine_window(duration: float, omega: float) -> float | None:
-    """Start of the sine fit (``metrics.sine_fit_start`` on a run from 0 s)."""
-    return _m.sine_fit_start(0.0, duration, omega)
-
-
 def run_metrics(result, case: Case) -> dict[str, float | None]:
-    """The report's metrics (``scenarios.METRICS`` keys) of one run, in JSON units.
+    """The report's metrics (``METRICS`` keys) of one run, in JSON units.
 
     Parameters
     ----------
     result : SimulationResult
     case : Case
-        Supplies the reference, the settling band and the run length.
+        Supplies the reference and the settling band.
     """
-    out: dict[str, float | None] = dict.fromkeys(METRICS)
-    t, y, u, e = result.t, result.y, result.u, result.e
-    ref = case.reference
-    if case.kind == "sine":
-        start = _sine_window(case.duration, ref.omega)
-        if start is not None:
-            sm = _m.sine_metrics(t, y, amplitude=ref.amplitude, omega=ref.omega, phase=ref.phase,
-                                 t_start=start)
-            out["amplitude_attenuation_pct"] = sm.amplitude_attenuation_pct
-            out["amplitude_error_pct"] = abs(sm.amplitude_attenuation_pct)
-            out["phase_lag_deg"] = sm.phase_lag_deg
-    else:
-        st = _m.step_metrics(t, y, final_value=ref.final_value, t0=ref.at, initial_value=ref.initial,
-                             band=case.band)
-        d = st.to_dict()
-        out.update({k: d[k] for k in ("rise_time_s", "peak_time_s", "overshoot_pct", "settling_time_s",
-                                      "steady_state_value_m", "steady_state_error_m")})
-        sse = d["steady_state_error_m"]
-        out["steady_state_abs_error_m"] = None if sse is None else abs(sse)
-        for k in ("rise_time", "peak_time", "settling_time"):
-            v = d[f"{k}_s"]
-            out[f"{k}_abs_s"] = None if v is None else ref.at + v  # absolute, as the paper prints
-    out.update({k: v for k, v in _m.tracking_metrics(t, e).to_dict().items() if k in out})
-    out.update(_m.effort_metrics(t, u).to_dict())
-    tail = t >= t[0] + 0.8 * (t[-1] - t[0])
-    out["steady_total_variation_v"] = float(_m.total_variation(u[tail]))
-    if case.kind == "step":
-        out["output_steady_variation_m"] = float(_m.total_variation(y[tail]))
-    clamped = result.signals.get("clamped")
-    out["clamp_share_pct"] = None if clamped is None else 100.0 * float(np.mean(clamped))
-    return {k: (None if v is None or not math.isfinite(float(v)) else float(v)) for k, v in out.items()}
-
-
-def _complete(values: Mapping[str, float | None], case: Case) -> dict[str, float | None]:
-    """Fill derived keys both ways (durations <-> absolute times, |error| from values)."""
-    out = dict(values)
-    ref = case.reference
-    if case.kind == "step":
-        for k in ("rise_time", "peak_time", "settling_time"):
-            dur, ab = f"{k}_s", f"{k}_abs_s"
-            if out.get(dur) is None and out.get(ab) is not None:
-                out[dur] = out[ab] - ref.at
-            if out.get(ab) is None and out.get(dur) is not None:
-                out[ab] = out[dur] + ref.at
-        if out.get("steady_state_error_m") is None and out.get("steady_state_value_m") is not None:
-            out["steady_state_error_m"] = ref.final_value - out["steady_state_value_m"]
-        sse = out.get("steady_state_error_m")
-        if out.get("steady_state_abs_error_m") is None:
-            out["steady_state_abs_error_m"] = None if sse is None else abs(sse)
-    elif out.get("amplitude_error_pct") is None and out.get("amplitude_attenuation_pct") is not None:
-        out["amplitude_error_pct"] = abs(out["amplitude_attenuation_pct"])
-    return out
+    return study_metrics(result.t, result.y, result.u, result.e, case.reference, band=case.band,
+                         clamped=result.signals.get("clamped"))
 
 
 def paper_metrics(case: Case, label: str) -> dict[str, float | None]:
     """The paper's published values of a case and controller, with the derived keys."""
-    return _complete(case.paper.get(label, {}), case)
+    return complete_metrics(case.paper.get(label, {}), case.reference)
 
 
 def our_metrics(study: Study, case: Case, label: str) -> dict[str, float | None]:
@@ -212,7 +151,7 @@ def our_metrics(study: Study, case: Case, label: str) -> dict[str, float | None]
     run = study.run(case.id, label)
     if run is None or run.failed:
         return {}
-    return _complete(run.metrics, case)
+    return complete_metrics(run.metrics, case.reference)
 
 
 def short_name(case: Case) -> str:

@@ -68,6 +68,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Iterator, Mapping
 
+from ehservo.analysis.select import reference_kind
+from ehservo.analysis.vocabulary import METRICS, MetricDef
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import ESTIMATORS, Estimator, make_estimator
 from ehservo.model.base import Plant
@@ -77,8 +79,6 @@ from ehservo.core.units import parse_quantity
 
 __all__ = [
     "FORMAT",
-    "MetricDef",
-    "METRICS",
     "ControllerSpec",
     "Case",
     "TableSpec",
@@ -100,90 +100,7 @@ _STUDIES = ("simulation", "bench")
 
 
 # --------------------------------------------------------------------------- metric vocabulary
-@dataclass(frozen=True)
-class MetricDef:
-    """One metric of the report: how the paper's value is typed and how it is shown.
-
-    Attributes
-    ----------
-    key : str
-        Key in the report's JSON and in the table specs, with its unit suffix
-        (``phase_lag_deg``, ``rise_time_abs_s``).
-    paper_key : str
-        Key of the paper's value in a scenario file (``phase_lag``,
-        ``rise_time_abs``); ``None`` if the paper never reports it.
-    quantity : str or None
-        :mod:`ehservo.core.units` kind of the paper's value (a unit is then
-        required); ``None`` for percentages and indices (bare numbers).
-    to_json : float
-        Factor from the SI value of ``parse_quantity`` to the JSON unit of
-        ``key`` (``180/pi`` for degrees, 1 otherwise).
-    label : str
-        Row label in the tables.
-    unit : str
-        Display unit in the tables.
-    scale : float
-        Factor from the JSON unit to the display unit (1e3 for m -> mm).
-    applies : str
-        ``"sine"``, ``"step"`` or ``"any"``: which references have the metric.
-    """
-
-    key: str
-    paper_key: str | None
-    quantity: str | None
-    to_json: float
-    label: str
-    unit: str
-    scale: float
-    applies: str
-
-
-def _metric_table() -> Mapping[str, MetricDef]:
-    deg = 180.0 / math.pi
-    rows = [
-        # key, paper key, quantity, to_json, label, unit, scale, applies
-        ("amplitude_attenuation_pct", "amplitude_attenuation_pct", None, 1.0,
-         "Amplitude attenuation (%)", "%", 1.0, "sine"),
-        ("amplitude_error_pct", "amplitude_error_pct", None, 1.0,
-         "Amplitude error |attenuation| (%)", "%", 1.0, "sine"),
-        ("phase_lag_deg", "phase_lag", "angle", deg, "Phase lag (deg)", "deg", 1.0, "sine"),
-        ("steady_state_value_m", "steady_state_value", "length", 1.0,
-         "Steady-state value (mm)", "mm", 1e3, "step"),
-        ("steady_state_error_m", "steady_state_error", "length", 1.0,
-         "Steady-state error r - y (mm)", "mm", 1e3, "step"),
-        ("steady_state_abs_error_m", None, None, 1.0,
-         "|Steady-state error| (mm)", "mm", 1e3, "step"),
-        ("rise_time_s", "rise_time", "time", 1.0, "Rise time 10-90 % (s)", "s", 1.0, "step"),
-        ("rise_time_abs_s", "rise_time_abs", "time", 1.0,
-         "Rise: t0 + rise time (s)", "s", 1.0, "step"),
-        ("peak_time_s", "peak_time", "time", 1.0, "Peak time from t0 (s)", "s", 1.0, "step"),
-        ("peak_time_abs_s", "peak_time_abs", "time", 1.0,
-         "Peak time, absolute (s)", "s", 1.0, "step"),
-        ("overshoot_pct", "overshoot_pct", None, 1.0, "Overshoot (%)", "%", 1.0, "step"),
-        ("settling_time_s", "settling_time", "time", 1.0,
-         "Settling time from t0 (s)", "s", 1.0, "step"),
-        ("settling_time_abs_s", "settling_time_abs", "time", 1.0,
-         "Settling (adjust) time, absolute (s)", "s", 1.0, "step"),
-        ("rmse_m", "rmse", "length", 1.0, "RMS error (mm)", "mm", 1e3, "any"),
-        ("max_abs_error_m", "max_abs_error", "length", 1.0, "Max |error| (mm)", "mm", 1e3, "any"),
-        ("iae", None, None, 1.0, "IAE (mm s)", "mm s", 1e3, "any"),
-        ("itae", None, None, 1.0, "ITAE (mm s^2)", "mm s^2", 1e3, "any"),
-        ("control_total_variation_v", "control_total_variation", "voltage", 1.0,
-         "Control total variation (V)", "V", 1.0, "any"),
-        ("steady_total_variation_v", None, None, 1.0,
-         "Control total variation, last 20 % of the run (V)", "V", 1.0, "any"),
-        ("chattering_index", "chattering_index", None, 1.0,
-         "Chattering index (share of u power above 50 Hz)", "", 1.0, "any"),
-        ("clamp_share_pct", "clamp_share_pct", None, 1.0,
-         "Clamp share |u| = u0 (% of samples)", "%", 1.0, "any"),
-        ("output_steady_variation_m", None, None, 1.0,
-         "Output total variation after settling (mm)", "mm", 1e3, "step"),
-    ]
-    return MappingProxyType({r[0]: MetricDef(*r) for r in rows})
-
-
-#: every metric the report computes, by JSON key
-METRICS: Mapping[str, MetricDef] = _metric_table()
+# (ehservo.analysis.vocabulary.METRICS): the keys a scenario file may give the paper's values under
 _PAPER_KEYS: Mapping[str, MetricDef] = MappingProxyType(
     {m.paper_key: m for m in METRICS.values() if m.paper_key is not None}
 )
@@ -274,7 +191,7 @@ class Case:
     @property
     def kind(self) -> str:
         """``"sine"`` or ``"step"`` (a smoothed step counts as a step)."""
-        return "sine" if self.reference.kind == "sine" else "step"
+        return reference_kind(self.reference) or "step"
 
 
 @dataclass(frozen=True)
@@ -560,7 +477,7 @@ def _daq(ctx: _Ctx, key: str, value: Any) -> Daq:
 
 def _paper_values(ctx: _Ctx, key: str, value: Any, reference: Reference) -> dict[str, float]:
     table = _table(ctx, key, value)
-    kind = "sine" if reference.kind == "sine" else "step"
+    kind = reference_kind(reference) or "step"
     out: dict[str, float] = {}
     for name, raw in table.items():
         where = f"{key}.{name}"

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 from ehservo.analysis.metrics import sine_fit_start
+from ehservo.analysis.vocabulary import METRICS
 from ehservo.study.claims import Claim
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
-from ehservo.study.scenarios import METRICS
 
 __all__ = ["TableData", "paper_tables", "effort_table", "metrics_table", "gains_table", "claims_table",
            "report_notes"]

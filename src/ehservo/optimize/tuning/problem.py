@@ -48,6 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ehservo.analysis import metrics as _metrics
+from ehservo.analysis.select import reference_kind
 from ehservo.control import CONTROLLERS, Controller
 from ehservo.control.space import Parameter, class_defaults
 from ehservo.core.checks import check_finite
@@ -179,9 +180,9 @@ class CostBreakdown:
 
 def _overshoot(reference: Reference, y: NDArray[np.float64]) -> NDArray[np.float64]:
     """Overshoot [m] of each row of ``y`` beyond a step-like reference's final value."""
-    final = reference.final_value
-    if final is None:
+    if reference_kind(reference) != "step":
         return np.zeros(y.shape[0])
+    final = reference.final_value
     initial = float(getattr(reference, "initial", 0.0))
     direction = 1.0 if final >= initial else -1.0
     with np.errstate(invalid="ignore"):
