@@ -50,7 +50,7 @@ import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ehservo.sim import simulation  # noqa: E402
-from ehservo.model.linear import make_plant  # noqa: E402
+from ehservo.model.registry import make_plant  # noqa: E402
 from ehservo.optimize.tuning import make_problem, tune  # noqa: E402
 
 
