@@ -36,6 +36,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.model.bench import BenchPlant, bench_rhs
 from ehservo.control import PID
 from ehservo.sim.signals import Step
@@ -54,7 +55,7 @@ def best_of(fn, repeat: int) -> float:
 def solve_ivp_run(plant: BenchPlant, x0: np.ndarray, t: np.ndarray, u_applied: np.ndarray, method: str,
                   rtol: float | None) -> tuple[np.ndarray, int]:
     """Integrate period by period with the command held; returns positions and RHS calls."""
-    pp = plant.pack(0.0)
+    pp = plant.pack(plant.params, 0.0)
     dx = np.empty(6)
     x = x0.copy()
     pos = [x[0]]
@@ -83,7 +84,7 @@ def main() -> None:
     plant = BenchPlant()
     ref = Step(final=0.02, at=1.0)
     ctrl = PID(kp=5.0)
-    est, daq = plant.default_estimator(), plant.default_daq()
+    est, daq = default_estimator(plant), default_daq(plant)
     kw = dict(duration=10.0, ts=1e-3, estimator=est, daq=daq)
     res = simulate(plant, ctrl, ref, **kw)  # compile / load the cache
     batch = [PID(kp=k) for k in np.linspace(2.0, 8.0, 30)]

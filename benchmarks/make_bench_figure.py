@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.model.bench import BenchParameters, BenchPlant  # noqa: E402
 from ehservo.control import PID  # noqa: E402
 from ehservo.sim.daq import Daq  # noqa: E402
@@ -45,7 +46,7 @@ def figure(out: Path) -> None:
     ref = Step(final=0.02, at=0.2)
     ctrl = PID(kp=5.0)
     bench = BenchPlant()
-    full = simulate(bench, ctrl, ref, duration=1.5, estimator=bench.default_estimator(), daq=bench.default_daq())
+    full = simulate(bench, ctrl, ref, duration=1.5, estimator=default_estimator(bench), daq=default_daq(bench))
     off = BenchPlant(bench.params, BenchParameters.linear())
     ideal = simulate(off, ctrl, ref, duration=1.5, estimator=FullState(), daq=Daq())
     lin = simulate(Linear3Plant(bench.params), ctrl, ref, duration=1.5)
@@ -109,7 +110,7 @@ def estimator_table() -> None:
     for name, est in _cases():
         cells = []
         for _, ref in REFS:
-            res = simulate(bench, PID(kp=5.0), ref, duration=3.0, estimator=est, daq=bench.default_daq())
+            res = simulate(bench, PID(kp=5.0), ref, duration=3.0, estimator=est, daq=default_daq(bench))
             x = np.column_stack([res.signals[n] for n in bench.state_names])
             acc = np.array([bench.acceleration(s) for s in x])
             m = res.t > 0.3
@@ -135,7 +136,7 @@ def controller_table() -> None:
         for rname, ref in REFS:
             cells = []
             for _, est in sources:
-                res = simulate(bench, ctrl, ref, duration=3.0, estimator=est, daq=bench.default_daq())
+                res = simulate(bench, ctrl, ref, duration=3.0, estimator=est, daq=default_daq(bench))
                 m = res.metrics()
                 cells.append(f"{m['rmse_m'] * 1e3:.2f} / {m['control_total_variation_v']:.0f}")
             print(f"| {cname}, {rname.split()[0]} | " + " | ".join(cells) + " |")

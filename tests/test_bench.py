@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, fsolve
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.model.bench import BENCH_FLAGS, BenchParameters, BenchPlant, bench_rhs
 from ehservo.cli import app
 from ehservo.control import CONTROLLERS, PID
@@ -336,7 +337,7 @@ def _project(plant, x):
 def integrate_with_solve_ivp(plant, x0, u_seq, t, load=0.0):
     """Radau, rtol 1e-9, on the compiled RHS with u held per period; the stops and the
     pressure bounds are events (terminal) at which the state is projected (inelastic)."""
-    pp = plant.pack(0.0)
+    pp = plant.pack(plant.params, 0.0)
     p, b = plant.params, plant.bench
 
     def event(i, lim, sign):
@@ -466,8 +467,8 @@ def test_full_state_on_the_bench_is_position_velocity_and_force_balance_accelera
 def test_bench_defaults_are_observer_bench_daq_and_ten_substeps():
     plant = BenchPlant()
     assert plant.default_substeps == 10
-    assert plant.default_daq() == Daq.bench()
-    assert plant.default_estimator() == Observer(order=3)
+    assert default_daq(plant) == Daq.bench()
+    assert default_estimator(plant) == Observer(order=3)
     assert plant.stiffness()["h_lambda_max"] < 2.78  # RK4's real-axis stability limit
 
 

@@ -40,7 +40,7 @@ from ehservo.sim.simulation import simulate
 
 M = SystemParameters()
 CTRL = DSVSC()
-CP = CTRL.pack(M)
+CP = CTRL.pack(M, 1e-3)
 
 
 # --------------------------------------------------------------------------- independent model
@@ -201,7 +201,7 @@ def test_controller_field_validation_and_gain_encodings(tmp_path):
     with pytest.raises(ValueError, match="k1: must be finite"):
         DSVSC(k1=math.nan)
     with pytest.raises(ValueError, match="k: A - B k"):  # Hurwitz is a property of the model
-        DSVSC(k1=0.5).pack(M)
+        DSVSC(k1=0.5).pack(M, 1e-3)
     assert CONTROLLERS["dsvsc"] is DSVSC
     ctrl = make_controller("dsvsc", parse_gains("k1=-2.5,q=0.3,mu0=0.2,P=2"))
     assert (ctrl.k1, ctrl.q, ctrl.mu0, ctrl.P, ctrl.l1) == (-2.5, 0.3, 0.2, 2.0, CTRL.l1)
@@ -238,7 +238,7 @@ def test_lyapunov_identity_on_random_states(x, p, uff):
 @given(x=states, uff=feedforward, ctrl=st.sampled_from([CTRL, DSVSC(P=0.3, mu=0.2)]))
 def test_bounds_are_the_admissible_interval(x, uff, ctrl):
     """alpha, beta: the extreme p with |p| <= P and |u_ff - (k + p l)^T x| <= u0 / (1 + mu)."""
-    cp = ctrl.pack(M)
+    cp = ctrl.pack(M, 1e-3)
     x = np.array(x)
     a, c, g, alpha, beta, lo, hi, kappa = dsvsc_selection(cp, x, uff)
     ub = M.u0 / (1 + ctrl.mu)
@@ -261,9 +261,11 @@ def test_bounds_are_the_admissible_interval(x, uff, ctrl):
 
 
 @settings(max_examples=300, deadline=None)
-@given(x=states, uff=feedforward, p=st.floats(-3.0, 3.0), ctrl=st.sampled_from([CTRL, DSVSC(P=0.3, mu=0.2)]))
+# subnormal p excluded: h(p) = kappa p underflows in the reference below, not in the controller
+@given(x=states, uff=feedforward, p=st.floats(-3.0, 3.0, allow_subnormal=False),
+       ctrl=st.sampled_from([CTRL, DSVSC(P=0.3, mu=0.2)]))
 def test_r_positive_continuous_and_driving_back(x, uff, p, ctrl):
-    cp = ctrl.pack(M)
+    cp = ctrl.pack(M, 1e-3)
     x = np.array(x)
     ref = doc_selection(ctrl, ctrl.design(M).R, B_SPEC, x, uff, M.u0)
     r = dsvsc_r(cp, p, x, uff)
@@ -292,7 +294,7 @@ def test_r_positive_continuous_and_driving_back(x, uff, p, ctrl):
        ctrl=st.sampled_from([CTRL, DSVSC(P=0.3, mu=0.2, q=0.01)]))
 def test_exact_selection_step_matches_radau(x, uff, p, T, ctrl):
     """The in-step integration equals scipy's Radau on q p' = g - p r(p, x) (x held)."""
-    cp = ctrl.pack(M)
+    cp = ctrl.pack(M, 1e-3)
     x = np.array(x)
     ref = doc_selection(ctrl, ctrl.design(M).R, B_SPEC, x, uff, M.u0)
     sol = solve_ivp(lambda t, y: [(ref["g"] - ref["h"](y[0])) / ctrl.q], (0.0, T), [p],
@@ -486,7 +488,7 @@ def test_paper_gains_on_the_pair_e1_e2_in_si():
         assert np.all(control.ss(Ar - Br @ kl[None, :], np.zeros((2, 1)), np.eye(2), 0).poles().real < 0)
     # read as volt-scale gains on the third-order model they are not a stabilising k
     with pytest.raises(ValueError, match="not Hurwitz"):
-        DSVSC(k1=-51.0, k2=1.38, k3=0.0, l1=18.7, l2=-51.4, l3=0.0).pack(M)
+        DSVSC(k1=-51.0, k2=1.38, k3=0.0, l1=18.7, l2=-51.4, l3=0.0).pack(M, 1e-3)
 
 
 @pytest.mark.parametrize("plant", [Linear3Plant(M), Linear5Plant(M)], ids=["linear3", "linear5"])

@@ -10,11 +10,12 @@ from hypothesis import strategies as st
 from scipy.linalg import solve_discrete_are
 from scipy.signal import cont2discrete
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.model.bench import BenchPlant
 from ehservo.control import PID
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import (
-    ESTIMATORS, EST_LEVANT, EST_OBSERVER, FiniteDifference, FullState, Levant, Observer, levant_update,
+    ESTIMATOR_CLASSES, ESTIMATORS, FiniteDifference, FullState, Levant, Observer, levant_update,
     make_estimator, observer_predict, observer_update,
 )
 from ehservo.model.parameters import SystemParameters
@@ -39,7 +40,7 @@ def volt_model(order: int, model: SystemParameters = P, ts: float = TS):
 # --------------------------------------------------------------------------- registry, options
 def test_registry_codes_and_round_trip():
     assert ESTIMATORS["observer"] is Observer and ESTIMATORS["levant"] is Levant
-    assert (Observer.code, Levant.code) == (EST_OBSERVER, EST_LEVANT) == (2, 3)
+    assert (ESTIMATOR_CLASSES.index(Observer), ESTIMATOR_CLASSES.index(Levant)) == (2, 3)
     for est in (Observer(order=5, input_noise_rms=0.4), Levant(lipschitz=5e3, lambda2=2.0)):
         data = est.to_dict()
         assert make_estimator(data["kind"], data["options"]) == est
@@ -126,8 +127,8 @@ def test_observer_on_the_bench_beats_finite_differences_and_stays_close():
     plant = BenchPlant()
     ref = Sine(amplitude=0.02, omega=2 * np.pi)
     errs = {}
-    for est in (plant.default_estimator(), FiniteDifference()):
-        res = simulate(plant, PID(kp=5.0), ref, duration=2.0, estimator=est, daq=plant.default_daq())
+    for est in (default_estimator(plant), FiniteDifference()):
+        res = simulate(plant, PID(kp=5.0), ref, duration=2.0, estimator=est, daq=default_daq(plant))
         m = res.t > 0.5
         errs[est.name] = np.sqrt(np.mean((res.signals["est_vel"][m] - res.signals["x_vel"][m]) ** 2))
     speed = 0.02 * 2 * np.pi
@@ -199,5 +200,5 @@ def test_estimators_on_the_bench_are_finite_and_track():
     plant = BenchPlant()
     for est in (Observer(), Observer(order=5), Levant(), FiniteDifference(), FullState()):
         res = simulate(plant, PID(kp=5.0), Step(final=0.02, at=0.1), duration=1.0, estimator=est,
-                       daq=plant.default_daq())
+                       daq=default_daq(plant))
         assert abs(res.y[-1] - 0.02) < 2e-4, est

@@ -21,16 +21,10 @@ from hypothesis import strategies as st
 
 from ehservo.sim.config import read_params_file
 from ehservo.control import CONTROLLERS, make_controller, parse_gains
-from ehservo.control.smc import (
-    SMC,
-    IntegralSMC,
-    SuperTwistingSMC,
-    TerminalSMC,
-    ismc_step,
-    smc_step,
-    stsmc_step,
-    tsmc_step,
-)
+from ehservo.control.ismc import IntegralSMC, ismc_step
+from ehservo.control.smc import SMC, smc_step
+from ehservo.control.stsmc import SuperTwistingSMC, stsmc_step
+from ehservo.control.tsmc import TerminalSMC, tsmc_step
 from ehservo.sim.estimators import FiniteDifference
 from ehservo.analysis.metrics import chattering_index, sine_metrics, step_metrics, total_variation
 from ehservo.model.parameters import SystemParameters
@@ -172,7 +166,7 @@ def test_smc_law_gives_the_reaching_law(model, c1, c2, eps, k, phi, switching,
     """s' from the plant model with the compiled u equals -eps sw(s) - k s (Eq. 22)."""
     c = SMC(c1=c1, c2=c2, eps=eps, k=k, switching=switching, phi=phi)
     xh, rd = np.array([y, dy, ddy]), np.array([r, dr, ddr, dddr])
-    u, _, log = call(smc_step, c.pack(model), rd, xh, n_log=3)
+    u, _, log = call(smc_step, c.pack(model, 1e-3), rd, xh, n_log=3)
     e1, e2, e3 = r - y, dr - dy, ddr - ddy
     s = c1 * e1 + c2 * e2 + e3  # Eq. 19
     ds = c1 * e2 + c2 * e3 + (dddr - third_derivative(model, xh, u))
@@ -193,7 +187,7 @@ def test_super_twisting_law_and_integrator(model, k1, k2, k3, v, y, dy, ddy, r, 
     c = SuperTwistingSMC(c1=900.0, c2=60.0, k1=k1, k2=k2, k3=k3)
     xh, rd = np.array([y, dy, ddy]), np.array([r, dr, ddr, dddr])
     ts = 1e-3
-    u, cs, log = call(stsmc_step, c.pack(model), rd, xh, cs=np.array([v]), ts=ts)
+    u, cs, log = call(stsmc_step, c.pack(model, 1e-3), rd, xh, cs=np.array([v]), ts=ts)
     e1, e2, e3 = r - y, dr - dy, ddr - ddy
     s = 900.0 * e1 + 60.0 * e2 + e3
     ds = 900.0 * e2 + 60.0 * e3 + (dddr - third_derivative(model, xh, u))
@@ -215,7 +209,7 @@ def test_integral_smc_starts_on_its_surface(model, k, eps, phi, switching, y, dy
                                             ddy2, r, dr, ddr, dddr):
     """First call: w = -s0, so s = 0 and s0' = -k s0; second call: w advanced by k s0 ts."""
     c = IntegralSMC(c1=900.0, c2=60.0, k=k, eps=eps, switching=switching, phi=phi)
-    cp, ts = c.pack(model), 1e-3
+    cp, ts = c.pack(model, 1e-3), 1e-3
     rd = np.array([r, dr, ddr, dddr])
     cs = c.initial_state(model)
     s0s = []
@@ -248,7 +242,7 @@ def test_terminal_smc_law(model, lam, beta, gamma, eta, phi, switching, y, dy, d
     """sigma'' = -(beta/gamma) sig(sigma')^(2-gamma) - eta sw(s) on the auxiliary double integrator."""
     c = TerminalSMC(lam=lam, beta=beta, gamma=gamma, eta=eta, switching=switching, phi=phi)
     xh, rd = np.array([y, dy, ddy]), np.array([r, dr, ddr, dddr])
-    u, _, log = call(tsmc_step, c.pack(model), rd, xh, n_state=0)
+    u, _, log = call(tsmc_step, c.pack(model, 1e-3), rd, xh, n_state=0)
     e1, e2, e3 = r - y, dr - dy, ddr - ddy
     sigma, dsigma = lam * e1 + e2, e3 + lam * e2
     s = sigma + sig(dsigma, gamma) / beta  # Feng, Yu & Man (2002)
@@ -263,8 +257,8 @@ def test_pack_uses_the_design_model_not_the_plant():
     """a2, a3, b come from the model given to pack (the nominal design model)."""
     nominal, heavier = SystemParameters(), SystemParameters(mt=40.0)
     xh, rd = np.array([0.1, 2.0, 30.0]), np.array([0.3, 1.0, 5.0, 50.0])
-    u_nom = call(smc_step, SMC().pack(nominal), rd, xh, n_log=3)[0]
-    u_heavy = call(smc_step, SMC().pack(heavier), rd, xh, n_log=3)[0]
+    u_nom = call(smc_step, SMC().pack(nominal, 1e-3), rd, xh, n_log=3)[0]
+    u_heavy = call(smc_step, SMC().pack(heavier, 1e-3), rd, xh, n_log=3)[0]
     assert u_nom != u_heavy
     res = simulate_batch(Linear3Plant(heavier), SMC(), Step(final=STEP_M, at=0.0), duration=0.01,
                          model=nominal, log=True)[0]

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 from scipy.signal import dlsim
 
+from ehservo.sim.simulation import default_daq
 from ehservo.sim import simulation as sim_mod
 from ehservo.cli import main
 from ehservo.sim.config import read_params_file
@@ -347,7 +348,7 @@ def test_bench_tuning_is_reproducible_with_fixed_sensor_noise():
     from ehservo.model.registry import make_plant
 
     prob = smc_problem(make_plant("bench"), scenarios=paper_scenarios(1.2))
-    assert not prob.plant.default_daq().is_ideal
+    assert not default_daq(prob.plant).is_ideal
     a = tune(prob, "gwo", n_agents=4, n_iter=2, rng=3)
     b = tune(prob, "gwo", n_agents=4, n_iter=2, rng=3)
     assert a.x.tobytes() == b.x.tobytes() and a.history.tobytes() == b.history.tobytes()

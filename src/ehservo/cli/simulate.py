@@ -47,6 +47,7 @@ def simulate(
     from ehservo.sim.config import RunSpec, build_plant, read_params_file, read_run_json
     from ehservo.control import CONTROLLERS, make_controller, parse_gains
     from ehservo.sim.estimators import make_estimator
+    from ehservo.sim.simulation import default_daq, default_estimator
     from ehservo.model.registry import PLANTS
     from ehservo.sim.signals import parse_load, parse_reference
     from ehservo.core.units import parse_time_option
@@ -100,8 +101,8 @@ def simulate(
     if estimator:
         est = option_value(make_estimator, "--estimator", estimator)
     else:
-        est = file.get("estimator") or (base.estimator if base else None) or plant_obj.default_estimator()
-    daq = file.get("daq") or (base.daq if base else None) or plant_obj.default_daq()
+        est = file.get("estimator") or (base.estimator if base else None) or default_estimator(plant_obj)
+    daq = file.get("daq") or (base.daq if base else None) or default_daq(plant_obj)
     spec = RunSpec(
         plant=plant_obj,
         controller=ctrl_obj,

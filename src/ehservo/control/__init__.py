@@ -11,18 +11,18 @@ from typing import Any, Mapping
 
 from ehservo.control.base import Controller
 from ehservo.control.dsvsc import DSVSC
+from ehservo.control.ismc import IntegralSMC
+from ehservo.control.openloop import OpenLoop
 from ehservo.control.pid import PID
-from ehservo.control.smc import SMC, IntegralSMC, SuperTwistingSMC, TerminalSMC
+from ehservo.control.registry import CONTROLLERS
+from ehservo.control.smc import SMC
+from ehservo.control.stsmc import SuperTwistingSMC
+from ehservo.control.tsmc import TerminalSMC
 
 __all__ = [
     "Controller", "PID", "SMC", "SuperTwistingSMC", "IntegralSMC", "TerminalSMC", "DSVSC",
-    "CONTROLLERS", "make_controller", "parse_gains",
+    "OpenLoop", "CONTROLLERS", "make_controller", "parse_gains",
 ]
-
-#: controller name -> class (the names the CLI and configuration files use)
-CONTROLLERS: dict[str, type[Controller]] = {
-    cls.name: cls for cls in (PID, SMC, SuperTwistingSMC, IntegralSMC, TerminalSMC, DSVSC)
-}
 
 
 def make_controller(name: str, gains: Mapping[str, Any] | None = None) -> Controller:

@@ -1,13 +1,25 @@
 """The controller interface shared by every position controller.
 
 A controller is a frozen dataclass of gains (Python side) plus one compiled
-step function (numba side). The simulation loop calls, once per controller
-period ``ts``::
+step function (numba side), declared on the class:
+
+* ``name``: the CLI and file name; ``layout``: the fields of the packed gain
+  array by name (``ehservo.core.layout.Layout``), from which ``pack`` and the
+  offsets the step function reads (``cp[C1]``) derive; ``packed(model, ts)``
+  gives the values by field name;
+* ``n_state``: length of the controller state; ``signal_names`` and
+  ``signal_units``: the internal signals logged every sample (CSV columns);
+* ``kernel``: the name of the compiled step function in the class's module.
+
+``control/registry.py`` lists the controllers and so assigns their integer
+codes; ``python -m ehservo.sim.codegen`` generates the loop's dispatch from it
+(``docs/architecture.md``, "Adding a controller"). The loop calls, once per
+controller period ``ts``::
 
     u = step(cp, cs, rd, xh, ts, log)
 
-* ``cp`` float64 array: the packed gains (``Controller.pack(model)``), which may
-  include model terms such as ``a2, a3, b`` of the nominal design model;
+* ``cp`` float64 array: the packed gains (``Controller.pack(model, ts)``), which
+  may include model terms such as ``a2, a3, b`` of the nominal design model;
 * ``cs`` float64 array: the controller's own state (integrators, the DSVSC
   selection parameter ...), updated in place; ``Controller.initial_state()``;
 * ``rd`` = ``Kf [r, r', r'', r''']``: the reference and its derivatives on the
@@ -28,25 +40,29 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from ehservo.core.checks import check_finite, check_nonnegative, check_positive
+from ehservo.core.layout import Layout, Packed
 from ehservo.model.parameters import SystemParameters
 
 __all__ = ["Controller", "check_finite", "check_positive", "check_nonnegative"]
 
 
 @dataclass(frozen=True)
-class Controller:
+class Controller(Packed):
     """Base class of all controllers (see the module docstring for the contract)."""
 
     name: ClassVar[str] = "controller"
-    #: integer code of the compiled step function in the simulation loop
-    code: ClassVar[int] = -1
-    #: internal signals logged every sample (CSV columns after ``t,r,y,u,e``)
+    #: fields of the packed gain array ``cp``
+    layout: ClassVar[Layout] = Layout()
+    #: internal signals logged every sample (CSV columns after ``t,r,y,u,e``) and their units
     signal_names: ClassVar[tuple[str, ...]] = ()
+    signal_units: ClassVar[tuple[str, ...]] = ()
     #: length of the controller state array ``cs``
     n_state: ClassVar[int] = 0
+    #: name of the compiled step function ``step(cp, cs, rd, xh, ts, log)`` in the class's module
+    kernel: ClassVar[str] = ""
 
-    def pack(self, model: SystemParameters) -> np.ndarray:  # pragma: no cover - abstract
-        """Float64 gain array for the compiled step, designed on ``model``."""
+    def packed(self, model: SystemParameters, ts: float) -> dict[str, Any]:  # pragma: no cover
+        """Values of ``layout``'s fields, designed on ``model`` for period ``ts``."""
         raise NotImplementedError
 
     def initial_state(self, model: SystemParameters) -> np.ndarray:

@@ -66,10 +66,10 @@ from numba import njit
 from ehservo.control.dsvsc_design import DSVSCDesign, design_dsvsc, error_model
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_finite, check_positive
+from ehservo.core.layout import Layout
 
 __all__ = [
     "DSVSC",
-    "CTRL_DSVSC",
     "dsvsc_step",
     "dsvsc_selection",
     "dsvsc_r",
@@ -78,11 +78,9 @@ __all__ = [
     "PAPER_GAINS_M",
 ]
 
-CTRL_DSVSC = 5
-
-# layout of cp
-_A2, _A3, _B, _U0, _K, _L, _R, _Q, _MU0, _MU, _P, _RB = 0, 1, 2, 3, 4, 7, 10, 19, 20, 21, 22, 23
-_NCP = 26
+#: fields of the packed gains ``cp`` (``DSVSC.packed``)
+LAYOUT = Layout("a2", "a3", "b", "u0", ("k", 3), ("l", 3), ("R", 9), "q", "mu0", "mu", "P", ("RB", 3))
+_A2, _A3, _B, _U0, _K, _L, _R, _Q, _MU0, _MU, _P, _RB = LAYOUT.constants()
 
 #: The paper's GWO result (Section 4.3): gains on the state pair (e1, e2) in SI
 #: units (m, m/s), command in volts. See ``DSVSC.paper_preset`` and docs/dsvsc.md.
@@ -325,9 +323,11 @@ class DSVSC(Controller):
     P: float = 1.0
 
     name: ClassVar[str] = "dsvsc"
-    code: ClassVar[int] = CTRL_DSVSC
+    layout: ClassVar[Layout] = LAYOUT
     signal_names: ClassVar[tuple[str, ...]] = ("p", "alpha", "beta", "V")
+    signal_units: ClassVar[tuple[str, ...]] = ("1", "1", "1", "V^2")
     n_state: ClassVar[int] = 1
+    kernel: ClassVar[str] = "dsvsc_step"
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -365,15 +365,11 @@ class DSVSC(Controller):
         return design_dsvsc(A, B, self.k, self.l, self.Q, self.q, self.P, model.u0, self.mu,
                             self.mu0, x0=x0)
 
-    def pack(self, model: SystemParameters) -> np.ndarray:
-        """``[a2, a3, b, u0, k, l, R, q, mu0, mu, P, RB]`` (module docstring)."""
+    def packed(self, model: SystemParameters, ts: float) -> dict[str, object]:
+        """The checked design on ``model`` (module docstring): ``a2, a3, b, u0, k, l, R, q, mu0, mu, P, RB``."""
         d = self.design(model)
-        cp = np.concatenate((
-            [model.a2, model.a3, model.b, model.u0], d.k, d.l, d.R.ravel(),
-            [d.q, d.mu0, d.mu, d.P], d.RB,
-        ))
-        assert cp.size == _NCP
-        return cp
+        return {"a2": model.a2, "a3": model.a3, "b": model.b, "u0": model.u0, "k": d.k, "l": d.l,
+                "R": d.R.ravel(), "q": d.q, "mu0": d.mu0, "mu": d.mu, "P": d.P, "RB": d.RB}
 
     def max_step(self, model: SystemParameters) -> float:
         """Largest step from rest [m] inside the guaranteed ellipsoid (no feedforward)."""

@@ -20,10 +20,9 @@ from numba import njit
 from ehservo.core.checks import check_finite
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller
+from ehservo.core.layout import Layout
 
-__all__ = ["OpenLoop", "CTRL_OPENLOOP", "openloop_step"]
-
-CTRL_OPENLOOP = 9
+__all__ = ["OpenLoop", "openloop_step"]
 
 
 @dataclass(frozen=True)
@@ -32,15 +31,16 @@ class OpenLoop(Controller):
 
     Examples
     --------
-    >>> OpenLoop(u=(0.0, 1.0)).pack(SystemParameters())
+    >>> OpenLoop(u=(0.0, 1.0)).pack(SystemParameters(), 1e-3)
     array([2., 0., 1.])
     """
 
     u: tuple[float, ...] = (0.0,)
 
     name: ClassVar[str] = "openloop"
-    code: ClassVar[int] = CTRL_OPENLOOP
+    layout: ClassVar[Layout] = Layout("n", ("u", None))
     n_state: ClassVar[int] = 1
+    kernel: ClassVar[str] = "openloop_step"
 
     def __post_init__(self) -> None:
         values = tuple(check_finite(f"u[{i}]", v) for i, v in enumerate(np.ravel(self.u)))
@@ -48,17 +48,20 @@ class OpenLoop(Controller):
             raise ValueError("u: needs at least one value")
         object.__setattr__(self, "u", values)
 
-    def pack(self, model: SystemParameters) -> np.ndarray:
-        """``[n, u_0, ..., u_(n-1)]``."""
-        return np.concatenate(([float(len(self.u))], self.u))
+    def packed(self, model: SystemParameters, ts: float) -> dict[str, object]:
+        """The number of commands ``n`` and the commands ``u``."""
+        return {"n": float(len(self.u)), "u": self.u}
+
+
+_N, _U = OpenLoop.layout.constants()
 
 
 @njit(cache=True)
 def openloop_step(cp, cs, rd, xh, ts, log):
     """Return ``u[k]`` (``cs[0]`` counts the periods)."""
-    n = int(cp[0])
+    n = int(cp[_N])
     k = int(cs[0])
     if k >= n:
         k = n - 1
     cs[0] += 1.0
-    return cp[1 + k]
+    return cp[_U + k]

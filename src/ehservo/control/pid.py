@@ -17,15 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numpy as np
 from numba import njit
 
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_nonnegative
+from ehservo.core.layout import Layout
 
-__all__ = ["PID", "CTRL_PID", "pid_step"]
-
-CTRL_PID = 0
+__all__ = ["PID", "pid_step"]
 
 
 @dataclass(frozen=True)
@@ -57,9 +55,11 @@ class PID(Controller):
     kd: float = 0.0
 
     name: ClassVar[str] = "pid"
-    code: ClassVar[int] = CTRL_PID
+    layout: ClassVar[Layout] = Layout("kp", "ki", "kd", "u0")
     signal_names: ClassVar[tuple[str, ...]] = ("integral",)
+    signal_units: ClassVar[tuple[str, ...]] = ("V s",)
     n_state: ClassVar[int] = 1
+    kernel: ClassVar[str] = "pid_step"
 
     def __post_init__(self) -> None:
         for gain in ("kp", "ki", "kd"):
@@ -67,9 +67,12 @@ class PID(Controller):
         if self.kp == 0.0 and self.ki == 0.0 and self.kd == 0.0:
             raise ValueError("kp, ki, kd: at least one gain must be > 0")
 
-    def pack(self, model: SystemParameters) -> np.ndarray:
-        """``[kp, ki, kd, u0]``."""
-        return np.array([self.kp, self.ki, self.kd, model.u0])
+    def packed(self, model: SystemParameters, ts: float) -> dict[str, float]:
+        """The gains and the design model's actuator limit ``u0`` (anti-windup)."""
+        return {"kp": self.kp, "ki": self.ki, "kd": self.kd, "u0": model.u0}
+
+
+_KP, _KI, _KD, _U0 = PID.layout.constants()
 
 
 @njit(cache=True)
@@ -77,8 +80,8 @@ def pid_step(cp, cs, rd, xh, ts, log):
     """One PID step; ``cs[0]`` is the error integral [V s]."""
     e1 = rd[0] - xh[0]
     e2 = rd[1] - xh[1]
-    u = cp[0] * e1 + cp[1] * cs[0] + cp[2] * e2
-    u0 = cp[3]
+    u = cp[_KP] * e1 + cp[_KI] * cs[0] + cp[_KD] * e2
+    u0 = cp[_U0]
     # conditional integration (anti-windup): do not integrate further into saturation
     if not ((u > u0 and e1 > 0.0) or (u < -u0 and e1 < 0.0)):
         cs[0] += e1 * ts

@@ -1,1 +1,1 @@
-"""."""
+"""Foundations every layer uses: checks, units, packed layouts, the kernel cache."""

@@ -11,13 +11,14 @@ from typing import ClassVar
 
 import numpy as np
 
+from ehservo.core.layout import Layout, Packed
 from ehservo.model.parameters import SystemParameters
 
 __all__ = ["Plant"]
 
 
 @dataclass(frozen=True)
-class Plant:
+class Plant(Packed):
     """Base of all plants: holds the physical parameters.
 
     Subclasses define ``name``, ``state_names``, ``state_units`` and ``code``
@@ -33,6 +34,18 @@ class Plant:
     state_units: ClassVar[tuple[str, ...]] = ()
     #: default number of integrator sub-steps per controller period
     default_substeps: ClassVar[int] = 1
+    #: fields of the packed parameter array ``pp``
+    layout: ClassVar[Layout] = Layout()
+    #: the compiled family: plants of one family share ``step`` and ``mech`` kernels
+    #: (``step(pp, x, u, d, ts, nsub, work)``, ``mech(pp, x, d, mech)``: position, velocity,
+    #: acceleration) named here, in the class's module
+    family: ClassVar[str] = ""
+    step_kernel: ClassVar[str] = ""
+    mech_kernel: ClassVar[str] = ""
+    #: what a run on this plant uses unless told otherwise (names resolved by ``ehservo.sim``:
+    #: an estimator name, and "ideal" or "bench" for the data-acquisition path)
+    default_estimator_name: ClassVar[str] = "full"
+    default_daq_name: ClassVar[str] = "ideal"
 
     @property
     def n_states(self) -> int:
@@ -45,20 +58,9 @@ class Plant:
         x[0] = position
         return x
 
-    def default_estimator(self):
-        """The state source a run on this plant uses unless told otherwise."""
-        from ehservo.sim.estimators import FullState
-
-        return FullState()
-
-    def default_daq(self):
-        """The data-acquisition path a run on this plant uses unless told otherwise."""
-        from ehservo.sim.daq import Daq
-
-        return Daq()
-
-    def pack(self, ts: float) -> np.ndarray:  # pragma: no cover - abstract
-        """Parameter array of the plant for the compiled loop at period ``ts``."""
+    def packed(self, model: SystemParameters, ts: float) -> dict:  # pragma: no cover - abstract
+        """Values of ``layout``'s fields at period ``ts`` (the plant's own parameters; ``model``,
+        the controllers' design model, is not used by a plant)."""
         raise NotImplementedError
 
     def to_dict(self) -> dict:

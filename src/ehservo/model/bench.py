@@ -76,22 +76,19 @@ from numba import njit
 
 from ehservo.core.checks import check_finite, check_nonnegative, check_positive, dataclass_from_dict
 from ehservo.model.parameters import SystemParameters
+from ehservo.core.layout import Layout
 from ehservo.model.base import Plant
 from ehservo.model.linear import Linear3Plant, Linear5Plant, LinearPlant
 
 __all__ = [
     "BenchParameters",
     "BenchPlant",
-    "PLANT_BENCH",
     "BENCH_FLAGS",
     "bench_step",
     "bench_mech",
     "bench_rhs",
     "RK4_LIMIT",
 ]
-
-#: integer code of the bench in the compiled loop
-PLANT_BENCH = 1
 
 #: the switchable effects, in the order of ``BenchParameters``
 BENCH_FLAGS: tuple[str, ...] = (
@@ -106,13 +103,17 @@ BENCH_FLAGS: tuple[str, ...] = (
 )
 
 # ---------------------------------------------------------------- packed layout
-# indices into the float64 array of BenchPlant.pack (read by the compiled code);
-# _MT, _VS and _VT hold reciprocals (1/mt, 1/v_s, 1/v_t): multiplications are cheaper
-_PS, _BETA, _AP, _V0, _MT, _BP, _KC, _CIP, _CEP, _KOR, _QR, _DPT = range(12)
-_WSV, _XISV, _GCMD, _AMP, _XVMAX, _FC, _FS, _VS, _VT, _STROKE = range(12, 22)
-_F_VALVE, _F_SPOOL, _F_ORIFICE, _F_LEAK, _F_FRICTION, _F_STOPS, _F_PLIM = range(22, 29)
-_LMAX = 29  # largest eigenvalue estimate [1/s] (BenchPlant.stiffness), for the RK4 step check
-_N_PACK = 30
+#: fields of the float64 array of ``BenchPlant.pack`` (read by the compiled code);
+#: ``inv_mt``, ``inv_vs`` and ``inv_vt`` hold reciprocals (multiplications are cheaper);
+#: ``lambda_max`` is the largest eigenvalue estimate [1/s] for the RK4 step check
+BENCH_LAYOUT = Layout(
+    "Ps", "beta_e", "Ap", "V0", "inv_mt", "Bp", "Kc", "Cip", "Cep", "K_orifice", "Q_rated", "dp_t",
+    "omega_sv", "xi_sv", "g_cmd", "amp_limit", "xv_max", "Fc", "Fs", "inv_vs", "inv_vt", "stroke",
+    "f_valve", "f_spool", "f_orifice", "f_leak", "f_friction", "f_stops", "f_plim", "lambda_max",
+)
+(_PS, _BETA, _AP, _V0, _MT, _BP, _KC, _CIP, _CEP, _KOR, _QR, _DPT, _WSV, _XISV, _GCMD, _AMP, _XVMAX,
+ _FC, _FS, _VS, _VT, _STROKE, _F_VALVE, _F_SPOOL, _F_ORIFICE, _F_LEAK, _F_FRICTION, _F_STOPS, _F_PLIM,
+ _LMAX) = BENCH_LAYOUT.constants()
 
 #: RK4's stability limit on the negative real axis, h |lambda| (2.785...)
 RK4_LIMIT = 2.78
@@ -271,7 +272,12 @@ class BenchPlant(Plant):
     bench: BenchParameters = field(default_factory=BenchParameters)
 
     name: ClassVar[str] = "bench"
-    code: ClassVar[int] = PLANT_BENCH
+    layout: ClassVar[Layout] = BENCH_LAYOUT
+    family: ClassVar[str] = "bench"
+    step_kernel: ClassVar[str] = "bench_step"
+    mech_kernel: ClassVar[str] = "bench_mech"
+    default_estimator_name: ClassVar[str] = "observer"
+    default_daq_name: ClassVar[str] = "bench"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "P1", "P2", "spool_pos", "spool_vel")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "Pa", "Pa", "1", "1/s")
     default_substeps: ClassVar[int] = 10
@@ -381,34 +387,26 @@ class BenchPlant(Plant):
         p0 = self.rest_pressure
         return np.array([position, 0.0, p0, p0, 0.0, 0.0])
 
-    def default_estimator(self):
-        """``Observer()``: the Kalman filter on the nominal third-order model.
+    # The default state source, ``default_estimator_name = "observer"``: ``Observer()``, the
+    # Kalman filter on the nominal third-order model.
 
-        Chosen by running every registered controller on the bench (bench DAQ,
-        20-mm step and 20-mm / 1-Hz sine; docs/bench.md): with it the sliding
-        mode controllers track without chattering, while with the true state,
-        the fifth-order observer or finite differences they chatter at the
-        +/-10 V limit, and with the Levant differentiator they track with
-        larger errors. Its y' and y'' follow the third-order model's immediate
-        response to the applied command (the model the SMC-type laws are
-        designed on) instead of the valve-lagged true motion.
-        """
-        from ehservo.sim.estimators import Observer
+    # Chosen by running every registered controller on the bench (bench DAQ,
+    # 20-mm step and 20-mm / 1-Hz sine; docs/bench.md): with it the sliding
+    # mode controllers track without chattering, while with the true state,
+    # the fifth-order observer or finite differences they chatter at the
+    # +/-10 V limit, and with the Levant differentiator they track with
+    # larger errors. Its y' and y'' follow the third-order model's immediate
+    # response to the applied command (the model the SMC-type laws are
+    # designed on) instead of the valve-lagged true motion.
+    # The default DAQ, ``default_daq_name = "bench"``: ``Daq.bench()``, 12-bit ADC and DAC, one
+    # LSB of sensor noise, one sample of delay.
 
-        return Observer()
-
-    def default_daq(self):
-        """``Daq.bench()``: 12-bit ADC and DAC, one LSB of sensor noise, one sample delay."""
-        from ehservo.sim.daq import Daq
-
-        return Daq.bench()
-
-    def pack(self, ts: float) -> np.ndarray:
-        """Float64 parameter array of the compiled right-hand side (``ts`` unused)."""
+    def packed(self, model: SystemParameters, ts: float) -> dict[str, float]:
+        """Values of ``BENCH_LAYOUT`` (``model`` and ``ts`` unused)."""
         p, bp = self.params, self.bench
         cip, cep = self.leakage_coefficients
         inf = math.inf
-        pp = np.zeros(_N_PACK)
+        pp = np.zeros(BENCH_LAYOUT.size)
         pp[_PS] = p.Ps
         pp[_BETA] = p.beta_e
         pp[_AP] = p.Ap
@@ -439,7 +437,7 @@ class BenchPlant(Plant):
         pp[_F_STOPS] = float(bp.end_stops)
         pp[_F_PLIM] = float(bp.pressure_limits)
         pp[_LMAX] = self.stiffness(1, 1.0)["h_lambda_max"]  # h = 1 s: the largest lambda
-        return pp
+        return dict(zip(BENCH_LAYOUT.names, pp))
 
     def derivatives(self, x: np.ndarray, u: float, load: float = 0.0) -> np.ndarray:
         """Right-hand side ``x'`` at state ``x`` with command ``u`` [V] and load [N].
@@ -449,7 +447,7 @@ class BenchPlant(Plant):
         """
         x = np.ascontiguousarray(x, dtype=np.float64)
         dx = np.empty(6)
-        bench_rhs(self.pack(0.0), x, float(u), float(load), dx)
+        bench_rhs(self.pack(self.params, 0.0), x, float(u), float(load), dx)
         return dx
 
     def step(self, x: np.ndarray, u: float, ts: float, *, load: float = 0.0,
@@ -457,13 +455,13 @@ class BenchPlant(Plant):
         """A copy of ``x`` advanced over one period ``ts`` with ``u`` held (the loop's step)."""
         x = np.array(x, dtype=np.float64)
         nsub = self.default_substeps if substeps is None else int(substeps)
-        bench_step(self.pack(ts), x, float(u), float(load), float(ts), nsub, np.zeros(16))
+        bench_step(self.pack(self.params, ts), x, float(u), float(load), float(ts), nsub, np.zeros(16))
         return x
 
     def acceleration(self, x: np.ndarray, load: float = 0.0) -> float:
         """Piston acceleration [m/s^2] from the force balance (with the stops)."""
         mech = np.zeros(3)
-        bench_mech(self.pack(0.0), np.ascontiguousarray(x, dtype=np.float64), float(load), mech)
+        bench_mech(self.pack(self.params, 0.0), np.ascontiguousarray(x, dtype=np.float64), float(load), mech)
         return float(mech[2])
 
     def replace(self, **bench_changes: Any) -> "BenchPlant":

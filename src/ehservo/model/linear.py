@@ -46,25 +46,29 @@ import numpy as np
 from numba import njit
 from scipy.signal import cont2discrete
 
+from ehservo.core.layout import Layout
 from ehservo.model.base import Plant
+from ehservo.model.parameters import SystemParameters
 
 __all__ = [
     "LinearPlant",
     "Linear3Plant",
     "Linear5Plant",
-    "PLANT_LINEAR",
+    "linear_step",
+    "linear_mech",
     "lti_step",
 ]
 
-#: integer code of linear (ZOH-discretised) plants in the compiled loop
-PLANT_LINEAR = 0
 
 
 @dataclass(frozen=True)
 class LinearPlant(Plant):
     """A linear time-invariant plant ``x' = A x + B u``, output ``Uf = Kf x_pos``."""
 
-    code: ClassVar[int] = PLANT_LINEAR
+    layout: ClassVar[Layout] = Layout("n", ("AdBd", None))
+    family: ClassVar[str] = "linear"
+    step_kernel: ClassVar[str] = "linear_step"
+    mech_kernel: ClassVar[str] = "linear_mech"
 
     @property
     def A(self) -> np.ndarray:  # pragma: no cover - abstract
@@ -119,10 +123,10 @@ class LinearPlant(Plant):
         ad, bd = _zoh(self, float(ts))
         return ad.copy(), bd.copy()
 
-    def pack(self, ts: float) -> np.ndarray:
-        """``[n, Ad (row-major), Bd]`` for ``lti_step``."""
+    def packed(self, model: SystemParameters, ts: float) -> dict:
+        """``n`` and ``[Ad (row-major), Bd]`` for ``lti_step``."""
         ad, bd = self.discretize(ts)
-        return np.concatenate(([float(self.n_states)], ad.ravel(), bd))
+        return {"n": float(self.n_states), "AdBd": np.concatenate((ad.ravel(), bd))}
 
 
 @dataclass(frozen=True)
@@ -192,3 +196,18 @@ def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
         tmp[i] = acc
     for i in range(n):
         x[i] = tmp[i]
+
+
+@njit(cache=True)
+def linear_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
+                work: np.ndarray) -> None:
+    """The plant step of the loop: the exact ZOH update (the load ``d`` and ``nsub`` are unused)."""
+    lti_step(pp, x, u, work)
+
+
+@njit(cache=True)
+def linear_mech(pp: np.ndarray, x: np.ndarray, d: float, mech: np.ndarray) -> None:
+    """Position, velocity and acceleration: the first three states."""
+    mech[0] = x[0]
+    mech[1] = x[1]
+    mech[2] = x[2]

@@ -7,7 +7,7 @@ from ehservo.model.bench import BenchPlant
 from ehservo.model.linear import Linear3Plant, Linear5Plant
 from ehservo.model.parameters import SystemParameters
 
-__all__ = ["PLANTS", "make_plant", "plant_from_dict"]
+__all__ = ["PLANTS", "PLANT_CLASSES", "make_plant", "plant_from_dict"]
 
 #: plant name -> class, for the CLI and configuration files
 PLANTS: dict[str, type[Plant]] = {
@@ -34,3 +34,8 @@ def plant_from_dict(data: dict, *, source: str = "plant") -> Plant:
     if kind not in PLANTS:
         raise ValueError(f"{source}: unknown plant {kind!r}; known: {', '.join(sorted(PLANTS))}")
     return PLANTS[kind].from_dict(data, source=source)
+
+
+#: the compiled plant families in code order (the first plant of a family fixes its code;
+#: ``python -m ehservo.sim.codegen`` generates the loop's dispatch from this)
+PLANT_CLASSES: tuple[type[Plant], ...] = tuple(PLANTS.values())

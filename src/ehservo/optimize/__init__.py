@@ -1,1 +1,1 @@
-"""."""
+"""Optimizers (GWO) and controller tuning by closed-loop simulation."""

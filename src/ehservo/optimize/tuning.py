@@ -79,6 +79,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.analysis import metrics as _metrics
 from ehservo.core.checks import check_finite
 from ehservo.control import CONTROLLERS, Controller
@@ -471,7 +472,7 @@ class TuningProblem:
     def _feasible(self, controller: Controller) -> bool:
         model = self.design_model
         try:
-            controller.pack(model)
+            controller.pack(model, self.ts)
             controller.initial_state(model)
         except _INFEASIBLE_ERRORS:
             return False
@@ -507,8 +508,8 @@ class TuningProblem:
         index_fn = _metrics.iae if self.index == "iae" else _metrics.itae
         want_os = all_terms or self.overshoot_weight > 0.0
         want_tv = all_terms or self.tv_weight > 0.0
-        estimator = self.estimator if self.estimator is not None else self.plant.default_estimator()
-        daq = self.daq if self.daq is not None else self.plant.default_daq()
+        estimator = self.estimator if self.estimator is not None else default_estimator(self.plant)
+        daq = self.daq if self.daq is not None else default_daq(self.plant)
         for scen in self.scenarios:
             idx_s = np.full(n, np.nan)
             os_s = np.full(n, np.nan)

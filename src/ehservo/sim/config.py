@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.control import CONTROLLERS, Controller, make_controller
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import ESTIMATORS, Estimator, make_estimator
@@ -163,7 +164,7 @@ def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
     from ehservo.sim.simulation import _config  # the loop writes the same form
 
     return _config(spec.plant, spec.controller, spec.reference,
-                   spec.estimator or spec.plant.default_estimator(), spec.daq or spec.plant.default_daq(),
+                   spec.estimator or default_estimator(spec.plant), spec.daq or default_daq(spec.plant),
                    spec.model or spec.plant.params, spec.duration, spec.ts, spec.substeps,
                    spec.seed, spec.load)
 

@@ -18,7 +18,7 @@ The loop applies, per controller period ``k``::
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any, Mapping
 
 import numpy as np
@@ -91,9 +91,6 @@ class Daq:
         """Build from a mapping; unknown keys raise ``ValueError``."""
         return dataclass_from_dict(cls, data, source)
 
-    def pack(self) -> np.ndarray:
-        """``[delay, noise_rms, adc_bits, adc_range, dac_bits, dac_range]``."""
-        return np.array(
-            [self.delay_samples, self.noise_rms, self.adc_bits, self.adc_range, self.dac_bits, self.dac_range],
-            dtype=np.float64,
-        )
+    def packed(self) -> dict[str, float]:
+        """The fields by name, as the loop configuration reads them (``ehservo.sim.loop.LOOP_LAYOUT``)."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}

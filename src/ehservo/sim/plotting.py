@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ehservo.sim.simulation import SimulationResult
+from typing import Any
 
 __all__ = ["plot_response"]
 
@@ -20,8 +17,8 @@ def _pyplot():
     return plt
 
 
-def plot_response(result: "SimulationResult", path: str | Path | None = None, *, title: str | None = None):
-    """Three panels: reference and output [mm], error [mm], control [V].
+def plot_response(result: Any, path: str | Path | None = None, *, title: str | None = None):
+    """Three panels of a ``SimulationResult``: reference and output [mm], error [mm], control [V].
 
     Controller internals ``s`` or ``p`` get a fourth panel when present.
     Returns the figure (closed after saving when ``path`` is given).

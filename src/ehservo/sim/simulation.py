@@ -1,24 +1,11 @@
-"""Closed-loop simulation: the compiled hot loop and its Python front end.
+"""Closed-loop simulation: the Python front end of the compiled loop.
 
-One controller period ``ts`` of the loop (all batch members alike)::
-
-    measure   y_meas = Q_adc(Kf x_pos + noise)                (ehservo.sim.daq)
-    estimate  xh = [y, y', y'']   (true state, or an estimator fed y_meas)
-    control   u = controller(Kf [r, r', r'', r'''], xh)       (ehservo.control)
-    limit     u = Q_dac(clip(u, -u0, u0)), flag ``clamped``
-    delay     the plant receives the command of ``delay_samples`` periods ago
-    integrate the plant over [t_k, t_k + ts] with that command held (ZOH):
-              exactly for linear plants (x+ = Ad x + Bd u), RK4 sub-steps otherwise
-
-The loop is compiled with numba (``cache=True``, so a new process loads it from
-disk) and has a batch form: ``simulate_batch`` runs B parameter sets of the same
-plant and controller types in one call, spread over the cores with ``prange``.
-Plants, controllers and estimators are selected by integer codes (one compiled
-loop, no closures), each with a float64 parameter array and a state array.
-
-Notes for developers: numba's on-disk cache is keyed on this file only, so after
-editing a compiled function in another module delete the caches
-(``find src -name '*.nbi' -delete``) before trusting a run.
+``simulate`` runs one closed loop and records every signal; ``simulate_batch``
+runs B parameter sets of the same plant family and controller type in one
+compiled call, spread over the cores with ``prange``. The loop itself is
+``ehservo.sim.loop``; the entry point of each (plant family, controller) pair is
+generated in ``ehservo.sim._kernels`` and compiles on its first use (cached on
+disk, in a folder keyed by the hash of the kernel sources: ``ehservo.core.cache``).
 """
 
 from __future__ import annotations
@@ -34,24 +21,14 @@ from typing import Any, Sequence
 
 import numba
 import numpy as np
-from numba import njit, prange
 
 from ehservo.control.base import Controller
-from ehservo.control.dsvsc import CTRL_DSVSC, dsvsc_step
-from ehservo.control.openloop import CTRL_OPENLOOP, openloop_step
-from ehservo.control.pid import CTRL_PID, pid_step
-from ehservo.control.smc import (
-    CTRL_ISMC, CTRL_SMC, CTRL_STSMC, CTRL_TSMC, ismc_step, smc_step, stsmc_step, tsmc_step,
-)
-from ehservo.model.bench import PLANT_BENCH, bench_mech, bench_step
-from ehservo.sim.daq import Daq
-from ehservo.sim.estimators import (
-    EST_FD, EST_FULL, EST_LEVANT, EST_OBSERVER, Estimator, fd_update, levant_update,
-    observer_predict, observer_update,
-)
-from ehservo.model.parameters import SystemParameters
 from ehservo.model.base import Plant
-from ehservo.model.linear import PLANT_LINEAR, lti_step
+from ehservo.model.parameters import SystemParameters
+from ehservo.sim._kernels import KERNELS
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import ESTIMATOR_CLASSES, Estimator, make_estimator
+from ehservo.sim.loop import LOOP_LAYOUT, OK as _OK
 
 __all__ = [
     "simulate",
@@ -61,10 +38,9 @@ __all__ = [
     "SimulationError",
     "time_grid",
     "versions",
+    "default_estimator",
+    "default_daq",
 ]
-
-# fail codes written by the loop
-_OK = -1
 
 # Threading layer of the batch loop. numba's default (OpenMP) pool makes later
 # OpenBLAS calls in the same process (scipy's expm, Lyapunov solvers ...) up to
@@ -78,197 +54,14 @@ class SimulationError(RuntimeError):
     """The integration produced a non-finite value."""
 
 
-# --------------------------------------------------------------------------- dispatch
-@njit(cache=True, inline="always")
-def _plant_step(code, pp, x, u, d, ts, nsub, work):
-    if code == PLANT_LINEAR:
-        lti_step(pp, x, u, work)
-    elif code == PLANT_BENCH:
-        bench_step(pp, x, u, d, ts, nsub, work)
+def default_estimator(plant: Plant) -> Estimator:
+    """The state source a run on ``plant`` uses unless told otherwise (``plant.default_estimator_name``)."""
+    return make_estimator(plant.default_estimator_name)
 
 
-@njit(cache=True, inline="always")
-def _plant_mech(code, pp, x, d, mech):
-    """Physical position, velocity, acceleration of the plant state."""
-    if code == PLANT_LINEAR:
-        mech[0] = x[0]
-        mech[1] = x[1]
-        mech[2] = x[2]
-    elif code == PLANT_BENCH:
-        bench_mech(pp, x, d, mech)
-
-
-@njit(cache=True, inline="always")
-def _controller_step(code, cp, cs, rd, xh, ts, log):
-    if code == CTRL_PID:
-        return pid_step(cp, cs, rd, xh, ts, log)
-    if code == CTRL_SMC:
-        return smc_step(cp, cs, rd, xh, ts, log)
-    if code == CTRL_STSMC:
-        return stsmc_step(cp, cs, rd, xh, ts, log)
-    if code == CTRL_ISMC:
-        return ismc_step(cp, cs, rd, xh, ts, log)
-    if code == CTRL_TSMC:
-        return tsmc_step(cp, cs, rd, xh, ts, log)
-    if code == CTRL_DSVSC:
-        return dsvsc_step(cp, cs, rd, xh, ts, log)
-    if code == CTRL_OPENLOOP:
-        return openloop_step(cp, cs, rd, xh, ts, log)
-    return np.nan
-
-
-@njit(cache=True, inline="always")
-def _estimator_update(code, ep, es, y, ts, xh):
-    if code == EST_FD:
-        fd_update(ep, es, y, ts, xh)
-    elif code == EST_OBSERVER:
-        observer_update(ep, es, y, ts, xh)
-    elif code == EST_LEVANT:
-        levant_update(ep, es, y, ts, xh)
-
-
-@njit(cache=True, inline="always")
-def _estimator_predict(code, ep, es, u, ts):
-    if code == EST_OBSERVER:
-        observer_predict(ep, es, u, ts)
-
-
-@njit(cache=True, inline="always")
-def _quantize(v, bits, full_scale):
-    if bits <= 0.0:
-        return v
-    q = 2.0 * full_scale / 2.0**bits
-    v = np.rint(v / q) * q
-    if v > full_scale:
-        v = full_scale
-    elif v < -full_scale:
-        v = -full_scale
-    return v
-
-
-# --------------------------------------------------------------------------- the loop
-@njit(cache=True)
-def _run_one(
-    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
-    ref, dist, noise, ts, nsub, log_full,
-    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
-):
-    """Simulate one parameter set; return the failing sample index or -1.
-
-    The loop is inlined once per plant family with the plant code as a
-    constant, so that the compiler drops the other family's branches from the
-    hot path (1.5x faster on the linear plants).
-    """
-    if plant_code == PLANT_LINEAR:
-        return _loop(
-            PLANT_LINEAR, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts,
-            nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
-        )
-    return _loop(
-        PLANT_BENCH, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts,
-        nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
-    )
-
-
-@njit(cache=True, inline="always")
-def _loop(
-    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
-    ref, dist, noise, ts, nsub, log_full,
-    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
-):
-    n = ref.shape[0]
-    nx = x0.shape[0]
-    kf = cfg[0]
-    u0 = cfg[1]
-    delay = int(cfg[2])
-    noise_rms = cfg[3]
-    adc_bits = cfg[4]
-    adc_range = cfg[5]
-    dac_bits = cfg[6]
-    dac_range = cfg[7]
-
-    x = x0.copy()
-    cs = cs0.copy()
-    es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
-    xh = np.zeros(3)
-    rd = np.zeros(4)
-    log = np.zeros(max(out_log.shape[1], 1))
-    queue = np.zeros(max(delay, 1))
-    head = 0
-    fail = _OK
-    for k in range(n):
-        d = dist[k]
-        _plant_mech(plant_code, pp, x, d, mech)
-        ym = _quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
-        if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
-        else:
-            _estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
-        uc = _controller_step(ctrl_code, cp, cs, rd, xh, ts, log)
-        if not math.isfinite(uc):
-            fail = k
-            break
-        clamped = 0.0
-        if uc > u0:
-            uc = u0
-            clamped = 1.0
-        elif uc < -u0:
-            uc = -u0
-            clamped = 1.0
-        uc = _quantize(uc, dac_bits, dac_range)
-        if delay > 0:
-            ua = queue[head]
-            queue[head] = uc
-            head = (head + 1) % delay
-        else:
-            ua = uc
-        if est_code != EST_FULL:
-            _estimator_predict(est_code, ep, es, ua, ts)
-        out_y[k] = mech[0]
-        out_u[k] = uc
-        if log_full:
-            out_ym[k] = ym / kf
-            out_clamp[k] = clamped
-            for j in range(nx):
-                out_x[k, j] = x[j]
-            for j in range(3):
-                out_xh[k, j] = xh[j] / kf
-            for j in range(out_log.shape[1]):
-                out_log[k, j] = log[j]
-        if k < n - 1:
-            _plant_step(plant_code, pp, x, ua, d, ts, nsub, work)
-            ok = True
-            for j in range(nx):
-                if not math.isfinite(x[j]):
-                    ok = False
-            if not ok:
-                fail = k + 1
-                break
-    if fail != _OK:
-        for k in range(fail, n):
-            out_y[k] = np.nan
-            out_u[k] = np.nan
-    return fail
-
-
-@njit(parallel=True, cache=True)
-def _run_batch(
-    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
-    ref, dist, noise, ts, nsub, log_full,
-    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail,
-):
-    for b in prange(pp.shape[0]):
-        out_fail[b] = _run_one(
-            plant_code, pp[b], x0[b], ctrl_code, cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b],
-            ref, dist, noise, ts, nsub, log_full,
-            out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b],
-        )
+def default_daq(plant: Plant) -> Daq:
+    """The data-acquisition path of a run on ``plant`` unless told otherwise (``plant.default_daq_name``)."""
+    return Daq.bench() if plant.default_daq_name == "bench" else Daq()
 
 
 # --------------------------------------------------------------------------- helpers
@@ -323,10 +116,9 @@ class _Prepared:
     dist: np.ndarray
     noise: np.ndarray
     nsub: int
-    plant_code: int
+    kernels: tuple[Any, Any]
     pp: np.ndarray
     x0: np.ndarray
-    ctrl_code: int
     cp: np.ndarray
     cs0: np.ndarray
     est_code: int
@@ -356,6 +148,8 @@ def _prepare(
     load,
     x0,
     rng,
+    u_limit: float | None = None,
+    kernel_table: dict | None = None,
 ) -> _Prepared:
     if len({type(p) for p in plants}) != 1:
         raise ValueError("plant: all batch members must be the same plant type")
@@ -387,9 +181,21 @@ def _prepare(
         if np.shape(x) != (p.n_states,) or not np.all(np.isfinite(x)):
             raise ValueError(f"x0: must be {p.n_states} finite values ({', '.join(p.state_names)})")
     b = len(plants)
-    cfg = np.array(
-        [np.concatenate(([p.params.Kf, m.u0], daq.pack())) for p, m in zip(plants, models)]
-    )
+    if u_limit is not None and not (u_limit > 0):  # math.inf: no actuator limit
+        raise ValueError(f"u_limit: must be > 0 V or inf (got {u_limit!r})")
+    cfg = np.array([
+        LOOP_LAYOUT.pack({"Kf": p.params.Kf, "u_limit": m.u0 if u_limit is None else u_limit,
+                          **daq.packed()})
+        for p, m in zip(plants, models)
+    ])
+    try:
+        kernels = (KERNELS if kernel_table is None else kernel_table)[(plant0.family, controllers[0].name)]
+    except KeyError:
+        raise ValueError(
+            f"controller: no compiled loop for plant family {plant0.family!r} and controller "
+            f"{controllers[0].name!r} (register it and run python -m ehservo.sim.codegen)") from None
+    if type(estimator) not in ESTIMATOR_CLASSES:
+        raise ValueError(f"estimator: {type(estimator).__name__} is not registered in ESTIMATOR_CLASSES")
     return _Prepared(
         t=t,
         ts=float(ts),
@@ -397,14 +203,13 @@ def _prepare(
         dist=dist,
         noise=noise,
         nsub=int(nsub),
-        plant_code=plant0.code,
-        pp=_stack([p.pack(ts) for p in plants], "plant"),
+        kernels=kernels,
+        pp=_stack([p.pack(m, ts) for p, m in zip(plants, models)], "plant"),
         x0=_stack(x0s, "x0"),
-        ctrl_code=controllers[0].code,
-        cp=_stack([c.pack(m) for c, m in zip(controllers, models)], "controller"),
+        cp=_stack([c.pack(m, ts) for c, m in zip(controllers, models)], "controller"),
         cs0=_stack([np.atleast_1d(c.initial_state(m)) if c.n_state else np.zeros(1)
                     for c, m in zip(controllers, models)], "controller state"),
-        est_code=estimator.code,
+        est_code=ESTIMATOR_CLASSES.index(type(estimator)),
         ep=_stack([estimator.pack(m, ts) for m in models], "estimator"),
         es0=_stack([estimator.initial_state()] * b, "estimator state"),
         cfg=np.ascontiguousarray(cfg),
@@ -425,16 +230,17 @@ def _execute(prep: _Prepared, n_log: int, log_full: bool) -> dict[str, np.ndarra
         "fail": np.full(b, _OK, dtype=np.int64),
     }
     common = (prep.ref, prep.dist, prep.noise, prep.ts, prep.nsub, log_full)
+    run_one, run_batch = prep.kernels
     if b == 1:  # a single run: no thread-pool start-up
-        out["fail"][0] = _run_one(
-            prep.plant_code, prep.pp[0], prep.x0[0], prep.ctrl_code, prep.cp[0], prep.cs0[0],
+        out["fail"][0] = run_one(
+            prep.pp[0], prep.x0[0], prep.cp[0], prep.cs0[0],
             prep.est_code, prep.ep[0], prep.es0[0], prep.cfg[0], *common,
             out["y"][0], out["y_meas"][0], out["u"][0], out["clamped"][0], out["x"][0],
             out["xh"][0], out["log"][0],
         )
     else:
-        _run_batch(
-            prep.plant_code, prep.pp, prep.x0, prep.ctrl_code, prep.cp, prep.cs0,
+        run_batch(
+            prep.pp, prep.x0, prep.cp, prep.cs0,
             prep.est_code, prep.ep, prep.es0, prep.cfg, *common,
             out["y"], out["y_meas"], out["u"], out["clamped"], out["x"], out["xh"],
             out["log"], out["fail"],
@@ -663,6 +469,7 @@ def simulate_batch(
     x0: np.ndarray | None = None,
     rng: int | np.random.Generator | None = 0,
     log: bool = False,
+    u_limit: float | None = None,
 ) -> BatchResult:
     """Simulate B closed loops in one compiled, multi-core call.
 
@@ -680,10 +487,10 @@ def simulate_batch(
         plant's own); linear plants are integrated exactly and ignore it.
     estimator : Estimator, optional
         Source of ``[y, y', y'']`` (default: the plant's own,
-        ``plant.default_estimator()``: the true state on linear plants, an
+        ``default_estimator(plant)``: the true state on linear plants, an
         observer on the bench, where only the position is measured).
     daq : Daq, optional
-        Sensor, converters, delay (default: ``plant.default_daq()``: ideal on
+        Sensor, converters, delay (default: ``default_daq(plant)``: ideal on
         linear plants, the 12-bit DAQ with one sample of delay on the bench).
     model : SystemParameters or sequence, optional
         The nominal model the controllers are designed on (default: each plant's
@@ -700,6 +507,10 @@ def simulate_batch(
     log : bool
         Record every internal signal and return per-run ``SimulationResult``
         objects (default False: only y and u, as tuning needs).
+    u_limit : float, optional
+        The actuator limit the loop clamps the command to [V] (default: the
+        design model's ``u0``; ``math.inf`` for none, as in the paper's
+        simulation study). The controllers' own designs keep ``u0``.
 
     Returns
     -------
@@ -723,11 +534,12 @@ def simulate_batch(
         models = list(model)
         if len(models) != b:
             raise ValueError("model: one per batch member")
-    estimator = plants[0].default_estimator() if estimator is None else estimator
-    daq = plants[0].default_daq() if daq is None else daq
+    estimator = default_estimator(plants[0]) if estimator is None else estimator
+    daq = default_daq(plants[0]) if daq is None else daq
     seed = rng if isinstance(rng, (int, type(None))) else "generator"
     prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
-                    estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng)
+                    estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
+                    u_limit=u_limit)
     out = _execute(prep, len(controllers[0].signal_names), log)
     return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
                     seed, load, log)
@@ -747,6 +559,7 @@ def simulate(
     load: float | Any | None = None,
     x0: np.ndarray | None = None,
     rng: int | np.random.Generator | None = 0,
+    u_limit: float | None = None,
 ) -> SimulationResult:
     """Simulate one closed loop and record every signal.
 
@@ -768,7 +581,7 @@ def simulate(
     """
     batch = simulate_batch(plant, controller, reference, duration=duration, ts=ts, substeps=substeps,
                            estimator=estimator, daq=daq, model=model, load=load, x0=x0, rng=rng,
-                           log=True)
+                           log=True, u_limit=u_limit)
     if batch.failed[0]:
         raise SimulationError(
             f"simulation: the state became non-finite at t = {batch.fail_time[0]:.6g} s "

@@ -45,6 +45,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.analysis import metrics as _m
 from ehservo.control import Controller, make_controller
 from ehservo.study.scenarios import METRICS, Case, ScenarioSet, TunedEntry, load_tuned
@@ -295,8 +296,8 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
     start = time.perf_counter()
     runs: list[RunRecord] = []
     for case in scenarios.cases:
-        estimator = case.estimator or case.plant.default_estimator()
-        daq = case.daq or case.plant.default_daq()
+        estimator = case.estimator or default_estimator(case.plant)
+        daq = case.daq or default_daq(case.plant)
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
             batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,

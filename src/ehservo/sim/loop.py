@@ -1,0 +1,150 @@
+"""The compiled closed loop: one controller period, and the loop over the samples.
+
+One controller period ``ts`` of the loop (all batch members alike)::
+
+    measure   y_meas = Q_adc(Kf x_pos + noise)                (ehservo.sim.daq)
+    estimate  xh = [y, y', y'']   (true state, or an estimator fed y_meas)
+    control   u = controller(Kf [r, r', r'', r'''], xh)       (ehservo.control)
+    limit     u = Q_dac(clip(u, -u_limit, u_limit)), flag ``clamped``
+    delay     the plant receives the command of ``delay_samples`` periods ago
+    integrate the plant over [t_k, t_k + ts] with that command held (ZOH):
+              exactly for linear plants (x+ = Ad x + Bd u), RK4 sub-steps otherwise
+
+``loop`` is a template: it is inlined (``inline="always"``) into one entry
+point per (plant family, controller) pair, generated in ``_kernels.py``, which
+passes the two dispatch codes as constants. The compiler then drops every
+branch of the generated ``_dispatch.py`` chains but the pair's own, so a run pays
+neither for the other components' code nor for their compilation: an entry
+point compiles on its first call and is cached on disk
+(``docs/architecture.md``).
+
+The loop's own configuration (scale, actuator limit, data acquisition) is one
+float64 array with the named layout ``LOOP_LAYOUT``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ehservo.core.layout import Layout
+from ehservo.sim._dispatch import (
+    EST_FULL, controller_step, estimator_predict, estimator_update, plant_mech, plant_step,
+)
+
+__all__ = ["LOOP_LAYOUT", "OK", "loop", "quantize"]
+
+#: the loop's configuration array ``cfg``: the feedback scale Kf [V/m], the actuator limit [V]
+#: and the fields of ``ehservo.sim.daq.Daq`` by name
+LOOP_LAYOUT = Layout("Kf", "u_limit", "delay_samples", "noise_rms", "adc_bits", "adc_range",
+                     "dac_bits", "dac_range")
+_KF, _ULIM, _DELAY, _NOISE, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE = LOOP_LAYOUT.constants()
+
+#: the fail index of a run that stayed finite
+OK = -1
+
+
+@njit(cache=True, inline="always")
+def quantize(v, bits, full_scale):
+    """Round ``v`` to a ``bits``-bit converter over ``+/-full_scale`` (no-op for ``bits <= 0``)."""
+    if bits <= 0.0:
+        return v
+    q = 2.0 * full_scale / 2.0**bits
+    v = np.rint(v / q) * q
+    if v > full_scale:
+        v = full_scale
+    elif v < -full_scale:
+        v = -full_scale
+    return v
+
+
+# The loop body is one function on purpose (about 90 lines): the compiler sees one
+# flat loop with the dispatch inlined, which is what makes it fast.
+@njit(cache=True, inline="always")
+def loop(
+    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
+    ref, dist, noise, ts, nsub, log_full,
+    out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
+):
+    """Simulate one parameter set; return the failing sample index or ``OK``."""
+    n = ref.shape[0]
+    nx = x0.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+
+    x = x0.copy()
+    cs = cs0.copy()
+    es = es0.copy()
+    work = np.zeros(max(8 * nx, 16))
+    mech = np.zeros(3)
+    xh = np.zeros(3)
+    rd = np.zeros(4)
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    for k in range(n):
+        d = dist[k]
+        plant_mech(plant_code, pp, x, d, mech)
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        if est_code == EST_FULL:
+            xh[0] = kf * mech[0]
+            xh[1] = kf * mech[1]
+            xh[2] = kf * mech[2]
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xh)
+        for j in range(4):
+            rd[j] = kf * ref[k, j]
+        uc = controller_step(ctrl_code, cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(nx):
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            plant_step(plant_code, pp, x, ua, d, ts, nsub, work)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
