@@ -17,16 +17,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numpy as np
 from numba import njit
 
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_nonnegative
 from ehservo.control.space import Parameter, SearchSpace
+from ehservo.core.layout import Layout
 
-__all__ = ["PID", "CTRL_PID", "pid_step"]
-
-CTRL_PID = 0
+__all__ = ["PID", "pid_step"]
 
 
 @dataclass(frozen=True)
@@ -58,12 +56,14 @@ class PID(Controller):
     kd: float = 0.0
 
     name: ClassVar[str] = "pid"
-    code: ClassVar[int] = CTRL_PID
+    layout: ClassVar[Layout] = Layout("kp", "ki", "kd", "u0")
     signal_names: ClassVar[tuple[str, ...]] = ("integral",)
+    signal_units: ClassVar[tuple[str, ...]] = ("V s",)
     n_state: ClassVar[int] = 1
     # kp below the P-only stability limit 2 xi_h omega_h / Kv (19.6 on Table 1); low ki, kd stand for off
     search_space: ClassVar[SearchSpace] = SearchSpace((Parameter("kp", 0.5, 19.0), Parameter("ki", 1e-3, 10.0),
                                                        Parameter("kd", 1e-4, 0.05)))
+    kernel: ClassVar[str] = "pid_step"
 
     def __post_init__(self) -> None:
         for gain in ("kp", "ki", "kd"):
@@ -71,9 +71,12 @@ class PID(Controller):
         if self.kp == 0.0 and self.ki == 0.0 and self.kd == 0.0:
             raise ValueError("kp, ki, kd: at least one gain must be > 0")
 
-    def pack(self, model: SystemParameters) -> np.ndarray:
-        """``[kp, ki, kd, u0]``."""
-        return np.array([self.kp, self.ki, self.kd, model.u0])
+    def packed(self, model: SystemParameters, ts: float) -> dict[str, float]:
+        """The gains and the design model's actuator limit ``u0`` (anti-windup)."""
+        return {"kp": self.kp, "ki": self.ki, "kd": self.kd, "u0": model.u0}
+
+
+_KP, _KI, _KD, _U0 = PID.layout.constants()
 
 
 @njit(cache=True)
@@ -81,8 +84,8 @@ def pid_step(cp, cs, rd, xh, ts, log):
     """One PID step; ``cs[0]`` is the error integral [V s]."""
     e1 = rd[0] - xh[0]
     e2 = rd[1] - xh[1]
-    u = cp[0] * e1 + cp[1] * cs[0] + cp[2] * e2
-    u0 = cp[3]
+    u = cp[_KP] * e1 + cp[_KI] * cs[0] + cp[_KD] * e2
+    u0 = cp[_U0]
     # conditional integration (anti-windup): do not integrate further into saturation
     if not ((u > u0 and e1 > 0.0) or (u < -u0 and e1 < 0.0)):
         cs[0] += e1 * ts

@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 from ehservo.core.plot import pyplot
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ehservo.sim.simulation import SimulationResult
 
 __all__ = ["plot_response"]
 
 
-def plot_response(result: "SimulationResult", path: str | Path | None = None, *, title: str | None = None):
-    """Three panels: reference and output [mm], error [mm], control [V].
+def plot_response(result: Any, path: str | Path | None = None, *, title: str | None = None):
+    """Three panels of a ``SimulationResult``: reference and output [mm], error [mm], control [V].
 
     Controller internals ``s`` or ``p`` get a fourth panel when present.
     Returns the figure (closed after saving when ``path`` is given).

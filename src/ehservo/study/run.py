@@ -190,7 +190,7 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
     -------
     Study
     """
-    from ehservo.sim.simulation import simulate_batch
+    from ehservo.sim.simulation import default_daq, default_estimator, simulate_batch
 
     if tuned is None:
         tuned, tuned_source = scenario_tuned_gains(scenarios)
@@ -199,8 +199,8 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
     start = time.perf_counter()
     runs: list[RunRecord] = []
     for case in scenarios.cases:
-        estimator = case.estimator or case.plant.default_estimator()
-        daq = case.daq or case.plant.default_daq()
+        estimator = case.estimator or default_estimator(case.plant)
+        daq = case.daq or default_daq(case.plant)
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
             batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,

@@ -57,6 +57,7 @@ from ehservo.model.linear import Linear3Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.sim.signals import Reference, Sine, Step
 
 __all__ = [
@@ -355,7 +356,7 @@ class TuningProblem:
     def _feasible(self, controller: Controller) -> bool:
         model = self.design_model
         try:
-            controller.pack(model)
+            controller.pack(model, self.ts)
             controller.initial_state(model)
         except _INFEASIBLE_ERRORS:
             return False
@@ -407,8 +408,8 @@ class TuningProblem:
         index_fn = _metrics.iae if self.index == "iae" else _metrics.itae
         want_os = all_terms or self.overshoot_weight > 0.0
         want_tv = all_terms or self.tv_weight > 0.0
-        estimator = self.estimator if self.estimator is not None else self.plant.default_estimator()
-        daq = self.daq if self.daq is not None else self.plant.default_daq()
+        estimator = self.estimator if self.estimator is not None else default_estimator(self.plant)
+        daq = self.daq if self.daq is not None else default_daq(self.plant)
         for scen in self.scenarios:
             idx_s, os_s, tv_s = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
             batch, elapsed = self._simulate(scen, pool, estimator, daq)
