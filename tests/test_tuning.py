@@ -518,3 +518,27 @@ def test_cli_tune_errors_are_one_line_exit_2(tmp_path, capsys, argv, match):
     assert code == 2
     assert err.startswith("error: ") and err.count("\n") == 1
     assert match in err
+
+
+def test_a_new_controller_is_tunable_from_its_class_declaration(monkeypatch):
+    """make_problem reads the class's search_space: registering a controller is enough (no optimize/ edit)."""
+    from dataclasses import dataclass
+    from typing import ClassVar
+
+    from ehservo.control import CONTROLLERS, PID
+    from ehservo.control.space import SearchSpace
+
+    @dataclass(frozen=True)
+    class NarrowPID(PID):
+        name: ClassVar[str] = "narrowpid"
+        search_space: ClassVar[SearchSpace] = SearchSpace(
+            (Parameter("kp", 2.0, 8.0, "linear"), Parameter("kd", 1e-4, 1e-2)), unless=(("kd", "ki", 0.5),))
+
+    monkeypatch.setitem(CONTROLLERS, "narrowpid", NarrowPID)
+    assert "narrowpid" in tunable_controllers() and "openloop" not in tunable_controllers()
+    prob = make_problem("narrowpid", duration=1.5)
+    assert prob.names == ("kp", "kd") and prob.bounds.tolist() == [[2.0, 8.0], [1e-4, 1e-2]]
+    ctrl = prob.to_controller(prob.from_unit([0.0, 1.0]))
+    assert type(ctrl) is NarrowPID and (ctrl.kp, ctrl.kd, ctrl.ki) == (5.0, 1e-2, 0.0)
+    assert make_problem("narrowpid", fixed={"ki": 0.5}).names == ("kp",)  # the 'unless' condition
+    assert make_problem("narrowpid", fixed={"kp": 3.0}).names == ("kd",)
