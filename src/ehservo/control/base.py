@@ -40,6 +40,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from ehservo.core.checks import check_finite, check_nonnegative, check_positive
+from ehservo.control.space import SearchSpace
 from ehservo.core.layout import Layout, Packed
 from ehservo.model.parameters import SystemParameters
 
@@ -58,6 +59,8 @@ class Controller(Packed):
     signal_units: ClassVar[tuple[str, ...]] = ()
     #: length of the controller state array ``cs``
     n_state: ClassVar[int] = 0
+    #: tunable gains and their ranges (ehservo.control.space); None: not tuned
+    search_space: ClassVar[SearchSpace | None] = None
     #: name of the compiled step function ``step(cp, cs, rd, xh, ts, log)`` in the class's module
     kernel: ClassVar[str] = ""
 

@@ -8,6 +8,7 @@ from typing import ClassVar
 from numba import njit
 
 from ehservo.control.base import Controller, check_nonnegative, check_positive
+from ehservo.control.space import Parameter, SearchSpace
 from ehservo.control.sliding import SWITCHING, _check_surface, _check_switching, _set, switch_function
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
@@ -75,6 +76,9 @@ class IntegralSMC(Controller):
     signal_names: ClassVar[tuple[str, ...]] = ("s", "s0", "u_eq", "u_reach")
     signal_units: ClassVar[tuple[str, ...]] = ("V", "V", "V", "V")
     n_state: ClassVar[int] = 2
+    search_space: ClassVar[SearchSpace] = SearchSpace((
+        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("k", 1.0, 3e3),
+        Parameter("eps", 1.0, 1e6), Parameter("phi", 0.1, 1e4)))
     kernel: ClassVar[str] = "ismc_step"
 
     def __post_init__(self) -> None:
