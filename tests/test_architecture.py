@@ -40,7 +40,7 @@ def test_drift_is_detected():
     reg = codegen.default_registries()
     grown = codegen.Registries(reg.plants, reg.controllers + (ToyPD,), reg.estimators)
     assert codegen.generate(grown) != codegen.generate(reg)
-    assert "run_one__linear__toypd" in codegen.generate(grown)["_kernels.py"]
+    assert "def run_one__linear3__toypd(" in codegen.generate(grown)["_kernels.py"]
 
 
 def test_every_registered_controller_has_a_kernel_and_a_layout():
@@ -50,7 +50,7 @@ def test_every_registered_controller_has_a_kernel_and_a_layout():
         assert isinstance(cls.layout, Layout) and cls.layout.names, cls
         assert len(cls.signal_units) == len(cls.signal_names), cls
         assert getattr(importlib.import_module(cls.__module__), cls.kernel) is not None
-        for family in ("linear", "bench"):
+        for family in ("linear3", "linear5", "bench"):
             assert (family, cls.name) in KERNELS
 
 
@@ -85,7 +85,7 @@ def test_architecture_doc_shows_the_current_diagram():
 def test_cache_folder_follows_every_kernel_source(tmp_path):
     sources = cache.kernel_sources()
     names = {p.name for p in sources}
-    assert {"loop.py", "_kernels.py", "_dispatch.py", "smc.py", "dsvsc.py", "bench.py"} <= names
+    assert {"loop.py", "_kernels.py", "_dispatch.py", "smc.py", "dsvsc.py", "bench.py", "codegen.py"} <= names
     root = tmp_path / "pkg"
     root.mkdir()
     (root / "a.py").write_text("@njit\ndef f(): return 1\n")
@@ -113,8 +113,6 @@ def _toy_package(tmp_path: Path, name: str) -> object:
     pkg = tmp_path / name
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
-    loop_src = (Path(codegen.__file__).parent / "loop.py").read_text(encoding="utf-8")
-    (pkg / "loop.py").write_text(loop_src.replace("from ehservo.sim._dispatch import", f"from {name}._dispatch import"))
     codegen.write(pkg, grown, package=name)
     sys.path.insert(0, str(tmp_path))
     try:
@@ -130,6 +128,7 @@ def test_a_new_controller_through_the_registry_runs_in_the_loop(tmp_path):
     toy, pid = ToyPD(kp=4.0, kv=0.05), PID(kp=4.0, kd=0.05)
     prep = _prepare([plant], [toy], ref, duration=1.0, ts=1e-3, substeps=None, estimator=est, daq=daq,
                     models=[plant.params], load=None, x0=None, rng=0, kernel_table=kernels.KERNELS)
+    assert prep.kernels == kernels.KERNELS[("linear3", "toypd")]
     out = _execute(prep, len(toy.signal_names), True)
     assert out["fail"][0] == -1
     expected = simulate(plant, pid, ref, duration=1.0)

@@ -35,7 +35,7 @@ class ToyPD(Controller):
 _KP, _KV = ToyPD.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def toypd_step(cp, cs, rd, xh, ts, log):
     e1 = rd[0] - xh[0]
     log[0] = e1

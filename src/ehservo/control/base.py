@@ -9,7 +9,9 @@ step function (numba side), declared on the class:
   gives the values by field name;
 * ``n_state``: length of the controller state; ``signal_names`` and
   ``signal_units``: the internal signals logged every sample (CSV columns);
-* ``kernel``: the name of the compiled step function in the class's module.
+* ``kernel``: the name of the compiled step function in the class's module,
+  ``@njit(cache=True, inline="always")`` so that it is written into the loop of
+  each of its (plant family, controller) entry points.
 
 ``control/registry.py`` lists the controllers and so assigns their integer
 codes; ``python -m ehservo.sim.codegen`` generates the loop's dispatch from it

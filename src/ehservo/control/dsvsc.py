@@ -228,7 +228,7 @@ def dsvsc_advance(cp, p, x, uff, T):
     return _advance(p, g, lo, hi, cp[_MU0], kappa, cp[_Q], T)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dsvsc_step(cp, cs, rd, xh, ts, log):
     """One DSVSC step; ``cs[0]`` is the selection parameter p."""
     x = np.empty(3)

@@ -99,7 +99,7 @@ class IntegralSMC(Controller):
 _C1, _C2, _K, _EPS, _A2, _A3, _B, _SWITCHING, _PHI, _U0 = IntegralSMC.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ismc_step(cp, cs, rd, xh, ts, log):
     """One integral-SMC step; ``cs = [w, started]``; logs ``s, s0, u_eq, u_reach``."""
     c1 = cp[_C1]

@@ -56,7 +56,7 @@ class OpenLoop(Controller):
 _N, _U = OpenLoop.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def openloop_step(cp, cs, rd, xh, ts, log):
     """Return ``u[k]`` (``cs[0]`` counts the periods)."""
     n = int(cp[_N])

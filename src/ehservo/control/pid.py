@@ -79,7 +79,7 @@ class PID(Controller):
 _KP, _KI, _KD, _U0 = PID.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_step(cp, cs, rd, xh, ts, log):
     """One PID step; ``cs[0]`` is the error integral [V s]."""
     e1 = rd[0] - xh[0]

@@ -159,7 +159,7 @@ class SMC(Controller):
 _C1, _C2, _EPS, _K, _A2, _A3, _B, _SWITCHING, _PHI = SMC.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def smc_step(cp, cs, rd, xh, ts, log):
     """One step of the SMC law (paper Eq. 23); logs ``s, u_eq, u_reach``."""
     c1 = cp[_C1]

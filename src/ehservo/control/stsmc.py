@@ -99,7 +99,7 @@ class SuperTwistingSMC(Controller):
 _C1, _C2, _K1, _K2, _K3, _A2, _A3, _B, _U0 = SuperTwistingSMC.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stsmc_step(cp, cs, rd, xh, ts, log):
     """One super-twisting step; ``cs[0] = v``; logs ``s, v, u_eq, u_reach``."""
     c1 = cp[_C1]

@@ -101,7 +101,7 @@ class TerminalSMC(Controller):
 _LAM, _BETA, _GAMMA, _ETA, _A2, _A3, _B, _SWITCHING, _PHI = TerminalSMC.layout.constants()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tsmc_step(cp, cs, rd, xh, ts, log):
     """One nonsingular-terminal-SMC step; logs ``s, sigma, u_eq, u_reach``."""
     lam = cp[_LAM]

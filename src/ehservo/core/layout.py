@@ -30,6 +30,7 @@ ValueError: layout: missing field(s) c2 (fields: c1, c2, k)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Mapping
 
 import numpy as np
@@ -56,7 +57,7 @@ class Layout:
             norm.append((name, size))
         object.__setattr__(self, "fields", tuple(norm))
 
-    @property
+    @cached_property
     def names(self) -> tuple[str, ...]:
         """Field names in order."""
         return tuple(n for n, _ in self.fields)
@@ -81,8 +82,12 @@ class Layout:
 
     def pack(self, values: Mapping[str, Any]) -> np.ndarray:
         """The float64 array holding ``values`` (a mapping by field name)."""
-        missing = [n for n in self.names if n not in values]
-        extra = sorted(set(values) - set(self.names))
+        names = self.names
+        if len(values) == len(names) and all(n in values for n in names):  # the common case
+            missing, extra = [], []
+        else:
+            missing = [n for n in names if n not in values]
+            extra = sorted(set(values) - set(names))
         if missing:
             raise ValueError(f"layout: missing field(s) {', '.join(missing)} (fields: {', '.join(self.names)})")
         if extra:

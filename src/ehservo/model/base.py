@@ -37,6 +37,8 @@ class Plant(Packed):
     #: fields of the packed parameter array ``pp``
     layout: ClassVar[Layout] = Layout()
     #: the compiled family: plants of one family share ``step`` and ``mech`` kernels
+    #: (``inline="always"``, or a plain compiled function for a large integrator such as the
+    #: bench's); state 0 is the position [m] for every plant
     #: (``step(pp, x, u, d, ts, nsub, work)``, ``mech(pp, x, d, mech)``: position, velocity,
     #: acceleration) named here, in the class's module
     family: ClassVar[str] = ""

@@ -54,7 +54,8 @@ __all__ = [
     "LinearPlant",
     "Linear3Plant",
     "Linear5Plant",
-    "linear_step",
+    "linear3_step",
+    "linear5_step",
     "linear_mech",
     "lti_step",
 ]
@@ -66,8 +67,6 @@ class LinearPlant(Plant):
     """A linear time-invariant plant ``x' = A x + B u``, output ``Uf = Kf x_pos``."""
 
     layout: ClassVar[Layout] = Layout("n", ("AdBd", None))
-    family: ClassVar[str] = "linear"
-    step_kernel: ClassVar[str] = "linear_step"
     mech_kernel: ClassVar[str] = "linear_mech"
 
     @property
@@ -134,6 +133,8 @@ class Linear3Plant(LinearPlant):
     """Third-order model: proportional servo valve (spec section 3)."""
 
     name: ClassVar[str] = "linear3"
+    family: ClassVar[str] = "linear3"
+    step_kernel: ClassVar[str] = "linear3_step"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2")
 
@@ -153,6 +154,8 @@ class Linear5Plant(LinearPlant):
     """Fifth-order model: third-order cylinder behind the second-order valve."""
 
     name: ClassVar[str] = "linear5"
+    family: ClassVar[str] = "linear5"
+    step_kernel: ClassVar[str] = "linear5_step"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc", "i_valve", "di_valve")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2", "A", "A/s")
 
@@ -198,14 +201,36 @@ def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
         x[i] = tmp[i]
 
 
-@njit(cache=True)
-def linear_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
-                work: np.ndarray) -> None:
-    """The plant step of the loop: the exact ZOH update (the load ``d`` and ``nsub`` are unused)."""
-    lti_step(pp, x, u, work)
+@njit(cache=True, inline="always")
+def lti_fixed(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray, n: int) -> None:
+    """``lti_step`` for a state size ``n`` that is a compile-time constant (unrolled loops)."""
+    for i in range(n):
+        acc = pp[1 + n * n + i] * u
+        row = 1 + i * n
+        for j in range(n):
+            acc += pp[row + j] * x[j]
+        tmp[i] = acc
+    for i in range(n):
+        x[i] = tmp[i]
 
 
-@njit(cache=True)
+# The plant steps of the loop: the exact ZOH update (the load ``d`` and ``nsub`` are unused).
+# ``inline="always"``: each is inlined into the loop of its own (plant, controller) pairs only.
+@njit(cache=True, inline="always")
+def linear3_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
+                 work: np.ndarray) -> None:
+    """One period of ``Linear3Plant``."""
+    lti_fixed(pp, x, u, work, 3)
+
+
+@njit(cache=True, inline="always")
+def linear5_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
+                 work: np.ndarray) -> None:
+    """One period of ``Linear5Plant``."""
+    lti_fixed(pp, x, u, work, 5)
+
+
+@njit(cache=True, inline="always")
 def linear_mech(pp: np.ndarray, x: np.ndarray, d: float, mech: np.ndarray) -> None:
     """Position, velocity and acceleration: the first three states."""
     mech[0] = x[0]

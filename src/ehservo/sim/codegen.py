@@ -8,12 +8,13 @@ here, from the registries (``ehservo.model.registry.PLANT_CLASSES``,
 ``ehservo.sim.estimators.ESTIMATOR_CLASSES``), into two checked-in modules:
 
 ``_dispatch.py``
-    the integer codes and the chains ``plant_step``, ``plant_mech``,
-    ``controller_step``, ``estimator_update``, ``estimator_predict``;
+    the estimators' integer codes and the chains ``estimator_update`` and
+    ``estimator_predict`` (the state source stays a run-time choice);
 ``_kernels.py``
-    one entry point per (plant family, controller) pair, ``run_one__F__C`` and
-    its ``prange`` batch ``run_batch__F__C``, which inline ``loop.loop`` with the
-    pair's codes as constants, and ``KERNELS[(family, controller name)]``.
+    one entry point per (plant family, controller) pair, ``run_one__F__C``: the
+    template ``loop.loop`` with the pair's compiled functions in place of its
+    placeholders (``loop.TEMPLATE_NAMES``), its ``prange`` batch
+    ``run_batch__F__C``, and ``KERNELS[(family, controller name)]``.
 
 Run ``python -m ehservo.sim.codegen`` after adding a component to a registry;
 ``tests/test_architecture.py`` fails when the checked-in files and the
@@ -23,6 +24,8 @@ registries drift apart.
 from __future__ import annotations
 
 import argparse
+import ast
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,23 +115,11 @@ def _chain(name: str, args: str, cases: Sequence[tuple[str, str]], *, returns: b
 
 
 def _dispatch(reg: Registries) -> str:
-    fams = _families(reg.plants)
-    imports = [(c.__module__, c.step_kernel) for c in fams] + [(c.__module__, c.mech_kernel) for c in fams]
-    imports += [(c.__module__, c.kernel) for c in reg.controllers]
-    imports += [(c.__module__, c.update_kernel) for c in reg.estimators]
+    imports = [(c.__module__, c.update_kernel) for c in reg.estimators]
     imports += [(c.__module__, c.predict_kernel) for c in reg.estimators]
-    out = [_HEADER.format(what="Dispatch of the compiled loop: integer codes and ``if`` chains."),
-           "import numpy as np", "from numba import njit", ""] + _imports(imports) + [""]
-    out += [f"{_const('PLANT', c.family)} = {i}" for i, c in enumerate(fams)]
-    out += [f"{_const('CTRL', c.name)} = {i}" for i, c in enumerate(reg.controllers)]
+    out = [_HEADER.format(what="Dispatch of the compiled loop's state source: integer codes and ``if`` chains."),
+           "from numba import njit", ""] + _imports(imports) + [""]
     out += [f"{_const('EST', c.name)} = {i}" for i, c in enumerate(reg.estimators)]
-    pconst = [_const("PLANT", c.family) for c in fams]
-    out += _chain("plant_step", "pp, x, u, d, ts, nsub, work",
-                  list(zip(pconst, (c.step_kernel for c in fams))), returns=False)
-    out += _chain("plant_mech", "pp, x, d, mech", list(zip(pconst, (c.mech_kernel for c in fams))),
-                  returns=False)
-    out += _chain("controller_step", "cp, cs, rd, xh, ts, log",
-                  [(_const("CTRL", c.name), c.kernel) for c in reg.controllers], returns=True)
     out += _chain("estimator_update", "ep, es, y, ts, xh",
                   [(_const("EST", c.name), c.update_kernel) for c in reg.estimators], returns=False)
     out += _chain("estimator_predict", "ep, es, u, ts",
@@ -136,22 +127,69 @@ def _dispatch(reg: Registries) -> str:
     return "\n".join(out) + "\n"
 
 
+_LOOP = Path(__file__).with_name("loop.py")
+_LOOP_MODULE = "ehservo.sim.loop"
+
+
+def _template() -> tuple[list[str], list[str], dict[str, str]]:
+    """From ``loop.py`` (read, not imported): the body of ``loop`` after its docstring, the
+    module-level names the body reads, and ``TEMPLATE_NAMES``."""
+    text = _LOOP.read_text(encoding="utf-8")
+    tree = ast.parse(text)
+    func = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "loop")
+    placeholders = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                        and any(getattr(t, "id", "") == "TEMPLATE_NAMES" for t in n.targets))
+    lines = text.splitlines()
+    body = lines[func.body[1].lineno - 1:func.end_lineno]
+    module_names = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            module_names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            for t in node.targets:
+                for n in ast.walk(t):
+                    if isinstance(n, ast.Name):
+                        module_names.add(n.id)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            module_names.update((a.asname or a.name).split(".")[0] for a in node.names)
+    used = sorted({n.id for n in ast.walk(func) if isinstance(n, ast.Name) and n.id in module_names}
+                  - set(placeholders))
+    return body, used, placeholders
+
+
+def _pair_loop(name: str, body: list[str], kernels: dict[str, str]) -> list[str]:
+    out = []
+    for line in body:
+        for placeholder, kernel in kernels.items():
+            line = re.sub(rf"\b{placeholder}\(", f"{kernel}(", line)
+        out.append(line)
+    return ["", "", "@njit(cache=True)", f"def {name}({_ONE_ARGS}):"] + out
+
+
 def _kernels(reg: Registries, package: str) -> str:
     fams = _families(reg.plants)
-    consts = [_const("PLANT", c.family) for c in fams] + [_const("CTRL", c.name) for c in reg.controllers]
-    out = [_HEADER.format(what="Entry points of the compiled loop, one per (plant family, controller)."),
-           "from numba import njit, prange", "",
-           f"from {package}._dispatch import (  # noqa: F401", *_wrap(consts), ")",
-           f"from {package}.loop import loop", ""]
+    body, used, placeholders = _template()
+    from_dispatch = sorted(n for n in used if n in ("EST_FULL", "estimator_update", "estimator_predict"))
+    from_loop = sorted(n for n in used if n not in from_dispatch and n not in ("np", "math"))
+    leaves = [(c.__module__, c.step_kernel) for c in fams] + [(c.__module__, c.mech_kernel) for c in fams]
+    leaves += [(c.__module__, c.kernel) for c in reg.controllers]
+    out = [_HEADER.format(what="Entry points of the compiled loop, one per (plant family, controller).\n\n"
+                                "Each ``run_one__F__C`` is the template ``ehservo.sim.loop.loop`` with the\n"
+                                "pair's kernels in place of its placeholders; ``run_batch__F__C`` runs a\n"
+                                "batch of parameter sets with ``prange``."),
+           "import math", "", "import numpy as np", "from numba import njit, prange", ""]
+    out += _imports(leaves)
+    out += [f"from {package}._dispatch import {', '.join(from_dispatch)}",
+            f"from {_LOOP_MODULE} import {', '.join(from_loop)}"]
     table = []
     for fam in fams:
         for ctrl in reg.controllers:
-            pc, cc = _const("PLANT", fam.family), _const("CTRL", ctrl.name)
             one, batch = f"run_one__{fam.family}__{ctrl.name}", f"run_batch__{fam.family}__{ctrl.name}"
+            kernels = {ph: getattr(fam if attr != "kernel" else ctrl, attr)
+                       for ph, attr in placeholders.items()}
             member = ", ".join(f"{a}[b]" if a in _PER_MEMBER else a for a in _ONE_ARGS.split(", "))
-            call = _ONE_ARGS.replace("pp, x0, cp,", f"{pc}, pp, x0, {cc}, cp,")
-            out += ["", "", "@njit(cache=True)", f"def {one}({_ONE_ARGS}):", f"    return loop({call})",
-                    "", "", "@njit(parallel=True, cache=True)", f"def {batch}({_ONE_ARGS}, out_fail):",
+            out += _pair_loop(one, body, kernels)
+            out += ["", "", "@njit(parallel=True, cache=True)", f"def {batch}({_ONE_ARGS}, out_fail):",
                     "    for b in prange(pp.shape[0]):", f"        out_fail[b] = {one}({member})"]
             table.append(f"    ({fam.family!r}, {ctrl.name!r}): ({one}, {batch}),")
     out += ["", "", "#: (plant family, controller name) -> (one run, batch)", "KERNELS = {"] + table + ["}"]

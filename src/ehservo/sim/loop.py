@@ -10,13 +10,14 @@ One controller period ``ts`` of the loop (all batch members alike)::
     integrate the plant over [t_k, t_k + ts] with that command held (ZOH):
               exactly for linear plants (x+ = Ad x + Bd u), RK4 sub-steps otherwise
 
-``loop`` is a template: it is inlined (``inline="always"``) into one entry
-point per (plant family, controller) pair, generated in ``_kernels.py``, which
-passes the two dispatch codes as constants. The compiler then drops every
-branch of the generated ``_dispatch.py`` chains but the pair's own, so a run pays
-neither for the other components' code nor for their compilation: an entry
-point compiles on its first call and is cached on disk
-(``docs/architecture.md``).
+``loop`` is a template: ``ehservo.sim.codegen`` copies its source once per
+(plant family, controller) pair into ``_kernels.py``, with the pair's own
+compiled functions in place of the placeholders ``plant_step``, ``plant_mech``
+and ``controller_step`` (all ``inline="always"``, so the compiler sees one flat
+loop). A run thus neither executes nor compiles the other components' code; an
+entry point compiles on its first call and is cached on disk
+(``docs/architecture.md``). The state source stays a run-time choice, through
+the generated ``_dispatch.py`` chains.
 
 The loop's own configuration (scale, actuator limit, data acquisition) is one
 float64 array with the named layout ``LOOP_LAYOUT``.
@@ -30,11 +31,9 @@ import numpy as np
 from numba import njit
 
 from ehservo.core.layout import Layout
-from ehservo.sim._dispatch import (
-    EST_FULL, controller_step, estimator_predict, estimator_update, plant_mech, plant_step,
-)
+from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
 
-__all__ = ["LOOP_LAYOUT", "OK", "loop", "quantize"]
+__all__ = ["LOOP_LAYOUT", "OK", "TEMPLATE_NAMES", "loop", "quantize"]
 
 #: the loop's configuration array ``cfg``: the feedback scale Kf [V/m], the actuator limit [V]
 #: and the fields of ``ehservo.sim.daq.Daq`` by name
@@ -60,15 +59,25 @@ def quantize(v, bits, full_scale):
     return v
 
 
+# ------------------------------------------------------------------ the template
+def _placeholder(*args):  # pragma: no cover - never called: codegen substitutes the pair's kernel
+    raise TypeError("loop is a template: ehservo.sim.codegen generates one compiled copy per pair")
+
+
+plant_step = plant_mech = controller_step = _placeholder
+
+#: the placeholders of ``loop`` and what each is replaced by (attributes of the component classes)
+TEMPLATE_NAMES = {"plant_step": "step_kernel", "plant_mech": "mech_kernel", "controller_step": "kernel"}
+
+
 # The loop body is one function on purpose (about 90 lines): the compiler sees one
-# flat loop with the dispatch inlined, which is what makes it fast.
-@njit(cache=True, inline="always")
+# flat loop with the pair's kernels inlined, which is what makes it fast.
 def loop(
-    plant_code, pp, x0, ctrl_code, cp, cs0, est_code, ep, es0, cfg,
+    pp, x0, cp, cs0, est_code, ep, es0, cfg,
     ref, dist, noise, ts, nsub, log_full,
     out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
 ):
-    """Simulate one parameter set; return the failing sample index or ``OK``."""
+    """Simulate one parameter set; return the failing sample index or ``OK`` (template)."""
     n = ref.shape[0]
     nx = x0.shape[0]
     kf = cfg[_KF]
@@ -91,9 +100,13 @@ def loop(
     queue = np.zeros(max(delay, 1))
     head = 0
     fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
     for k in range(n):
         d = dist[k]
-        plant_mech(plant_code, pp, x, d, mech)
+        if need_mech:
+            plant_mech(pp, x, d, mech)
+        else:
+            mech[0] = x[0]  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -103,7 +116,7 @@ def loop(
             estimator_update(est_code, ep, es, ym, ts, xh)
         for j in range(4):
             rd[j] = kf * ref[k, j]
-        uc = controller_step(ctrl_code, cp, cs, rd, xh, ts, log)
+        uc = controller_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
             break
@@ -135,7 +148,7 @@ def loop(
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            plant_step(plant_code, pp, x, ua, d, ts, nsub, work)
+            plant_step(pp, x, ua, d, ts, nsub, work)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):

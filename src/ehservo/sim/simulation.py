@@ -127,7 +127,61 @@ class _Prepared:
     cfg: np.ndarray
 
 
+# ------------------------------------------------------------------ what repeated calls share
+# A tuning run simulates one plant, reference and period thousands of times: the time grid,
+# the evaluated reference and the packed arrays are computed once per distinct input (the
+# components are frozen dataclasses, hence hashable keys). The compiled loop only reads them;
+# what a result exposes is a copy.
+@functools.lru_cache(maxsize=64)
+def _grid(duration: float, ts: float) -> np.ndarray:
+    return time_grid(duration, ts)
+
+
+@functools.lru_cache(maxsize=64)
+def _zeros(n: int) -> np.ndarray:
+    return np.zeros(n)
+
+
+@functools.lru_cache(maxsize=128)
+def _reference_table(reference, duration: float, ts: float) -> np.ndarray:
+    t = _grid(duration, ts)
+    ref = np.ascontiguousarray(reference.evaluate(t), dtype=np.float64)
+    if ref.shape != (t.size, 4) or not np.all(np.isfinite(ref)):
+        raise ValueError("reference: evaluate(t) must give finite values of shape (N, 4)")
+    return ref
+
+
+@functools.lru_cache(maxsize=4096)
+def _pack(component, model: SystemParameters, ts: float) -> np.ndarray:
+    return np.ascontiguousarray(component.pack(model, ts), dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=256)
+def _loop_config(kf: float, u_limit: float, daq: Daq) -> np.ndarray:
+    return LOOP_LAYOUT.pack({"Kf": kf, "u_limit": u_limit, **daq.packed()})
+
+
+@functools.lru_cache(maxsize=256)
+def _rest(plant: Plant) -> np.ndarray:
+    return np.ascontiguousarray(plant.initial_state(), dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=4096)
+def _controller_state(controller: Controller, model: SystemParameters) -> np.ndarray:
+    return np.atleast_1d(controller.initial_state(model)) if controller.n_state else np.zeros(1)
+
+
+def _memo(fn, *key):
+    """``fn(*key)`` through its cache, or directly when a key is not hashable."""
+    try:
+        return fn(*key)
+    except TypeError:  # unhashable argument (e.g. a user's reference with array fields)
+        return fn.__wrapped__(*key)
+
+
 def _stack(rows: Sequence[np.ndarray], what: str) -> np.ndarray:
+    if len(rows) == 1:  # one member: a (1, n) view, no copy (the loop only reads it)
+        return np.asarray(rows[0], dtype=np.float64).reshape(1, -1)
     lengths = {len(r) for r in rows}
     if len(lengths) != 1:
         raise ValueError(f"{what}: batch members pack to different lengths {sorted(lengths)}")
@@ -155,25 +209,23 @@ def _prepare(
         raise ValueError("plant: all batch members must be the same plant type")
     if len({type(c) for c in controllers}) != 1:
         raise ValueError("controller: all batch members must be the same controller type")
-    t = time_grid(duration, ts)
+    t = _memo(_grid, duration, ts)
     plant0 = plants[0]
     nsub = plant0.default_substeps if substeps is None else substeps
     if isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer)) or nsub < 1:
         raise ValueError(f"substeps: must be an integer >= 1 (got {nsub!r})")
-    ref = np.ascontiguousarray(reference.evaluate(t), dtype=np.float64)
-    if ref.shape != (t.size, 4) or not np.all(np.isfinite(ref)):
-        raise ValueError("reference: evaluate(t) must give finite values of shape (N, 4)")
+    ref = _memo(_reference_table, reference, duration, ts)
     if load is None:
-        dist = np.zeros(t.size)
+        dist = _memo(_zeros, t.size)
     elif hasattr(load, "evaluate"):  # a signals.Reference holding forces
         dist = np.ascontiguousarray(load.evaluate(t)[:, 0])
     elif callable(load):
         dist = np.ascontiguousarray(np.broadcast_to(np.asarray(load(t), dtype=np.float64), t.shape))
     else:
         dist = np.full(t.size, float(load))
-    noise = _as_rng(rng).standard_normal(t.size) if daq.noise_rms > 0 else np.zeros(t.size)
+    noise = _as_rng(rng).standard_normal(t.size) if daq.noise_rms > 0 else _memo(_zeros, t.size)
     if x0 is None:
-        x0s = [p.initial_state() for p in plants]
+        x0s = [_memo(_rest, p) for p in plants]
     else:
         x0 = np.asarray(x0, dtype=np.float64)
         x0s = [x0] * len(plants) if x0.ndim == 1 else list(x0)
@@ -183,11 +235,8 @@ def _prepare(
     b = len(plants)
     if u_limit is not None and not (u_limit > 0):  # math.inf: no actuator limit
         raise ValueError(f"u_limit: must be > 0 V or inf (got {u_limit!r})")
-    cfg = np.array([
-        LOOP_LAYOUT.pack({"Kf": p.params.Kf, "u_limit": m.u0 if u_limit is None else u_limit,
-                          **daq.packed()})
-        for p, m in zip(plants, models)
-    ])
+    cfg = _stack([_memo(_loop_config, p.params.Kf, m.u0 if u_limit is None else u_limit, daq)
+                  for p, m in zip(plants, models)], "loop configuration")
     try:
         kernels = (KERNELS if kernel_table is None else kernel_table)[(plant0.family, controllers[0].name)]
     except KeyError:
@@ -204,13 +253,13 @@ def _prepare(
         noise=noise,
         nsub=int(nsub),
         kernels=kernels,
-        pp=_stack([p.pack(m, ts) for p, m in zip(plants, models)], "plant"),
+        pp=_stack([_memo(_pack, p, m, ts) for p, m in zip(plants, models)], "plant"),
         x0=_stack(x0s, "x0"),
-        cp=_stack([c.pack(m, ts) for c, m in zip(controllers, models)], "controller"),
-        cs0=_stack([np.atleast_1d(c.initial_state(m)) if c.n_state else np.zeros(1)
-                    for c, m in zip(controllers, models)], "controller state"),
+        cp=_stack([_memo(_pack, c, m, ts) for c, m in zip(controllers, models)], "controller"),
+        cs0=_stack([_memo(_controller_state, c, m) for c, m in zip(controllers, models)],
+                   "controller state"),
         est_code=ESTIMATOR_CLASSES.index(type(estimator)),
-        ep=_stack([estimator.pack(m, ts) for m in models], "estimator"),
+        ep=_stack([_memo(_pack, estimator, m, ts) for m in models], "estimator"),
         es0=_stack([estimator.initial_state()] * b, "estimator state"),
         cfg=np.ascontiguousarray(cfg),
     )
@@ -391,8 +440,8 @@ def _config(plant, controller, reference, estimator, daq, model, duration, ts, n
 
 def _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts, seed, load,
              log: bool):
-    t = prep.t
-    r = prep.ref[:, 0]
+    t = prep.t.copy()  # the prepared arrays are shared by later calls (see _memo)
+    r = prep.ref[:, 0].copy()
     y = out["y"]
     e = r[None, :] - y
     fail = out["fail"]
