@@ -46,25 +46,28 @@ import numpy as np
 from numba import njit
 from scipy.signal import cont2discrete
 
+from ehservo.core.layout import Layout
 from ehservo.model.base import Plant
+from ehservo.model.parameters import SystemParameters
 
 __all__ = [
     "LinearPlant",
     "Linear3Plant",
     "Linear5Plant",
-    "PLANT_LINEAR",
+    "linear3_step",
+    "linear5_step",
+    "linear_mech",
     "lti_step",
 ]
 
-#: integer code of linear (ZOH-discretised) plants in the compiled loop
-PLANT_LINEAR = 0
 
 
 @dataclass(frozen=True)
 class LinearPlant(Plant):
     """A linear time-invariant plant ``x' = A x + B u``, output ``Uf = Kf x_pos``."""
 
-    code: ClassVar[int] = PLANT_LINEAR
+    layout: ClassVar[Layout] = Layout("n", ("AdBd", None))
+    mech_kernel: ClassVar[str] = "linear_mech"
 
     @property
     def A(self) -> np.ndarray:  # pragma: no cover - abstract
@@ -119,10 +122,10 @@ class LinearPlant(Plant):
         ad, bd = _zoh(self, float(ts))
         return ad.copy(), bd.copy()
 
-    def pack(self, ts: float) -> np.ndarray:
-        """``[n, Ad (row-major), Bd]`` for ``lti_step``."""
+    def packed(self, model: SystemParameters, ts: float) -> dict:
+        """``n`` and ``[Ad (row-major), Bd]`` for ``lti_step``."""
         ad, bd = self.discretize(ts)
-        return np.concatenate(([float(self.n_states)], ad.ravel(), bd))
+        return {"n": float(self.n_states), "AdBd": np.concatenate((ad.ravel(), bd))}
 
 
 @dataclass(frozen=True)
@@ -130,6 +133,8 @@ class Linear3Plant(LinearPlant):
     """Third-order model: proportional servo valve (spec section 3)."""
 
     name: ClassVar[str] = "linear3"
+    family: ClassVar[str] = "linear3"
+    step_kernel: ClassVar[str] = "linear3_step"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2")
 
@@ -149,6 +154,8 @@ class Linear5Plant(LinearPlant):
     """Fifth-order model: third-order cylinder behind the second-order valve."""
 
     name: ClassVar[str] = "linear5"
+    family: ClassVar[str] = "linear5"
+    step_kernel: ClassVar[str] = "linear5_step"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc", "i_valve", "di_valve")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2", "A", "A/s")
 
@@ -192,3 +199,40 @@ def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
         tmp[i] = acc
     for i in range(n):
         x[i] = tmp[i]
+
+
+@njit(cache=True, inline="always")
+def lti_fixed(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray, n: int) -> None:
+    """``lti_step`` for a state size ``n`` that is a compile-time constant (unrolled loops)."""
+    for i in range(n):
+        acc = pp[1 + n * n + i] * u
+        row = 1 + i * n
+        for j in range(n):
+            acc += pp[row + j] * x[j]
+        tmp[i] = acc
+    for i in range(n):
+        x[i] = tmp[i]
+
+
+# The plant steps of the loop: the exact ZOH update (the load ``d`` and ``nsub`` are unused).
+# ``inline="always"``: each is inlined into the loop of its own (plant, controller) pairs only.
+@njit(cache=True, inline="always")
+def linear3_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
+                 work: np.ndarray) -> None:
+    """One period of ``Linear3Plant``."""
+    lti_fixed(pp, x, u, work, 3)
+
+
+@njit(cache=True, inline="always")
+def linear5_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
+                 work: np.ndarray) -> None:
+    """One period of ``Linear5Plant``."""
+    lti_fixed(pp, x, u, work, 5)
+
+
+@njit(cache=True, inline="always")
+def linear_mech(pp: np.ndarray, x: np.ndarray, d: float, mech: np.ndarray) -> None:
+    """Position, velocity and acceleration: the first three states."""
+    mech[0] = x[0]
+    mech[1] = x[1]
+    mech[2] = x[2]
