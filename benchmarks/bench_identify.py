@@ -32,7 +32,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-import ehservo.identify.output_error as oe  # noqa: E402
+import ehservo.identify.experiment as oe  # noqa: E402
 from ehservo.control import PID  # noqa: E402
 from ehservo.identify import Experiment, dataset_from_result, fit  # noqa: E402
 from ehservo.identify.excite import design  # noqa: E402
@@ -107,7 +107,7 @@ def main() -> None:
         e = result.estimate[name]
         print(f"  {name:14s} true {t:11.5g}  estimate {e:11.5g}  error {100 * (e / t - 1):+6.2f} %  "
               f"95 % [{result.ci_low[name]:.5g}, {result.ci_high[name]:.5g}]")
-    print(f"  fit %: " + ", ".join(f"{c} {v:.1f}" for c, v in result.fit_percent.items()))
+    print("  fit %: " + ", ".join(f"{c} {v:.1f}" for c, v in result.fit_percent.items()))
     sim_total = sum(v[0] for v in spent.values())
     print(f"wall {wall:.1f} s: simulation {sim_total:.1f} s ({100 * sim_total / wall:.0f} %), "
           f"rest (optimizers, residuals, covariance) {wall - sim_total:.1f} s")

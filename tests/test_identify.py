@@ -13,7 +13,7 @@ from ehservo.control import PID
 from ehservo.identify import Experiment, dataset_from_result, fit
 from ehservo.identify.data import write_dataset
 from ehservo.identify.excite import design
-from ehservo.identify.output_error import stable_substeps
+from ehservo.identify.experiment import stable_substeps
 from ehservo.identify.report import validate
 from ehservo.model.bench import BenchParameters, BenchPlant
 from ehservo.model.linear import Linear3Plant

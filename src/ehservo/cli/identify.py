@@ -133,7 +133,7 @@ def identify(data_path: Path, validate_path: Optional[Path], plant: str, free: s
     for line in summary_lines(result, validation):
         click.echo(line)
     click.echo(f"wrote {', '.join(str(out / f.name) for f in files)}")
-    from ehservo.identify.output_error import stable_substeps
+    from ehservo.identify.experiment import stable_substeps
 
     need = stable_substeps(experiment, [result.plant], data.ts)
     if need is not None and need > result.plant.default_substeps:

@@ -6,7 +6,8 @@ the CSV data contract; ``validate`` reports the fit on other data;
 """
 
 from ehservo.identify.data import Dataset, DataError, dataset_from_result, read_dataset
-from ehservo.identify.output_error import Experiment, fit, fit_percent
+from ehservo.identify.experiment import Experiment, fit_percent
+from ehservo.identify.output_error import fit
 from ehservo.identify.parameters import parse_bounds
 from ehservo.identify.uncertainty import FitResult
 

@@ -92,7 +92,7 @@ class CalibrationResult:
 
 def run_metrics_of(plants: Sequence[Plant], run: MetricRun, start: Plant) -> list[dict[str, float | None]]:
     """Metrics of ``run`` for every plant (one batched simulation)."""
-    from ehservo.identify.output_error import rk4_substeps
+    from ehservo.identify.experiment import rk4_substeps
 
     batch = simulate_batch(
         list(plants), run.controller, run.reference, duration=run.duration, ts=run.ts,

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ehservo.identify.data import Dataset
-from ehservo.identify.output_error import fit_percent, simulate_experiment
+from ehservo.identify.experiment import fit_percent, simulate_experiment
 from ehservo.identify.uncertainty import FitResult
 from ehservo.model.bench import BenchPlant
 

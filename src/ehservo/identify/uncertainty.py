@@ -203,10 +203,10 @@ def noise_covariance(problem, theta: np.ndarray, jac: np.ndarray, residual: np.n
 
     None when the DAQ has no noise (nothing to propagate).
     """
-    from ehservo.identify.output_error import simulate_experiment
+    from ehservo.identify.experiment import simulate_experiment
 
     experiment, data = problem.experiment, problem.data
-    daq = experiment.daq or experiment.plant.default_daq()
+    daq = experiment.rig_daq()
     if daq.noise_rms == 0.0:
         return None
     plant = apply_values(experiment.plant, problem.free, problem.values(theta))
@@ -260,7 +260,7 @@ def _unidentifiable(jac: np.ndarray, names: list[str]) -> tuple[list[str], float
 def summarise(problem, ls, jac: np.ndarray, *, gwo_result, wall_time: float,
               mc_runs: int = 24) -> FitResult:
     """Build the ``FitResult`` of a finished fit (internal to ``fit``)."""
-    from ehservo.identify.output_error import fit_percent
+    from ehservo.identify.experiment import fit_percent
 
     free = problem.free
     names = [p.name for p in free]
