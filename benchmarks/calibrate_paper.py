@@ -4,7 +4,7 @@ The targets are the paper's published numbers (``ehservo/study/data/paper.toml``
 read through ``ehservo.study.scenarios``; the file is not modified) for the
 cases of one group (sine and step, SMC and DSVSC with the shipped tuned gains,
 the bench's default observer and DAQ), the metrics are those of ``ehservo
-reproduce`` (``ehservo.study.report.run_metrics``). ``ehservo.identify.calibrate``
+reproduce`` (``ehservo.study.run.run_metrics``). ``ehservo.identify.calibrate``
 fits the chosen parameters; the script then prints, for every group, the
 paper's number, the default bench's and the calibrated bench's.
 
@@ -27,7 +27,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ehservo.identify.calibrate import MetricRun, calibrate, metric_table  # noqa: E402
 from ehservo.identify.parameters import parse_bounds  # noqa: E402
-from ehservo.study.report import resolve_controllers, run_metrics, scenario_tuned_gains  # noqa: E402
+from ehservo.study.run import resolve_controllers, run_metrics, scenario_tuned_gains  # noqa: E402
 from ehservo.study.scenarios import load_scenarios  # noqa: E402
 
 SCALES = {"amplitude_attenuation_pct": 0.5, "phase_lag_deg": 0.02, "steady_state_value_m": 0.05e-3,

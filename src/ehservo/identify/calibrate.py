@@ -4,7 +4,7 @@ The machinery of ``ehservo.identify.output_error`` with metric targets in place
 of time series: every ``MetricRun`` is a closed-loop run (controller,
 reference, duration, estimator, DAQ, seed) and a set of target values of
 metrics computed from its ``SimulationResult`` by a caller-supplied function
-(for the paper's tables: ``ehservo.study.report.run_metrics``); the residual is
+(for the paper's tables: ``ehservo.study.run.run_metrics``); the residual is
 ``(metric - target) / scale`` per target. Metrics such as rise or settling
 times are piecewise constant in the parameters, so the search is a Grey Wolf
 run in the log box followed by ``least_squares`` with a coarse (2 %) forward

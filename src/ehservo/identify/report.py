@@ -74,11 +74,9 @@ def write_fit_json(result: FitResult, path: Path, *, validation: dict[str, float
 
 def plot_fit(result: FitResult, path: Path) -> Path:
     """Measured vs simulated and the residual, one row per channel."""
-    import matplotlib
+    from ehservo.core.plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     data = result.data
     channels = list(result.simulated)
     scale = {"y": (1e3, "mm")}
