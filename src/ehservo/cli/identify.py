@@ -47,7 +47,7 @@ def _controller(name, gains, file_ctrl, params):
 @click.option("--no-pressures", is_flag=True, help="Leave logged P1, P2 out of the residual.")
 @click.option("--agents", type=click.IntRange(min=2), default=20, show_default=True, help="GWO wolves (global start).")
 @click.option("--iterations", type=click.IntRange(min=0), default=15, show_default=True,
-              help="GWO iterations (0: start the local fit at the start values).")
+              help="GWO iterations (0: no Grey Wolf search; the start values and Sobol starts remain).")
 @click.option("--max-evals", type=click.IntRange(min=1), default=60, show_default=True,
               help="Largest number of least-squares evaluations (each one batch of free+1 simulations).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="GWO seed.")
