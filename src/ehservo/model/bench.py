@@ -622,6 +622,13 @@ def _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h):
             x4 + s * (a4 + 2.0 * (b4 + c4) + d4), x5 + s * (a5 + 2.0 * (b5 + c5) + d5))
 
 
+@njit(cache=True)
+def _rk4_call(pp, x0, x1, x2, x3, x4, x5, xc, load, h):
+    """``_rk4`` as a separately compiled function, for the rare split sub-steps at a contact
+    (one more inlined copy of the four right-hand sides would cost about 8 s of compilation)."""
+    return _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h)
+
+
 @njit(cache=True, inline="always")
 def _project(pp, x0, x1, x2, x3, x4, x5):
     """Projection onto the constraints: inelastic stops, pressures in [0, Ps].
@@ -701,8 +708,8 @@ def bench_step(pp, x, u, load, ts, nsub, work):
         tp = _crossing(x0, n0, stroke)
         tv = _crossing(x4, n4, xvmax)
         theta = min(tp, tv)
-        if theta <= 1.0:  # contact inside the sub-step: split it there
-            m0, m1, m2, m3, m4, m5 = _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, theta * h)
+        if theta <= 1.0:  # contact inside the sub-step: split it there (rare: not inlined)
+            m0, m1, m2, m3, m4, m5 = _rk4_call(pp, x0, x1, x2, x3, x4, x5, xc, load, theta * h)
             m0, m1, m2, m3, m4, m5 = _project(pp, m0, m1, m2, m3, m4, m5)
             if tp == theta:  # the impact: at the stop, outward velocity lost
                 m0 = stroke if n0 > 0.0 else -stroke
@@ -710,7 +717,7 @@ def bench_step(pp, x, u, load, ts, nsub, work):
             if tv == theta:
                 m4 = xvmax if n4 > 0.0 else -xvmax
                 m5 = 0.0
-            n0, n1, n2, n3, n4, n5 = _rk4(pp, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
+            n0, n1, n2, n3, n4, n5 = _rk4_call(pp, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
         x0, x1, x2, x3, x4, x5 = _project(pp, n0, n1, n2, n3, n4, n5)
     x[0] = x0
     x[1] = x1
