@@ -264,6 +264,43 @@ def _make_result(
     return res
 
 
+def _initial_pack(init, low: NDArray[np.float64], high: NDArray[np.float64], n_agents: int,
+                  gen: np.random.Generator) -> NDArray[np.float64]:
+    """Uniform random positions in the bounds, or the checked ``init``."""
+    dim = low.size
+    if init is None:
+        return low + (high - low) * gen.random((n_agents, dim))
+    try:
+        positions = np.array(init, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("init: must be a numeric array of shape (n_agents, dim)") from None
+    if positions.shape != (n_agents, dim):
+        raise ValueError(
+            f"init: must have shape (n_agents, dim) = ({n_agents}, {dim}); got {positions.shape}"
+        )
+    if not np.all(np.isfinite(positions)):
+        raise ValueError("init: all values must be finite")
+    if np.any(positions < low) or np.any(positions > high):
+        raise ValueError("init: all positions must lie inside the bounds")
+    return positions
+
+
+def _move_pack(positions: NDArray[np.float64], steer: NDArray[np.float64], a: float,
+               low: NDArray[np.float64], high: NDArray[np.float64],
+               gen: np.random.Generator) -> NDArray[np.float64]:
+    """One move of the pack towards the three steering leaders (Eqs. 3.3-3.7), vectorised over
+    leaders, agents and dimensions; ``a`` decreases linearly from 2 towards 0 (Eq. 3.3)."""
+    n_agents, dim = positions.shape
+    r1 = gen.random((3, n_agents, dim))  # r1 in Eq. 3.3
+    r2 = gen.random((3, n_agents, dim))  # r2 in Eq. 3.4
+    A = 2.0 * a * r1 - a  # Eq. 3.3: A = 2 a r1 - a
+    C = 2.0 * r2  # Eq. 3.4: C = 2 r2
+    D = np.abs(C * steer - positions)  # Eq. 3.5: D_L = |C_L X_L - X|
+    X_lead = steer - A * D  # Eq. 3.6: X_L' = X_L - A_L D_L
+    new = (X_lead[0] + X_lead[1] + X_lead[2]) / 3.0  # Eq. 3.7: mean of the three
+    return np.clip(new, low, high)  # keep the wolves inside the bounds
+
+
 def minimize(
     fun: Callable[..., Any],
     bounds: Sequence[tuple[float, float]] | Bounds | ArrayLike,
@@ -388,22 +425,7 @@ def minimize(
             f"rng: must be None, a non-negative int or a numpy.random.Generator ({exc})"
         ) from None
 
-    if init is None:
-        positions = low + (high - low) * gen.random((n_agents, dim))
-    else:
-        try:
-            positions = np.array(init, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError("init: must be a numeric array of shape (n_agents, dim)") from None
-        if positions.shape != (n_agents, dim):
-            raise ValueError(
-                f"init: must have shape (n_agents, dim) = ({n_agents}, {dim}); "
-                f"got {positions.shape}"
-            )
-        if not np.all(np.isfinite(positions)):
-            raise ValueError("init: all values must be finite")
-        if np.any(positions < low) or np.any(positions > high):
-            raise ValueError("init: all positions must lie inside the bounds")
+    positions = _initial_pack(init, low, high, n_agents, gen)
 
     centre = 0.5 * (low + high)
     lead_f = np.full(3, np.inf)
@@ -434,20 +456,11 @@ def minimize(
         if leaders_history is not None:
             leaders_history.append(lead_x.copy())
 
-        # --- move the pack (vectorised over leaders, agents and dimensions) ---
         if leader_update == "best_so_far":
             steer = _steering_leaders(lead_x, lead_f, centre)[:, None, :]  # (3, 1, dim)
         else:  # GWO.m moves towards the stored leaders, origin for unset ones
             steer = lead_x[:, None, :]
-        a = 2.0 - 2.0 * t / n_iter  # a decreases linearly from 2 towards 0 (Eq. 3.3)
-        r1 = gen.random((3, n_agents, dim))  # r1 in Eq. 3.3
-        r2 = gen.random((3, n_agents, dim))  # r2 in Eq. 3.4
-        A = 2.0 * a * r1 - a  # Eq. 3.3: A = 2 a r1 - a
-        C = 2.0 * r2  # Eq. 3.4: C = 2 r2
-        D = np.abs(C * steer - positions)  # Eq. 3.5: D_L = |C_L X_L - X|
-        X_lead = steer - A * D  # Eq. 3.6: X_L' = X_L - A_L D_L
-        new = (X_lead[0] + X_lead[1] + X_lead[2]) / 3.0  # Eq. 3.7: mean of the three
-        positions = np.clip(new, low, high)  # keep the wolves inside the bounds
+        positions = _move_pack(positions, steer, 2.0 - 2.0 * t / n_iter, low, high, gen)
 
         if callback is not None:
             found = bool(np.isfinite(lead_f[0]))
