@@ -68,16 +68,17 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
-from typing import Any, ClassVar, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
 
-from ehservo.core.checks import check_finite, check_nonnegative, check_positive, dataclass_from_dict
+from ehservo.core.checks import check_finite
 from ehservo.model.parameters import SystemParameters
 from ehservo.core.layout import Layout
 from ehservo.model.base import Plant
+from ehservo.model.bench_parameters import BENCH_FLAGS, BenchParameters
 from ehservo.model.linear import Linear3Plant, Linear5Plant, LinearPlant
 
 __all__ = [
@@ -89,18 +90,6 @@ __all__ = [
     "bench_rhs",
     "RK4_LIMIT",
 ]
-
-#: the switchable effects, in the order of ``BenchParameters``
-BENCH_FLAGS: tuple[str, ...] = (
-    "amplifier_limit",
-    "valve_dynamics",
-    "spool_limit",
-    "orifice",
-    "leakage",
-    "friction",
-    "end_stops",
-    "pressure_limits",
-)
 
 # ---------------------------------------------------------------- packed layout
 #: fields of the float64 array of ``BenchPlant.pack`` (read by the compiled code);
@@ -119,134 +108,6 @@ BENCH_LAYOUT = Layout(
 RK4_LIMIT = 2.78
 #: states smaller than this (in SI) are set to 0 after each period (no subnormals)
 _TINY = 1e-150
-
-
-@dataclass(frozen=True)
-class BenchParameters:
-    """Effects of the virtual bench beyond the linear model, and their parameters.
-
-    Every effect has a flag (``True`` = modelled). Values are SI. Where a value
-    comes from is stated per field; "assumption" means an engineering choice of
-    this project within the ranges of spec section 8, not a number of the paper.
-
-    Parameters
-    ----------
-    amplifier_limit : bool
-        Servo amplifier output limited to the rated current ``+/-rated_current``.
-    valve_dynamics : bool
-        Second-order spool (``omega_sv``, ``xi_sv`` of Table 1); off: the spool
-        follows the amplifier current instantly (proportional valve).
-    spool_limit : bool
-        Mechanical spool stops at ``+/-spool_max``.
-    orifice : bool
-        Four-orifice flow with signed square roots of the pressure drops; off:
-        flow proportional to the spool position (``Q = Ksv i``, the linear model).
-    leakage : bool
-        Internal (across the piston) and external (to drain) leakage; off: none.
-        The valve's flow-pressure coefficient ``Kc`` stays (it is part of the
-        linear model of Table 1).
-    friction : bool
-        Coulomb and Stribeck friction; the viscous part ``Bp`` (Table 1, part of
-        the linear model) always acts.
-    end_stops : bool
-        Inelastic end stops at ``+/-stroke`` (Table 1: +/-100 mm).
-    pressure_limits : bool
-        Chamber pressures kept in ``[0, Ps]`` (cavitation at 0, relief at Ps).
-    rated_current : float
-        Rated valve current [A]; default 0.04 A = Ka u0 of Table 1 (spec 8).
-    spool_max : float
-        Spool travel at the stops as a multiple of the rated opening [-];
-        default 1.1 (assumption: stop 10 % beyond the rated opening).
-    dead_volume : float
-        Dead volume of each chamber (ports, hoses, end clearance) [m^3]; must be
-        > 0 so a chamber never empties at a stroke end (Ap * 0.2 m = Vt).
-        Default 2e-5 m^3, 10 % of Vt per chamber (assumption).
-    transition_pressure : float
-        Pressure drop below which the orifice flow turns from the square root
-        to laminar (linear) [Pa]; default 1e5 Pa = 1 bar (assumption, as in
-        common orifice models; it also bounds the stiffness for RK4).
-    external_leakage_fraction : float
-        Share f of Table 1's total leakage ``Ctp`` that is external:
-        ``Cep = 2 f Ctp``, ``Cip = (1 - f) Ctp`` (so ``Cip + Cep/2 = Ctp``).
-        Default 0.5 (assumption: the paper gives only the total).
-    coulomb_force : float
-        Coulomb friction Fc [N]; default 100 N (spec 8: 50-250 N).
-    static_force : float
-        Break-away (static) friction Fs >= Fc [N]; default 130 N = 1.3 Fc
-        (spec 8: 1.2-1.5 Fc).
-    stribeck_velocity : float
-        Stribeck velocity v_s [m/s]; default 0.01 m/s (spec 8: 5-20 mm/s).
-    smoothing_velocity : float
-        Velocity v_t of the tanh that smooths sgn(v) in the friction [m/s];
-        default 1e-3 m/s (assumption: keeps the friction slope Fs/v_t =
-        1.3e5 N s/m integrable by RK4 at 0.1 ms sub-steps).
-
-    Examples
-    --------
-    >>> BenchParameters(coulomb_force=-1.0)
-    Traceback (most recent call last):
-    ...
-    ValueError: coulomb_force: must be >= 0 (got -1.0)
-    >>> BenchParameters.linear().friction
-    False
-    """
-
-    amplifier_limit: bool = True
-    valve_dynamics: bool = True
-    spool_limit: bool = True
-    orifice: bool = True
-    leakage: bool = True
-    friction: bool = True
-    end_stops: bool = True
-    pressure_limits: bool = True
-    rated_current: float = 0.04
-    spool_max: float = 1.1
-    dead_volume: float = 2.0e-5
-    transition_pressure: float = 1.0e5
-    external_leakage_fraction: float = 0.5
-    coulomb_force: float = 100.0
-    static_force: float = 130.0
-    stribeck_velocity: float = 0.01
-    smoothing_velocity: float = 1.0e-3
-
-    def __post_init__(self) -> None:
-        for name in BENCH_FLAGS:
-            value = getattr(self, name)
-            if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"{name}: must be true or false (got {value!r})")
-            object.__setattr__(self, name, bool(value))
-        for name in ("rated_current", "spool_max", "dead_volume", "transition_pressure",
-                     "stribeck_velocity", "smoothing_velocity"):
-            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        for name in ("coulomb_force", "static_force"):
-            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)))
-        f = check_finite("external_leakage_fraction", self.external_leakage_fraction)
-        if not 0.0 <= f <= 1.0:
-            raise ValueError(f"external_leakage_fraction: must be in [0, 1] (got {f!r})")
-        object.__setattr__(self, "external_leakage_fraction", f)
-        if self.static_force < self.coulomb_force:
-            raise ValueError(
-                f"static_force: must be >= coulomb_force ({self.coulomb_force!r}) "
-                f"(got {self.static_force!r})"
-            )
-
-    @classmethod
-    def linear(cls, **changes: Any) -> "BenchParameters":
-        """Every nonlinear effect off; the (linear) valve dynamics stay on.
-
-        The bench then linearises exactly to ``linear5`` at mid-stroke; pass
-        ``valve_dynamics=False`` for ``linear3``.
-        """
-        return cls(**{**{name: False for name in BENCH_FLAGS}, "valve_dynamics": True, **changes})
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON-able dict of all fields."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str = "bench") -> "BenchParameters":
-        """Build from a mapping; unknown keys raise ``ValueError`` naming them."""
-        return dataclass_from_dict(cls, data, source)
 
 
 @dataclass(frozen=True)
