@@ -128,3 +128,49 @@ def test_parse_bounds_units():
         parse_bounds("mt=10..100")
     with pytest.raises(ValueError, match="0 < low < high"):
         parse_bounds("Bp=500..100")
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6), st.floats(0.2, 3.0))
+def test_sampled_reference_is_exact_on_quintics(coeffs, span):
+    """A quintic spline reproduces any polynomial of degree <= 5 and its derivatives (numpy.polyder)."""
+    poly = np.poly1d(coeffs)
+    t = np.linspace(0.0, span, 40)
+    ref = SampledReference(t, poly(t))
+    probe = np.linspace(0.01 * span, 0.99 * span, 17)
+    got = ref.evaluate(probe)
+    for k in range(4):
+        exact = np.polyder(poly, k)(probe) if k else poly(probe)
+        scale = 1.0 + np.max(np.abs(exact))
+        assert np.max(np.abs(got[:, k] - exact)) < 1e-7 * scale * max(1.0, span ** -k), k
+
+
+def test_hac_covariance_matches_the_direct_sum():
+    """The FFT Newey-West sandwich against the Bartlett-weighted double sum written out."""
+    from ehservo.identify.uncertainty import _bandwidth, hac_covariance
+
+    rng = np.random.default_rng(5)
+    n, k = 300, 3
+    jac = rng.standard_normal((2 * n, k))
+    e = np.convolve(rng.standard_normal(2 * n + 20), np.ones(8) / 8, mode="same")[: 2 * n]  # coloured
+    cov, lag = hac_covariance(jac, e, n)
+    g = (jac * e[:, None]).reshape(2, n, k).sum(axis=0)
+    assert lag == _bandwidth(e.reshape(2, n).sum(axis=0)) and lag > 4
+    s = g.T @ g
+    for ell in range(1, lag + 1):
+        gamma = sum(np.outer(g[t], g[t - ell]) for t in range(ell, n))
+        s += (1 - ell / (lag + 1)) * (gamma + gamma.T)
+    inv = np.linalg.inv(jac.T @ jac)
+    np.testing.assert_allclose(cov, inv @ s @ inv, rtol=1e-9, atol=1e-14)
+
+
+def test_fit_percent_is_matlab_compare():
+    from ehservo.identify.experiment import fit_percent
+
+    y = np.array([1.0, 2.0, 4.0, 3.0])
+    yhat = np.array([1.5, 2.0, 3.0, 3.0])
+    assert fit_percent(y, yhat) == pytest.approx(100 * (1 - np.sqrt(1.25) / np.sqrt(5.0)))
+    assert fit_percent(y, y) == 100.0 and fit_percent(y, np.full(4, np.nan)) == -np.inf
