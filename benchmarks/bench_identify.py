@@ -17,9 +17,14 @@ compiled loop. The time is split into
 
 Target (issue 11): under 60 s on 2 cores.
 
+``--draws N`` instead fits N rigs (seeds ``seed .. seed + N - 1``) and reports
+the errors, how many true values lie inside their 95 % intervals and the
+position fit on a validation chirp (0.2-5 Hz, 10 mm) of the same length.
+
 Usage::
 
     python benchmarks/bench_identify.py [--duration 8] [--seed 1]
+    python benchmarks/bench_identify.py --draws 8 --duration 3 --seed 100
 """
 
 from __future__ import annotations
@@ -52,19 +57,52 @@ def rig(seed: int) -> BenchPlant:
                                          static_force=130 * f["coulomb_force"]))
 
 
+def record(true: BenchPlant, kind: str, duration: float, seed: int, band=(0.3, 8.0), amp=0.012):
+    """What the rig logs (see the module docstring)."""
+    sig = design(kind, amplitude=amp, band=band, duration=duration, n_sines=5)
+    ref = SampledReference(sig.t, sig.values)
+    res = simulate(true, PID(kp=4.0, ki=0.5), ref, duration=duration, model=BenchPlant().params, rng=seed,
+                   substeps=oe.stable_substeps(Experiment(true), [true], 1e-3))
+    return dataset_from_result(res, pressure_noise=5e3, pressure_bits=12, rng=seed)
+
+
+def _true(plant: BenchPlant, name: str) -> float:
+    return getattr(plant.params, name) if name in plant.params.to_dict() else getattr(plant.bench, name)
+
+
+def draws(n: int, duration: float, seed: int) -> None:
+    from ehservo.identify.report import validate
+
+    experiment = Experiment(plant=BenchPlant(), controller=PID(kp=4.0, ki=0.5))
+    inside = dict.fromkeys(FREE, 0)
+    worst = dict.fromkeys(FREE, 0.0)
+    for k in range(seed, seed + n):
+        true = rig(k)
+        result = fit(record(true, "multisine", duration, k), experiment, FREE, rng=k)
+        val = validate(result, record(true, "chirp", duration, 1000 + k, band=(0.2, 5.0), amp=0.01))
+        errs = {name: 100 * (result.estimate[name] / _true(true, name) - 1) for name in FREE}
+        for name in FREE:
+            inside[name] += int(result.ci_low[name] <= _true(true, name) <= result.ci_high[name])
+            worst[name] = max(worst[name], abs(errs[name]))
+        print(f"rig {k}: " + ", ".join(f"{name} {e:+.2f} %" for name, e in errs.items())
+              + f"; validation y {val['y']:.1f} %; {result.wall_time:.1f} s", flush=True)
+    print("largest |error| %: " + ", ".join(f"{name} {v:.2f}" for name, v in worst.items()))
+    print(f"inside the 95 % interval (of {n}): " + ", ".join(f"{name} {v}" for name, v in inside.items()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--draws", type=int, default=0)
     args = ap.parse_args()
+    if args.draws:
+        draws(args.draws, args.duration, args.seed)
+        return
 
     true = rig(args.seed)
-    sig = design("multisine", amplitude=0.012, band=(0.3, 8.0), duration=args.duration, n_sines=5)
-    ref = SampledReference(sig.t, sig.values)
+    data = record(true, "multisine", args.duration, args.seed)
     controller = PID(kp=4.0, ki=0.5)
-    res = simulate(true, controller, ref, duration=args.duration, model=BenchPlant().params, rng=args.seed,
-                   substeps=oe.stable_substeps(Experiment(true), [true], 1e-3))
-    data = dataset_from_result(res, pressure_noise=5e3, pressure_bits=12, rng=args.seed)
     experiment = Experiment(plant=BenchPlant(), controller=controller)
 
     # warm-up: load the compiled batch loop
@@ -103,8 +141,7 @@ def main() -> None:
     print(f"{args.duration:g} s record, {data.n} samples, channels {list(result.fit_percent)}; "
           f"{os.cpu_count()} cores")
     for name in FREE:
-        t = getattr(true.params, name) if name in true.params.to_dict() else getattr(true.bench, name)
-        e = result.estimate[name]
+        t, e = _true(true, name), result.estimate[name]
         print(f"  {name:14s} true {t:11.5g}  estimate {e:11.5g}  error {100 * (e / t - 1):+6.2f} %  "
               f"95 % [{result.ci_low[name]:.5g}, {result.ci_high[name]:.5g}]")
     print("  fit %: " + ", ".join(f"{c} {v:.1f}" for c, v in result.fit_percent.items()))

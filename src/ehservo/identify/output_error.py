@@ -166,33 +166,58 @@ def _initial_sigma(experiment: Experiment, data: Dataset, channels: Sequence[str
     return sigma
 
 
-def _local(problem: _Problem, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-           sigma0: dict[str, float], max_nfev: int, max_rounds: int, reweight: bool = False):
-    """Rounds of ``least_squares`` from ``theta``; returns the last result and the channel scales."""
+def _local(problem: _Problem, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_nfev: int,
+           max_rounds: int):
+    """Rounds of ``least_squares`` from ``theta`` while the estimate moves; the last result.
+
+    A round ends when the trust region collapses; the next starts with a fresh one.
+    """
     ls, nfev = None, 0
     for _ in range(max_rounds):
-        # a round ends when the trust region collapses; a new round restarts with a fresh trust
-        # region (and, with reweight, channel scales from the residual rms)
         new = least_squares(problem.fun, theta, jac=problem.jac, bounds=(lower, upper), method="trf",
                             x_scale=1.0, max_nfev=max(max_nfev - nfev, 1), args=(lower, upper),
                             xtol=1e-6, ftol=1e-8)
         nfev += new.nfev
         moved = ls is None or float(np.max(np.abs(new.x - ls.x))) > 1e-3
         ls, theta = new, new.x
-        if reweight:
-            rms = problem.channel_rms(theta)
-            if rms:
-                problem.sigma = {c: max(rms[c], 0.2 * sigma0[c]) for c in problem.channels}
         if not moved or nfev >= max_nfev:
             break
     ls.nfev = nfev
-    return ls, dict(problem.sigma)
+    return ls
 
 
-def _seed(rng) -> int | None:
-    if isinstance(rng, np.random.Generator):
-        return int(rng.integers(2**31))
-    return rng
+def _best_start(problem: _Problem, lower: np.ndarray, upper: np.ndarray, *, global_start: str,
+                n_agents: int, n_iter: int, n_starts: int, start_nfev: int, rng):
+    """Global stage on ``problem.data``: GWO, Sobol points, short local fits; the likeliest fit.
+
+    Returns ``(least_squares result, GWO result or None, evaluations)``.
+    """
+    theta = np.zeros(lower.size)
+    gwo_result = None
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    if global_start == "gwo":
+        problem.stage = "global"
+        init = lower + (upper - lower) * gen.random((n_agents, theta.size))
+        init[0] = theta  # the start values are one of the wolves
+        gwo_result = gwo.minimize(problem.costs, list(zip(lower, upper)), n_agents=n_agents,
+                                  n_iter=n_iter, rng=gen, vectorized=True, init=init)
+        if np.all(np.isfinite(gwo_result.x)):
+            theta = np.clip(gwo_result.x, lower, upper)
+    starts = [theta] if not np.any(theta) else [theta, np.zeros_like(theta)]
+    if n_starts > 0:  # the best points of a scrambled Sobol design of the box
+        points = lower + (upper - lower) * qmc.Sobol(theta.size, seed=gen).random(64)
+        costs = problem.costs(points)
+        starts += [points[i] for i in np.argsort(costs)[:n_starts]]
+    problem.stage = "local"
+    best, nfev = None, 0
+    for x0 in starts:  # short local fits from every start: keep the likeliest
+        problem.best = math.inf
+        ls = _local(problem, x0, lower, upper, start_nfev, 2)
+        nfev += ls.nfev
+        score = _log_likelihood_score(problem, ls.x)
+        if best is None or score < best[0]:
+            best = (score, ls)
+    return best[1], gwo_result, nfev
 
 
 def _segment_lengths(duration: float, first: float) -> list[float]:
@@ -293,45 +318,15 @@ def fit(
                        callback=callback)
     lower = np.log([p.low / p.start for p in free_pars])
     upper = np.log([p.high / p.start for p in free_pars])
-    theta = np.zeros(len(free_pars))
-    gwo_result = None
-    if global_start == "gwo":
-        problem.stage = "global"
-        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        init = lower + (upper - lower) * gen.random((n_agents, theta.size))
-        init[0] = theta  # the start values are one of the wolves
-        gwo_result = gwo.minimize(problem.costs, list(zip(lower, upper)), n_agents=n_agents,
-                                  n_iter=n_iter, rng=gen, vectorized=True, init=init)
-        if np.all(np.isfinite(gwo_result.x)):
-            theta = np.clip(gwo_result.x, lower, upper)
-    sigma0 = dict(problem.sigma)
-    problem.stage = "local"
-    starts = [theta] if not np.any(theta) else [theta, np.zeros_like(theta)]
-    if n_starts > 0:  # the best points of a scrambled Sobol design of the box
-        design = qmc.Sobol(theta.size, seed=_seed(rng)).random(64)
-        points = lower + (upper - lower) * design
-        costs = problem.costs(points)
-        starts += [points[i] for i in np.argsort(costs)[:n_starts]]
-    best, total_nfev = None, 0
-    for x0 in starts:  # short local fits from every start: keep the likeliest, continue it
-        problem.best = math.inf
-        ls, _ = _local(problem, x0, lower, upper, sigma0, start_nfev, 2)
-        total_nfev += ls.nfev
-        score = _log_likelihood_score(problem, ls.x)
-        if best is None or score < best[0]:
-            best = (score, ls)
-    _, ls = best
-    ls, _ = _local(problem, ls.x, lower, upper, sigma0, max_nfev, max_rounds)
-    total_nfev += ls.nfev
-    for length in lengths[1:]:  # continuation: longer records from the shorter one's optimum
+    ls, gwo_result, nfev = _best_start(problem, lower, upper, global_start=global_start, n_agents=n_agents,
+                                       n_iter=n_iter, n_starts=n_starts, start_nfev=start_nfev, rng=rng)
+    for length in lengths:  # the first segment again with the full budget, then longer ones
         problem.data = data.segment(0.0, length) if length < data.duration else data
         problem._cache = {}
         problem.best = math.inf
-        ls, problem.sigma = _local(problem, ls.x, lower, upper, sigma0, max_nfev, max_rounds)
-        total_nfev += ls.nfev
-    problem.data = data
-    problem._cache = {}
-    ls.nfev = total_nfev
+        ls = _local(problem, ls.x, lower, upper, max_nfev, max_rounds)
+        nfev += ls.nfev
+    ls.nfev = nfev
     ls.fun = problem.fun(ls.x, lower, upper)
     ls.cost = 0.5 * float(ls.fun @ ls.fun)
     jac = problem.jac(ls.x, lower, upper)
