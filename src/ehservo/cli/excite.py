@@ -31,7 +31,7 @@ def _band(text: str) -> tuple[float, float]:
 @click.option("--band", required=True, help="Frequency band, e.g. '0.5..20Hz'.")
 @click.option("--duration", required=True, help="Length, e.g. '8s'.")
 @click.option("--ts", default="1ms", show_default=True, help="Sampling period.")
-@click.option("--sines", type=click.IntRange(min=1), default=5, show_default=True, help="Sines of a multisine (few strong lines separate mass and damping best in a slow loop).")
+@click.option("--sines", type=click.IntRange(min=1), default=5, show_default=True, help="Sines of a multisine (fewer lines, more power in each).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="PRBS seed.")
 @click.option("--params", type=path_option, help="TOML with [plant] (its stroke and u0 bound the amplitude).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("cmd.csv"),

@@ -253,7 +253,7 @@ def fit(
     max_nfev: int = 60,
     max_rounds: int = 4,
     first_segment: float = 1.5,
-    n_starts: int = 4,
+    n_starts: int = 8,
     start_nfev: int = 15,
     rng: int | np.random.Generator | None = 0,
     callback: Callable[[FitProgress], Any] | None = None,
