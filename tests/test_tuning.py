@@ -207,7 +207,7 @@ def test_failed_simulation_gets_the_penalty(monkeypatch):
         y[1, 100:] = np.nan
         u = res.u.copy()
         u[1, 100:] = np.nan
-        return sim_mod.BatchResult(t=res.t, r=res.r, y=y, u=u, e=res.r[None, :] - y, failed=failed,
+        return sim_mod.BatchResult(t=res.t, r=res.r, y=y, u=u, failed=failed,
                                    fail_time=res.fail_time)
 
     prob = make_problem("pid", duration=2.0)
