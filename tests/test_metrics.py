@@ -593,8 +593,6 @@ def test_tracking_and_effort_validation():
         effort_metrics(t**2, np.zeros(11))
     with pytest.raises(ValueError, match="dt"):
         chattering_index(np.zeros(11), 0.0)
-    with pytest.raises(ValueError, match="Nyquist"):
-        chattering_index(np.zeros(11), 1e-3, cutoff_hz=500.0)
     with pytest.raises(ValueError, match="cutoff_hz"):
         effort_metrics(t, np.zeros(11), cutoff_hz=-1.0)
 
@@ -610,3 +608,29 @@ def test_public_api():
     m = step_metrics(T_OK, Y_OK, final_value=1.0)
     with pytest.raises(AttributeError):
         m.rise_time_s = 1.0  # frozen
+
+
+@pytest.mark.parametrize("dt", [1e-3, 9e-3, 10e-3, 20e-3, 0.1])
+def test_chattering_cutoff_any_period(dt):
+    """At or above Nyquist the 50 Hz cutoff becomes f_N / 2; the index is then the
+    power share above f_N / 2, checked against a direct FFT sum (no scipy.signal)."""
+    nyquist = 0.5 / dt
+    expected_cut = 50.0 if 50.0 < nyquist else 0.5 * nyquist
+    assert M.chattering_cutoff_hz(dt) == expected_cut
+    n = 400
+    t = np.arange(n) * dt
+    rng = np.random.default_rng(3)
+    u = np.sin(2 * np.pi * 0.5 * t) + 0.3 * rng.standard_normal(n)
+    spec = np.abs(np.fft.rfft(u - u.mean())) ** 2
+    spec[1:-1] *= 2.0  # one-sided (n even: the last bin is Nyquist, counted once)
+    f = np.fft.rfftfreq(n, dt)
+    want = spec[f > expected_cut].sum() / spec.sum()
+    assert math.isclose(float(chattering_index(u, dt)), want, rel_tol=1e-9)
+    m = effort_metrics(t, u)  # no error for any ts (issue 14: ts >= 10 ms failed)
+    assert 0.0 <= m.chattering_index <= 1.0
+
+
+def test_total_variation_flushes_subnormals():
+    u = np.array([0.0, 5e-321, 0.0, 1e-3])
+    assert total_variation(u[:3]) == 0.0
+    assert total_variation(u) == pytest.approx(1e-3)

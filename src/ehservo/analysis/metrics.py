@@ -68,6 +68,7 @@ __all__ = [
     "max_abs",
     "total_variation",
     "chattering_index",
+    "chattering_cutoff_hz",
     "DEFAULT_CHATTER_CUTOFF_HZ",
 ]
 
@@ -783,7 +784,30 @@ def total_variation(u: ArrayLike) -> FloatOrArray:
     """
     uu = _batch(u, "u")
     with np.errstate(invalid="ignore", over="ignore"):
-        return _scalar_out(np.sum(np.abs(np.diff(uu, axis=-1)), axis=-1))
+        tv = np.sum(np.abs(np.diff(uu, axis=-1)), axis=-1)
+    # subnormal sums (a control decaying below 1e-308 V) are rounding residue: 0
+    return _scalar_out(np.where(np.abs(tv) < np.finfo(np.float64).tiny, 0.0, tv))
+
+
+def chattering_cutoff_hz(dt: float, cutoff_hz: float = DEFAULT_CHATTER_CUTOFF_HZ) -> float:
+    """The split frequency the chattering index uses at sample period ``dt``, Hz.
+
+    ``cutoff_hz`` itself when it lies below the Nyquist frequency
+    ``f_N = 1 / (2 dt)``; otherwise ``f_N / 2``: the upper half of the band the
+    loop can represent, where the period-2 oscillation of discrete-time
+    chattering lives (``docs/metrics.md``).
+
+    Examples
+    --------
+    >>> chattering_cutoff_hz(1e-3)     # 1 ms loop: the 50 Hz default
+    50.0
+    >>> chattering_cutoff_hz(10e-3)    # 10 ms loop: f_N = 50 Hz, so f_N / 2
+    25.0
+    """
+    dt = _positive_scalar("dt", dt)
+    cutoff_hz = _positive_scalar("cutoff_hz", cutoff_hz)
+    nyquist = 0.5 / dt
+    return cutoff_hz if cutoff_hz < nyquist else 0.5 * nyquist
 
 
 def chattering_index(
@@ -802,6 +826,10 @@ def chattering_index(
     from about 100 Hz up to the 500 Hz Nyquist frequency. 50 Hz separates
     them with margin; pass another ``cutoff_hz`` for other loops.
 
+    A cutoff at or above the Nyquist frequency ``1 / (2 dt)`` (50 Hz for
+    ``dt >= 10 ms``) is replaced by half the Nyquist frequency,
+    :func:`chattering_cutoff_hz`, so the index is defined for every period.
+
     Parameters
     ----------
     u : array_like, shape (..., N)
@@ -809,7 +837,7 @@ def chattering_index(
     dt : float
         Sample period, s (> 0).
     cutoff_hz : float, default 50.0
-        Split frequency, Hz, in (0, 1 / (2 dt)).
+        Split frequency, Hz, > 0 (see :func:`chattering_cutoff_hz`).
 
     Returns
     -------
@@ -825,13 +853,7 @@ def chattering_index(
     """
     uu = _batch(u, "u", min_len=2)
     dt = _positive_scalar("dt", dt)
-    cutoff_hz = _positive_scalar("cutoff_hz", cutoff_hz)
-    nyquist = 0.5 / dt
-    if cutoff_hz >= nyquist:
-        raise ValueError(
-            f"cutoff_hz must be below the Nyquist frequency 1/(2 dt) = {nyquist:.6g} Hz, "
-            f"got {cutoff_hz!r}"
-        )
+    cutoff_hz = chattering_cutoff_hz(dt, cutoff_hz)
     with np.errstate(invalid="ignore", over="ignore"):
         f, pxx = periodogram(uu, fs=1.0 / dt, detrend="constant", axis=-1)
         high = np.sum(pxx[..., f > cutoff_hz], axis=-1)

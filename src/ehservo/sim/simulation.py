@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ehservo.control.base import Controller
+from ehservo.core.budget import check_run_size
 from ehservo.control.dsvsc import CTRL_DSVSC, dsvsc_step
 from ehservo.control.openloop import CTRL_OPENLOOP, openloop_step
 from ehservo.control.pid import CTRL_PID, pid_step
@@ -715,6 +716,7 @@ def simulate_batch(
     controllers = [controllers] * b if isinstance(controllers, Controller) else controllers
     if len(plants) != b or len(controllers) != b or b == 0:
         raise ValueError("plants, controllers: need equal, non-zero batch sizes (or single objects)")
+    check_run_size(duration, ts, batch=b, states=plants[0].n_states, signals=len(controllers[0].signal_names), log=log)
     if model is None:
         models = [p.params for p in plants]
     elif isinstance(model, SystemParameters):
