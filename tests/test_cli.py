@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ehservo.cli import main
+from ehservo.sim.timeseries import read_timeseries_csv
 
 
 def run_cli(capsys, *args):
@@ -24,7 +25,8 @@ def test_simulate_writes_all_files(tmp_path, capsys):
     assert code == 0, err
     assert err == ""
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert header[:5] == ["t", "r", "y", "u", "e"] and "x_pos" in header and "i_valve" in header
+    assert header[:5] == ["t [s]", "r [m]", "y [m]", "u [V]", "e [m]"]
+    assert "x_pos [m]" in header and "i_valve [A]" in header
     data = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
     assert data.shape == (6001, len(header))
     metrics = json.loads((tmp_path / "metrics.json").read_text())
@@ -76,7 +78,7 @@ def test_params_file(tmp_path, capsys):
     (["--gains", "kp=-1"], "kp: must be >= 0"),
     (["--gains", "kp"], "--gains: gains: malformed item"),
     (["--gains", "gain=3"], "unknown gain(s) gain"),
-    (["--estimator", "kalmanfoo"], "--estimator: estimator: unknown estimator"),
+    (["--estimator", "kalmanfoo"], "--estimator: unknown estimator 'kalmanfoo'"),
     (["--params", "/nonexistent/p.toml"], "cannot read"),
     (["--config", "/nonexistent/run.json"], "cannot read"),
     (["--bogus"], "No such option"),
@@ -130,10 +132,9 @@ def test_bench_load_round_trips_through_run_json(tmp_path, capsys):
     assert code == 0, err
     run = json.loads((first / "run.json").read_text())
     assert run["load_n"] == {"kind": "step", "final": 1500.0, "at": 0.5, "initial": 0.0}
-    header = (first / "timeseries.csv").read_text().splitlines()[0].split(",")
-    data = np.loadtxt(first / "timeseries.csv", delimiter=",", skiprows=1)
-    f_l = data[:, header.index("F_L")]
-    t = data[:, 0]
+    columns, units = read_timeseries_csv(first / "timeseries.csv")
+    f_l, t = columns["F_L"], columns["t"]
+    assert units["F_L"] == "N" and units["t"] == "s"
     np.testing.assert_array_equal(f_l, np.where(t >= 0.5, 1500.0, 0.0))
     code, *_ = run_cli(capsys, "simulate", "--config", str(first / "run.json"), "--out", str(second))
     assert code == 0

@@ -1,7 +1,10 @@
 """The ``ehservo`` command line: thin wrappers that parse, validate, call and write.
 
-Every user error (unknown plant, unit-less length, bad parameter file ...) is
-printed as one line ``error: ...`` on stderr with exit status 2.
+Every user error (unknown plant, unit-less length, bad parameter file, a run
+too large for memory ...) is printed as one line ``error: ...`` on stderr with
+exit status 2; Ctrl-C prints ``error: interrupted`` with status 130. Only
+click loads at import: the numerical libraries load inside the commands,
+after their options are parsed and checked.
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import click  # noqa: E402
 
-
 from ehservo.cli._common import UserError, app  # noqa: E402
 
 # the commands register themselves on ``app``
@@ -26,29 +28,44 @@ from ehservo.cli import reproduce, simulate, tune  # noqa: E402,F401
 __all__ = ["app", "main", "UserError"]
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _is_simulation_error(exc: BaseException) -> bool:
+    """``SimulationError`` without importing the simulation module (and numba) to ask."""
+    module = sys.modules.get("ehservo.sim.simulation")
+    return module is not None and isinstance(exc, getattr(module, "SimulationError", ()))
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app, turning user errors into one line and exit 2."""
-    from ehservo.sim.simulation import SimulationError
-
     try:
         code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
-        click.echo("error: aborted", err=True)
+    except (click.exceptions.Abort, KeyboardInterrupt):
+        click.echo("error: interrupted", err=True)
         sys.exit(130)
     except click.exceptions.NoArgsIsHelpError as exc:
         click.echo(exc.ctx.get_help() if exc.ctx else "usage: ehservo COMMAND [OPTIONS]")
         sys.exit(0)
     except click.exceptions.UsageError as exc:
-        click.echo(f"error: {exc.format_message()}", err=True)
+        click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         sys.exit(2)
-    except (UserError, ValueError, SimulationError) as exc:
-        click.echo(f"error: {' '.join(str(exc).split())}", err=True)
+    except MemoryError:
+        click.echo("error: out of memory; shorten the run, lengthen --ts or lower the batch size "
+                   "(EHSERVO_MEMORY_LIMIT sets the limit checked before a run)", err=True)
         sys.exit(2)
     except OSError as exc:
-        click.echo(f"error: {exc.filename or ''}: {exc.strerror or exc}".replace("error: : ", "error: "), err=True)
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"error: {where}{exc.strerror or _one_line(exc)}", err=True)
         sys.exit(2)
+    except Exception as exc:
+        if isinstance(exc, (UserError, ValueError)) or _is_simulation_error(exc):
+            click.echo(f"error: {_one_line(exc)}", err=True)
+            sys.exit(2)
+        raise
     sys.exit(code if isinstance(code, int) else 0)
 
 

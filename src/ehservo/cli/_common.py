@@ -1,12 +1,26 @@
-"""Shared pieces of the command line: the click group, user errors, option parsing."""
+"""Shared pieces of the command line: the click group, user errors, option parsing, progress.
+
+Nothing here imports numpy or numba: options are parsed and checked (names,
+units, output folder, run size) before the simulation kernels load, so
+``--help`` and every such error answer at once.
+"""
 
 from __future__ import annotations
 
+import glob
+import importlib.util
+import os
+import sys
+import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import click
 
-__all__ = ["UserError", "app", "option_value", "path_option"]
+__all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
+           "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm", "compiling_notice",
+           "COMPILE_SECONDS", "working"]
 
 
 class UserError(Exception):
@@ -22,6 +36,15 @@ def app() -> None:
 
 #: a file argument
 path_option = click.Path(path_type=Path, dir_okay=False)
+#: an output folder (as typed: '' is refused by ehservo.core.atomic, not turned into '.')
+out_option = click.STRING
+
+# Names the registries hold (ehservo.model.registry.PLANTS, ehservo.control.CONTROLLERS,
+# ehservo.sim.estimators.ESTIMATORS), kept here so that a misspelt name is refused before
+# numba loads; tests/test_cli_hardening.py checks that they agree with the registries.
+PLANT_NAMES = ("bench", "linear3", "linear5")
+CONTROLLER_NAMES = ("dsvsc", "ismc", "pid", "smc", "stsmc", "tsmc")
+ESTIMATOR_NAMES = ("fd", "full", "levant", "observer")
 
 
 def option_value(parse, option: str, text: str):
@@ -32,3 +55,81 @@ def option_value(parse, option: str, text: str):
         raise UserError(f"{option}: {exc}") from None
 
 
+def check_name(option: str, value: str, known: tuple[str, ...], what: str) -> str:
+    """``value`` if it is one of ``known``, else a one-line error naming the option."""
+    if value not in known:
+        raise UserError(f"{option}: unknown {what} {value!r}; known: {', '.join(known)}")
+    return value
+
+
+def gains_text(option: str, text: str) -> str:
+    """Refuse empty items in a gains list (``kp=5,,ki=1``); returns ``text``."""
+    items = text.split(",")
+    if any(not item.strip() for item in items):
+        raise UserError(f"{option}: empty item in {text!r}; write 'name=value' items separated by single commas")
+    return text
+
+
+# --------------------------------------------------------------------------- first contact
+#: the one-off numba compilation of the loop, measured on the 2-core development
+#: machine under load (benchmarks/bench_cli_startup.py --cold): 45-90 s
+COMPILE_SECONDS = 60
+
+
+def loop_cache_warm(kind: str = "one") -> bool:
+    """Whether numba's on-disk cache of the simulation loop looks usable.
+
+    Cheap: finds ``ehservo/sim/__pycache__/simulation._run_<kind>-*.nbi`` (numba's
+    index files) newer than ``simulation.py`` without importing numba. ``kind``
+    is ``"one"`` (single runs, ``simulate``) or ``"batch"`` (``tune``, ``reproduce``).
+    """
+    spec = importlib.util.find_spec("ehservo.sim")
+    if spec is None or not spec.submodule_search_locations:  # pragma: no cover
+        return False
+    sim_dir = Path(list(spec.submodule_search_locations)[0])
+    source = sim_dir / "simulation.py"
+    cache_dirs = [sim_dir / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        cache_dirs.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    try:
+        stamp = source.stat().st_mtime
+    except OSError:  # pragma: no cover
+        return False
+    for d in cache_dirs:
+        for index in glob.glob(str(d / "**" / f"simulation._run_{kind}-*.nbi"), recursive=True):
+            try:
+                if os.stat(index).st_mtime >= stamp:
+                    return True
+            except OSError:  # pragma: no cover
+                continue
+    return False
+
+
+def compiling_notice(kind: str = "one") -> bool:
+    """Say on stderr that the loop compiles now, when its cache is cold; returns whether it did."""
+    if loop_cache_warm(kind):
+        return False
+    click.echo(f"compiling the simulation loop once (about {COMPILE_SECONDS} s; later runs load it "
+               f"from the cache)", err=True)
+    return True
+
+
+@contextmanager
+def working(message: str, *, show: bool) -> Iterator[None]:
+    """A spinner with elapsed time on stderr while a long step runs (``show``: terminal only).
+
+    Without a terminal a single line says what is running.
+    """
+    if not show:
+        yield
+        return
+    if not sys.stderr.isatty():
+        click.echo(f"{message} ...", err=True)
+        started = time.perf_counter()
+        yield
+        click.echo(f"{message}: done in {time.perf_counter() - started:.1f} s", err=True)
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status(message):
+        yield

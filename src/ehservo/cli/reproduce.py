@@ -9,13 +9,19 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, path_option
+from ehservo.cli._common import UserError, app, compiling_notice, out_option, path_option
+
+GENERATOR = "ehservo reproduce"
+#: the report's marker (``ehservo.study``): folders of earlier reports stay replaceable
+REPORT_MARKER = ".ehservo-report"
+#: without a terminal, a progress line at most this often [s]
+_LINE_EVERY_S = 10.0
 
 
 @app.command()
 @click.option("--scenarios", type=path_option,
               help="Scenario file (TOML; default: the paper's study, ehservo/study/data/paper.toml).")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-report"),
+@click.option("--out", type=out_option, default="ehservo-report",
               show_default=True, help="Report folder (replaces only a previous ehservo report).")
 @click.option("--tuned", "tuned_files", type=path_option, multiple=True,
               help="Tuned gains (an 'ehservo tune' tuned.toml, or the packaged layout); repeatable, "
@@ -23,11 +29,20 @@ from ehservo.cli._common import UserError, app, path_option
 @click.option("--retune", is_flag=True, help="Rerun the recorded 'ehservo tune' commands first (slow).")
 @click.option("--cases", help="Only these case ids, e.g. 'fig8a,fig8b'.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
-def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...], retune: bool,
+def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...], retune: bool,
               cases: Optional[str], quiet: bool) -> None:
     """Reproduce the paper's study (or a scenario file): report.md, report.html, figures, CSV, JSON."""
     import shlex
     import tempfile
+
+    from ehservo.core.atomic import check_output_dir as check_out
+
+    check_out(out, generator=GENERATOR, marker=REPORT_MARKER)
+    wanted = None
+    if cases is not None:
+        wanted = [c.strip() for c in cases.split(",") if c.strip()]
+        if not wanted:
+            raise UserError(f"--cases: no case ids in {cases!r}; e.g. 'fig8a,fig8b'")
 
     from ehservo.study.report import check_output_dir, scenario_tuned_gains
     from ehservo.study.report import reproduce as run_reproduce
@@ -45,9 +60,10 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
     words += ["--out", str(out)]
 
     study = load_scenarios(scenarios)
-    if cases:
-        study = study.select([c.strip() for c in cases.split(",") if c.strip()])
+    if wanted is not None:
+        study = study.select(wanted)
     check_output_dir(out)
+    _check_size(study, Path(out))
     if tuned_files:
         tuned: dict = {}
         for f in tuned_files:
@@ -56,6 +72,7 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
     else:
         tuned, source = scenario_tuned_gains(study)
     show = not quiet and sys.stdout.isatty()
+    compiling_notice("batch")
 
     with tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:
         extra: dict[str, Path] = {}
@@ -92,7 +109,8 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
                                                                   description=what))
         else:
             result, report = run_reproduce(study, out, tuned=tuned, tuned_source=source,
-                                           command=shlex.join(words), extra=extra)
+                                           command=shlex.join(words), extra=extra,
+                                           progress=None if quiet else _progress_lines())
     for claim in report["claims"]:
         click.echo(f"{claim['ours']['verdict']:>13} ({claim['ours']['score']}): {claim['statement']}")
     failed = [f"{r.case.id}/{r.label}" for r in result.runs if r.failed]
@@ -100,3 +118,28 @@ def reproduce(scenarios: Optional[Path], out: Path, tuned_files: tuple[Path, ...
         click.echo(f"warning: {len(failed)} run(s) became non-finite: {', '.join(failed)}", err=True)
     click.echo(f"wrote {out / 'report.md'}, {out / 'report.html'} ({len(result.runs)} runs, "
                f"{len(result.scenarios.cases)} cases) in {time.perf_counter() - started:.1f} s")
+
+
+def _check_size(study, out: Path) -> None:
+    """Refuse, before anything runs, a case too large for memory or its CSVs for the disk."""
+    from ehservo.core.budget import RunSize, check_csv_size, check_run_size
+
+    total = 0
+    for case in study.cases:
+        size = check_run_size(case.duration, case.ts, batch=1, states=case.plant.n_states, signals=4)
+        if size is not None:
+            total += size.csv_bytes * len(case.controllers)
+    check_csv_size(RunSize(samples=0, batch=1, columns=0, memory_bytes=0, csv_bytes=total), out.parent)
+
+
+def _progress_lines():
+    """Progress for logs (stdout not a terminal): a line on stderr at most every few seconds."""
+    last = [float("-inf")]
+
+    def report(done: int, total: int, what: str) -> None:
+        now = time.perf_counter()
+        if now - last[0] >= _LINE_EVERY_S or done == total:
+            last[0] = now
+            click.echo(f"reproducing: {done}/{total} {what}", err=True)
+
+    return report

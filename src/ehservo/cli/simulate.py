@@ -2,16 +2,24 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
+from ehservo.cli._common import (
+    CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text,
+    option_value, out_option, path_option, working,
+)
+
+GENERATOR = "ehservo simulate"
+#: runs with more samples than this show a spinner (or a line) while they run
+_LONG_RUN_SAMPLES = 500_000
 
 
 @app.command()
-@click.option("--plant", help="Plant model: linear3 (default), linear5, bench.")
+@click.option("--plant", help="Plant model: linear3 (default), linear5, bench; or the one a --params tuned.toml was tuned on.")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
 @click.option("--tuned", is_flag=True,
@@ -20,13 +28,13 @@ from ehservo.cli._common import UserError, app, option_value, path_option
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own; observer on the bench).")
-@click.option("--substeps", type=int, help="Integrator sub-steps per period (nonlinear plants).")
-@click.option("--seed", type=int, help="Seed of the sensor noise (default 0).")
+@click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench].")
 @click.option("--config", type=path_option, help="Repeat a run from its run.json (other options override it).")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-run"),
-              show_default=True, help="Output folder.")
+@click.option("--out", type=out_option, default="ehservo-run", show_default=True,
+              help="Output folder (replaces only a previous 'ehservo simulate' output).")
 def simulate(
     plant: Optional[str],
     controller: Optional[str],
@@ -41,35 +49,73 @@ def simulate(
     load: Optional[str],
     params: Optional[Path],
     config: Optional[Path],
-    out: Path,
+    out: str,
 ) -> None:
     """Simulate one closed loop; write timeseries.csv, metrics.json, run.json, response.png."""
-    from ehservo.sim.config import RunSpec, build_plant, read_params_file, read_run_json
-    from ehservo.control import CONTROLLERS, make_controller, parse_gains
-    from ehservo.sim.estimators import make_estimator
-    from ehservo.model.registry import PLANTS
-    from ehservo.sim.signals import parse_load, parse_reference
+    from ehservo.core.atomic import check_output_dir
     from ehservo.core.units import parse_time_option
+    from ehservo.core.warn import warn
+
+    # ---- checks that need no numerical library
+    check_output_dir(out, generator=GENERATOR)
+    if plant is not None:
+        check_name("--plant", plant, PLANT_NAMES, "plant")
+    if controller is not None:
+        check_name("--controller", controller, CONTROLLER_NAMES, "controller")
+    if estimator is not None:
+        check_name("--estimator", estimator, ESTIMATOR_NAMES, "estimator")
+    if gains is not None:
+        gains_text("--gains", gains)
+    dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
+        if duration is not None else None
+    period = option_value(lambda s: parse_time_option(s, name="--ts"), "--ts", ts) if ts is not None else None
+    if config is None:  # the size is known already: refuse a huge run before numpy loads
+        from ehservo.core.budget import check_run_size
+
+        check_run_size(dur or 10.0, period or 1e-3, states=6, signals=4)
+
+    spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
+                                              estimator, substeps, seed, load, params, config)
+    result = _run(spec, Path(out))
+    for message in _doubts(spec):  # after the run: an error above is the only line
+        warn(message)
+    metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {_short(spec.reference)}")
+    shown = ", ".join(
+        f"{k}={v:.4g}" for k, v in metrics.items()
+        if v is not None and k in ("overshoot_pct", "settling_time_s", "amplitude_attenuation_pct",
+                                   "phase_lag_deg", "rmse_m", "control_total_variation_v")
+    )
+    click.echo(f"{ctrl_name} on {plant_name}, {_short(spec.reference)}: {shown}")
+    names = ("timeseries.csv", "metrics.json", "run.json", "response.png")
+    click.echo(f"wrote {', '.join(str(Path(out) / n) for n in names)}")
+
+
+def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, substeps, seed, load,
+                params, config):
+    """The ``RunSpec`` from the options, a ``--params`` file and a ``--config`` run.json."""
+    from ehservo.control import make_controller, parse_gains
+    from ehservo.core.warn import warn
+    from ehservo.model.bench import BenchPlant
+    from ehservo.sim.config import RunSpec, build_plant, daq_for, read_params_file, read_run_json
+    from ehservo.sim.estimators import make_estimator
+    from ehservo.sim.signals import parse_load, parse_reference
 
     base = read_run_json(config) if config is not None else None
     file = read_params_file(params) if params is not None else {}
 
-    plant_name = plant or (base.plant.name if base else "linear3")
-    if plant_name not in PLANTS:
-        raise UserError(f"--plant: unknown plant {plant_name!r}; known: {', '.join(sorted(PLANTS))}")
+    tuned_on = file.get("plant")
+    plant_name = plant or tuned_on or (base.plant.name if base else "linear3")
+    if tuned_on is not None and plant is not None and plant != tuned_on:
+        warn(f"--params: {params} was tuned on the {tuned_on} plant; running it on {plant}")
     plant_params = file.get("params") or (base.plant.params if base else None)
     plant_obj = build_plant(plant_name, plant_params, file.get("bench"), source=f"--params: {params}")
-    if (base is not None and plant is None and plant_params is base.plant.params
+    if (base is not None and plant is None and tuned_on is None and plant_params is base.plant.params
             and file.get("bench") is None):
         plant_obj = base.plant  # keep plant options stored in run.json
 
     file_ctrl = file.get("controller")
     ctrl_name = controller or (file_ctrl.name if file_ctrl else None) or (
         base.controller.name if base else "pid")
-    if ctrl_name not in CONTROLLERS:
-        raise UserError(
-            f"--controller: unknown controller {ctrl_name!r}; known: {', '.join(sorted(CONTROLLERS))}"
-        )
     if file_ctrl is not None and file_ctrl.name != ctrl_name:
         raise UserError(f"--params: {params} holds gains for {file_ctrl.name!r}, not {ctrl_name!r}")
     start = file_ctrl or (base.controller if base and base.controller.name == ctrl_name else None)
@@ -86,42 +132,93 @@ def simulate(
             )
         merged = dict(shipped[ctrl_name].gains)
     if gains:
-        try:
-            merged.update(parse_gains(gains))
-        except ValueError as exc:
-            raise UserError(f"--gains: {exc}") from None
-    ctrl_obj = make_controller(ctrl_name, merged)
+        merged.update(option_value(parse_gains, "--gains", gains))
+    ctrl_obj = option_value(lambda g: make_controller(ctrl_name, g), "--gains", merged)
 
-    ref = option_value(parse_reference, "--reference", reference) if reference else (
+    ref = option_value(parse_reference, "--reference", reference) if reference is not None else (
         base.reference if base else parse_reference("step:final=20mm,at=1s"))
-    dur = option_value(parse_time_option, "--duration", duration) if duration else (
-        base.duration if base else 10.0)
-    period = option_value(parse_time_option, "--ts", ts) if ts else (base.ts if base else 1e-3)
     if estimator:
         est = option_value(make_estimator, "--estimator", estimator)
     else:
         est = file.get("estimator") or (base.estimator if base else None) or plant_obj.default_estimator()
-    daq = file.get("daq") or (base.daq if base else None) or plant_obj.default_daq()
+    daq = (daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]")
+           or (base.daq if base else None) or plant_obj.default_daq())
+    force = option_value(parse_load, "--load", load) if load is not None else (base.load if base else None)
+    if force is not None and not isinstance(plant_obj, BenchPlant):
+        raise UserError(f"--load: the {plant_name} plant has no load input (only the bench models F_L)")
     spec = RunSpec(
         plant=plant_obj,
         controller=ctrl_obj,
         reference=ref,
-        duration=dur,
-        ts=period,
+        duration=dur if dur is not None else (base.duration if base else 10.0),
+        ts=period if period is not None else (base.ts if base else 1e-3),
         substeps=substeps if substeps is not None else (base.substeps if base else None),
         estimator=est,
         daq=daq,
         model=base.model if base else None,
         seed=seed if seed is not None else (base.seed if base else 0),
-        load=option_value(parse_load, "--load", load) if load else (base.load if base else None),
+        load=force,
     )
-    result = spec.run()
-    files = result.write(out)
+    return spec, ctrl_name, plant_name
+
+
+def _short(ref) -> str:
+    """A short description of a reference for titles and the summary line."""
+    kind = getattr(ref, "kind", "")
+    if kind in ("step", "smoothstep"):
+        start = f"{ref.initial * 1e3:.4g} mm to " if ref.initial else ""
+        return f"{kind} {start}{ref.final * 1e3:.4g} mm at {ref.at:.4g} s"
+    if kind == "sine":
+        return f"sine {ref.amplitude * 1e3:.4g} mm, {ref.omega:.4g} rad/s"
+    return kind or type(ref).__name__
+
+
+def _doubts(spec) -> list[str]:
+    """Warnings for input that runs but is probably not what was meant."""
+    from ehservo.sim.config import implausible_parameters
+
+    out = implausible_parameters(spec.plant.params, source="plant")
+    ref = spec.reference
+    kind = getattr(ref, "kind", "")
+    stroke = spec.plant.params.stroke
+    if kind in ("step", "smoothstep"):
+        if ref.at >= spec.duration:
+            out.append(f"--reference: the step at {ref.at:g} s comes at or after the end of the run "
+                 f"({spec.duration:g} s); no step metrics")
+        if max(abs(ref.final), abs(ref.initial)) > stroke:
+            out.append(f"--reference: step target {ref.final * 1e3:.4g} mm lies beyond the half stroke "
+                 f"{stroke * 1e3:.4g} mm")
+    elif kind == "sine" and abs(ref.amplitude) + abs(getattr(ref, "offset", 0.0)) > stroke:
+        out.append(f"--reference: the sine reaches {(abs(ref.amplitude) + abs(ref.offset)) * 1e3:.4g} mm, "
+             f"beyond the half stroke {stroke * 1e3:.4g} mm")
+    return out
+
+
+def _run(spec, out: Path):
+    """Check the size, say what is compiling or running, simulate."""
+    from ehservo.core.budget import check_csv_size, check_run_size
+
+    size = check_run_size(spec.duration, spec.ts, states=spec.plant.n_states,
+                          signals=len(spec.controller.signal_names))
+    if size is not None:
+        check_csv_size(size, out.parent)
+    compiled_now = compiling_notice("one")
+    long_run = size is not None and size.samples > _LONG_RUN_SAMPLES
+    with working(f"simulating {spec.duration:g} s at ts {spec.ts:g} s ({size.samples if size else '?'} samples)",
+                 show=long_run and not compiled_now):
+        return spec.run()
+
+
+def _write(result, out: str, spec, *, title: str) -> dict[str, Any]:
+    """timeseries.csv, metrics.json, run.json and response.png, moved into ``out`` together."""
+    from ehservo.core.atomic import atomic_output
+    from ehservo.sim.plotting import plot_response
+    from ehservo.sim.timeseries import write_timeseries_csv
+
     metrics = result.metrics()
-    shown = ", ".join(
-        f"{k}={v:.4g}" for k, v in metrics.items()
-        if v is not None and k in ("overshoot_pct", "settling_time_s", "amplitude_attenuation_pct",
-                                   "phase_lag_deg", "rmse_m", "control_total_variation_v")
-    )
-    click.echo(f"{ctrl_name} on {plant_name}, {ref.spec()}: {shown}")
-    click.echo(f"wrote {', '.join(str(p) for p in files.values())}")
+    with atomic_output(out, generator=GENERATOR) as tmp:
+        write_timeseries_csv(result, tmp / "timeseries.csv")
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+        (tmp / "run.json").write_text(json.dumps(result.config, indent=2) + "\n", encoding="utf-8")
+        plot_response(result, tmp / "response.png", title=title)
+    return metrics

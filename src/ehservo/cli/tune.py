@@ -8,7 +8,12 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
+from ehservo.cli._common import (
+    CONTROLLER_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text, option_value,
+    out_option, path_option,
+)
+
+GENERATOR = "ehservo tune"
 
 
 @app.command()
@@ -31,8 +36,8 @@ from ehservo.cli._common import UserError, app, option_value, path_option
 @click.option("--gains", help="Fixed (not tuned) gains, e.g. 'switching=sat'.")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-tune"),
-              show_default=True, help="Output folder.")
+@click.option("--out", type=out_option, default="ehservo-tune", show_default=True,
+              help="Output folder (replaces only a previous 'ehservo tune' output).")
 def tune(
     controller: str,
     plant: str,
@@ -47,7 +52,7 @@ def tune(
     gains: Optional[str],
     params: Optional[Path],
     quiet: bool,
-    out: Path,
+    out: str,
 ) -> None:
     """Tune a controller by simulation; write tuned.toml, convergence.csv, convergence.png.
 
@@ -57,31 +62,45 @@ def tune(
     """
     import shlex
 
-    from ehservo.sim.config import build_plant, read_params_file
+    from ehservo.core.atomic import atomic_output, check_output_dir
+    from ehservo.core.units import parse_time_option
+
+    # ---- checks that need no numerical library
+    check_output_dir(out, generator=GENERATOR)
+    check_name("--controller", controller, CONTROLLER_NAMES, "controller")
+    check_name("--plant", plant, PLANT_NAMES, "plant")
+    if gains is not None:
+        gains_text("--gains", gains)
+    dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
+        if duration is not None else 10.0
+
     from ehservo.control import parse_gains
-    from ehservo.model.registry import PLANTS
+    from ehservo.core.budget import check_run_size
+    from ehservo.core.warn import warn
     from ehservo.optimize.tuning import PROBLEMS, make_problem, plot_convergence, write_convergence_csv, write_tuned_toml
     from ehservo.optimize.tuning import tune as run_tuning
-    from ehservo.core.units import parse_time_option
+    from ehservo.sim.config import build_plant, daq_for, read_params_file
 
     if controller not in PROBLEMS:
         raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(sorted(PROBLEMS))}")
-    if plant not in PLANTS:
-        raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
     file = read_params_file(params) if params is not None else {}
     if file.get("controller") is not None:
         raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")
-    try:
-        fixed = parse_gains(gains) if gains else {}
-    except ValueError as exc:
-        raise UserError(f"--gains: {exc}") from None
-    dur = option_value(parse_time_option, "--duration", duration) if duration else 10.0
+    fixed = option_value(parse_gains, "--gains", gains) if gains else {}
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     problem = make_problem(
         controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
-        tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"), daq=file.get("daq"),
+        tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"),
+        daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"),
     )
-    problem.default_controller()  # invalid fixed gains fail here, before the run
+    default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
+    for scen in problem.scenarios:
+        at = getattr(scen.reference, "at", None)
+        if getattr(scen.reference, "kind", "") in ("step", "smoothstep") and at is not None and at >= scen.duration:
+            raise UserError(f"--duration: {scen.duration:g} s ends before the step of the {scen.name!r} scenario "
+                            f"at {at:g} s; give more than {at:g} s")
+        check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
+                       signals=len(default_ctrl.signal_names), log=False)
 
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
              "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
@@ -98,6 +117,7 @@ def tune(
     command = shlex.join(words)
 
     show = not quiet and sys.stdout.isatty()
+    compiling_notice("batch")
     if show:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -113,22 +133,24 @@ def tune(
         result = run_tuning(problem, method, n_agents=agents, n_iter=iterations, rng=seed)
     if result.controller is None:
         raise UserError(f"tune: {result.message} (every candidate was infeasible or unstable)")
-    default_cost = float(problem.evaluate([problem.default_controller()]).total[0])
+    default_cost = float(problem.evaluate([default_ctrl]).total[0])
 
-    out.mkdir(parents=True, exist_ok=True)
-    files = [
-        write_tuned_toml(result, out / "tuned.toml", command=command),
-        write_convergence_csv(result, out / "convergence.csv"),
-        out / "convergence.png",
-    ]
-    plot_convergence(result, files[2], title=f"{method}: {controller} on {plant}, {index.upper()}")
+    unit = "m s" if index == "iae" else "m s^2"
+    with atomic_output(out, generator=GENERATOR) as tmp:
+        write_tuned_toml(result, tmp / "tuned.toml", command=command)
+        write_convergence_csv(result, tmp / "convergence.csv")
+        plot_convergence(result, tmp / "convergence.png", title=f"{method}: {controller} on {plant}, {index.upper()}",
+                         unit=unit)
+    files = [Path(out) / name for name in ("tuned.toml", "convergence.csv", "convergence.png")]
     shown = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
                       for k, v in result.gains().items())
-    unit = "m s" if index == "iae" else "m s^2"
     click.echo(f"{controller} on {plant}, {method} {agents}x{iterations}, seed {seed}: "
                f"{index} cost {result.cost:.6g} {unit} (hand-set defaults {default_cost:.6g}), "
                f"{result.nfev} candidates in {result.wall_time:.1f} s")
     click.echo(f"gains: {shown}")
     click.echo(f"wrote {', '.join(str(p) for p in files)}")
-    if plant != "linear3":
-        click.echo(f"run it with: ehservo simulate --params {files[0]} --plant {plant}")
+    if not result.cost <= default_cost:
+        warn(f"the tuned gains cost more than the hand-set defaults ({result.cost:.6g} > {default_cost:.6g} "
+             f"{unit}); raise --agents / --iterations or keep the defaults")
+    click.echo(f"run it with: ehservo simulate --params {files[0]}"
+               + ("" if plant == "linear3" else f"   (the {plant} plant is recorded in it)"))

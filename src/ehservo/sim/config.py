@@ -16,19 +16,23 @@ Parameter files (``--params FILE.toml``) hold any of these tables (and
     gains = { c1 = 2.5e3, c2 = 100.0, eps = 5.0, k = 50.0 }
     [estimator]             # optional
     kind = "full"
-    [daq]                   # optional: ehservo.sim.daq.Daq fields
-    delay_samples = 1
+    [daq]                   # optional: ehservo.sim.daq.Daq fields; the ones not
+    delay_samples = 1       # given keep the plant's own DAQ (daq_for)
+
+``[tuning]`` (written by ``ehservo tune``) is not read back except its
+``plant``, the plant the gains were tuned on (``read_params_file(...)["plant"]``).
 """
 
 from __future__ import annotations
 
 import json
-import tomllib
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from ehservo.control import CONTROLLERS, Controller, make_controller
+from ehservo.core.toml import read_toml
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import ESTIMATORS, Estimator, make_estimator
 from ehservo.model.parameters import SystemParameters
@@ -36,7 +40,7 @@ from ehservo.model.base import Plant
 from ehservo.model.registry import PLANTS, plant_from_dict
 from ehservo.sim.signals import Reference, reference_from_dict
 
-__all__ = ["RunSpec", "read_params_file", "read_run_json"]
+__all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_plant", "implausible_parameters"]
 
 # [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant
 _PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench"}
@@ -44,6 +48,8 @@ _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "u0_v", "daq", "load_n", "seed", "versions",
 }
+#: keys a report adds to each run's run.json (``ehservo reproduce``): accepted, not needed to replay
+_REPORT_KEYS = {"case", "label", "failed", "fail_time_s"}
 
 
 @dataclass(frozen=True)
@@ -77,30 +83,24 @@ class RunSpec:
         return replace(self, **changes)
 
 
-def _toml(path: Path) -> dict[str, Any]:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-
-
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench"}``.
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant"}``.
 
-    Absent tables give ``None`` entries. Raises ``ValueError`` naming the file
-    and the key on unknown tables, keys or invalid values.
+    Absent tables give ``None`` entries. ``daq`` is the mapping of the
+    ``[daq]`` fields given (validated; :func:`daq_for` completes it from the
+    plant's own DAQ); ``plant`` is ``[tuning] plant``, the plant a
+    ``tuned.toml`` was tuned on. Raises ``ValueError`` naming the file and the
+    key on unknown tables, keys or invalid values.
     """
     path = Path(path)
-    data = _toml(path)
+    data = read_toml(path)
     unknown = sorted(set(data) - _PARAM_TABLES)
     if unknown:
         raise ValueError(
             f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
         )
     out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
-                           "bench": None}
+                           "bench": None, "plant": None}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
@@ -111,12 +111,66 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     if "estimator" in data:
         out["estimator"] = _estimator(data["estimator"], f"{path} [estimator]")
     if "daq" in data:
-        out["daq"] = Daq.from_dict(data["daq"], source=f"{path} [daq]")
+        Daq.from_dict(data["daq"], source=f"{path} [daq]")  # names and values checked here
+        out["daq"] = dict(data["daq"])
+    tuned_on = data.get("tuning", {}).get("plant")
+    if tuned_on is not None:
+        if tuned_on not in PLANTS:
+            raise ValueError(f"{path} [tuning]: plant must be one of {', '.join(sorted(PLANTS))} "
+                             f"(got {tuned_on!r})")
+        out["plant"] = tuned_on
     if "bench" in data:
         from ehservo.model.bench import BenchParameters
 
         out["bench"] = BenchParameters.from_dict(data["bench"], source=f"{path} [bench]")
     return out
+
+
+#: a Table 1 parameter this many times larger or smaller than the paper's value is
+#: almost surely a unit slip (Ap = 1000 meant mm^2, not m^2)
+IMPLAUSIBLE_RATIO = 1e3
+
+
+def implausible_parameters(params: SystemParameters, *, source: str = "plant") -> list[str]:
+    """Messages for parameters more than ``IMPLAUSIBLE_RATIO`` times off Table 1's value.
+
+    Examples
+    --------
+    >>> implausible_parameters(SystemParameters(Ap=1000.0))
+    ['plant: Ap = 1000 m^2 is 1e+06 times Table 1 (0.001 m^2): check its unit']
+    >>> implausible_parameters(SystemParameters())
+    []
+    """
+    from ehservo.model.parameters import PARAMETER_DOC
+
+    table1 = SystemParameters()
+    out = []
+    for name, (unit, _meaning, _rule) in PARAMETER_DOC.items():
+        value, ref = getattr(params, name), getattr(table1, name)
+        if value == 0 or ref == 0:
+            continue
+        ratio = abs(value / ref)
+        if ratio > IMPLAUSIBLE_RATIO or ratio < 1.0 / IMPLAUSIBLE_RATIO:
+            out.append(f"{source}: {name} = {value:g} {unit} is {ratio:.3g} times Table 1 ({ref:g} {unit}): "
+                       f"check its unit")
+    return out
+
+
+def daq_for(plant: Plant, fields: Mapping[str, Any] | None, *, source: str = "[daq]") -> Daq | None:
+    """The plant's own DAQ with the ``fields`` given in a ``[daq]`` table replaced.
+
+    ``None`` when no table was given (the plant's default applies).
+
+    Examples
+    --------
+    >>> from ehservo.model.bench import BenchPlant
+    >>> d = daq_for(BenchPlant(), {"noise_rms": 0.0})
+    >>> (d.noise_rms, d.adc_bits) == (0.0, BenchPlant().default_daq().adc_bits)
+    True
+    """
+    if fields is None:
+        return None
+    return Daq.from_dict({**plant.default_daq().to_dict(), **fields}, source=source)
 
 
 def build_plant(name: str, params: SystemParameters | None, bench=None, *, source: str = "--params") -> Plant:
@@ -168,33 +222,65 @@ def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
                    spec.seed, spec.load)
 
 
+def _number(path: Path, data: Mapping[str, Any], key: str, default: float) -> float:
+    value = data.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{path}: {key}: must be a finite number of seconds (got {value!r})")
+    return float(value)
+
+
+def _optional_int(path: Path, data: Mapping[str, Any], key: str, minimum: int) -> int | None:
+    value = data.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{path}: {key}: must be null or an integer >= {minimum} (got {value!r})")
+    return value
+
+
 def read_run_json(path: str | Path) -> RunSpec:
-    """Rebuild the ``RunSpec`` of a ``run.json`` written by ``ehservo simulate``."""
+    """Rebuild the ``RunSpec`` of a ``run.json`` written by ``ehservo simulate`` or a report.
+
+    The keys a report adds to its runs (``case``, ``label``, ``failed``,
+    ``fail_time_s``) are accepted and not needed; ``versions`` is informative.
+    ``u0_v``, when it differs from the model's ``u0``, sets the actuator limit
+    of the model the controller is designed on (it is what the run used).
+    """
     path = Path(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not valid JSON: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: must hold a JSON object")
-    unknown = sorted(set(data) - _RUN_KEYS)
+    unknown = sorted(set(data) - _RUN_KEYS - _REPORT_KEYS)
     if unknown:
-        raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}")
+        raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(_RUN_KEYS))}")
     for key in ("plant", "controller", "reference"):
         if key not in data:
             raise ValueError(f"{path}: missing key {key!r}")
     try:
         plant = plant_from_dict(data["plant"], source=f"{path} plant")
         controller = _controller(data["controller"], f"{path} controller")
-        reference = reference_from_dict(data["reference"])
+        try:
+            reference = reference_from_dict(data["reference"])
+        except ValueError as exc:
+            raise ValueError(f"{path} reference: {exc}") from None
         estimator = _estimator(data.get("estimator", {"kind": "full"}), f"{path} estimator")
         daq = Daq.from_dict(data.get("daq", {}), source=f"{path} daq")
         model = (SystemParameters.from_dict(data["model"], source=f"{path} model")
                  if data.get("model") else None)
-    except (TypeError, KeyError) as exc:
+    except (TypeError, KeyError, AttributeError) as exc:
         raise ValueError(f"{path}: malformed run description ({exc})") from None
+    u0 = data.get("u0_v")
+    if u0 is not None:
+        if isinstance(u0, bool) or not isinstance(u0, (int, float)) or not (math.isfinite(u0) and u0 > 0):
+            raise ValueError(f"{path}: u0_v: must be a number > 0 [V] (got {u0!r})")
+        nominal = model or plant.params
+        if float(u0) != nominal.u0:
+            model = nominal.replace(u0=float(u0))
     load = data.get("load_n")
     if isinstance(load, dict):
         try:
@@ -203,13 +289,17 @@ def read_run_json(path: str | Path) -> RunSpec:
             raise ValueError(f"{path}: load_n: {exc}") from None
     elif isinstance(load, str):
         raise ValueError(f"{path}: load_n: {load} cannot be rebuilt from a file")
-    elif load is not None and (isinstance(load, bool) or not isinstance(load, (int, float))):
-        raise ValueError(f"{path}: load_n: must be null, a number [N] or a reference table")
+    elif load is not None and (isinstance(load, bool) or not isinstance(load, (int, float))
+                               or not math.isfinite(load)):
+        raise ValueError(f"{path}: load_n: must be null, a finite number [N] or a reference table")
+    seed = data.get("seed", 0)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise ValueError(f"{path}: seed: must be null or an integer >= 0 (got {seed!r})")
     return RunSpec(
         plant=plant, controller=controller, reference=reference,
-        duration=float(data.get("duration_s", 10.0)), ts=float(data.get("ts_s", 1e-3)),
-        substeps=data.get("substeps"), estimator=estimator, daq=daq, model=model,
-        seed=data.get("seed", 0), load=load,
+        duration=_number(path, data, "duration_s", 10.0), ts=_number(path, data, "ts_s", 1e-3),
+        substeps=_optional_int(path, data, "substeps", 1), estimator=estimator, daq=daq, model=model,
+        seed=seed, load=load,
     )
 
 

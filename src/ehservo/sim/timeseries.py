@@ -1,0 +1,101 @@
+"""``timeseries.csv`` with units in the header: ``t [s],r [m],y [m],u [V],...``.
+
+Every column header is ``name [unit]`` (SI units, ``1`` for dimensionless
+quantities); the few controller internals without one physical unit (the
+DSVSC's ``alpha``, ``beta`` and Lyapunov value ``V``) are written as the bare
+name. :func:`read_timeseries_csv` reads such a file (and the older unit-less
+header) back into ``{name: array}``, the names without units.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ehservo.sim.simulation import SimulationResult
+
+__all__ = ["column_units", "header", "write_timeseries_csv", "read_timeseries_csv", "split_header"]
+
+#: columns every run has, and the shared optional ones
+_COMMON = {"t": "s", "r": "m", "y": "m", "u": "V", "e": "m", "clamped": "1", "y_meas": "m",
+           "est_pos": "m", "est_vel": "m/s", "est_acc": "m/s^2", "F_L": "N"}
+
+#: controller internals, per controller kind (``Controller.signal_names``)
+_CONTROLLER = {
+    "pid": {"integral": "m s"},
+    # s = c1 e1 + c2 e2 + e3 (Eq. 19): the unit of e3
+    "smc": {"s": "m/s^2", "u_eq": "V", "u_reach": "V"},
+    "stsmc": {"s": "m/s^2", "v": "V", "u_eq": "V", "u_reach": "V"},
+    "ismc": {"s": "m/s^2", "s0": "m/s^2", "u_eq": "V", "u_reach": "V"},
+    # sigma = lam e1 + e2; s = sigma + sig(sigma')^gamma / beta
+    "tsmc": {"s": "m/s", "sigma": "m/s", "u_eq": "V", "u_reach": "V"},
+    # p: the selection parameter of Eq. 34, dimensionless
+    "dsvsc": {"p": "1"},
+}
+
+
+def column_units(columns: list[str], controller: str = "", plant: str = "") -> dict[str, str | None]:
+    """The unit of each column (``None`` where it has no single unit).
+
+    Examples
+    --------
+    >>> column_units(["t", "y", "s", "x_vel"], "smc", "linear3")
+    {'t': 's', 'y': 'm', 's': 'm/s^2', 'x_vel': 'm/s'}
+    """
+    from ehservo.model.registry import PLANTS
+
+    units: dict[str, str] = dict(_COMMON)
+    units.update(_CONTROLLER.get(controller, {}))
+    cls = PLANTS.get(plant)
+    if cls is not None:
+        units.update(zip(cls.state_names, cls.state_units))
+    return {name: units.get(name) for name in columns}
+
+
+def header(result: "SimulationResult") -> list[str]:
+    """``name [unit]`` headers of ``result.columns``."""
+    cfg: dict[str, Any] = result.config
+    units = column_units(list(result.columns), cfg.get("controller", {}).get("kind", ""),
+                         cfg.get("plant", {}).get("kind", ""))
+    return [name if unit is None else f"{name} [{unit}]" for name, unit in units.items()]
+
+
+def write_timeseries_csv(result: "SimulationResult", path: str | Path) -> Path:
+    """Write ``result``'s columns as CSV with a ``name [unit]`` header (``%.12g``)."""
+    path = Path(path)
+    data = np.column_stack(list(result.columns.values()))
+    np.savetxt(path, data, delimiter=",", header=",".join(header(result)), comments="", fmt="%.12g")
+    return path
+
+
+_HEADER = re.compile(r"^\s*([^\[\]]+?)\s*(?:\[([^\[\]]*)\])?\s*$")
+
+
+def split_header(cell: str) -> tuple[str, str | None]:
+    """``'x_vel [m/s]'`` -> ``('x_vel', 'm/s')``; ``'alpha'`` -> ``('alpha', None)``.
+
+    Examples
+    --------
+    >>> split_header("t [s]"), split_header("V")
+    (('t', 's'), ('V', None))
+    """
+    match = _HEADER.match(cell)
+    if not match:
+        raise ValueError(f"malformed column header {cell!r}")
+    return match.group(1), match.group(2)
+
+
+def read_timeseries_csv(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, str | None]]:
+    """Read a ``timeseries.csv``: ``({name: column}, {name: unit})``."""
+    path = Path(path)
+    with path.open(encoding="utf-8") as fh:
+        first = fh.readline().strip()
+    names, units = zip(*(split_header(c) for c in first.split(","))) if first else ((), ())
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.shape[1] != len(names):
+        raise ValueError(f"{path}: {len(names)} headers but {data.shape[1]} columns")
+    return ({n: data[:, i] for i, n in enumerate(names)}, dict(zip(names, units)))
