@@ -116,7 +116,7 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
     failed = [f"{r.case.id}/{r.label}" for r in result.runs if r.failed]
     if failed:
         click.echo(f"warning: {len(failed)} run(s) became non-finite: {', '.join(failed)}", err=True)
-    click.echo(f"wrote {out / 'report.md'}, {out / 'report.html'} ({len(result.runs)} runs, "
+    click.echo(f"wrote {Path(out) / 'report.md'}, {Path(out) / 'report.html'} ({len(result.runs)} runs, "
                f"{len(result.scenarios.cases)} cases) in {time.perf_counter() - started:.1f} s")
 
 
