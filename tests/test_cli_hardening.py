@@ -339,11 +339,11 @@ def test_sigint_leaves_folder_untouched_or_complete(tmp_path, command):
         time.sleep(moment)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=600)
-        assert proc.returncode in (0, 130), err
+        # 130: interrupted and said so; 0: finished first; -SIGINT: the signal came during the
+        # interpreter's own start-up or shutdown, outside ehservo's code (no output at all then)
+        assert proc.returncode in (0, 130, -signal.SIGINT), err
         assert "Traceback" not in err, err
         after = _snapshot(out)
         complete = all((out / name).is_file() for name in expected) and is_run(out, k)
         assert after == before or complete, (moment, sorted(after))
-        if after != before:  # run k completed: the next interruption starts from its output
-            assert proc.returncode in (0, 130)
         assert [p.name for p in tmp_path.iterdir()] == ["out"], f"leftovers after SIGINT at {moment:.2f} s"

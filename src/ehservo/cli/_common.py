@@ -88,9 +88,9 @@ def loop_cache_warm(kind: str = "one") -> bool:
         return False
     sim_dir = Path(list(spec.submodule_search_locations)[0])
     source = sim_dir / "simulation.py"
-    cache_dirs = [sim_dir / "__pycache__"]
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        cache_dirs.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    # numba writes beside the source, or under NUMBA_CACHE_DIR when that is set
+    custom = os.environ.get("NUMBA_CACHE_DIR")
+    cache_dirs = [Path(custom)] if custom else [sim_dir / "__pycache__"]
     try:
         stamp = source.stat().st_mtime
     except OSError:  # pragma: no cover
