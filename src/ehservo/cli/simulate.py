@@ -76,16 +76,19 @@ def simulate(
 
     spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
                                               estimator, substeps, seed, load, params, config)
-    result = _run(spec, Path(out))
+    from ehservo.sim.plotting import short_reference
+
+    result = _run(spec, Path(out), source=f" (--params {params})" if params else
+                  (f" (--config {config})" if config else ""))
     for message in _doubts(spec):  # after the run: an error above is the only line
         warn(message)
-    metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {_short(spec.reference)}")
+    metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {short_reference(spec.reference)}")
     shown = ", ".join(
         f"{k}={v:.4g}" for k, v in metrics.items()
         if v is not None and k in ("overshoot_pct", "settling_time_s", "amplitude_attenuation_pct",
                                    "phase_lag_deg", "rmse_m", "control_total_variation_v")
     )
-    click.echo(f"{ctrl_name} on {plant_name}, {_short(spec.reference)}: {shown}")
+    click.echo(f"{ctrl_name} on {plant_name}, {short_reference(spec.reference)}: {shown}")
     names = ("timeseries.csv", "metrics.json", "run.json", "response.png")
     click.echo(f"wrote {', '.join(str(Path(out) / n) for n in names)}")
 
@@ -162,17 +165,6 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     return spec, ctrl_name, plant_name
 
 
-def _short(ref) -> str:
-    """A short description of a reference for titles and the summary line."""
-    kind = getattr(ref, "kind", "")
-    if kind in ("step", "smoothstep"):
-        start = f"{ref.initial * 1e3:.4g} mm to " if ref.initial else ""
-        return f"{kind} {start}{ref.final * 1e3:.4g} mm at {ref.at:.4g} s"
-    if kind == "sine":
-        return f"sine {ref.amplitude * 1e3:.4g} mm, {ref.omega:.4g} rad/s"
-    return kind or type(ref).__name__
-
-
 def _doubts(spec) -> list[str]:
     """Warnings for input that runs but is probably not what was meant."""
     from ehservo.sim.config import implausible_parameters
@@ -194,7 +186,7 @@ def _doubts(spec) -> list[str]:
     return out
 
 
-def _run(spec, out: Path):
+def _run(spec, out: Path, *, source: str = ""):
     """Check the size, say what is compiling or running, simulate."""
     from ehservo.core.budget import check_csv_size, check_run_size
 
@@ -206,7 +198,10 @@ def _run(spec, out: Path):
     long_run = size is not None and size.samples > _LONG_RUN_SAMPLES
     with working(f"simulating {spec.duration:g} s at ts {spec.ts:g} s ({size.samples if size else '?'} samples)",
                  show=long_run and not compiled_now):
-        return spec.run()
+        try:
+            return spec.run()
+        except ValueError as exc:  # a design or packing error: say which controller on which plant
+            raise UserError(f"{spec.controller.name} on {spec.plant.name}{source}: {exc}") from None
 
 
 def _write(result, out: str, spec, *, title: str) -> dict[str, Any]:

@@ -134,7 +134,7 @@ def estimate_run_size(duration: float, ts: float, *, batch: int = 1, states: int
     --------
     >>> s = estimate_run_size(10.0, 1e-3)
     >>> s.samples, s.columns
-    (10001, 16)
+    (10001, 17)
     """
     samples = int(math.floor(duration / ts + 0.5)) + 1
     # per logged run: t, r, y, u, e, clamped, y_meas, 3 estimates, the states, the signals
@@ -164,17 +164,15 @@ def check_run_size(duration: float, ts: float, *, batch: int = 1, states: int = 
     Raises
     ------
     RunTooLarge
-        With the estimate and the limit, e.g. ``duration 1e+05 s at ts 0.001 s
-        is 100,000,001 samples: about 48 GB of memory, above the limit of
-        7.6 GB (available memory)``.
+        With the estimate and the limit.
 
     Examples
     --------
-    >>> check_run_size(1e5, 1e-9, limit=10**9)
+    >>> check_run_size(1e3, 1e-6, limit=10**9)
     Traceback (most recent call last):
     ...
-    ehservo.core.budget.RunTooLarge: duration 1e+05 s at ts 1e-09 s is 100,000,000,000,001 samples: \
-about 3.7e+04 TB of memory, above the limit of 1 GB (given)
+    ehservo.core.budget.RunTooLarge: duration 1000 s at ts 1e-06 s is 1,000,000,001 samples: about 440 GB \
+of memory, above the limit of 1 GB (given); shorten the run or lengthen ts
     """
     try:
         duration, ts = float(duration), float(ts)
@@ -194,7 +192,7 @@ about 3.7e+04 TB of memory, above the limit of 1 GB (given)
     if size.memory_bytes > limit:
         raise RunTooLarge(f"{_describe(duration, ts, size)}: about {format_bytes(size.memory_bytes)} "
                           f"of memory, above the limit of {format_bytes(limit)} ({source}); "
-                          f"shorten the run or lengthen ts")
+                          f"shorten the run or lengthen ts" + (", or use fewer runs at once" if batch > 1 else ""))
     return size
 
 
