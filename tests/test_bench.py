@@ -15,6 +15,8 @@ from scipy.optimize import brentq, fsolve
 
 from ehservo.model.bench import BENCH_FLAGS, BenchParameters, BenchPlant, bench_rhs
 from ehservo.cli import app
+from ehservo.core.atomic import MARKER
+from ehservo.sim.timeseries import split_header
 from ehservo.control import CONTROLLERS, PID
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import FullState, Observer
@@ -474,7 +476,7 @@ def test_bench_defaults_are_observer_bench_daq_and_ten_substeps():
 def _read_csv(path):
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
-    header = rows[0]
+    header = [split_header(cell)[0] for cell in rows[0]]  # 'x_pos [m]' -> 'x_pos'
     return header, np.array(rows[1:], dtype=float)
 
 
@@ -485,7 +487,8 @@ def test_cli_simulate_bench_with_every_controller(name, tmp_path):
         app, ["simulate", "--plant", "bench", "--controller", name, "--duration", "1s",
               "--reference", "step:final=20mm,at=0.2s", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    assert {p.name for p in out.iterdir()} == {"timeseries.csv", "metrics.json", "run.json", "response.png"}
+    assert {p.name for p in out.iterdir()} == {"timeseries.csv", "metrics.json", "run.json", "response.png",
+                                               MARKER}
     header, data = _read_csv(out / "timeseries.csv")
     for col in ("y", "y_meas", "est_pos", "est_vel", "est_acc", "x_pos", "P1", "P2", "spool_pos"):
         assert col in header

@@ -357,7 +357,7 @@ def test_refuses_a_foreign_folder_and_replaces_a_previous_report(tmp_path, capsy
     user.mkdir()
     (user / "thesis.tex").write_text("precious")
     code, _, err = run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(user), "--quiet")
-    assert code == 2 and "not an ehservo report" in err and err.count("\n") == 1
+    assert code == 2 and "was not written by ehservo reproduce" in err and err.count("\n") == 1
     assert [p.name for p in user.iterdir()] == ["thesis.tex"] and (user / "thesis.tex").read_text() == "precious"
 
     out = tmp_path / "rep"

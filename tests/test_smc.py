@@ -154,11 +154,13 @@ def test_cli_smc_csv_carries_s(tmp_path, capsys):
               "--reference", "step:final=20mm,at=0.1s", "--duration", "0.5", "--out", str(tmp_path)])
     _, err = capsys.readouterr()
     assert exc.value.code == 0, err
-    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert header[:5] == ["t", "r", "y", "u", "e"] and {"s", "u_eq", "u_reach"} <= set(header)
-    data = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
-    s = data[:, header.index("s")]
-    k = int(np.argmax(data[:, 0] >= 0.1))
+    from ehservo.sim.timeseries import read_timeseries_csv
+
+    cols, units = read_timeseries_csv(tmp_path / "timeseries.csv")
+    assert list(cols)[:5] == ["t", "r", "y", "u", "e"] and {"s", "u_eq", "u_reach"} <= set(cols)
+    assert units["s"] == "m/s^2" and units["u_eq"] == "V"
+    s = cols["s"]
+    k = int(np.argmax(cols["t"] >= 0.1))
     assert s[k] == pytest.approx(900.0 * KF * STEP_M)  # s = c1 e1 at the step (e2 = e3 = 0)
 
 

@@ -485,7 +485,7 @@ def test_cli_tune_with_plant_parameters_writes_them(tmp_path, capsys):
     assert code == 0, err
     back = read_params_file(out / "tuned.toml")
     assert back["params"] == SystemParameters(mt=30.0)
-    assert back["daq"].delay_samples == 1
+    assert back["daq"]["delay_samples"] == 1
     assert back["controller"].name == "pid"
 
 
@@ -506,7 +506,7 @@ def test_cli_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["--controller", "nope"], "--controller: no tuning problem for 'nope'"),
+        (["--controller", "nope"], "--controller: unknown controller 'nope'"),
         (["--controller", "smc", "--plant", "moon"], "--plant: unknown plant 'moon'"),
         (["--controller", "smc", "--agents", "0"], "'--agents'"),
         (["--controller", "smc", "--method", "de", "--agents", "3"], "differential evolution needs at least 5"),
