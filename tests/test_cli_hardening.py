@@ -194,13 +194,14 @@ def test_u0_in_run_json_is_used(tmp_path):
 
 def test_partial_daq_table_keeps_the_bench_daq(tmp_path):
     from ehservo.model.bench import BenchPlant
+    from ehservo.sim.simulation import default_daq
 
     params = _write(tmp_path / "p.toml", "[daq]\nnoise_rms = 0.0\n")
     code, _, err = cli("simulate", "--plant", "bench", "--params", str(params), "--duration", "0.3",
                        "--reference", "step:final=5mm,at=0.1s", "--out", str(tmp_path / "o"))
     assert code == 0, err
     daq = json.loads((tmp_path / "o" / "run.json").read_text())["daq"]
-    expected = {**BenchPlant().default_daq().to_dict(), "noise_rms": 0.0}
+    expected = {**default_daq(BenchPlant()).to_dict(), "noise_rms": 0.0}
     assert daq == expected and expected["adc_bits"] != 0
 
 
@@ -255,14 +256,25 @@ def test_size_estimate_scales_and_refuses():
 
 def test_compile_notice_when_cache_is_cold(tmp_path, monkeypatch):
     from ehservo.cli import _common
+    from ehservo.core import cache
 
-    monkeypatch.setattr(_common, "loop_cache_warm", lambda kind="one": False)
+    monkeypatch.setattr(cache, "cache_dir", lambda: tmp_path)
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
-        assert _common.compiling_notice("one") is True
-    assert err.getvalue().startswith("compiling the simulation loop once (about ")
-    monkeypatch.setattr(_common, "loop_cache_warm", lambda kind="one": True)
-    assert _common.compiling_notice("one") is False
+        assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is True
+    assert err.getvalue().startswith("compiling 2 variants of the simulation loop once (about ")
+    for name in ("linear__pid", "bench__smc"):  # numba's index files, as numba names them
+        _write(tmp_path / "sim_0123" / f"_kernels.run_one__{name}-19.py311.nbi", "")
+    assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is False
+    assert _common.loop_cache_warm("one", "linear", "pid") and not _common.loop_cache_warm("batch", "linear", "pid")
+
+
+def test_warm_cache_is_found_where_numba_writes_it(tmp_path):
+    from ehservo.cli._common import loop_cache_warm
+
+    code, _, err = cli("simulate", "--duration", "0.2", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    assert loop_cache_warm("one", "linear", "pid")
 
 
 # ---------------------------------------------------------------- hypothesis: random option strings

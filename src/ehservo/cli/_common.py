@@ -7,9 +7,6 @@ units, output folder, run size) before the simulation kernels load, so
 
 from __future__ import annotations
 
-import glob
-import importlib.util
-import os
 import sys
 import time
 from contextlib import contextmanager
@@ -19,8 +16,8 @@ from typing import Iterator
 import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
-           "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm", "compiling_notice",
-           "COMPILE_SECONDS", "working"]
+           "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
+           "compiling_notice", "COMPILE_SECONDS", "working"]
 
 
 class UserError(Exception):
@@ -71,45 +68,34 @@ def gains_text(option: str, text: str) -> str:
 
 
 # --------------------------------------------------------------------------- first contact
-#: the one-off numba compilation of the loop, measured on the 2-core development
-#: machine under load (benchmarks/bench_cli_startup.py --cold): 45-90 s
+#: the one-off numba compilation of one loop entry point (a plant family x controller
+#: pair, single run or batch), measured on the 2-core development machine under load
+#: (benchmarks/bench_cli_startup.py --cold)
 COMPILE_SECONDS = 60
 
+def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
+    """Whether numba's on-disk cache holds the loop entry ``run_<kind>__<family>__<controller>``.
 
-def loop_cache_warm(kind: str = "one") -> bool:
-    """Whether numba's on-disk cache of the simulation loop looks usable.
-
-    Cheap: finds ``ehservo/sim/__pycache__/simulation._run_<kind>-*.nbi`` (numba's
-    index files) newer than ``simulation.py`` without importing numba. ``kind``
-    is ``"one"`` (single runs, ``simulate``) or ``"batch"`` (``tune``, ``reproduce``).
+    Cheap: looks for numba's index file (``_kernels.run_one__linear__pid-*.nbi``) in the
+    cache folder of the current kernel sources (``ehservo.core.cache.cache_dir``), without
+    importing numba. ``kind`` is ``"one"`` (single runs) or ``"batch"``.
     """
-    spec = importlib.util.find_spec("ehservo.sim")
-    if spec is None or not spec.submodule_search_locations:  # pragma: no cover
-        return False
-    sim_dir = Path(list(spec.submodule_search_locations)[0])
-    source = sim_dir / "simulation.py"
-    # numba writes beside the source, or under NUMBA_CACHE_DIR when that is set
-    custom = os.environ.get("NUMBA_CACHE_DIR")
-    cache_dirs = [Path(custom)] if custom else [sim_dir / "__pycache__"]
-    try:
-        stamp = source.stat().st_mtime
-    except OSError:  # pragma: no cover
-        return False
-    for d in cache_dirs:
-        for index in glob.glob(str(d / "**" / f"simulation._run_{kind}-*.nbi"), recursive=True):
-            try:
-                if os.stat(index).st_mtime >= stamp:
-                    return True
-            except OSError:  # pragma: no cover
-                continue
-    return False
+    from ehservo.core.cache import cache_dir
+
+    pattern = f"_kernels.run_{kind}__{family}__{controller}-*.nbi"
+    return any(True for _ in cache_dir().glob(f"*/{pattern}"))
 
 
-def compiling_notice(kind: str = "one") -> bool:
-    """Say on stderr that the loop compiles now, when its cache is cold; returns whether it did."""
-    if loop_cache_warm(kind):
+def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
+    """Say on stderr that loop entries compile now, when their cache is cold; returns whether it did.
+
+    ``entries``: ``(kind, family, controller)`` of every entry the command will run.
+    """
+    cold = sorted({e for e in entries if not loop_cache_warm(*e)})
+    if not cold:
         return False
-    click.echo(f"compiling the simulation loop once (about {COMPILE_SECONDS} s; later runs load it "
+    what = "the simulation loop" if len(cold) == 1 else f"{len(cold)} variants of the simulation loop"
+    click.echo(f"compiling {what} once (about {COMPILE_SECONDS * len(cold)} s; later runs load it "
                f"from the cache)", err=True)
     return True
 

@@ -72,7 +72,8 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
     else:
         tuned, source = scenario_tuned_gains(study)
     show = not quiet and sys.stdout.isatty()
-    compiling_notice("batch")
+    compiling_notice([("one", case.plant.family, study.controllers[label].kind)
+                      for case in study.cases for label in case.controllers if label in study.controllers])
 
     with tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:
         extra: dict[str, Path] = {}

@@ -102,6 +102,7 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     from ehservo.sim.config import RunSpec, build_plant, daq_for, read_params_file, read_run_json
     from ehservo.sim.estimators import make_estimator
     from ehservo.sim.signals import parse_load, parse_reference
+    from ehservo.sim.simulation import default_daq, default_estimator
 
     base = read_run_json(config) if config is not None else None
     file = read_params_file(params) if params is not None else {}
@@ -143,9 +144,9 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     if estimator:
         est = option_value(make_estimator, "--estimator", estimator)
     else:
-        est = file.get("estimator") or (base.estimator if base else None) or plant_obj.default_estimator()
+        est = file.get("estimator") or (base.estimator if base else None) or default_estimator(plant_obj)
     daq = (daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]")
-           or (base.daq if base else None) or plant_obj.default_daq())
+           or (base.daq if base else None) or default_daq(plant_obj))
     force = option_value(parse_load, "--load", load) if load is not None else (base.load if base else None)
     if force is not None and not isinstance(plant_obj, BenchPlant):
         raise UserError(f"--load: the {plant_name} plant has no load input (only the bench models F_L)")
@@ -194,7 +195,7 @@ def _run(spec, out: Path, *, source: str = ""):
                           signals=len(spec.controller.signal_names))
     if size is not None:
         check_csv_size(size, out.parent)
-    compiled_now = compiling_notice("one")
+    compiled_now = compiling_notice([("one", spec.plant.family, spec.controller.name)])
     long_run = size is not None and size.samples > _LONG_RUN_SAMPLES
     with working(f"simulating {spec.duration:g} s at ts {spec.ts:g} s ({size.samples if size else '?'} samples)",
                  show=long_run and not compiled_now):

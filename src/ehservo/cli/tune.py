@@ -117,7 +117,8 @@ def tune(
     command = shlex.join(words)
 
     show = not quiet and sys.stdout.isatty()
-    compiling_notice("batch")
+    compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
+                                                                if agents > 1 else []))
     if show:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 

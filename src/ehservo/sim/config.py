@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
+from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.control import CONTROLLERS, Controller, make_controller
 from ehservo.core.toml import read_toml
 from ehservo.sim.daq import Daq
@@ -165,12 +166,12 @@ def daq_for(plant: Plant, fields: Mapping[str, Any] | None, *, source: str = "[d
     --------
     >>> from ehservo.model.bench import BenchPlant
     >>> d = daq_for(BenchPlant(), {"noise_rms": 0.0})
-    >>> (d.noise_rms, d.adc_bits) == (0.0, BenchPlant().default_daq().adc_bits)
+    >>> (d.noise_rms, d.adc_bits) == (0.0, default_daq(BenchPlant()).adc_bits)
     True
     """
     if fields is None:
         return None
-    return Daq.from_dict({**plant.default_daq().to_dict(), **fields}, source=source)
+    return Daq.from_dict({**default_daq(plant).to_dict(), **fields}, source=source)
 
 
 def build_plant(name: str, params: SystemParameters | None, bench=None, *, source: str = "--params") -> Plant:
@@ -217,7 +218,7 @@ def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
     from ehservo.sim.simulation import _config  # the loop writes the same form
 
     return _config(spec.plant, spec.controller, spec.reference,
-                   spec.estimator or spec.plant.default_estimator(), spec.daq or spec.plant.default_daq(),
+                   spec.estimator or default_estimator(spec.plant), spec.daq or default_daq(spec.plant),
                    spec.model or spec.plant.params, spec.duration, spec.ts, spec.substeps,
                    spec.seed, spec.load)
 
