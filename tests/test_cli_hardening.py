@@ -263,8 +263,16 @@ def test_compile_notice_when_cache_is_cold(tmp_path, monkeypatch):
     with contextlib.redirect_stderr(err):
         assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is True
     assert err.getvalue().startswith("compiling 2 variants of the simulation loop once (about ")
+    import hashlib
+
+    import ehservo.sim
+
+    folder = os.path.dirname(os.path.abspath(ehservo.sim.__file__))
+    sub = f"sim_{hashlib.sha1(folder.encode()).hexdigest()}"
+    _write(tmp_path / "sim_0123" / "_kernels.run_one__linear__pid-19.py311.nbi", "")  # another checkout's
+    assert _common.compiling_notice([("one", "linear", "pid")]) is True
     for name in ("linear__pid", "bench__smc"):  # numba's index files, as numba names them
-        _write(tmp_path / "sim_0123" / f"_kernels.run_one__{name}-19.py311.nbi", "")
+        _write(tmp_path / sub / f"_kernels.run_one__{name}-19.py311.nbi", "")
     assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is False
     assert _common.loop_cache_warm("one", "linear", "pid") and not _common.loop_cache_warm("batch", "linear", "pid")
 

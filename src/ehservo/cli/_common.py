@@ -7,6 +7,7 @@ units, output folder, run size) before the simulation kernels load, so
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from contextlib import contextmanager
@@ -80,10 +81,20 @@ def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
     cache folder of the current kernel sources (``ehservo.core.cache.cache_dir``), without
     importing numba. ``kind`` is ``"one"`` (single runs) or ``"batch"``.
     """
+    import hashlib
+    import importlib.util
+
     from ehservo.core.cache import cache_dir
 
+    spec = importlib.util.find_spec("ehservo.sim")
+    if spec is None or not spec.submodule_search_locations:  # pragma: no cover
+        return False
+    # numba's own sub-folder for a source folder: '<name>_<sha1 of its absolute path>'
+    # (numba.core.caching._CacheLocator.get_suitable_cache_subpath)
+    folder = os.path.abspath(list(spec.submodule_search_locations)[0])
+    sub = f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
     pattern = f"_kernels.run_{kind}__{family}__{controller}-*.nbi"
-    return any(True for _ in cache_dir().glob(f"*/{pattern}"))
+    return any(True for _ in (cache_dir() / sub).glob(pattern))
 
 
 def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
