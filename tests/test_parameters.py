@@ -80,7 +80,7 @@ def test_toml_errors_name_file_and_key(tmp_path):
     with pytest.raises(ValueError, match=r"bad.toml \[plant\]: mt: must be > 0"):
         SystemParameters.from_toml(path)
     path.write_text("[plant\n")
-    with pytest.raises(ValueError, match="cannot read parameters"):
+    with pytest.raises(ValueError, match="bad.toml: not valid TOML"):
         SystemParameters.from_toml(path)
 
 

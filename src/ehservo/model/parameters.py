@@ -19,7 +19,6 @@ ValueError: mt: must be > 0 (got -1.0)
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -198,12 +197,7 @@ class SystemParameters:
         ValueError
             If the file is not valid TOML or holds unknown or invalid parameters.
         """
+        from ehservo.core.toml import read_toml, table
+
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"{path}: cannot read parameters: {exc}") from None
-        table = data.get("plant", {})
-        if not isinstance(table, dict):
-            raise ValueError(f"{path}: [plant] must be a table")
-        return cls.from_dict(table, source=f"{path} [plant]")
+        return cls.from_dict(table(read_toml(path), "plant", path) or {}, source=f"{path} [plant]")
