@@ -244,6 +244,23 @@ def test_atomic_output_cleans_up_on_error_and_keeps_the_old_folder(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]  # no partial folder left
 
 
+def test_concurrent_outputs_never_mix(tmp_path):
+    """Two runs on one folder, interleaved: the folder holds one run's files, never a mix."""
+    dest = tmp_path / "o"
+    first = atomic_output(dest, generator="t")
+    second = atomic_output(dest, generator="t")
+    a, b = first.__enter__(), second.__enter__()
+    (a / "timeseries.csv").write_text("A")
+    (b / "timeseries.csv").write_text("B")
+    (b / "response.png").write_text("B")
+    second.__exit__(None, None, None)
+    (a / "response.png").write_text("A")
+    first.__exit__(None, None, None)
+    assert {p.name: p.read_text() for p in dest.iterdir() if p.name != MARKER} == \
+        {"timeseries.csv": "A", "response.png": "A"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+
+
 def test_size_estimate_scales_and_refuses():
     small, big = estimate_run_size(1.0, 1e-3), estimate_run_size(10.0, 1e-3, batch=4)
     assert big.samples == 10 * (small.samples - 1) + 1
