@@ -151,6 +151,10 @@ def test_cli_name_lists_match_the_registries():
     assert PLANT_NAMES == tuple(sorted(PLANTS))
     assert CONTROLLER_NAMES == tuple(sorted(CONTROLLERS))
     assert ESTIMATOR_NAMES == tuple(sorted(ESTIMATORS))
+    from ehservo.cli import reproduce
+    from ehservo.study import output
+
+    assert (reproduce.REPORT_MARKER, reproduce.GENERATOR) == (output.MARKER, output.GENERATOR)
 
 
 @pytest.mark.parametrize("args", [["--help"], ["simulate", "--plant", "linear9"], ["simulate", "--ts", "x"], ["simulate", "--duration", "1e5"],
@@ -242,6 +246,18 @@ def test_atomic_output_cleans_up_on_error_and_keeps_the_old_folder(tmp_path):
             raise RuntimeError("write error half-way")
     assert (dest / "a").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]  # no partial folder left
+
+
+def test_metrics_refuse_a_bad_band():
+    from ehservo.model.linear import Linear3Plant
+    from ehservo.control import PID
+    from ehservo.sim.signals import Step
+    from ehservo.sim.simulation import simulate
+
+    res = simulate(Linear3Plant(), PID(kp=5.0), Step(final=0.02, at=0.1), duration=0.5)
+    with pytest.raises(ValueError, match=r"band must lie in \(0, 1\), got -1"):
+        res.metrics(band=-1)
+    assert res.metrics(band=0.02)["settling_time_s"] is not None
 
 
 def test_concurrent_outputs_never_mix(tmp_path):

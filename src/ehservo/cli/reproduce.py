@@ -12,7 +12,8 @@ import click
 from ehservo.cli._common import UserError, app, compiling_notice, out_option, path_option
 
 GENERATOR = "ehservo reproduce"
-#: the report's marker (``ehservo.study``): folders of earlier reports stay replaceable
+#: the report's marker, ``ehservo.study.output.MARKER`` (here so the folder is checked before
+#: numpy loads; tests/test_cli_hardening.py checks they agree)
 REPORT_MARKER = ".ehservo-report"
 #: without a terminal, a progress line at most this often [s]
 _LINE_EVERY_S = 10.0
@@ -44,8 +45,8 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
         if not wanted:
             raise UserError(f"--cases: no case ids in {cases!r}; e.g. 'fig8a,fig8b'")
 
-    from ehservo.study.report import check_output_dir, scenario_tuned_gains
     from ehservo.study.report import reproduce as run_reproduce
+    from ehservo.study.run import scenario_tuned_gains
     from ehservo.study.scenarios import load_scenarios, load_tuned
 
     started = time.perf_counter()
@@ -62,7 +63,6 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
     study = load_scenarios(scenarios)
     if wanted is not None:
         study = study.select(wanted)
-    check_output_dir(out)
     _check_size(study, Path(out))
     if tuned_files:
         tuned: dict = {}

@@ -77,12 +77,13 @@ def tune(
     from ehservo.control import parse_gains
     from ehservo.core.budget import check_run_size
     from ehservo.core.warn import warn
-    from ehservo.optimize.tuning import PROBLEMS, make_problem, plot_convergence, write_convergence_csv, write_tuned_toml
+    from ehservo.optimize.tuning import (make_problem, plot_convergence, tunable_controllers, write_convergence_csv,
+                                         write_tuned_toml)
     from ehservo.optimize.tuning import tune as run_tuning
     from ehservo.sim.config import build_plant, daq_for, read_params_file
 
-    if controller not in PROBLEMS:
-        raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(sorted(PROBLEMS))}")
+    if controller not in tunable_controllers():
+        raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(tunable_controllers())}")
     file = read_params_file(params) if params is not None else {}
     if file.get("controller") is not None:
         raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")

@@ -5,16 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from ehservo.core.plot import pyplot
+
 __all__ = ["plot_response", "short_reference"]
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def short_reference(ref) -> str:
@@ -44,7 +37,7 @@ def plot_response(result: Any, path: str | Path | None = None, *, title: str | N
     Controller internals ``s`` or ``p`` get a fourth panel when present.
     Returns the figure (closed after saving when ``path`` is given).
     """
-    plt = _pyplot()
+    plt = pyplot()
     extra = [name for name in ("s", "p") if name in result.signals]
     n = 3 + (1 if extra else 0)
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 0.6), sharex=True, constrained_layout=True)
