@@ -173,6 +173,9 @@ def test_report_run_json_replays_the_same_trajectory(tmp_path):
     assert code == 0, err
     run = report / "runs" / "step" / "smc"
     assert {"case", "label"} <= set(json.loads((run / "run.json").read_text()))
+    # the HTML aligns each header like its column (the Claim column is left-aligned text)
+    assert "th:first-child,th:nth-child(2),td:first-child,td:nth-child(2){text-align:left}" in \
+        (report / "report.html").read_text()
     code, _, err = cli("simulate", "--config", str(run / "run.json"), "--out", str(tmp_path / "again"))
     assert code == 0, err
     from ehservo.sim.timeseries import read_timeseries_csv
@@ -182,6 +185,16 @@ def test_report_run_json_replays_the_same_trajectory(tmp_path):
     assert units["y"] == "m"
     for name in ("t", "r", "y", "u"):
         np.testing.assert_array_equal(ours[name], theirs[name])
+
+
+def test_partial_daq_table_in_a_scenario_file_keeps_the_bench_daq(tmp_path):
+    from ehservo.model.bench import BenchPlant
+    from ehservo.sim.simulation import default_daq
+    from ehservo.study.scenarios import load_scenarios
+
+    path = _scenario_file(tmp_path, 'plant = "linear5"', 'plant = "bench"\ndaq = { noise_rms = 0.0 }')
+    case = next(c for c in load_scenarios(path).cases if c.id == "b_step")
+    assert case.daq.to_dict() == {**default_daq(BenchPlant()).to_dict(), "noise_rms": 0.0}
 
 
 def test_u0_in_run_json_is_used(tmp_path):

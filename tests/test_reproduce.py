@@ -21,6 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ehservo.cli import main
+from ehservo.sim.timeseries import split_header
 from ehservo.study.claims import check_claims
 from ehservo.study.output import MARKER
 from ehservo.study.run import Study, resolve_controllers, run_metrics
@@ -106,7 +107,7 @@ def test_csv_and_json_are_well_formed(report):
     for case in CASES:
         for label in LABELS:
             d = report / "runs" / case / label
-            header = (d / "timeseries.csv").read_text().splitlines()[0].split(",")
+            header = [split_header(c)[0] for c in (d / "timeseries.csv").read_text().splitlines()[0].split(",")]
             assert header[:5] == ["t", "r", "y", "u", "e"]
             assert "clamped" in header and "x_pos" in header
             assert ("s" in header) == (label == "smc") and ("integral" in header) == (label == "pid")

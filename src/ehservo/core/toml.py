@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["read_toml", "table", "where"]
+__all__ = ["read_toml", "read_text", "parse_toml", "table", "where"]
 
 
 def where(path: str | Path, *parts: str) -> str:
@@ -28,6 +28,25 @@ def where(path: str | Path, *parts: str) -> str:
     return f"{path} [{inner}]" if inner else str(path)
 
 
+def read_text(path: str | Path) -> str:
+    """The UTF-8 text of ``path``; ``ValueError`` ``"<path>: cannot read: ..."`` otherwise."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
+def parse_toml(text: str, source: str | Path) -> dict[str, Any]:
+    """Parse TOML ``text``; ``ValueError`` ``"<source>: not valid TOML: ..."`` in one line."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{source}: not valid TOML: {' '.join(str(exc).split())}") from None
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse the TOML file ``path``.
 
@@ -37,17 +56,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         ``"<path>: cannot read: ..."`` (missing, a folder, no permission, not
         UTF-8) or ``"<path>: not valid TOML: ..."``, in one line.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: cannot read: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {' '.join(str(exc).split())}") from None
+    return parse_toml(read_text(path), path)
 
 
 def table(data: Mapping[str, Any], name: str, path: str | Path, *, required: bool = False

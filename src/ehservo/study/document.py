@@ -77,7 +77,7 @@ class Document:
         style = ("body{font-family:sans-serif;max-width:1150px;margin:2em auto;padding:0 1em;color:#222}"
                  "table{border-collapse:collapse;margin:0.5em 0;font-size:0.85em}"
                  "th,td{border:1px solid #bbb;padding:3px 7px;text-align:right}"
-                 "th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
+                 "th{background:#eee}th:first-child,th:nth-child(2),td:first-child,td:nth-child(2){text-align:left}"
                  "img{max-width:100%}figure{margin:1em 0}figcaption{font-size:0.85em;color:#555}"
                  "pre{background:#f6f6f6;padding:0.6em;overflow-x:auto}.note{font-size:0.85em;color:#555}")
         return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"

@@ -61,7 +61,6 @@ Sine(amplitude=0.02, omega=1.2566370614359172, phase=0.0, offset=0.0)
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -71,11 +70,13 @@ from typing import Any, Iterator, Mapping
 from ehservo.analysis.select import reference_kind
 from ehservo.analysis.vocabulary import METRICS, MetricDef
 from ehservo.sim.daq import Daq
+from ehservo.sim.simulation import default_daq
 from ehservo.sim.estimators import ESTIMATORS, Estimator, make_estimator
 from ehservo.model.base import Plant
 from ehservo.model.registry import PLANTS, make_plant, plant_from_dict
 from ehservo.sim.signals import Reference, parse_reference
 from ehservo.core.units import parse_quantity
+from ehservo.core.toml import parse_toml, read_text, read_toml
 
 __all__ = [
     "FORMAT",
@@ -326,16 +327,8 @@ def load_scenarios(path: str | Path | None = None) -> ScenarioSet:
         controller or metric, a duplicate case id ...
     """
     path = packaged_scenarios_path() if path is None else Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a UTF-8 text file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    text = read_text(path)
+    data = parse_toml(text, path)
     return parse_scenarios(data, source=str(path), base_dir=path.parent, text=text)
 
 
@@ -460,7 +453,8 @@ def _estimator(ctx: _Ctx, key: str, value: Any) -> Estimator:
         raise ctx.error(key, str(exc)) from None
 
 
-def _daq(ctx: _Ctx, key: str, value: Any) -> Daq:
+def _daq(ctx: _Ctx, key: str, value: Any, plant: Plant) -> Daq:
+    """``'ideal'``, ``'bench'``, or a table of the fields that differ from the plant's own DAQ."""
     if value == "ideal":
         return Daq()
     if value == "bench":
@@ -469,7 +463,7 @@ def _daq(ctx: _Ctx, key: str, value: Any) -> Daq:
         raise ctx.error(key, f"must be 'ideal', 'bench' or a table of Daq fields (got {value!r})")
     table = _table(ctx, key, value)
     try:
-        return Daq.from_dict(dict(table), source=key)
+        return Daq.from_dict({**default_daq(plant).to_dict(), **table}, source=key)
     except (TypeError, ValueError) as exc:
         text = str(exc)
         raise (ValueError(f"{ctx.source}: {text}") if text.startswith(key) else ctx.error(key, text)) from None
@@ -633,7 +627,7 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
             paper[label] = _paper_values(ctx, f"{where}.paper.{label}", values, reference)
         estimator = (_estimator(ctx, f"{where}.estimator", pick("estimator"))
                      if pick("estimator") is not None else None)
-        daq = _daq(ctx, f"{where}.daq", pick("daq")) if pick("daq") is not None else None
+        daq = _daq(ctx, f"{where}.daq", pick("daq"), plant) if pick("daq") is not None else None
         seed = int(_number(ctx, f"{where}.seed", raw["seed"], integer=True)) if "seed" in raw else default_seed
         band = _number(ctx, f"{where}.band", raw["band"], low=0.0, high=1.0) if "band" in raw else default_band
         cases.append(Case(
@@ -780,12 +774,7 @@ def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
             return {}
     path = Path(path)
     ctx = _Ctx(str(path))
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path)
     if "controller" in data and isinstance(data["controller"], Mapping) and "kind" in data["controller"]:
         _unknown(ctx, "", data, ("controller", "tuning", "plant", "estimator", "daq"))
         items = {"controller": {**data["controller"], "tuning": data.get("tuning", {})}}
