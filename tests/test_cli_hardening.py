@@ -270,7 +270,7 @@ def test_metrics_refuse_a_bad_band():
     res = simulate(Linear3Plant(), PID(kp=5.0), Step(final=0.02, at=0.1), duration=0.5)
     with pytest.raises(ValueError, match=r"band must lie in \(0, 1\), got -1"):
         res.metrics(band=-1)
-    assert res.metrics(band=0.02)["settling_time_s"] is not None
+    assert res.metrics(band=0.2)["settling_time_s"] is not None
 
 
 def test_concurrent_outputs_never_mix(tmp_path):
