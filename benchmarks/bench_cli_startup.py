@@ -7,9 +7,9 @@ reports the median and the range of wall times over ``--repeat`` runs:
 * ``ehservo simulate --plant linear9`` (an option error, refused before numpy loads);
 * ``ehservo simulate --duration 1`` with the numba cache warm (loads the compiled loop);
 * with ``--cold``: the same run with an empty ``NUMBA_CACHE_DIR`` (the one-off
-  compilation ``compiling the simulation loop once (about N s)`` announces), and
-  ``ehservo reproduce --scenarios tests/data/reproduce_small.toml`` cold and warm
-  (the batch loop).
+  compilation ``compiling the simulation loop once (about N s)`` announces),
+  ``ehservo reproduce --scenarios tests/data/reproduce_small.toml`` cold and warm,
+  and the paper's study (``ehservo reproduce``) with its bench entries cold, then warm.
 
 Usage::
 
@@ -75,6 +75,11 @@ def main() -> None:
                         [_time(["reproduce", "--scenarios", small, "--quiet", "--out", f"{tmp}/r{i}"], env=env)])
                 _report("ehservo reproduce reproduce_small.toml (warm)",
                         [_time(["reproduce", "--scenarios", small, "--quiet", "--out", f"{tmp}/r{i}"], env=env)])
+                if i == 0:  # the README's main command, its remaining loop entries cold, then warm
+                    _report("ehservo reproduce (paper study; bench entries cold)",
+                            [_time(["reproduce", "--quiet", "--out", f"{tmp}/paper"], env=env)])
+                    _report("ehservo reproduce (paper study; warm)",
+                            [_time(["reproduce", "--quiet", "--out", f"{tmp}/paper"], env=env)])
 
 
 if __name__ == "__main__":

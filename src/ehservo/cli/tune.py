@@ -60,9 +60,7 @@ def tune(
     20 mm / 0.4 pi rad/s sine; run the result with
     'ehservo simulate --params DIR/tuned.toml'.
     """
-    import shlex
-
-    from ehservo.core.atomic import atomic_output, check_output_dir
+    from ehservo.core.atomic import check_output_dir
     from ehservo.core.units import parse_time_option
 
     # ---- checks that need no numerical library
@@ -74,12 +72,26 @@ def tune(
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else 10.0
 
+    problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
+                                     agents)
+    words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
+             "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
+    for flag, value in (("--duration", duration), ("--overshoot-weight", overshoot_weight and repr(overshoot_weight)),
+                        ("--tv-weight", tv_weight and repr(tv_weight)), ("--gains", gains),
+                        ("--params", params and str(params))):
+        if value:
+            words += [flag, value]
+
+    result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty())
+    default_cost = float(problem.evaluate([default_ctrl]).total[0])
+    _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost)
+
+
+def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents):
+    """The tuning problem and the default controller, every input checked before the search."""
     from ehservo.control import parse_gains
     from ehservo.core.budget import check_run_size
-    from ehservo.core.warn import warn
-    from ehservo.optimize.tuning import (make_problem, plot_convergence, tunable_controllers, write_convergence_csv,
-                                         write_tuned_toml)
-    from ehservo.optimize.tuning import tune as run_tuning
+    from ehservo.optimize.tuning import make_problem, tunable_controllers
     from ehservo.sim.config import build_plant, daq_for, read_params_file
 
     if controller not in tunable_controllers():
@@ -102,31 +114,22 @@ def tune(
                             f"at {at:g} s; give more than {at:g} s")
         check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
                        signals=len(default_ctrl.signal_names), log=False)
-
-    words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
-             "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
-    if duration:
-        words += ["--duration", duration]
-    if overshoot_weight:
-        words += ["--overshoot-weight", repr(overshoot_weight)]
-    if tv_weight:
-        words += ["--tv-weight", repr(tv_weight)]
-    if gains:
-        words += ["--gains", gains]
-    if params is not None:
-        words += ["--params", str(params)]
-    command = shlex.join(words)
-
-    show = not quiet and sys.stdout.isatty()
     compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
                                                                 if agents > 1 else []))
+    return problem, default_ctrl
+
+
+def _search(problem, method, agents, iterations, seed, *, show: bool):
+    """Run the optimizer, with a progress bar on a terminal."""
+    from ehservo.optimize.tuning import tune as run_tuning
+
     if show:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                        TextColumn("best cost {task.fields[best]}"), TimeElapsedColumn())
         with bar:
-            task = bar.add_task(f"{method} {controller}/{plant}", total=iterations, best="-")
+            task = bar.add_task(f"{method} {problem.controller}/{problem.plant.name}", total=iterations, best="-")
             result = run_tuning(
                 problem, method, n_agents=agents, n_iter=iterations, rng=seed,
                 callback=lambda p: bar.update(task, completed=p.nit, best=f"{p.cost:.6g}"),
@@ -135,11 +138,20 @@ def tune(
         result = run_tuning(problem, method, n_agents=agents, n_iter=iterations, rng=seed)
     if result.controller is None:
         raise UserError(f"tune: {result.message} (every candidate was infeasible or unstable)")
-    default_cost = float(problem.evaluate([default_ctrl]).total[0])
+    return result
+
+
+def _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost):
+    """tuned.toml, convergence.csv and .png moved into ``out`` together; the summary on stdout."""
+    import shlex
+
+    from ehservo.core.atomic import atomic_output
+    from ehservo.core.warn import warn
+    from ehservo.optimize.tuning import plot_convergence, write_convergence_csv, write_tuned_toml
 
     unit = "m s" if index == "iae" else "m s^2"
     with atomic_output(out, generator=GENERATOR) as tmp:
-        write_tuned_toml(result, tmp / "tuned.toml", command=command)
+        write_tuned_toml(result, tmp / "tuned.toml", command=shlex.join(words))
         write_convergence_csv(result, tmp / "convergence.csv")
         plot_convergence(result, tmp / "convergence.png", title=f"{method}: {controller} on {plant}, {index.upper()}",
                          unit=unit)
