@@ -71,7 +71,7 @@ def main() -> None:
                 env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
                 _report("ehservo simulate --duration 1 (cold: empty NUMBA_CACHE_DIR)",
                         [_time(["simulate", "--duration", "1", "--out", f"{tmp}/c{i}"], env=env)])
-                _report("ehservo reproduce reproduce_small.toml (single loop cached, batch cold)",
+                _report("ehservo reproduce reproduce_small.toml (linear smc entry cold)",
                         [_time(["reproduce", "--scenarios", small, "--quiet", "--out", f"{tmp}/r{i}"], env=env)])
                 _report("ehservo reproduce reproduce_small.toml (warm)",
                         [_time(["reproduce", "--scenarios", small, "--quiet", "--out", f"{tmp}/r{i}"], env=env)])

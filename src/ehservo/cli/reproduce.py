@@ -78,24 +78,7 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
     with tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:
         extra: dict[str, Path] = {}
         if retune:
-            kinds = sorted({spec.kind for spec in study.controllers.values()})
-            for kind in kinds:
-                entry = tuned.get(kind)
-                command = entry.tuning.get("command") if entry is not None else None
-                if not command:
-                    raise UserError(f"--retune: no recorded 'ehservo tune' command for {kind!r} "
-                                    f"(tuned gains: {source})")
-                args = shlex.split(command)
-                if args[:2] != ["ehservo", "tune"]:
-                    raise UserError(f"--retune: {entry.source}: {kind}.tuning.command: "
-                                    f"not an 'ehservo tune' command: {command!r}")
-                dest = Path(work) / kind
-                click.echo(f"retuning {kind}: {command}")
-                app.main(args=args[1:] + ["--out", str(dest)] + (["--quiet"] if not show else []),
-                         prog_name="ehservo", standalone_mode=False)
-                tuned[kind] = load_tuned(dest / "tuned.toml")[kind]
-                extra[f"tuning/{kind}"] = dest
-            source = f"retuned now ({', '.join(kinds)}), from the commands of {source}"
+            tuned, source, extra = _retune(study, tuned, source, Path(work), show=show)
 
         if show:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -116,9 +99,38 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
         click.echo(f"{claim['ours']['verdict']:>13} ({claim['ours']['score']}): {claim['statement']}")
     failed = [f"{r.case.id}/{r.label}" for r in result.runs if r.failed]
     if failed:
-        click.echo(f"warning: {len(failed)} run(s) became non-finite: {', '.join(failed)}", err=True)
+        from ehservo.core.warn import warn
+
+        warn(f"{len(failed)} run(s) became non-finite: {', '.join(failed)}")
     click.echo(f"wrote {Path(out) / 'report.md'}, {Path(out) / 'report.html'} ({len(result.runs)} runs, "
                f"{len(result.scenarios.cases)} cases) in {time.perf_counter() - started:.1f} s")
+
+
+def _retune(study, tuned: dict, source: str, work: Path, *, show: bool):
+    """Rerun the recorded ``ehservo tune`` command of every controller kind into ``work``."""
+    import shlex
+
+    from ehservo.study.scenarios import load_tuned
+
+    extra: dict[str, Path] = {}
+    kinds = sorted({spec.kind for spec in study.controllers.values()})
+    for kind in kinds:
+        entry = tuned.get(kind)
+        command = entry.tuning.get("command") if entry is not None else None
+        if not command:
+            raise UserError(f"--retune: no recorded 'ehservo tune' command for {kind!r} "
+                            f"(tuned gains: {source})")
+        args = shlex.split(command)
+        if args[:2] != ["ehservo", "tune"]:
+            raise UserError(f"--retune: {entry.source}: {kind}.tuning.command: "
+                            f"not an 'ehservo tune' command: {command!r}")
+        dest = work / kind
+        click.echo(f"retuning {kind}: {command}")
+        app.main(args=args[1:] + ["--out", str(dest)] + (["--quiet"] if not show else []),
+                 prog_name="ehservo", standalone_mode=False)
+        tuned[kind] = load_tuned(dest / "tuned.toml")[kind]
+        extra[f"tuning/{kind}"] = dest
+    return tuned, f"retuned now ({', '.join(kinds)}), from the commands of {source}", extra
 
 
 def _check_size(study, out: Path) -> None:
