@@ -70,9 +70,10 @@ def gains_text(option: str, text: str) -> str:
 
 # --------------------------------------------------------------------------- first contact
 #: the one-off numba compilation of one loop entry point (a plant family x controller
-#: pair, single run or batch): 9-10 s on the 2-core development machine at load 10
-#: (benchmarks/bench_cli_startup.py --cold: 16 s cold against 7 s warm), rounded up
-COMPILE_SECONDS = 15
+#: pair, single run or batch), on the 2-core development machine at load 7-10
+#: (benchmarks/bench_cli_startup.py --cold): 5-9 s for linear/pid, 3-47 s for linear/smc,
+#: about 100 s for the paper study's three others (bench smc, bench dsvsc, linear dsvsc)
+COMPILE_SECONDS = 30
 
 def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
     """Whether numba's on-disk cache holds the loop entry ``run_<kind>__<family>__<controller>``.
