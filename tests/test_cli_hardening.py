@@ -328,7 +328,9 @@ def test_warm_cache_is_found_where_numba_writes_it(tmp_path):
 
     code, _, err = cli("simulate", "--duration", "0.2", "--out", str(tmp_path / "o"))
     assert code == 0, err
-    assert loop_cache_warm("one", "linear", "pid")
+    from ehservo.model.linear import Linear3Plant
+
+    assert loop_cache_warm("one", Linear3Plant.family, "pid")
 
 
 # ---------------------------------------------------------------- hypothesis: random option strings
