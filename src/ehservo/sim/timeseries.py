@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ehservo.sim.simulation import SimulationResult
 
 __all__ = ["column_units", "header", "write_timeseries_csv", "read_timeseries_csv", "split_header"]
 
@@ -56,15 +53,15 @@ def column_units(columns: list[str], controller: str = "", plant: str = "") -> d
     return {name: units.get(name) for name in columns}
 
 
-def header(result: "SimulationResult") -> list[str]:
-    """``name [unit]`` headers of ``result.columns``."""
+def header(result: Any) -> list[str]:
+    """``name [unit]`` headers of a ``SimulationResult``'s ``columns``."""
     cfg: dict[str, Any] = result.config
     units = column_units(list(result.columns), cfg.get("controller", {}).get("kind", ""),
                          cfg.get("plant", {}).get("kind", ""))
     return [name if unit is None else f"{name} [{unit}]" for name, unit in units.items()]
 
 
-def write_timeseries_csv(result: "SimulationResult", path: str | Path) -> Path:
+def write_timeseries_csv(result: Any, path: str | Path) -> Path:
     """Write ``result``'s columns as CSV with a ``name [unit]`` header (``%.12g``)."""
     path = Path(path)
     data = np.column_stack(list(result.columns.values()))
