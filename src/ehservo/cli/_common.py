@@ -70,10 +70,11 @@ def gains_text(option: str, text: str) -> str:
 
 # --------------------------------------------------------------------------- first contact
 #: the one-off numba compilation of one loop entry point (a plant family x controller
-#: pair, single run or batch), on the 2-core development machine at load 7-10
-#: (benchmarks/bench_cli_startup.py --cold): 5-9 s for linear/pid, 3-47 s for linear/smc,
-#: about 100 s for the paper study's three others (bench smc, bench dsvsc, linear dsvsc)
-COMPILE_SECONDS = 30
+#: pair, single run or batch), on the 2-core development machine at load about 8
+#: (benchmarks/bench_cli_startup.py --cold, after the per-pair loop landed): 3-8 s for
+#: linear3/pid, linear and pid entries 3-4 s each, the paper study's bench smc, bench dsvsc
+#: and linear3 dsvsc about 19 s each (a cold paper reproduce 73 s against 16 s warm)
+COMPILE_SECONDS = 15
 
 def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
     """Whether numba's on-disk cache holds the loop entry ``run_<kind>__<family>__<controller>``.
