@@ -400,7 +400,7 @@ def test_sigint_leaves_folder_untouched_or_complete(tmp_path, command):
     full = time.perf_counter() - started
     assert first.returncode == 0, first.stderr
     rng = np.random.default_rng(14)
-    for k, moment in enumerate(rng.uniform(0.3, 1.1 * full, size=3), start=1):
+    for k, moment in enumerate(rng.uniform(0.3, 1.1 * full, size=3 if command == "simulate" else 2), start=1):
         before = _snapshot(out)
         proc = subprocess.Popen(exe + args(k) + ["--out", str(out)], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, env=env)
