@@ -400,18 +400,27 @@ def test_sigint_leaves_folder_untouched_or_complete(tmp_path, command):
     full = time.perf_counter() - started
     assert first.returncode == 0, first.stderr
     rng = np.random.default_rng(14)
-    for k, moment in enumerate(rng.uniform(0.3, 1.1 * full, size=3 if command == "simulate" else 2), start=1):
+    # one moment in the first half of a run (it is interrupted), the others anywhere in it or after
+    moments = [rng.uniform(0.3, 0.5 * full), *rng.uniform(0.3, 1.1 * full, size=2 if command == "simulate" else 1)]
+    interrupted = 0
+    for k, moment in enumerate(moments, start=1):
         before = _snapshot(out)
+        # a shell's background job ignores SIGINT and its children inherit that: restore the default
         proc = subprocess.Popen(exe + args(k) + ["--out", str(out)], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, env=env)
+                                stderr=subprocess.PIPE, text=True, env=env,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         time.sleep(moment)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=600)
-        # 130: interrupted and said so; 0: finished first; -SIGINT: the signal came during the
-        # interpreter's own start-up or shutdown, outside ehservo's code (no output at all then)
+        # 130: interrupted and said so in one line; 0: finished first; -SIGINT: the signal came
+        # during the interpreter's own start-up or shutdown, outside ehservo's code (no output then)
         assert proc.returncode in (0, 130, -signal.SIGINT), err
         assert "Traceback" not in err, err
+        if proc.returncode == 130:
+            interrupted += 1
+            assert err.splitlines()[-1] == "error: interrupted" and err.count("\n") == 1, err
         after = _snapshot(out)
         complete = all((out / name).is_file() for name in expected) and is_run(out, k)
         assert after == before or complete, (moment, sorted(after))
         assert [p.name for p in tmp_path.iterdir()] == ["out"], f"leftovers after SIGINT at {moment:.2f} s"
+    assert interrupted >= 1, "no run was interrupted: the test did not test anything"

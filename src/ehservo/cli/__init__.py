@@ -10,7 +10,9 @@ after their options are parsed and checked.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 
 # Before numpy loads: on a busy 2-core machine OpenBLAS's threads (woken by each
 # small LAPACK call: ZOH expm, Lyapunov solves, observer design) compete with the
@@ -38,13 +40,50 @@ def _is_simulation_error(exc: BaseException) -> bool:
     return module is not None and isinstance(exc, getattr(module, "SimulationError", ()))
 
 
+class _Interrupted(BaseException):
+    """Ctrl-C, raised by our SIGINT handler: click turns a ``KeyboardInterrupt`` into an
+    empty line plus ``Abort``; this passes through it to the one line ``error: interrupted``."""
+
+
+def _on_sigint(signum, frame) -> None:
+    raise _Interrupted
+
+
+def _unraisable(previous):
+    """An interrupt raised inside a finaliser (``__del__``) is swallowed by Python with a
+    traceback on stderr: deliver it again, outside the finaliser, instead."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, _Interrupted):
+            signal.raise_signal(signal.SIGINT)
+        else:
+            previous(unraisable)
+
+    return hook
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app, turning user errors into one line and exit 2."""
+    previous = signal.getsignal(signal.SIGINT)
+    ours = previous is signal.default_int_handler and threading.current_thread() is threading.main_thread()
+    hook = sys.unraisablehook
+    if ours:
+        signal.signal(signal.SIGINT, _on_sigint)
+        sys.unraisablehook = _unraisable(hook)
+    try:
+        _main(argv)
+    finally:
+        if ours:
+            signal.signal(signal.SIGINT, previous)
+            sys.unraisablehook = hook
+
+
+def _main(argv: list[str] | None) -> None:
     try:
         code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
-    except (click.exceptions.Abort, KeyboardInterrupt):
+    except (_Interrupted, click.exceptions.Abort, KeyboardInterrupt):
         click.echo("error: interrupted", err=True)
         sys.exit(130)
     except click.exceptions.NoArgsIsHelpError as exc:
