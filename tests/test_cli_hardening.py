@@ -65,6 +65,12 @@ def _scenario_file(tmp: Path, old: str, new: str) -> Path:
     return path
 
 
+#: a scenario file whose plant the DSVSC cannot be designed on (an error raised inside the run)
+_LIGHT_CASE = ('format = 1\ntuned = "none"\n[defaults]\ncontrollers = ["dsvsc"]\n[controllers.dsvsc]\n'
+               'kind = "dsvsc"\n[claims]\nsmc = "dsvsc"\n[[case]]\nid = "s"\n'
+               'plant = { kind = "linear3", parameters = { mt = 1e-300 } }\n'
+               'reference = "step:final=20mm,at=0.1s"\nduration = "0.5s"\n')
+
 # (args builder, exit status, start of the first stderr line); {tmp} is the test's folder
 TABLE = [
     # broken features
@@ -102,6 +108,11 @@ TABLE = [
     (["simulate", "--duration", "ten"], 2, "error: --duration:"),
     (["simulate", "--substeps", "-1"], 2, "error: Invalid value for '--substeps'"),
     (["simulate", "--seed", "-1"], 2, "error: Invalid value for '--seed'"),
+    (["simulate", "--controller", "dsvsc", "--duration", "0.5",
+      "--params", lambda t: _write(t / "light.toml", "[plant]\nmt = 1e-300\n")], 2,
+     "error: dsvsc on linear3 (--params {tmp}/light.toml): "),
+    (["reproduce", "--scenarios", lambda t: _write(t / "light.toml", _LIGHT_CASE)], 2,
+     "error: {tmp}/light.toml [case s] dsvsc (dsvsc): "),
     # output folders
     (["simulate", "--out", ""], 2, "error: --out: must name a folder (got '')"),
     (["simulate", "--out", "."], 2, "error: --out: . is the current directory or one of its parents"),
@@ -185,6 +196,11 @@ def test_report_run_json_replays_the_same_trajectory(tmp_path):
     assert units["y"] == "m"
     for name in ("t", "r", "y", "u"):
         np.testing.assert_array_equal(ours[name], theirs[name])
+    # and the same metrics (both go through ehservo.analysis.select.reference_metrics)
+    mine = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    report_metrics = json.loads((run / "metrics.json").read_text())
+    for key in ("overshoot_pct", "rise_time_s", "settling_time_s", "iae", "chattering_index"):
+        assert mine[key] == report_metrics[key], key
 
 
 def test_partial_daq_table_in_a_scenario_file_keeps_the_bench_daq(tmp_path):

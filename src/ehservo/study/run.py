@@ -203,8 +203,11 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
         daq = case.daq or default_daq(case.plant)
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
-            batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
-                                   estimator=estimator, daq=daq, rng=case.seed, log=True)
+            try:
+                batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
+                                       estimator=estimator, daq=daq, rng=case.seed, log=True)
+            except ValueError as exc:  # a design or packing error: name the file, case and controller
+                raise ValueError(f"{scenarios.source} [case {case.id}] {label} ({ctrl.name}): {exc}") from None
             result = batch[0]
             failed = bool(batch.failed[0])
             metrics = dict.fromkeys(METRICS) if failed else run_metrics(result, case)
