@@ -90,6 +90,9 @@ def reference_metrics(t: ArrayLike, y: ArrayLike, u: ArrayLike, e: ArrayLike, re
     """
     out: dict[str, float | None] = {}
     kind = reference_kind(reference)
+    # checked here, not in the try below: a bad argument is an error, not a "too short" record
+    if not (isinstance(band, (int, float)) and 0.0 < band < 1.0):
+        raise ValueError(f"band must lie in (0, 1), got {band!r}")
     if kind == "step":
         keys = _m.StepMetrics
 
