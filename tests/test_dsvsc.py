@@ -465,7 +465,11 @@ def test_paper_sine_is_tracked():
 
 def test_csv_has_the_dsvsc_columns(tmp_path):
     res = simulate(Linear3Plant(M), CTRL, Step(0.02, at=0.1), duration=0.5)
-    header = res.to_csv(tmp_path / "ts.csv").read_text().splitlines()[0].split(",")
+    from ehservo.sim.timeseries import split_header
+
+    cells = res.to_csv(tmp_path / "ts.csv").read_text().splitlines()[0].split(",")
+    header = [split_header(c)[0] for c in cells]
+    assert cells[:5] == ["t [s]", "r [m]", "y [m]", "u [V]", "e [m]"] and "p [1]" in cells
     assert header[:5] == ["t", "r", "y", "u", "e"]
     assert {"p", "alpha", "beta", "V", "clamped"} <= set(header)
 

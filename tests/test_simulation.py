@@ -158,7 +158,9 @@ def test_time_grid_validation():
 def test_result_files(tmp_path):
     res = simulate(Linear5Plant(P), PID(kp=5.0), Step(0.02, at=1.0), duration=3.0)
     files = res.write(tmp_path)
-    header = files["timeseries"].read_text().splitlines()[0].split(",")
+    from ehservo.sim.timeseries import split_header
+
+    header = [split_header(c)[0] for c in files["timeseries"].read_text().splitlines()[0].split(",")]
     assert header[:5] == ["t", "r", "y", "u", "e"]
     assert {"integral", "clamped", "x_pos", "i_valve"} <= set(header)
     data = np.loadtxt(files["timeseries"], delimiter=",", skiprows=1)

@@ -152,7 +152,7 @@ def test_cli_smc_csv_carries_s(tmp_path, capsys):
 
     cols, units = read_timeseries_csv(tmp_path / "timeseries.csv")
     assert list(cols)[:5] == ["t", "r", "y", "u", "e"] and {"s", "u_eq", "u_reach"} <= set(cols)
-    assert units["s"] == "m/s^2" and units["u_eq"] == "V"
+    assert units["s"] == "V/s^2" and units["u_eq"] == "V"  # volt scale: s = c1 Kf e1 + ...
     s = cols["s"]
     k = int(np.argmax(cols["t"] >= 0.1))
     assert s[k] == pytest.approx(900.0 * KF * STEP_M)  # s = c1 e1 at the step (e2 = e3 = 0)

@@ -56,7 +56,8 @@ class Controller(Packed):
     name: ClassVar[str] = "controller"
     #: fields of the packed gain array ``cp``
     layout: ClassVar[Layout] = Layout()
-    #: internal signals logged every sample (CSV columns after ``t,r,y,u,e``) and their units
+    #: internal signals logged every sample (CSV columns after ``t,r,y,u,e``) and their units,
+    #: on the volt scale the controller computes in ("" where a signal has no single unit)
     signal_names: ClassVar[tuple[str, ...]] = ()
     signal_units: ClassVar[tuple[str, ...]] = ()
     #: length of the controller state array ``cs``

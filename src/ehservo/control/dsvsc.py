@@ -327,7 +327,7 @@ class DSVSC(Controller):
     name: ClassVar[str] = "dsvsc"
     layout: ClassVar[Layout] = LAYOUT
     signal_names: ClassVar[tuple[str, ...]] = ("p", "alpha", "beta", "V")
-    signal_units: ClassVar[tuple[str, ...]] = ("1", "1", "1", "V^2")
+    signal_units: ClassVar[tuple[str, ...]] = ("1", "1", "1", "")
     n_state: ClassVar[int] = 1
     search_space: ClassVar[SearchSpace] = DSVSC_SPACE  # closed-loop poles (ehservo.control.poles)
     kernel: ClassVar[str] = "dsvsc_step"

@@ -74,7 +74,7 @@ class IntegralSMC(Controller):
     name: ClassVar[str] = "ismc"
     layout: ClassVar[Layout] = Layout('c1', 'c2', 'k', 'eps', 'a2', 'a3', 'b', 'switching', 'phi', 'u0')
     signal_names: ClassVar[tuple[str, ...]] = ("s", "s0", "u_eq", "u_reach")
-    signal_units: ClassVar[tuple[str, ...]] = ("V", "V", "V", "V")
+    signal_units: ClassVar[tuple[str, ...]] = ("V/s^2", "V/s^2", "V", "V")
     n_state: ClassVar[int] = 2
     search_space: ClassVar[SearchSpace] = SearchSpace((
         Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("k", 1.0, 3e3),

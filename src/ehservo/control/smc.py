@@ -134,7 +134,7 @@ class SMC(Controller):
     name: ClassVar[str] = "smc"
     layout: ClassVar[Layout] = Layout('c1', 'c2', 'eps', 'k', 'a2', 'a3', 'b', 'switching', 'phi')
     signal_names: ClassVar[tuple[str, ...]] = ("s", "u_eq", "u_reach")
-    signal_units: ClassVar[tuple[str, ...]] = ("V", "V", "V")
+    signal_units: ClassVar[tuple[str, ...]] = ("V/s^2", "V", "V")
     n_state: ClassVar[int] = 0
     search_space: ClassVar[SearchSpace] = SearchSpace((  # docs/tuning.md; phi only with a boundary layer
         Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("eps", 1.0, 1e6),

@@ -74,7 +74,7 @@ class SuperTwistingSMC(Controller):
     name: ClassVar[str] = "stsmc"
     layout: ClassVar[Layout] = Layout('c1', 'c2', 'k1', 'k2', 'k3', 'a2', 'a3', 'b', 'u0')
     signal_names: ClassVar[tuple[str, ...]] = ("s", "v", "u_eq", "u_reach")
-    signal_units: ClassVar[tuple[str, ...]] = ("V", "V/s^2", "V", "V")
+    signal_units: ClassVar[tuple[str, ...]] = ("V/s^2", "V/s^3", "V", "V")
     n_state: ClassVar[int] = 1
     search_space: ClassVar[SearchSpace] = SearchSpace((
         Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("k1", 1.0, 1e4),

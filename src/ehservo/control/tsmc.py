@@ -74,7 +74,7 @@ class TerminalSMC(Controller):
     name: ClassVar[str] = "tsmc"
     layout: ClassVar[Layout] = Layout('lam', 'beta', 'gamma', 'eta', 'a2', 'a3', 'b', 'switching', 'phi')
     signal_names: ClassVar[tuple[str, ...]] = ("s", "sigma", "u_eq", "u_reach")
-    signal_units: ClassVar[tuple[str, ...]] = ("V", "V/s", "V", "V")
+    signal_units: ClassVar[tuple[str, ...]] = ("V/s", "V/s", "V", "V")
     n_state: ClassVar[int] = 0
     search_space: ClassVar[SearchSpace] = SearchSpace((
         Parameter("lam", 2.0, 500.0), Parameter("beta", 1.0, 1e5), Parameter("gamma", 1.05, 1.95, "linear"),

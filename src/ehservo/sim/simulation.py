@@ -336,12 +336,11 @@ class SimulationResult:
         return {"t": self.t, "r": self.r, "y": self.y, "u": self.u, "e": self.e, **self.signals}
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write the time series (SI units, header ``t,r,y,u,e,...``)."""
-        path = Path(path)
-        cols = self.columns
-        data = np.column_stack(list(cols.values()))
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
-        return path
+        """Write the time series (SI units, header ``t [s],r [m],y [m],u [V],e [m],...``;
+        ``ehservo.sim.timeseries``)."""
+        from ehservo.sim.timeseries import write_timeseries_csv
+
+        return write_timeseries_csv(self, path)
 
     def metrics(self, *, band: float = 0.05, cutoff_hz: float = 50.0) -> dict[str, float | None]:
         """The metrics of spec section 7 that apply to this reference, as a dict.

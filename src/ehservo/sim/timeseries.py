@@ -1,9 +1,9 @@
 """``timeseries.csv`` with units in the header: ``t [s],r [m],y [m],u [V],...``.
 
 Every column header is ``name [unit]`` (SI units, ``1`` for dimensionless
-quantities); the few controller internals without one physical unit (the
-DSVSC's ``alpha``, ``beta`` and Lyapunov value ``V``) are written as the bare
-name. :func:`read_timeseries_csv` reads such a file (and the older unit-less
+quantities; controller internals in the volt-scale units their controller
+declares, ``Controller.signal_units``); a signal without one physical unit (the
+DSVSC's Lyapunov value ``V``) is written as the bare name. :func:`read_timeseries_csv` reads such a file (and the older unit-less
 header) back into ``{name: array}``, the names without units.
 """
 
@@ -21,32 +21,21 @@ __all__ = ["column_units", "header", "write_timeseries_csv", "read_timeseries_cs
 _COMMON = {"t": "s", "r": "m", "y": "m", "u": "V", "e": "m", "clamped": "1", "y_meas": "m",
            "est_pos": "m", "est_vel": "m/s", "est_acc": "m/s^2", "F_L": "N"}
 
-#: controller internals, per controller kind (``Controller.signal_names``)
-_CONTROLLER = {
-    "pid": {"integral": "m s"},
-    # s = c1 e1 + c2 e2 + e3 (Eq. 19): the unit of e3
-    "smc": {"s": "m/s^2", "u_eq": "V", "u_reach": "V"},
-    "stsmc": {"s": "m/s^2", "v": "V", "u_eq": "V", "u_reach": "V"},
-    "ismc": {"s": "m/s^2", "s0": "m/s^2", "u_eq": "V", "u_reach": "V"},
-    # sigma = lam e1 + e2; s = sigma + sig(sigma')^gamma / beta
-    "tsmc": {"s": "m/s", "sigma": "m/s", "u_eq": "V", "u_reach": "V"},
-    # p: the selection parameter of Eq. 34, dimensionless
-    "dsvsc": {"p": "1"},
-}
-
-
 def column_units(columns: list[str], controller: str = "", plant: str = "") -> dict[str, str | None]:
     """The unit of each column (``None`` where it has no single unit).
 
     Examples
     --------
     >>> column_units(["t", "y", "s", "x_vel"], "smc", "linear3")
-    {'t': 's', 'y': 'm', 's': 'm/s^2', 'x_vel': 'm/s'}
+    {'t': 's', 'y': 'm', 's': 'V/s^2', 'x_vel': 'm/s'}
     """
+    from ehservo.control.registry import CONTROLLER_CLASSES
     from ehservo.model.registry import PLANTS
 
-    units: dict[str, str] = dict(_COMMON)
-    units.update(_CONTROLLER.get(controller, {}))
+    units: dict[str, str | None] = dict(_COMMON)
+    for cls in CONTROLLER_CLASSES:  # the controller declares its signals' units
+        if cls.name == controller:
+            units.update((n, u or None) for n, u in zip(cls.signal_names, cls.signal_units))
     cls = PLANTS.get(plant)
     if cls is not None:
         units.update(zip(cls.state_names, cls.state_units))
