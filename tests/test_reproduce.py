@@ -21,6 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ehservo.cli import main
+from ehservo.sim.timeseries import split_header
 from ehservo.study.claims import check_claims
 from ehservo.study.output import MARKER
 from ehservo.study.run import Study, resolve_controllers, run_metrics
@@ -106,7 +107,7 @@ def test_csv_and_json_are_well_formed(report):
     for case in CASES:
         for label in LABELS:
             d = report / "runs" / case / label
-            header = (d / "timeseries.csv").read_text().splitlines()[0].split(",")
+            header = [split_header(c)[0] for c in (d / "timeseries.csv").read_text().splitlines()[0].split(",")]
             assert header[:5] == ["t", "r", "y", "u", "e"]
             assert "clamped" in header and "x_pos" in header
             assert ("s" in header) == (label == "smc") and ("integral" in header) == (label == "pid")
@@ -360,7 +361,7 @@ def test_refuses_a_foreign_folder_and_replaces_a_previous_report(tmp_path, capsy
     user.mkdir()
     (user / "thesis.tex").write_text("precious")
     code, _, err = run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(user), "--quiet")
-    assert code == 2 and "not an ehservo report" in err and err.count("\n") == 1
+    assert code == 2 and "was not written by ehservo reproduce" in err and err.count("\n") == 1
     assert [p.name for p in user.iterdir()] == ["thesis.tex"] and (user / "thesis.tex").read_text() == "precious"
 
     out = tmp_path / "rep"
@@ -545,7 +546,7 @@ def test_a_diverged_run_is_reported_not_hidden(tmp_path, capsys, monkeypatch):
         y[k:] = np.nan
         u[k:] = np.nan
         run = dataclasses.replace(run, y=y, u=u, e=run.r - y)
-        return dataclasses.replace(batch, y=y[None], u=u[None], e=run.e[None], failed=np.array([True]),
+        return dataclasses.replace(batch, y=y[None], u=u[None], failed=np.array([True]),
                                    fail_time=np.array([run.t[k]]), runs=(run,))
 
     monkeypatch.setattr(simulation, "simulate_batch", diverging)

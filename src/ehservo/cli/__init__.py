@@ -1,13 +1,18 @@
 """The ``ehservo`` command line: thin wrappers that parse, validate, call and write.
 
-Every user error (unknown plant, unit-less length, bad parameter file ...) is
-printed as one line ``error: ...`` on stderr with exit status 2.
+Every user error (unknown plant, unit-less length, bad parameter file, a run
+too large for memory ...) is printed as one line ``error: ...`` on stderr with
+exit status 2; Ctrl-C prints ``error: interrupted`` with status 130. Only
+click loads at import: the numerical libraries load inside the commands,
+after their options are parsed and checked.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 
 # Before numpy loads: on a busy 2-core machine OpenBLAS's threads (woken by each
 # small LAPACK call: ZOH expm, Lyapunov solves, observer design) compete with the
@@ -17,7 +22,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import click  # noqa: E402
 
-
 from ehservo.cli._common import UserError, app  # noqa: E402
 
 # the commands register themselves on ``app``
@@ -26,29 +30,81 @@ from ehservo.cli import excite, identify, reproduce, simulate, tune  # noqa: E40
 __all__ = ["app", "main", "UserError"]
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _is_simulation_error(exc: BaseException) -> bool:
+    """``SimulationError`` without importing the simulation module (and numba) to ask."""
+    module = sys.modules.get("ehservo.sim.simulation")
+    return module is not None and isinstance(exc, getattr(module, "SimulationError", ()))
+
+
+class _Interrupted(BaseException):
+    """Ctrl-C, raised by our SIGINT handler: click turns a ``KeyboardInterrupt`` into an
+    empty line plus ``Abort``; this passes through it to the one line ``error: interrupted``."""
+
+
+def _on_sigint(signum, frame) -> None:
+    raise _Interrupted
+
+
+def _unraisable(previous):
+    """An interrupt raised inside a finaliser (``__del__``) is swallowed by Python with a
+    traceback on stderr: deliver it again, outside the finaliser, instead."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, _Interrupted):
+            signal.raise_signal(signal.SIGINT)
+        else:
+            previous(unraisable)
+
+    return hook
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app, turning user errors into one line and exit 2."""
-    from ehservo.sim.simulation import SimulationError
+    previous = signal.getsignal(signal.SIGINT)
+    ours = previous is signal.default_int_handler and threading.current_thread() is threading.main_thread()
+    hook = sys.unraisablehook
+    if ours:
+        signal.signal(signal.SIGINT, _on_sigint)
+        sys.unraisablehook = _unraisable(hook)
+    try:
+        _main(argv)
+    finally:
+        if ours:
+            signal.signal(signal.SIGINT, previous)
+            sys.unraisablehook = hook
 
+
+def _main(argv: list[str] | None) -> None:
     try:
         code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
-        click.echo("error: aborted", err=True)
+    except (_Interrupted, click.exceptions.Abort, KeyboardInterrupt):
+        click.echo("error: interrupted", err=True)
         sys.exit(130)
     except click.exceptions.NoArgsIsHelpError as exc:
         click.echo(exc.ctx.get_help() if exc.ctx else "usage: ehservo COMMAND [OPTIONS]")
         sys.exit(0)
     except click.exceptions.UsageError as exc:
-        click.echo(f"error: {exc.format_message()}", err=True)
+        click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         sys.exit(2)
-    except (UserError, ValueError, SimulationError) as exc:
-        click.echo(f"error: {' '.join(str(exc).split())}", err=True)
+    except MemoryError:
+        click.echo("error: out of memory; shorten the run, lengthen --ts or lower the batch size "
+                   "(EHSERVO_MEMORY_LIMIT sets the limit checked before a run)", err=True)
         sys.exit(2)
     except OSError as exc:
-        click.echo(f"error: {exc.filename or ''}: {exc.strerror or exc}".replace("error: : ", "error: "), err=True)
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"error: {where}{exc.strerror or _one_line(exc)}", err=True)
         sys.exit(2)
+    except Exception as exc:
+        if isinstance(exc, (UserError, ValueError)) or _is_simulation_error(exc):
+            click.echo(f"error: {_one_line(exc)}", err=True)
+            sys.exit(2)
+        raise
     sys.exit(code if isinstance(code, int) else 0)
 
 

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from ehservo.control.base import Controller
+from ehservo.core.budget import check_run_size
 from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
@@ -335,12 +336,11 @@ class SimulationResult:
         return {"t": self.t, "r": self.r, "y": self.y, "u": self.u, "e": self.e, **self.signals}
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write the time series (SI units, header ``t,r,y,u,e,...``)."""
-        path = Path(path)
-        cols = self.columns
-        data = np.column_stack(list(cols.values()))
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
-        return path
+        """Write the time series (SI units, header ``t [s],r [m],y [m],u [V],e [m],...``;
+        ``ehservo.sim.timeseries``)."""
+        from ehservo.sim.timeseries import write_timeseries_csv
+
+        return write_timeseries_csv(self, path)
 
     def metrics(self, *, band: float = 0.05, cutoff_hz: float = 50.0) -> dict[str, float | None]:
         """The metrics of spec section 7 that apply to this reference, as a dict.
@@ -384,7 +384,9 @@ class BatchResult:
     ----------
     t : ndarray, shape (N,)
     r : ndarray, shape (N,)
-    y, u, e : ndarray, shape (B, N)
+    y, u : ndarray, shape (B, N)
+    e : ndarray, shape (B, N)
+        Tracking error ``r - y``, computed on first access.
     failed : ndarray of bool, shape (B,)
         True where the integration became non-finite (y, u are NaN from there).
     fail_time : ndarray, shape (B,)
@@ -395,10 +397,14 @@ class BatchResult:
     r: np.ndarray
     y: np.ndarray
     u: np.ndarray
-    e: np.ndarray
     failed: np.ndarray
     fail_time: np.ndarray
     runs: tuple[SimulationResult, ...] = field(default=(), repr=False)
+
+    @functools.cached_property
+    def e(self) -> np.ndarray:
+        """Tracking error ``r - y`` [m], shape (B, N) (built when first asked for)."""
+        return self.r[None, :] - self.y
 
     def __len__(self) -> int:
         return self.y.shape[0]
@@ -443,7 +449,6 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
     t = prep.t.copy()  # the prepared arrays are shared by later calls (see _memo)
     r = prep.ref[:, 0].copy()
     y = out["y"]
-    e = r[None, :] - y
     fail = out["fail"]
     failed = fail != _OK
     fail_time = np.where(failed, t[np.clip(fail, 0, t.size - 1)], np.nan)
@@ -465,13 +470,13 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
                 signals["F_L"] = prep.dist
             runs.append(
                 SimulationResult(
-                    t=t, r=r, y=y[i], u=out["u"][i], e=e[i], signals=signals,
+                    t=t, r=r, y=y[i], u=out["u"][i], e=r - y[i], signals=signals,
                     config=_config(plant, ctrl, reference, estimator, daq, model, duration, ts,
                                    prep.nsub, seed, load),
                     reference=reference,
                 )
             )
-    return BatchResult(t=t, r=r, y=y, u=out["u"], e=e, failed=failed, fail_time=fail_time,
+    return BatchResult(t=t, r=r, y=y, u=out["u"], failed=failed, fail_time=fail_time,
                        runs=tuple(runs))
 
 
@@ -547,6 +552,7 @@ def simulate_batch(
     controllers = [controllers] * b if isinstance(controllers, Controller) else controllers
     if len(plants) != b or len(controllers) != b or b == 0:
         raise ValueError("plants, controllers: need equal, non-zero batch sizes (or single objects)")
+    check_run_size(duration, ts, batch=b, states=plants[0].n_states, signals=len(controllers[0].signal_names), log=log)
     if model is None:
         models = [p.params for p in plants]
     elif isinstance(model, SystemParameters):

@@ -6,12 +6,12 @@ The folder (default ``./ehservo-report``)::
     report.json                every number of the report: cases, metrics, tables, claims
     figures/<case>.png         per case: responses, steady-state zoom, error, control, s / p
     figures/overview-<study>.png  the responses of a study side by side (the paper's Fig. 8 / 10)
-    runs/<case>/<controller>/  timeseries.csv (SimulationResult.to_csv), metrics.json, run.json
+    runs/<case>/<controller>/  timeseries.csv (units in the header, ehservo.sim.timeseries), metrics.json, run.json
     scenarios.toml, tuned.toml the scenario file and the gains used (with their provenance)
     .ehservo-report            marker: this folder is an ehservo report (see write_report)
 
-:func:`write_report` builds it in a partial folder next to the target and
-moves it into place only when complete.
+:func:`write_report` builds it through ``ehservo.core.atomic.atomic_output``: in a
+partial folder next to the target, moved into place only when complete.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from ehservo.core import atomic
+from ehservo.sim.timeseries import write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
 from ehservo.study.figures import plot_case, plot_overview
@@ -38,6 +38,8 @@ __all__ = ["MARKER", "check_output_dir", "write_report"]
 
 #: name of the marker file that identifies a report folder
 MARKER = ".ehservo-report"
+#: the generator the marker names
+GENERATOR = "ehservo reproduce"
 
 
 def check_output_dir(out: str | Path) -> Path:
@@ -49,13 +51,7 @@ def check_output_dir(out: str | Path) -> Path:
         One line, if ``out`` is a file or a non-empty folder without the
         ``.ehservo-report`` marker (a user's folder is never replaced).
     """
-    out = Path(out)
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise ValueError(f"--out: {out} exists and is not a folder; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
-        raise ValueError(f"--out: {out} exists and is not an ehservo report (no {MARKER} marker); "
-                         f"choose another --out or remove it")
-    return out
+    return atomic.check_output_dir(out, generator=GENERATOR, marker=MARKER)
 
 
 def _json_safe(obj: Any) -> Any:
@@ -78,7 +74,7 @@ def _write_runs(study: Study, root: Path) -> dict[tuple[str, str], dict[str, str
     for r in study.runs:
         d = root / "runs" / r.case.id / r.label
         d.mkdir(parents=True, exist_ok=True)
-        r.result.to_csv(d / "timeseries.csv")
+        write_timeseries_csv(r.result, d / "timeseries.csv")
         (d / "metrics.json").write_text(_dump(dict(r.metrics)), encoding="utf-8")
         config = dict(r.result.config)
         config["case"] = r.case.id
@@ -246,8 +242,6 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
 def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
            progress: Callable[[int, int, str], None] | None = None) -> dict[str, Any]:
     """Write every file of the report into ``root`` (a fresh folder)."""
-    from ehservo import __version__
-
     files = _write_runs(study, root)
     figures, overviews = _write_figures(study, root, progress)
     content = _Content(
@@ -261,8 +255,6 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     (root / "report.html").write_text(doc.render_html(study.scenarios.title), encoding="utf-8")
     report = _report_json(study, content)
     (root / "report.json").write_text(_dump(report), encoding="utf-8")
-    (root / MARKER).write_text(json.dumps({"generator": "ehservo reproduce", "ehservo": __version__,
-                                           "created": content.created}) + "\n", encoding="utf-8")
     return report
 
 
@@ -285,30 +277,6 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
     progress : callable, optional
         ``progress(done, total, what)`` after each case figure.
     """
-    out = check_output_dir(Path(out).absolute())
-    parent = out.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private; a report folder is an ordinary folder
-    try:
+    with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp:
         report = _build(study, tmp, extra, progress)
-        check_output_dir(out)  # still safe to replace (nothing appeared meanwhile)?
-        old = None
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
-            os.rmdir(old)
-            os.replace(out, old)
-        try:
-            os.replace(tmp, out)
-        except BaseException:
-            if old is not None:  # put the previous report back
-                os.replace(old, out)
-            raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return report
