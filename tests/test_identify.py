@@ -120,10 +120,10 @@ def test_identified_file_runs_in_simulate_and_tune(tmp_path, capsys):
     assert fitted["parameters"]["Ksv"]["estimate"] == pytest.approx(0.0062, rel=0.02)
     assert (out / "fit.png").stat().st_size > 0 and not (tmp_path / "fit.partial").exists()
     params = str(out / "identified.toml")
-    for argv in (["simulate", "--plant", "bench", "--params", params, "--duration", "0.5s",
+    for argv in (["simulate", "--plant", "bench", "--params", params, "--duration", "1.5s",
                   "--out", str(tmp_path / "sim")],
                  ["tune", "--controller", "pid", "--plant", "bench", "--params", params, "--agents", "2",
-                  "--iterations", "1", "--duration", "0.5s", "--quiet", "--out", str(tmp_path / "tune")]):
+                  "--iterations", "1", "--duration", "1.5s", "--quiet", "--out", str(tmp_path / "tune")]):
         with pytest.raises(SystemExit) as code:
             main(argv)
         assert code.value.code == 0, capsys.readouterr().err

@@ -174,3 +174,34 @@ def test_fit_percent_is_matlab_compare():
     yhat = np.array([1.5, 2.0, 3.0, 3.0])
     assert fit_percent(y, yhat) == pytest.approx(100 * (1 - np.sqrt(1.25) / np.sqrt(5.0)))
     assert fit_percent(y, y) == 100.0 and fit_percent(y, np.full(4, np.nan)) == -np.inf
+
+
+def test_headers_with_units_are_read_and_wrong_units_refused(tmp_path):
+    rows = _good_rows()
+    data = read_dataset(_write(tmp_path / "u.csv", "t [s],u [V],y [m]", rows))
+    assert data.n == 20
+    with pytest.raises(DataError, match=r"column y, row 0: unit \[mm\]; ehservo reads y in m"):
+        read_dataset(_write(tmp_path / "mm.csv", "t [s],u [V],y [mm]", rows))
+    ref_rows = [[k * 1e-3, 1e-3 * k] for k in range(10)]
+    assert SampledReference.from_csv(str(_write(tmp_path / "r.csv", "t [s],r [m]", ref_rows))).times.size == 10
+    with pytest.raises(ValueError, match=r"column r: unit \[mm\]"):
+        SampledReference.from_csv(str(_write(tmp_path / "rmm.csv", "t [s],r [mm]", ref_rows)))
+
+
+def test_identify_reads_simulate_timeseries_csv(tmp_path, capsys):
+    """ehservo's own timeseries.csv (``name [unit]`` header) is valid input, end to end."""
+    import json
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[plant]\nKsv = 0.0065\n")
+    run = tmp_path / "run"
+    for argv in (["simulate", "--plant", "linear3", "--params", str(rig), "--controller", "pid", "--gains",
+                  "kp=5", "--reference", "sine:amp=10mm,omega=2pi", "--duration", "2s", "--out", str(run)],
+                 ["identify", "--data", str(run / "timeseries.csv"), "--plant", "linear3", "--free", "Ksv",
+                  "--controller", "pid", "--gains", "kp=5", "--iterations", "0", "--quiet",
+                  "--out", str(tmp_path / "fit")]):
+        with pytest.raises(SystemExit) as code:
+            main(argv)
+        assert code.value.code == 0, capsys.readouterr().err
+    fitted = json.loads((tmp_path / "fit" / "fit.json").read_text())["parameters"]["Ksv"]
+    assert fitted["estimate"] == pytest.approx(0.0065, rel=1e-6)

@@ -35,7 +35,7 @@ def _band(text: str) -> tuple[float, float]:
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="PRBS seed.")
 @click.option("--params", type=path_option, help="TOML with [plant] (its stroke and u0 bound the amplitude).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("cmd.csv"),
-              show_default=True, help="Output CSV: t,r (reference, m) or t,u (command, V).")
+              show_default=True, help="Output CSV: t [s],r [m] (reference) or t [s],u [V] (command).")
 def excite(kind: str, amp: str, band: str, duration: str, ts: str, sines: int, seed: int,
            params: Optional[Path], out: Path) -> None:
     """Write an excitation sequence; a length amplitude gives a reference for
@@ -67,4 +67,4 @@ def excite(kind: str, amp: str, band: str, duration: str, ts: str, sines: int, s
     partial.replace(out)
     unit = "m" if column == "r" else "V"
     click.echo(f"{kind} {f_band[0]:g}..{f_band[1]:g} Hz, peak {amplitude:g} {unit}, {dur:g} s at {period:g} s: "
-               f"wrote {out} (columns t,{column})")
+               f"wrote {out} (columns t, {column})")

@@ -11,7 +11,9 @@ Columns (header row, SI units, any order, other columns ignored):
 ``F_L``    N         optional: external load force
 =========  ========  =====================================================
 
-ehservo's own ``timeseries.csv`` is valid input; when it has a ``y_meas``
+A header cell may carry its unit, ``name [unit]``, as ehservo's own
+``timeseries.csv`` writes it; a unit other than the SI one above is refused
+(``y [mm]``: ehservo reads metres). That file is valid input; when it has a ``y_meas``
 column (the position after sensor noise and ADC, written when the DAQ is not
 ideal) that column is the measurement, since its ``y`` is the true position,
 which a rig does not give.
@@ -35,6 +37,9 @@ __all__ = [
 ]
 
 REQUIRED: tuple[str, ...] = ("t", "u", "y")
+#: the SI unit of every column read
+UNITS: dict[str, str] = {"t": "s", "u": "V", "y": "m", "y_meas": "m", "r": "m", "P1": "Pa", "P2": "Pa",
+                         "F_L": "N"}
 OPTIONAL: tuple[str, ...] = ("r", "P1", "P2", "F_L")
 #: pressure channels that enter the residual when logged
 PRESSURES: tuple[str, ...] = ("P1", "P2")
@@ -148,7 +153,7 @@ def read_dataset(path: str | Path, *, stroke: float = 0.1, u0: float = 10.0,
         raise _fail(source, None, None, "not a text (UTF-8) CSV file") from None
     if not rows:
         raise _fail(source, None, None, "empty file; expected a header row t,u,y,...")
-    header = [name.strip() for name in rows[0]]
+    header = _names(source, rows[0])
     for name in REQUIRED:
         if name not in header:
             raise _fail(source, name, None, f"missing column (the file has: {', '.join(header)})")
@@ -168,6 +173,23 @@ def read_dataset(path: str | Path, *, stroke: float = 0.1, u0: float = 10.0,
                 raise _fail(source, wanted[key], k, f"not a number: {row[j].strip()!r}") from None
     return dataset_from_arrays(values, source=source, y_column=y_column, stroke=stroke, u0=u0,
                                supply_pressure=supply_pressure)
+
+
+def _names(source: str, cells: list[str]) -> list[str]:
+    """Column names of a header row; ``name [unit]`` cells must carry the SI unit."""
+    from ehservo.sim.timeseries import split_header
+
+    names = []
+    for cell in cells:
+        try:
+            name, unit = split_header(cell)
+        except ValueError:
+            raise _fail(source, cell.strip(), 0, "malformed header cell") from None
+        want = UNITS.get(name)
+        if unit is not None and want is not None and unit.strip() != want:
+            raise _fail(source, name, 0, f"unit [{unit}]; ehservo reads {name} in {want}")
+        names.append(name)
+    return names
 
 
 def dataset_from_arrays(columns: dict[str, np.ndarray], *, source: str = "data", y_column: str = "y",
@@ -297,12 +319,12 @@ def dataset_from_result(result, *, pressure_noise: float = 0.0, pressure_bits: i
 
 
 def write_dataset(data: Dataset, path: str | Path) -> Path:
-    """Write a ``Dataset`` as a CSV that ``read_dataset`` reads back."""
+    """Write a ``Dataset`` as a CSV (``name [unit]`` header) that ``read_dataset`` reads back."""
     cols = {"t": data.t, "u": data.u, "y": data.y}
     if data.r is not None:
         cols["r"] = data.r
     cols.update(data.channels)
     path = Path(path)
-    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols),
-               comments="", fmt="%.12g")
+    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",",
+               header=",".join(f"{name} [{UNITS[name]}]" for name in cols), comments="", fmt="%.12g")
     return path

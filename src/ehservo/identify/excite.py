@@ -45,9 +45,10 @@ class Excitation:
     column: str
 
     def to_csv(self, path) -> None:
-        """Write ``t,<column>`` (SI; ``r`` in m or ``u`` in V)."""
+        """Write ``t [s],r [m]`` (a reference) or ``t [s],u [V]`` (a command)."""
+        unit = "m" if self.column == "r" else "V"
         np.savetxt(path, np.column_stack([self.t, self.values]), delimiter=",",
-                   header=f"t,{self.column}", comments="", fmt="%.12g")
+                   header=f"t [s],{self.column} [{unit}]", comments="", fmt="%.12g")
 
 
 def _fade(t: np.ndarray, duration: float) -> np.ndarray:

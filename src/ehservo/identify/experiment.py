@@ -104,9 +104,13 @@ def simulate_experiment(experiment: Experiment, data: Dataset, plants: Sequence[
     load = data.load
     load_fn = None if load is None else (lambda t, f=load, tt=data.t: np.interp(t, tt, f))
     stroke = plants[0].params.stroke
-    # the rig is at rest at the start: the initial position is the mean of the first samples
-    # (one noisy sample would offset the whole simulated record; open loop, see below)
-    y0 = float(np.clip(np.mean(data.y[:max(1, min(20, data.n // 20))]), -stroke, stroke))
+    # the mean of the leading samples while the reference has not moved (at most 20, at rest:
+    # one noisy sample would offset the start); in open loop the offset is eliminated below
+    n0 = 1
+    if data.r is not None:
+        moved = np.flatnonzero(np.abs(data.r[:20] - data.r[0]) > 1e-6)
+        n0 = int(moved[0]) if moved.size else min(20, data.n)
+    y0 = float(np.clip(np.mean(data.y[:max(n0, 1)]), -stroke, stroke))
     x0 = np.array([p.initial_state(y0) for p in plants])
     need_states = [c for c in channels if c != "y"]
     daq = experiment.rig_daq() if noisy else experiment.noiseless_daq()

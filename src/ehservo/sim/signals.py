@@ -464,7 +464,10 @@ class SampledReference(Reference):
 
     @classmethod
     def from_csv(cls, path: str, column: str = "r") -> "SampledReference":
-        """Read the columns ``t`` and ``column`` of a CSV file with a header row."""
+        """Read the columns ``t`` [s] and ``column`` [m] of a CSV file with a header row.
+
+        Header cells may carry their unit (``t [s],r [m]``, as ehservo writes them).
+        """
         import csv
 
         try:
@@ -472,7 +475,17 @@ class SampledReference(Reference):
                 rows = list(csv.reader(handle))
         except OSError as exc:
             raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-        header = [name.strip() for name in rows[0]] if rows else []
+        from ehservo.sim.timeseries import split_header
+
+        try:
+            cells = [split_header(cell) for cell in rows[0]] if rows else []
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        header = [name for name, _ in cells]
+        units = dict(cells)
+        for name, want in (("t", "s"), (column, "m")):
+            if units.get(name) not in (None, want):
+                raise ValueError(f"{path}: column {name}: unit [{units[name]}]; a reference is read in {want}")
         for name in ("t", column):
             if name not in header:
                 raise ValueError(f"{path}: missing column {name!r} (columns: {', '.join(header)})")
