@@ -94,6 +94,10 @@ _UNITS: Mapping[str, Mapping[str, _Unit]] = MappingProxyType(
         "angle": MappingProxyType({"rad": _Unit(0), "deg": _Unit(0, math.pi / 180.0)}),
         "force": MappingProxyType({"N": _Unit(0), "kN": _Unit(3)}),
         "voltage": MappingProxyType({"V": _Unit(0), "mV": _Unit(-3)}),
+        "pressure": MappingProxyType(
+            {"Pa": _Unit(0), "kPa": _Unit(3), "MPa": _Unit(6), "GPa": _Unit(9), "bar": _Unit(5)}
+        ),
+        "mass": MappingProxyType({"kg": _Unit(0), "g": _Unit(-3)}),
         "dimensionless": MappingProxyType({"": _Unit(0)}),
     }
 )
@@ -115,6 +119,8 @@ _EXAMPLES: Mapping[str, str] = MappingProxyType(
         "angle": "0.5pi, 1.5708rad or 90deg",
         "force": "2kN or 2000N",
         "voltage": "10V or 500mV",
+        "pressure": "5MPa or 50bar",
+        "mass": "25kg",
     }
 )
 
@@ -162,14 +168,15 @@ def parse_quantity(text: str, kind: str, *, name: str = "value") -> float:
         One of :data:`KINDS`: ``"length"`` (m, cm, mm, um/µm), ``"time"``
         (s, ms, us/µs), ``"angular_frequency"`` (rad/s, Hz, pi factor),
         ``"angle"`` (rad, deg, pi factor), ``"force"`` (N, kN), ``"voltage"``
-        (V, mV) or ``"dimensionless"`` (a bare number only).
+        (V, mV), ``"pressure"`` (Pa, kPa, MPa, GPa, bar), ``"mass"`` (kg, g)
+        or ``"dimensionless"`` (a bare number only).
     name : str, optional
         Name of the option or key being parsed; it starts every error message.
 
     Returns
     -------
     float
-        The value in SI units (m, s, rad/s, rad, N, V).
+        The value in SI units (m, s, rad/s, rad, N, V, Pa, kg).
 
     Raises
     ------

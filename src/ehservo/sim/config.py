@@ -38,8 +38,9 @@ from ehservo.sim.signals import Reference, reference_from_dict
 
 __all__ = ["RunSpec", "read_params_file", "read_run_json"]
 
-# [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant
-_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench"}
+# [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant;
+# [uncertainty]: read by `ehservo robustness` (ehservo.robust.uncertainty), ignored here
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "u0_v", "daq", "load_n", "seed", "versions",

@@ -1,0 +1,164 @@
+"""``ehservo robustness``: a Monte Carlo study of one controller over uncertain plants, on Dask."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Optional
+
+import click
+
+from ehservo.cli._common import UserError, app, option_value, path_option
+
+
+def resolve_controller(name: str, file_ctrl, tuned: bool, gains: Optional[str], source: str):
+    """The controller from a parameter file's table, the shipped tuned gains and ``--gains``."""
+    from ehservo.control import CONTROLLERS, make_controller, parse_gains
+
+    if name not in CONTROLLERS:
+        raise UserError(f"--controller: unknown controller {name!r}; known: {', '.join(sorted(CONTROLLERS))}")
+    if file_ctrl is not None and file_ctrl.name != name:
+        raise UserError(f"--params: {source} holds gains for {file_ctrl.name!r}, not {name!r}")
+    merged = dict(file_ctrl.gains()) if file_ctrl is not None else {}
+    if tuned:
+        from ehservo.study.scenarios import load_tuned
+
+        if file_ctrl is not None:
+            raise UserError(f"--tuned: {source} already holds gains for {name!r}; give one or the other")
+        shipped = load_tuned()
+        if name not in shipped:
+            raise UserError(f"--tuned: no shipped tuned gains for {name!r}; shipped: {', '.join(sorted(shipped))}")
+        merged = dict(shipped[name].gains)
+    if gains:
+        merged.update(option_value(parse_gains, "--gains", gains))
+    try:
+        return make_controller(name, merged)
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"--gains: {exc}") from None
+
+
+def uncertainty_space(vary: Optional[str], params_file: Optional[Path], plant):
+    """The uncertainty of ``--params``' [uncertainty] table, overridden by ``--vary``."""
+    from ehservo.robust.uncertainty import UncertaintySpace, parse_vary, read_uncertainty_table
+
+    bench = getattr(plant, "bench", None)
+    space = UncertaintySpace(())
+    if params_file is not None:
+        space = read_uncertainty_table(params_file, plant.params, bench)
+    if vary:
+        space = space.merged(parse_vary(vary, plant.params, bench))
+    return space
+
+
+def progress_bar(quiet: bool, what: str):
+    """A rich progress bar with runs per second (or None when quiet / not a terminal)."""
+    if quiet or not sys.stdout.isatty():
+        return None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[rate]} runs/s"), TimeElapsedColumn())
+
+
+@app.command()
+@click.option("--plant", default="linear3", show_default=True, help="Plant model: linear3, linear5, bench.")
+@click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
+@click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
+@click.option("--tuned", is_flag=True, help="Start from the GWO-tuned gains shipped with ehservo (smc, dsvsc).")
+@click.option("--reference", default="step:final=20mm,at=1s", show_default=True,
+              help="'step:final=20mm,at=1s' or 'sine:amp=20mm,omega=0.4pi'.")
+@click.option("--vary", help="Uncertain parameters, e.g. 'beta_e=±30%,mt=20..60kg,Ps=4..6MPa,"
+                             "coulomb_force=50..250N,Bp=normal(400N s/m, 10%)'.")
+@click.option("--samples", type=click.IntRange(min=1), default=1000, show_default=True, help="Sample size.")
+@click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True, help="Seed of the design.")
+@click.option("--design", type=click.Choice(["sobol", "lhs"]), default="sobol", show_default=True,
+              help="Quasi-random design: scrambled Sobol' or Latin hypercube.")
+@click.option("--noise-seeds", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Distinct sensor-noise seeds spread over the samples (1: common noise).")
+@click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
+@click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
+@click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own).")
+@click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
+@click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s'.")
+@click.option("--params", type=path_option,
+              help="TOML: [plant] nominal parameters, [bench], [controller], [estimator], [daq], [uncertainty].")
+@click.option("--chunk-size", type=click.IntRange(min=1), default=250, show_default=True,
+              help="Runs per Dask task.")
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes of the local cluster (default: cores).")
+@click.option("--scheduler", help="Run on an existing Dask cluster: tcp://HOST:PORT.")
+@click.option("--rank-metric", default="iae", show_default=True, help="Metric whose largest values are the worst cases.")
+@click.option("--worst", type=click.IntRange(min=0), default=5, show_default=True,
+              help="Worst cases written as replayable run.json.")
+@click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-robustness"),
+              show_default=True, help="Output folder.")
+def robustness(plant: str, controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
+               vary: Optional[str], samples: int, seed: int, design: str, noise_seeds: int,
+               duration: Optional[str], ts: Optional[str], estimator: Optional[str], substeps: Optional[int],
+               load: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
+               scheduler: Optional[str], rank_metric: str, worst: int, quiet: bool, out: Path) -> None:
+    """Monte Carlo robustness study: the controller, designed on the nominal model, on sampled plants.
+
+    Writes samples.parquet, summary.json, metrics.png, influence.png and
+    worst/*/run.json (replay with 'ehservo simulate --config').
+    """
+    from ehservo.core.units import parse_time_option
+    from ehservo.model.registry import PLANTS
+    from ehservo.robust.executor import DaskExecutor, check_address
+    from ehservo.robust.report import check_output_dir, write_study
+    from ehservo.robust.study import StudySpec, run_study
+    from ehservo.sim.config import build_plant, read_params_file
+    from ehservo.sim.estimators import make_estimator
+    from ehservo.sim.signals import parse_load, parse_reference
+
+    command = shlex.join(["ehservo", "robustness", *sys.argv[2:]]) if len(sys.argv) > 2 else "ehservo robustness"
+    if plant not in PLANTS:
+        raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
+    if scheduler is not None:
+        option_value(check_address, "--scheduler", scheduler)
+        if workers is not None:
+            raise UserError("--workers: sizes the local cluster only; with --scheduler the cluster has its own")
+    check_output_dir(out.absolute())
+    file = read_params_file(params) if params is not None else {}
+    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
+    file_ctrl = file.get("controller")
+    ctrl = resolve_controller(controller or (file_ctrl.name if file_ctrl else "pid"), file_ctrl, tuned, gains,
+                              str(params))
+    space = uncertainty_space(vary, params, plant_obj)
+    if space.dim == 0 and noise_seeds == 1:
+        raise UserError("--vary: nothing varies; give --vary, an [uncertainty] table or --noise-seeds > 1")
+    spec = StudySpec(
+        plant=plant_obj, controller=ctrl, reference=option_value(parse_reference, "--reference", reference),
+        space=space, samples=samples, seed=seed, method=design, noise_seeds=noise_seeds,
+        duration=option_value(parse_time_option, "--duration", duration) if duration else 10.0,
+        ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3, substeps=substeps,
+        estimator=(option_value(make_estimator, "--estimator", estimator) if estimator
+                   else file.get("estimator")),
+        daq=file.get("daq"), load=option_value(parse_load, "--load", load) if load else None,
+        chunk_size=chunk_size,
+    )
+    ctrl.pack(spec.nominal)  # an infeasible design fails here, before any cluster starts
+
+    bar = progress_bar(quiet, f"{ctrl.name}/{plant}")
+    with DaskExecutor(workers=workers, scheduler=scheduler) as ex:
+        if bar is None:
+            result = run_study(spec, ex)
+        else:
+            import time
+
+            t0 = time.perf_counter()
+            with bar:
+                task = bar.add_task("runs", total=samples, rate="-")
+                result = run_study(spec, ex, progress=lambda done, _n: bar.update(
+                    task, completed=done, rate=f"{done / max(time.perf_counter() - t0, 1e-9):.0f}"))
+    if rank_metric not in result.metric_names:
+        raise UserError(f"--rank-metric: {rank_metric!r} is not a metric of this study; "
+                        f"known: {', '.join(result.metric_names)}")
+    summary = write_study(result, out, rank_metric=rank_metric, worst=worst, command=command)
+    q = summary["quantiles"].get(rank_metric, {})
+    shown = ", ".join(f"{k} {q[k]:.4g}" for k in ("p50", "p95", "max") if k in q)
+    click.echo(f"{ctrl.name} on {plant}, {samples} samples in {result.wall_time:.1f} s "
+               f"({result.runs_per_s:.0f} runs/s on {ex.info.n_workers} workers): "
+               f"{result.n_failed} failed; {rank_metric} {shown}")
+    click.echo(f"wrote {out}/ ({', '.join(summary['files'][:4])}{', ...' if len(summary['files']) > 4 else ''})")

@@ -1,0 +1,290 @@
+"""Outputs of a robustness study: table, summary, worst cases, sensitivity, figures.
+
+``write_study(result, out)`` writes, atomically (built in a hidden partial
+folder next to ``out`` and moved into place; an existing ``out`` is replaced
+only if it holds the ``.ehservo-robustness`` marker of an earlier study)::
+
+    samples.parquet      one row per sample: parameters (SI), failed, reason, metrics
+    summary.json         quantiles, failure rate and reasons, worst cases,
+                         sensitivity indices, executor and timing
+    worst/NN-sample-I/run.json   replay with ``ehservo simulate --config``
+    metrics.png          histogram and ECDF of the key metrics
+    influence.png        the most influential parameter against the rank metric
+
+Sensitivity: the study's sample is a Sobol'/LHS design, not a Saltelli
+design, so Sobol' indices proper would need a second, dedicated sample.
+Instead the first-order indices are estimated on the given sample with
+RBD-FAST (``SALib.analyze.rbd_fast``: the sample is sorted along each
+parameter in turn and the output's spectrum at the first ``M = 10``
+harmonics gives the share of variance explained by that parameter alone;
+Tarantola et al. 2006, Plischke 2010), which works on any space-filling sample
+and costs nothing beyond the runs. It needs at least ``2 M + 1 = 21`` samples.
+It is computed for each key metric over the successful samples and, when some
+samples failed, for the failure indicator (0/1) over all samples: which
+parameter drives the failures.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+from ehservo.robust.study import StudyResult, sample_plant
+from ehservo.sim.config import RunSpec, spec_to_dict
+
+__all__ = ["summarize", "sensitivity", "worst_samples", "run_config", "write_study", "MARKER",
+           "KEY_METRICS"]
+
+MARKER = ".ehservo-robustness"
+#: metrics shown in the figures and analysed for sensitivity (those present)
+KEY_METRICS = ("iae", "max_abs_error_m", "overshoot_pct", "settling_time_s",
+               "amplitude_attenuation_pct", "phase_lag_deg", "control_total_variation_v",
+               "chattering_index", "clamp_fraction")
+_QUANTILES = (0.05, 0.5, 0.95, 0.99)
+_RBD_M = 10
+
+
+def _finite(obj: Any) -> Any:
+    """NaN/inf -> None, numpy scalars -> Python, recursively (strict JSON)."""
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, Mapping):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def key_metrics(result: StudyResult) -> list[str]:
+    """The key metrics this study has (with at least one finite value)."""
+    return [k for k in KEY_METRICS if k in result.columns and np.isfinite(result.columns[k]).any()]
+
+
+def worst_samples(result: StudyResult, metric: str, k: int) -> list[int]:
+    """Indices of the ``k`` successful samples with the largest ``metric`` (ties: lower index)."""
+    if metric not in result.columns:
+        raise ValueError(f"rank metric: {metric!r} is not a metric of this study; "
+                         f"known: {', '.join(result.metric_names)}")
+    values = np.where(result.columns["failed"], np.nan, result.columns[metric])
+    ok = np.flatnonzero(np.isfinite(values))
+    order = ok[np.lexsort((ok, -values[ok]))]
+    return [int(i) for i in order[:k]]
+
+
+def run_config(result: StudyResult, i: int) -> dict[str, Any]:
+    """The ``run.json`` of sample ``i`` (what ``simulate --config`` replays)."""
+    spec = result.spec
+    run = RunSpec(plant=sample_plant(spec, result.design.values[i]), controller=spec.controller,
+                  reference=spec.reference, duration=spec.duration, ts=spec.ts,
+                  substeps=spec.substeps_used, estimator=spec.estimator_used, daq=spec.daq_used,
+                  model=spec.nominal, seed=int(result.design.noise_seeds[i]), load=spec.load)
+    return spec_to_dict(run)
+
+
+def sensitivity(result: StudyResult, metrics: list[str] | None = None) -> dict[str, Any]:
+    """First-order RBD-FAST indices per metric (module docstring); ``{metric: {param: S1}}``."""
+    from SALib.analyze import rbd_fast
+
+    space = result.spec.space
+    if space.dim == 0:
+        return {"method": "rbd_fast", "note": "no varied parameter"}
+    problem = {"num_vars": space.dim, "names": list(space.names),
+               "bounds": [list(f.bounds) for f in space.factors]}
+    X = result.design.values
+    failed = result.columns["failed"]
+    out: dict[str, Any] = {"method": "rbd_fast", "M": _RBD_M, "indices": {}, "skipped": {}}
+    targets = [(m, result.columns[m]) for m in (metrics or key_metrics(result))]
+    if 0 < failed.sum() < len(failed):
+        targets.append(("failed", failed.astype(float)))
+    for name, y in targets:
+        keep = np.isfinite(y) if name == "failed" else np.isfinite(y) & ~failed
+        if keep.sum() <= 2 * _RBD_M or np.ptp(y[keep]) == 0:
+            out["skipped"][name] = f"needs > {2 * _RBD_M} finite, non-constant values (has {int(keep.sum())})"
+            continue
+        res = rbd_fast.analyze(problem, X[keep], y[keep], M=_RBD_M, num_resamples=20, seed=1)
+        out["indices"][name] = {p: float(s) for p, s in zip(space.names, res["S1"])}
+    return out
+
+
+def _most_influential(result: StudyResult, sens: Mapping[str, Any], metric: str) -> str:
+    idx = sens.get("indices", {}).get(metric)
+    if idx:
+        return max(idx, key=lambda p: idx[p])
+    y = result.columns[metric]
+    ok = np.isfinite(y)
+    corr = {}
+    for j, name in enumerate(result.spec.space.names):  # fallback: |rank correlation|
+        x = result.design.values[ok, j]
+        corr[name] = abs(np.corrcoef(np.argsort(np.argsort(x)), np.argsort(np.argsort(y[ok])))[0, 1]) \
+            if ok.sum() > 2 else 0.0
+    return max(corr, key=lambda p: np.nan_to_num(corr[p]))
+
+
+def summarize(result: StudyResult, *, rank_metric: str = "iae", worst: int = 5) -> dict[str, Any]:
+    """The content of ``summary.json`` (without file names)."""
+    cols, spec = result.columns, result.spec
+    failed = cols["failed"]
+    reasons: dict[str, int] = {}
+    for r in cols["reason"][failed]:
+        kind = r.split(":", 1)[0] if not r.startswith("non-finite") else "non-finite state"
+        reasons[kind] = reasons.get(kind, 0) + 1
+    quant = {}
+    for m in result.metric_names:
+        y = cols[m][~failed]
+        y = y[np.isfinite(y)]
+        quant[m] = ({"n": int(y.size), "mean": float(y.mean()), "min": float(y.min()), "max": float(y.max()),
+                     **{f"p{round(100 * q)}": float(np.quantile(y, q)) for q in _QUANTILES}}
+                    if y.size else {"n": 0})
+    failures = [{"sample": int(i), "reason": str(cols["reason"][i]),
+                 "parameters": dict(zip(spec.space.names, result.design.values[i].tolist()))}
+                for i in np.flatnonzero(failed)[:20]]
+    cases = [{"sample": i, rank_metric: float(cols[rank_metric][i]), "noise_seed": int(cols["noise_seed"][i]),
+              "parameters": dict(zip(spec.space.names, result.design.values[i].tolist()))}
+             for i in worst_samples(result, rank_metric, worst)]
+    return {
+        "samples": spec.samples, "failed": int(failed.sum()),
+        "failure_rate": float(failed.mean()), "failure_reasons": reasons, "first_failures": failures,
+        "plant": spec.plant.to_dict(), "controller": spec.controller.to_dict(),
+        "nominal_model": spec.nominal.to_dict(), "reference": spec.reference.to_dict(),
+        "duration_s": spec.duration, "ts_s": spec.ts, "uncertainty": spec.space.to_dict(),
+        "design": {"method": spec.method, "seed": spec.seed, "noise_seeds": spec.noise_seeds,
+                   "chunk_size": spec.chunk_size},
+        "quantiles": quant, "rank_metric": rank_metric, "worst_cases": cases,
+        "timing": {"wall_s": result.wall_time, "runs_per_s": result.runs_per_s,
+                   "chunks": int(result.task_times.size),
+                   "task_s_mean": float(result.task_times.mean()) if result.task_times.size else None,
+                   "sim_s_mean": float(result.sim_times.mean()) if result.sim_times.size else None},
+        "executor": result.executor.to_dict() if result.executor is not None else None,
+    }
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_metrics(result: StudyResult, path: Path, names: list[str]) -> Path:
+    """Histogram (top) and empirical CDF (bottom) of each metric of ``names``."""
+    plt = _pyplot()
+    n = max(len(names), 1)
+    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 5.5), squeeze=False)
+    ok = ~result.columns["failed"]
+    for j, name in enumerate(names):
+        y = result.columns[name][ok]
+        y = np.sort(y[np.isfinite(y)])
+        axes[0, j].hist(y, bins=min(50, max(5, y.size // 10)), color="tab:blue")
+        axes[1, j].step(y, np.arange(1, y.size + 1) / max(y.size, 1), where="post", color="tab:blue")
+        axes[1, j].set_xlabel(name)
+        axes[1, j].set_ylim(0, 1)
+    axes[0, 0].set_ylabel("samples")
+    axes[1, 0].set_ylabel("ECDF")
+    fig.suptitle(f"{result.spec.controller.name} on {result.spec.plant.name}: {result.spec.samples} samples, "
+                 f"{result.n_failed} failed")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_influence(result: StudyResult, path: Path, param: str, metric: str) -> Path:
+    """Scatter of ``param`` against ``metric``; failed samples marked at the top."""
+    plt = _pyplot()
+    j = result.spec.space.names.index(param)
+    x = result.design.values[:, j]
+    y = result.columns[metric]
+    failed = result.columns["failed"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.scatter(x[~failed], y[~failed], s=6, alpha=0.6, label="runs")
+    if failed.any():
+        top = np.nanmax(y[~failed]) if (~failed).any() and np.isfinite(y[~failed]).any() else 1.0
+        ax.scatter(x[failed], np.full(failed.sum(), top), marker="x", color="tab:red", label="failed")
+        ax.legend()
+    unit = result.spec.space.factors[j].to_dict()["unit"]
+    ax.set_xlabel(f"{param} [{unit}]")
+    ax.set_ylabel(metric)
+    ax.set_title(f"most influential parameter on {metric}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def check_output_dir(out: Path) -> Path:
+    """``out`` may be written: absent, empty or an earlier study (marker); else ``ValueError``."""
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise ValueError(f"--out: {out} exists and is not a folder; choose another --out")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
+        raise ValueError(f"--out: {out} is not an ehservo robustness study (no {MARKER}); "
+                         f"choose another --out or remove it")
+    return out
+
+
+@contextlib.contextmanager
+def _staged(out: Path) -> Iterator[Path]:
+    """Yield a partial folder next to ``out``; on success it replaces ``out``."""
+    out = check_output_dir(out.absolute())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private; the study folder is an ordinary one
+    try:
+        yield tmp
+        (tmp / MARKER).write_text("ehservo robustness study\n", encoding="utf-8")
+        check_output_dir(out)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def write_study(result: StudyResult, out: str | Path, *, rank_metric: str = "iae", worst: int = 5,
+                command: str = "") -> dict[str, Any]:
+    """Write the study folder (module docstring); return the summary written."""
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    summary = summarize(result, rank_metric=rank_metric, worst=worst)
+    sens = sensitivity(result)
+    summary["sensitivity"] = sens
+    summary["command"] = command
+    with _staged(out) as tmp:
+        pq.write_table(result.to_arrow(), tmp / "samples.parquet")
+        for n, case in enumerate(summary["worst_cases"], start=1):
+            folder = tmp / "worst" / f"{n:02d}-sample-{case['sample']}"
+            folder.mkdir(parents=True)
+            (folder / "run.json").write_text(
+                json.dumps(_finite(run_config(result, case["sample"])), indent=2) + "\n", encoding="utf-8")
+            case["run_json"] = str(Path("worst") / folder.name / "run.json")
+        names = key_metrics(result)
+        files = ["samples.parquet", "summary.json"]
+        if names:
+            plot_metrics(result, tmp / "metrics.png", names)
+            files.append("metrics.png")
+        if rank_metric in names and result.spec.space.dim:
+            param = _most_influential(result, sens, rank_metric)
+            plot_influence(result, tmp / "influence.png", param, rank_metric)
+            summary["most_influential"] = {"metric": rank_metric, "parameter": param}
+            files.append("influence.png")
+        summary["files"] = files + [c["run_json"] for c in summary["worst_cases"]]
+        (tmp / "summary.json").write_text(json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n",
+                                          encoding="utf-8")
+    return summary
