@@ -61,6 +61,17 @@ def progress_bar(quiet: bool, what: str):
                     TextColumn("{task.fields[rate]} runs/s"), TimeElapsedColumn())
 
 
+def _command_line(ctx: click.Context) -> str:
+    """The command as typed, rebuilt from the options that differ from their defaults."""
+    words = ["ehservo", ctx.info_name or "robustness"]
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name)
+        if value is None or value == param.default or not param.opts:
+            continue
+        words += [param.opts[0]] if value is True else [param.opts[0], str(value)]
+    return shlex.join(words)
+
+
 @app.command()
 @click.option("--plant", default="linear3", show_default=True, help="Plant model: linear3, linear5, bench.")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
@@ -112,7 +123,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
     from ehservo.sim.estimators import make_estimator
     from ehservo.sim.signals import parse_load, parse_reference
 
-    command = shlex.join(["ehservo", "robustness", *sys.argv[2:]]) if len(sys.argv) > 2 else "ehservo robustness"
+    command = _command_line(click.get_current_context())
     if plant not in PLANTS:
         raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
     if scheduler is not None:
