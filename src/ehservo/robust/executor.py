@@ -104,10 +104,12 @@ class DaskExecutor:
         Address of an existing scheduler; then ``workers`` must be None.
     warm : bool
         Warm the numba cache up before the first task (default True).
+    numba_threads : int, optional
+        Numba threads per task of a local cluster (default ``cores // workers``).
     """
 
     def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
-                 warm: bool = True) -> None:
+                 warm: bool = True, numba_threads: int | None = None) -> None:
         if scheduler is not None and workers is not None:
             raise ValueError("workers: size a local cluster only; a --scheduler has its own workers")
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -118,7 +120,7 @@ class DaskExecutor:
         self.client = None
         self.cluster = None
         self.info: ExecutorInfo | None = None
-        self.numba_threads: int | None = None
+        self.numba_threads: int | None = numba_threads
 
     # ------------------------------------------------------------------ lifetime
     def __enter__(self) -> "DaskExecutor":
@@ -129,7 +131,8 @@ class DaskExecutor:
         if self.scheduler is None:
             cores = os.cpu_count() or 1
             n = self.workers if self.workers is not None else cores
-            self.numba_threads = max(1, cores // n)
+            if self.numba_threads is None:
+                self.numba_threads = max(1, cores // n)
             if self.warm:
                 warmup["client"] = warm_up()
             env = {"OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),

@@ -1,0 +1,56 @@
+"""Robust tuning cost: a statistic over sampled plants, nominal design, common random numbers."""
+
+import numpy as np
+import pytest
+
+from ehservo.analysis.metrics import iae
+from ehservo.model.linear import Linear3Plant
+from ehservo.model.parameters import SystemParameters
+from ehservo.optimize.tuning import Scenario, smc_problem, tune
+from ehservo.robust.tuning import RobustTuningProblem, robust_problem, sampled_plants
+from ehservo.robust.uncertainty import parse_vary
+from ehservo.sim.signals import Sine, Step
+from ehservo.sim.simulation import simulate
+
+P0 = SystemParameters()
+SCENARIOS = (Scenario(Step(0.02, at=0.2), duration=1.0, name="step"),
+             Scenario(Sine(amplitude=0.01, omega=6.0), duration=1.0, name="sine"))
+
+
+def _base():
+    return smc_problem(Linear3Plant(), scenarios=SCENARIOS)
+
+
+@pytest.mark.parametrize("stat", ["mean", "p95", "max"])
+def test_robust_cost_is_the_statistic_of_independent_runs(stat):
+    base = _base()
+    prob = robust_problem(base, parse_vary("mt=15..60kg,beta_e=±40%", P0), 4, seed=2, stat=stat)
+    X = base.from_unit(np.array([[0.0, 0.0, 0.0, 0.0], [0.3, -0.2, 0.1, 0.4]])[:, :base.dim])
+    got = prob.cost(X)
+    manual = np.zeros((2, 4))
+    for i, x in enumerate(X):
+        ctrl = base.to_controller(x)
+        for j, plant in enumerate(prob.sampled):
+            for scen in SCENARIOS:  # designed on the nominal model, same noise seed everywhere
+                res = simulate(plant, ctrl, scen.reference, duration=scen.duration, model=P0, rng=0)
+                manual[i, j] += iae(res.t, res.e)
+    want = {"mean": manual.mean(axis=1), "p95": np.quantile(manual, 0.95, axis=1),
+            "max": manual.max(axis=1)}[stat]
+    assert np.allclose(got, want, rtol=1e-12, atol=0)
+    assert np.array_equal(prob.cost(X), got)  # common random numbers: deterministic in the gains
+
+
+def test_sampled_plants_skip_invalid_draws_and_keep_the_type():
+    plants = sampled_plants(Linear3Plant(), parse_vary("mt=normal(25kg, 20kg)", P0), 32, seed=1)
+    assert 20 < len(plants) < 32 and all(p.params.mt > 0 for p in plants)
+    assert all(type(p) is Linear3Plant for p in plants)
+    with pytest.raises(ValueError, match="stat"):
+        RobustTuningProblem(**{**_base().__dict__, "sampled": plants, "stat": "median"})
+
+
+def test_tune_accepts_the_robust_problem():
+    prob = robust_problem(_base(), parse_vary("mt=15..60kg", P0), 3, seed=1, stat="max")
+    res = tune(prob, "gwo", n_agents=4, n_iter=2, rng=1)
+    assert res.nfev == 8 and res.controller is not None
+    assert res.cost == pytest.approx(float(prob.cost(res.x)), rel=0, abs=0)
+    assert "robust max over 3 sampled plants" in prob.describe()
