@@ -19,7 +19,7 @@ from ehservo.robust.design import sample_design
 from ehservo.robust.report import MARKER, sensitivity, worst_samples, write_study
 from ehservo.robust.study import StudyResult, StudySpec, make_jobs, run_chunk, sample_plant
 from ehservo.robust.uncertainty import (
-    BENCH_UNITS, UncertaintySpace, parse_vary, read_uncertainty_table,
+    BENCH_UNITS, UncertaintySpace, parse_vary, uncertainty_table,
 )
 from ehservo.sim.config import read_params_file, read_run_json
 from ehservo.sim.signals import Step
@@ -106,13 +106,14 @@ def test_uncertainty_table_and_vary_override(tmp_path):
     path.write_text('[plant]\nmt = 30.0\n[uncertainty]\nmt = "±10%"\nPs = "4..6MPa"\n')
     file = read_params_file(path)  # the table is a known one for every command
     assert file["params"].mt == 30.0
-    space = read_uncertainty_table(path, file["params"])
+    space = uncertainty_table(file["uncertainty"], file["params"])
     assert space.names == ("mt", "Ps") and space.factors[0].a == pytest.approx(27.0)
     merged = space.merged(parse_vary("mt=20..60kg", file["params"]))
     assert merged.names == ("mt", "Ps") and merged.factors[0].a == 20.0
     path.write_text('[uncertainty]\nmt = 3\n')
     with pytest.raises(ValueError, match=r"\[uncertainty\]: mt: must be a string"):
-        read_uncertainty_table(path, P0)
+        uncertainty_table(read_params_file(path)["uncertainty"], P0, source="p.toml [uncertainty]")
+    assert uncertainty_table(None, P0).dim == 0
 
 
 def test_static_force_follows_coulomb_force():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import shlex
 import sys
 from pathlib import Path
@@ -38,17 +40,46 @@ def resolve_controller(name: str, file_ctrl, tuned: bool, gains: Optional[str], 
         raise UserError(f"--gains: {exc}") from None
 
 
-def uncertainty_space(vary: Optional[str], params_file: Optional[Path], plant):
+def uncertainty_space(vary: Optional[str], file: dict, params_file: Optional[Path], plant):
     """The uncertainty of ``--params``' [uncertainty] table, overridden by ``--vary``."""
-    from ehservo.robust.uncertainty import UncertaintySpace, parse_vary, read_uncertainty_table
+    from ehservo.robust.uncertainty import parse_vary, uncertainty_table
 
     bench = getattr(plant, "bench", None)
-    space = UncertaintySpace(())
-    if params_file is not None:
-        space = read_uncertainty_table(params_file, plant.params, bench)
+    space = uncertainty_table(file.get("uncertainty"), plant.params, bench,
+                              source=f"--params: {params_file} [uncertainty]")
     if vary:
         space = space.merged(parse_vary(vary, plant.params, bench))
     return space
+
+
+@contextlib.contextmanager
+def robust_tuning_problem(problem, *, vary: Optional[str], file: dict, params_file: Optional[Path],
+                          samples: int, stat: str, seed: int, workers: Optional[int],
+                          scheduler: Optional[str]):
+    """For ``ehservo tune --vary``: yield the robust version of ``problem`` on a Dask executor.
+
+    Without ``--vary`` (and no [uncertainty] table) yields ``problem`` unchanged
+    and starts nothing.
+    """
+    from ehservo.robust.executor import DaskExecutor, check_address
+    from ehservo.robust.tuning import robust_problem
+
+    space = uncertainty_space(vary, file, params_file, problem.plant)
+    if space.dim == 0:
+        if workers is not None or scheduler is not None:
+            raise UserError("--workers/--scheduler: only for robust tuning (give --vary)")
+        yield problem
+        return
+    if scheduler is not None:
+        option_value(check_address, "--scheduler", scheduler)
+        if workers is not None:
+            raise UserError("--workers: sizes the local cluster only; with --scheduler the cluster has its own")
+    try:
+        robust = robust_problem(problem, space, samples, seed=seed, stat=stat)
+    except ValueError as exc:
+        raise UserError(f"--robust-samples: {exc}") from None
+    with DaskExecutor(workers=workers, scheduler=scheduler) as ex:
+        yield dataclasses.replace(robust, executor=ex)
 
 
 def progress_bar(quiet: bool, what: str):
@@ -136,7 +167,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
     file_ctrl = file.get("controller")
     ctrl = resolve_controller(controller or (file_ctrl.name if file_ctrl else "pid"), file_ctrl, tuned, gains,
                               str(params))
-    space = uncertainty_space(vary, params, plant_obj)
+    space = uncertainty_space(vary, file, params, plant_obj)
     if space.dim == 0 and noise_seeds == 1:
         raise UserError("--vary: nothing varies; give --vary, an [uncertainty] table or --noise-seeds > 1")
     spec = StudySpec(

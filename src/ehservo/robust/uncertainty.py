@@ -42,9 +42,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -59,7 +57,7 @@ __all__ = [
     "UncertaintySpace",
     "parse_vary",
     "parse_factor",
-    "read_uncertainty_table",
+    "uncertainty_table",
     "BENCH_UNITS",
     "FIELD_UNITS",
 ]
@@ -341,15 +339,11 @@ def parse_vary(text: str, params: SystemParameters, bench: BenchParameters | Non
     return _space(items, params, bench, source)
 
 
-def read_uncertainty_table(path: str | Path, params: SystemParameters,
-                           bench: BenchParameters | None = None) -> UncertaintySpace:
-    """The ``[uncertainty]`` table of a parameter file (empty space if absent)."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"{path}: cannot read: {exc}") from None
-    table = data.get("uncertainty", {})
-    if not isinstance(table, dict):
-        raise ValueError(f"{path}: [uncertainty] must be a table")
-    return _space(table, params, bench, f"{path} [uncertainty]")
+def uncertainty_table(table: Mapping[str, Any] | None, params: SystemParameters,
+                      bench: BenchParameters | None = None, *, source: str = "[uncertainty]") -> UncertaintySpace:
+    """The space of an ``[uncertainty]`` table (``read_params_file(...)["uncertainty"]``; None: empty)."""
+    if table is None:
+        return UncertaintySpace(())
+    if not isinstance(table, Mapping):
+        raise ValueError(f"{source}: must be a table")
+    return _space(table, params, bench, source)

@@ -88,9 +88,10 @@ def _toml(path: Path) -> dict[str, Any]:
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench"}``.
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "uncertainty"}``.
 
-    Absent tables give ``None`` entries. Raises ``ValueError`` naming the file
+    Absent tables give ``None`` entries; ``uncertainty`` is the raw table
+    (read by ``ehservo robustness``). Raises ``ValueError`` naming the file
     and the key on unknown tables, keys or invalid values.
     """
     path = Path(path)
@@ -101,7 +102,7 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
             f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
         )
     out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
-                           "bench": None}
+                           "bench": None, "uncertainty": data.get("uncertainty")}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
