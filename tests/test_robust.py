@@ -282,3 +282,27 @@ def test_robustness_cli_refuses_a_foreign_folder(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["robustness", "--vary", "mt=20..60kg", "--out", str(tmp_path)])
     assert exc.value.code == 2 and "not an ehservo robustness study" in capsys.readouterr().err
+
+
+class _OneTaskLost:
+    """An executor whose second task dies (as a KilledWorker would); the others run here."""
+
+    numba_threads = None
+    info = None
+
+    def map_unordered(self, fn, jobs):
+        for i, job in reversed(list(enumerate(jobs))):  # out of order, as Dask delivers
+            yield i, (RuntimeError("worker died") if i == 1 else fn(job))
+
+
+def test_a_lost_task_fails_its_samples_and_nothing_else():
+    from ehservo.robust.study import run_study
+
+    spec = _spec(samples=7, chunk_size=3, controller=PID(kp=2.0), duration=0.2)
+    result = run_study(spec, _OneTaskLost())
+    cols = result.columns
+    assert cols["sample"].tolist() == list(range(7)) and result.n_failed == 3
+    assert cols["failed"].tolist() == [False] * 3 + [True] * 3 + [False]
+    assert all(r == "task error: RuntimeError: worker died" for r in cols["reason"][3:6])
+    assert np.all(np.isnan(cols["iae"][3:6])) and np.all(np.isfinite(cols["iae"][[0, 1, 2, 6]]))
+    assert np.array_equal(cols["mt"], sample_design(spec.space, 7, seed=spec.seed).values[:, 0])

@@ -177,8 +177,10 @@ class DaskExecutor:
     def map_unordered(self, fn: Callable[[Any], Any], jobs: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         """Run ``fn(job)`` for every job as Dask tasks; yield ``(job index, result)`` as they finish.
 
-        A task that raises re-raises here (``fn`` is expected to catch the
-        failures of single runs itself and report them in its result).
+        A task that raised (or whose workers died, ``KilledWorker``) yields
+        its exception instead of a result, so that the caller can account
+        for the task's work (``fn`` is expected to catch the failures of
+        single runs itself and report them in its result).
         """
         from distributed import as_completed
 
@@ -188,7 +190,11 @@ class DaskExecutor:
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for future in as_completed(futures):
-                yield index[future.key], future.result()
+                try:
+                    value = future.result()
+                except Exception as exc:  # noqa: BLE001 - reported to the caller per task
+                    value = exc
+                yield index[future.key], value
         finally:
             for future in futures:
                 future.release()

@@ -20,7 +20,9 @@ A sample fails, and its row says why (``reason``) with its parameters kept, when
   ``coulomb_force`` ...): ``invalid parameters: <the ValueError>``;
 * the closed loop became non-finite (an unstable draw, RK4 beyond its step
   limit on a stiff bench): ``non-finite state at t = ... s``;
-* building or simulating it raised: ``error: <exception>``.
+* building or simulating it raised: ``error: <exception>``;
+* its Dask task failed as a whole (a worker died repeatedly, ``KilledWorker``):
+  ``task error: <exception>`` for every sample of that chunk.
 
 Failed rows have NaN metrics. Every row is computed independently of the
 others (one noise sequence per seed, the batch members do not interact), so
@@ -212,17 +214,14 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
                     reason[i] = f"non-finite state at t = {fail_time[i]:.6g} s"
                 else:
                     rows[i] = _metric_row(spec, batch.t, batch.r, batch.y[k], batch.u[k])
-    names = sorted({k for row in rows if row is not None for k in row}, key=_metric_order(rows))
+    names: list[str] = []
+    for row in rows:  # the keys of SimulationResult.metrics, in its order
+        names += [k for k in (row or {}) if k not in names]
     metrics = {k: np.array([row.get(k, np.nan) if row is not None else np.nan for row in rows])
                for k in names}
     return ChunkResult(start=job.start, failed=failed, reason=reason, fail_time=fail_time,
                        metrics=metrics, sim_time=sim_time, task_time=time.perf_counter() - t_task,
                        worker=_worker_name())
-
-
-def _metric_order(rows):
-    first = next((list(row) for row in rows if row is not None), [])
-    return lambda k: (first.index(k) if k in first else len(first), k)
 
 
 def _run_members(spec: StudySpec, plants: dict[int, Plant], members: list[int], seed: int):
@@ -302,6 +301,13 @@ class StudyResult:
         return pa.table({k: pa.array(v) for k, v in self.columns.items()})
 
 
+def _lost_chunk(job: ChunkJob, exc: Exception) -> ChunkResult:
+    m = len(job.values)
+    return ChunkResult(start=job.start, failed=np.ones(m, dtype=bool),
+                       reason=[f"task error: {type(exc).__name__}: {exc}"] * m,
+                       fail_time=np.full(m, np.nan), metrics={}, sim_time=0.0, task_time=0.0)
+
+
 def make_jobs(spec: StudySpec, design: Design, numba_threads: int | None = None) -> list[ChunkJob]:
     """Cut the design into chunks of ``spec.chunk_size`` consecutive samples."""
     return [ChunkJob(spec=spec, start=s, values=design.values[s:s + spec.chunk_size],
@@ -361,6 +367,8 @@ def run_study(spec: StudySpec, executor: DaskExecutor | None = None, *,
     for i, res in executor.map_unordered(run_chunk, jobs):
         if i in results:
             raise RuntimeError(f"study: chunk {i} returned twice")
+        if isinstance(res, Exception):  # the task itself failed: its samples fail, with the reason
+            res = _lost_chunk(jobs[i], res)
         results[i] = res
         done += len(res.failed)
         if progress is not None:

@@ -131,6 +131,9 @@ class RobustTuningProblem(TuningProblem):
         jobs = [(base, tuple(self.sampled[i] for i in g), list(controllers), ex.numba_threads)
                 for g in groups if g.size]
         parts: dict[int, list[CostBreakdown]] = dict(ex.map_unordered(_evaluate_plants, jobs))
+        for part in parts.values():
+            if isinstance(part, Exception):  # not a candidate's fault: the cost cannot be computed
+                raise part
         return [bd for i in range(len(jobs)) for bd in parts[i]]
 
     def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True) -> CostBreakdown:
