@@ -16,9 +16,9 @@ Measured:
    10-ms run each on 2 workers; overhead = wall * workers / tasks minus the
    in-task time (scheduling, serialisation, result transfer);
 4. first-task latency of a fresh worker process: a new Python process that
-   imports ehservo and runs one 2-member batch, with an empty
-   ``NUMBA_CACHE_DIR`` (cold: compiles the loop) and again with the cache it
-   left (warm: loads it). ``--skip-cold`` skips it (it costs a minute of CPU).
+   imports ehservo and runs one 2-member batch of the bench with DSVSC, with
+   an empty ``EHSERVO_CACHE_DIR`` (cold: compiles that kernel) and again with
+   the cache it left (warm: loads it). ``--skip-cold`` skips it (it costs a minute of CPU).
 
 Usage::
 
@@ -54,8 +54,10 @@ VARY = "beta_e=±30%,mt=20..60kg,Ps=4..6MPa,coulomb_force=50..250N"
 
 _FIRST_TASK = """
 import time; t0 = time.perf_counter()
+from ehservo.control import DSVSC
+from ehservo.model.bench import BenchPlant
 from ehservo.robust.executor import warm_up
-t1 = time.perf_counter(); warm_up(1); t2 = time.perf_counter()
+t1 = time.perf_counter(); warm_up(1, [(BenchPlant(), DSVSC())]); t2 = time.perf_counter()
 print(t1 - t0, t2 - t1)
 """
 
@@ -71,7 +73,8 @@ def study_spec(samples: int, chunk: int, duration: float) -> StudySpec:
 
 
 def first_task(cache_dir: str) -> tuple[float, float]:
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, "OPENBLAS_NUM_THREADS": "1"}
+    env = {**os.environ, "EHSERVO_CACHE_DIR": cache_dir, "OPENBLAS_NUM_THREADS": "1"}
+    env.pop("NUMBA_CACHE_DIR", None)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", _FIRST_TASK], env=env, capture_output=True, text=True,
                          check=True).stdout.split()
@@ -103,7 +106,7 @@ def main() -> None:
           f"metrics {out['per_run_metrics_ms']:.2f} ms/run")
 
     for workers in (1, 2):
-        with DaskExecutor(workers=workers, numba_threads=1) as ex:
+        with DaskExecutor(workers=workers, numba_threads=1, warm_with=[(spec.plant, spec.controller)]) as ex:
             res = run_study(spec, ex)
             out[f"workers_{workers}"] = {"wall_s": res.wall_time, "runs_per_s": res.runs_per_s,
                                          "startup_s": ex.info.startup_s, "failed": res.n_failed,
@@ -117,7 +120,7 @@ def main() -> None:
           f"10,000 runs extrapolated: {out['extrapolated_10000_s']:.0f} s on 2 workers")
 
     tiny = dataclasses.replace(spec, samples=args.tiny_tasks, chunk_size=1, duration=0.01)
-    with DaskExecutor(workers=2) as ex:
+    with DaskExecutor(workers=2, warm_with=[(spec.plant, spec.controller)]) as ex:
         res = run_study(tiny, ex)
     overhead = res.wall_time * 2 / args.tiny_tasks - float(np.mean(res.task_times))
     out["task_overhead_ms"] = 1e3 * overhead

@@ -70,7 +70,8 @@ def main() -> None:
     out = {"vary": args.vary, "agents": args.agents, "iterations": args.iterations,
            "robust_samples": args.robust_samples, "stat": args.stat, "held_out": len(held),
            "duration_s": args.duration, "results": {}}
-    with DaskExecutor() as ex:
+    pairs = [(plant, make_problem(n, plant).default_controller()) for n in args.controllers.split(",")]
+    with DaskExecutor(warm_with=pairs) as ex:
         for name in args.controllers.split(","):
             base = make_problem(name, plant, duration=args.duration)
             t0 = time.perf_counter()

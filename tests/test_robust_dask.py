@@ -42,7 +42,7 @@ def _same(a: dict, b: dict) -> None:
 @pytest.fixture(scope="module")
 def two_workers(spec):
     """The study on the default in-process cluster (two worker processes), chunks of 3."""
-    with DaskExecutor(workers=2) as ex:
+    with DaskExecutor(workers=2, warm_with=[(spec.plant, spec.controller)]) as ex:
         result = run_study(dataclasses.replace(spec, chunk_size=3), ex)
         assert ex.info.n_workers == 2 and ex.info.address.startswith("tcp://127.0.0.1:")
     assert len(result.task_times) == 4
@@ -50,7 +50,7 @@ def two_workers(spec):
 
 
 def test_same_table_whatever_the_workers_and_chunks(spec, two_workers):
-    with DaskExecutor(workers=1) as ex:
+    with DaskExecutor(workers=1, warm_with=[(spec.plant, spec.controller)]) as ex:
         one = run_study(dataclasses.replace(spec, chunk_size=5), ex)
         assert ex.info.n_workers == 1
     _same(one.columns, two_workers.columns)

@@ -78,7 +78,8 @@ def robust_tuning_problem(problem, *, vary: Optional[str], file: dict, params_fi
         robust = robust_problem(problem, space, samples, seed=seed, stat=stat)
     except ValueError as exc:
         raise UserError(f"--robust-samples: {exc}") from None
-    with DaskExecutor(workers=workers, scheduler=scheduler) as ex:
+    with DaskExecutor(workers=workers, scheduler=scheduler,
+                      warm_with=[(problem.plant, problem.default_controller())]) as ex:
         yield dataclasses.replace(robust, executor=ex)
 
 
@@ -180,10 +181,10 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
         daq=file.get("daq"), load=option_value(parse_load, "--load", load) if load else None,
         chunk_size=chunk_size,
     )
-    ctrl.pack(spec.nominal)  # an infeasible design fails here, before any cluster starts
+    ctrl.pack(spec.nominal, spec.ts)  # an infeasible design fails here, before any cluster starts
 
     bar = progress_bar(quiet, f"{ctrl.name}/{plant}")
-    with DaskExecutor(workers=workers, scheduler=scheduler) as ex:
+    with DaskExecutor(workers=workers, scheduler=scheduler, warm_with=[(plant_obj, ctrl)]) as ex:
         if bar is None:
             result = run_study(spec, ex)
         else:

@@ -14,18 +14,19 @@
   take turns in the compiled loop (a process-wide lock), so ``--nthreads 1
   --nworkers <cores>`` and ``--nthreads <cores>`` both use every core.
 
-Compiled code: ``ehservo.sim.simulation`` compiles with ``cache=True``, and
-numba stores the machine code next to the sources (``__pycache__``) or in
-``NUMBA_CACHE_DIR``. A worker process therefore *loads* the loop from disk on
-its first task instead of compiling it (about 1 s instead of a minute) --
-provided the cache exists. So the executor warms the cache up once before
-any work: for a local cluster it runs a two-run batch in the calling process
-*before* the workers start (a cold cache is compiled once, not once per
-worker, and the workers then find it on disk); for a remote cluster it runs
-the same warm-up on every worker with ``Client.run`` (each node loads its own
-cache, or compiles once if it has none: point ``NUMBA_CACHE_DIR`` of the
-workers at a shared path so that one node's compilation serves all nodes of
-the same CPU type). The warm-up times are reported (``ExecutorInfo``).
+Compiled code: the loop has one numba entry point per plant family and
+controller, cached on disk (``cache=True``) under ``EHSERVO_CACHE_DIR``
+(``core/cache.py``). A worker process therefore *loads* the kernel on its
+first use instead of compiling it (about 2 s instead of a minute or two) --
+provided the cache holds it. So the executor warms the cache up before any
+work, with the study's (plant, controller) pairs (``warm_with``): for a local
+cluster it runs a two-run batch in the calling process *before* the workers
+start (a cold kernel is compiled once, not once per worker, and the workers
+find it on disk); then it runs the same warm-up on every worker with
+``Client.run`` (a remote node loads its cache, or compiles once if it has
+none: point the workers' ``EHSERVO_CACHE_DIR`` at a shared path so that one
+node's compilation serves all nodes of the same CPU type). The warm-up times
+are reported (``ExecutorInfo``).
 """
 
 from __future__ import annotations
@@ -59,18 +60,18 @@ def set_numba_threads(n: int | None) -> int:
     return n
 
 
-def warm_up(numba_threads: int | None = None) -> float:
-    """Run a two-member batch on each plant family (loads or compiles the loop); seconds taken."""
+def warm_up(numba_threads: int | None = None, pairs: Sequence[tuple[Any, Any]] | None = None) -> float:
+    """Run a two-member batch of each (plant, controller) pair, loading or compiling its
+    kernel (default: linear3 with PID); seconds taken."""
     from ehservo.control import PID
-    from ehservo.model.bench import BenchPlant
     from ehservo.model.linear import Linear3Plant
     from ehservo.sim.signals import Step
     from ehservo.sim.simulation import simulate_batch
 
     t0 = time.perf_counter()
     set_numba_threads(numba_threads)
-    for plant in (Linear3Plant(), BenchPlant()):
-        simulate_batch([plant, plant], PID(kp=1.0), Step(0.001), duration=0.004, ts=1e-3)
+    for plant, controller in pairs or [(Linear3Plant(), PID(kp=1.0))]:
+        simulate_batch([plant, plant], controller, Step(0.001), duration=0.004, ts=1e-3)
     return time.perf_counter() - t0
 
 
@@ -104,12 +105,16 @@ class DaskExecutor:
         Address of an existing scheduler; then ``workers`` must be None.
     warm : bool
         Warm the numba cache up before the first task (default True).
+    warm_with : sequence of (Plant, Controller), optional
+        The pairs whose kernels the warm-up loads (one compiled entry point
+        per plant family and controller; default linear3 with PID).
     numba_threads : int, optional
         Numba threads per task of a local cluster (default ``cores // workers``).
     """
 
     def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
-                 warm: bool = True, numba_threads: int | None = None) -> None:
+                 warm: bool = True, numba_threads: int | None = None,
+                 warm_with: Sequence[tuple[Any, Any]] | None = None) -> None:
         if scheduler is not None and workers is not None:
             raise ValueError("workers: size a local cluster only; a --scheduler has its own workers")
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -117,6 +122,7 @@ class DaskExecutor:
         self.scheduler = check_address(scheduler) if scheduler is not None else None
         self.workers = workers
         self.warm = warm
+        self.warm_with = list(warm_with) if warm_with is not None else None
         self.client = None
         self.cluster = None
         self.info: ExecutorInfo | None = None
@@ -134,7 +140,7 @@ class DaskExecutor:
             if self.numba_threads is None:
                 self.numba_threads = max(1, cores // n)
             if self.warm:
-                warmup["client"] = warm_up()
+                warmup["client"] = warm_up(None, self.warm_with)
             env = {"OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
                    "NUMBA_NUM_THREADS": str(self.numba_threads)}
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -147,7 +153,7 @@ class DaskExecutor:
         try:
             if self.warm:
                 threads = self.numba_threads
-                warmup.update(self.client.run(warm_up, threads))
+                warmup.update(self.client.run(warm_up, threads, self.warm_with))
             workers = self.client.scheduler_info(n_workers=-1)["workers"]
             if not workers:
                 raise ValueError(f"scheduler: {address} has no workers")

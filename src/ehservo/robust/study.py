@@ -46,7 +46,7 @@ from ehservo.robust.executor import DaskExecutor, ExecutorInfo, set_numba_thread
 from ehservo.robust.uncertainty import UncertaintySpace
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator
-from ehservo.sim.simulation import SimulationResult, simulate_batch
+from ehservo.sim.simulation import SimulationResult, default_daq, default_estimator, simulate_batch
 
 __all__ = ["StudySpec", "ChunkJob", "ChunkResult", "StudyResult", "run_chunk", "run_study",
            "make_jobs", "sample_plant", "BASE_COLUMNS"]
@@ -123,12 +123,12 @@ class StudySpec:
     @property
     def estimator_used(self) -> Estimator:
         """The state source (the plant's default unless given)."""
-        return self.estimator if self.estimator is not None else self.plant.default_estimator()
+        return self.estimator if self.estimator is not None else default_estimator(self.plant)
 
     @property
     def daq_used(self) -> Daq:
         """The data-acquisition path (the plant's default unless given)."""
-        return self.daq if self.daq is not None else self.plant.default_daq()
+        return self.daq if self.daq is not None else default_daq(self.plant)
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ class ChunkResult:
 def sample_plant(spec: StudySpec, values: Sequence[float]) -> Plant:
     """The plant of one sample (``ValueError`` if its parameters are invalid)."""
     plant = spec.space.apply(spec.plant, values)
-    plant.pack(spec.ts)  # derived quantities (orifice, stiffness) are checked here
+    plant.pack(spec.nominal, spec.ts)  # derived quantities (orifice, stiffness) are checked here
     return plant
 
 
@@ -358,7 +358,7 @@ def run_study(spec: StudySpec, executor: DaskExecutor | None = None, *,
     design = sample_design(spec.space, spec.samples, seed=spec.seed, method=spec.method,
                            noise_seeds=spec.noise_seeds)
     if executor is None:
-        with DaskExecutor() as ex:
+        with DaskExecutor(warm_with=[(spec.plant, spec.controller)]) as ex:
             return run_study(spec, ex, progress=progress)
     jobs = make_jobs(spec, design, executor.numba_threads)
     results: dict[int, ChunkResult] = {}

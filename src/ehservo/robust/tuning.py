@@ -65,7 +65,7 @@ def sampled_plants(base: Plant, space: UncertaintySpace, n: int, *, seed: int,
     for row in design.values:
         try:
             plant = space.apply(base, row)
-            plant.pack(ts)
+            plant.pack(base.params, ts)
         except (ValueError, ArithmeticError):
             continue
         plants.append(plant)
