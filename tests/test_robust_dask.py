@@ -72,7 +72,7 @@ def test_scheduler_path_matches_the_in_process_cluster(tmp_path, capsys, two_wor
     from distributed import Client, LocalCluster
 
     cluster = LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
-                           dashboard_address=None)
+                           dashboard_address="127.0.0.1:0")
     try:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         with Client(cluster) as client:

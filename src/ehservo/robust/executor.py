@@ -2,9 +2,10 @@
 
 ``DaskExecutor`` is a context manager around a ``distributed.Client``:
 
-* default: an in-process ``LocalCluster`` of worker *processes* on loopback
-  (127.0.0.1, no dashboard), one per core (``workers=N`` to size it), each
-  worker with one Dask thread; the compiled loop of a task gets
+* default: an in-process ``LocalCluster`` of worker *processes* bound to
+  loopback only (127.0.0.1: scheduler, workers and their HTTP endpoints on
+  free ports), one per core (``workers=N`` to size it), each worker with one
+  Dask thread; the compiled loop of a task gets
   ``cores // workers`` numba threads (``numba.set_num_threads``). Processes,
   not threads: the numba loop holds the GIL, and its "workqueue" thread pool
   must not be entered by two threads of one process at once.
@@ -144,7 +145,7 @@ class DaskExecutor:
             env = {"OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
                    "NUMBA_NUM_THREADS": str(self.numba_threads)}
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=None, env=env)
+                                        host="127.0.0.1", dashboard_address="127.0.0.1:0", env=env)
             self.client = Client(self.cluster)
             kind, address = "local", self.cluster.scheduler_address
         else:
