@@ -179,21 +179,30 @@ def _pyplot():
     return plt
 
 
-def plot_metrics(result: StudyResult, path: Path, names: list[str]) -> Path:
-    """Histogram (top) and empirical CDF (bottom) of each metric of ``names``."""
+def plot_metrics(result: StudyResult, path: Path, names: list[str], *, per_row: int = 4) -> Path:
+    """Histogram (upper panel) and empirical CDF (lower panel) of each metric of ``names``."""
     plt = _pyplot()
-    n = max(len(names), 1)
-    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 5.5), squeeze=False)
+    cols = max(1, min(per_row, len(names)))
+    rows = -(-max(len(names), 1) // cols)
+    fig, axes = plt.subplots(2 * rows, cols, figsize=(3.6 * cols, 2.9 * 2 * rows), squeeze=False)
     ok = ~result.columns["failed"]
-    for j, name in enumerate(names):
-        y = result.columns[name][ok]
+    for j in range(rows * cols):
+        hist, ecdf = axes[2 * (j // cols), j % cols], axes[2 * (j // cols) + 1, j % cols]
+        if j >= len(names):
+            hist.axis("off")
+            ecdf.axis("off")
+            continue
+        y = result.columns[names[j]][ok]
         y = np.sort(y[np.isfinite(y)])
-        axes[0, j].hist(y, bins=min(50, max(5, y.size // 10)), color="tab:blue")
-        axes[1, j].step(y, np.arange(1, y.size + 1) / max(y.size, 1), where="post", color="tab:blue")
-        axes[1, j].set_xlabel(name)
-        axes[1, j].set_ylim(0, 1)
-    axes[0, 0].set_ylabel("samples")
-    axes[1, 0].set_ylabel("ECDF")
+        hist.hist(y, bins=min(50, max(5, y.size // 10)), color="tab:blue")
+        hist.set_title(names[j], fontsize=9)
+        ecdf.step(y, np.arange(1, y.size + 1) / max(y.size, 1), where="post", color="tab:blue")
+        ecdf.set_ylim(0, 1)
+        for ax in (hist, ecdf):
+            ax.locator_params(axis="x", nbins=4)
+        if j % cols == 0:
+            hist.set_ylabel("samples")
+            ecdf.set_ylabel("ECDF")
     fig.suptitle(f"{result.spec.controller.name} on {result.spec.plant.name}: {result.spec.samples} samples, "
                  f"{result.n_failed} failed")
     fig.tight_layout()
