@@ -21,6 +21,7 @@ from numba import njit
 
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.base import Controller, check_nonnegative
+from ehservo.control.space import Parameter, SearchSpace
 from ehservo.core.layout import Layout
 
 __all__ = ["PID", "pid_step"]
@@ -59,6 +60,9 @@ class PID(Controller):
     signal_names: ClassVar[tuple[str, ...]] = ("integral",)
     signal_units: ClassVar[tuple[str, ...]] = ("V s",)
     n_state: ClassVar[int] = 1
+    # kp below the P-only stability limit 2 xi_h omega_h / Kv (19.6 on Table 1); low ki, kd stand for off
+    search_space: ClassVar[SearchSpace] = SearchSpace((Parameter("kp", 0.5, 19.0), Parameter("ki", 1e-3, 10.0),
+                                                       Parameter("kd", 1e-4, 0.05)))
     kernel: ClassVar[str] = "pid_step"
 
     def __post_init__(self) -> None:

@@ -56,6 +56,7 @@ from ehservo.control.base import Controller, check_nonnegative, check_positive
 from ehservo.control.sliding import SWITCHING, _check_surface, _check_switching, _set, switch_function
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
+from ehservo.control.space import Parameter, SearchSpace
 
 __all__ = ["SMC", "SWITCHING", "smc_step", "switch_function"]
 
@@ -135,6 +136,9 @@ class SMC(Controller):
     signal_names: ClassVar[tuple[str, ...]] = ("s", "u_eq", "u_reach")
     signal_units: ClassVar[tuple[str, ...]] = ("V", "V", "V")
     n_state: ClassVar[int] = 0
+    search_space: ClassVar[SearchSpace] = SearchSpace((  # docs/tuning.md; phi only with a boundary layer
+        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("eps", 1.0, 1e6),
+        Parameter("k", 1.0, 3e3), Parameter("phi", 0.1, 1e4)), unless=(("phi", "switching", "sign"),))
     kernel: ClassVar[str] = "smc_step"
 
     def __post_init__(self) -> None:

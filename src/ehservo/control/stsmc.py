@@ -8,6 +8,7 @@ from typing import ClassVar
 from numba import njit
 
 from ehservo.control.base import Controller, check_nonnegative
+from ehservo.control.space import Parameter, SearchSpace
 from ehservo.control.sliding import _check_surface, _set, _sig, _sign
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
@@ -75,6 +76,9 @@ class SuperTwistingSMC(Controller):
     signal_names: ClassVar[tuple[str, ...]] = ("s", "v", "u_eq", "u_reach")
     signal_units: ClassVar[tuple[str, ...]] = ("V", "V/s^2", "V", "V")
     n_state: ClassVar[int] = 1
+    search_space: ClassVar[SearchSpace] = SearchSpace((
+        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("k1", 1.0, 1e4),
+        Parameter("k2", 10.0, 1e7), Parameter("k3", 1.0, 3e3)))
     kernel: ClassVar[str] = "stsmc_step"
 
     def __post_init__(self) -> None:

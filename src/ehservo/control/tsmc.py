@@ -8,6 +8,7 @@ from typing import ClassVar
 from numba import njit
 
 from ehservo.control.base import Controller, check_nonnegative, check_positive
+from ehservo.control.space import Parameter, SearchSpace
 from ehservo.control.sliding import SWITCHING, _check_switching, _set, _sig, switch_function
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
@@ -75,6 +76,9 @@ class TerminalSMC(Controller):
     signal_names: ClassVar[tuple[str, ...]] = ("s", "sigma", "u_eq", "u_reach")
     signal_units: ClassVar[tuple[str, ...]] = ("V", "V/s", "V", "V")
     n_state: ClassVar[int] = 0
+    search_space: ClassVar[SearchSpace] = SearchSpace((
+        Parameter("lam", 2.0, 500.0), Parameter("beta", 1.0, 1e5), Parameter("gamma", 1.05, 1.95, "linear"),
+        Parameter("eta", 1.0, 1e6), Parameter("phi", 1e-3, 10.0)))
     kernel: ClassVar[str] = "tsmc_step"
 
     def __post_init__(self) -> None:
