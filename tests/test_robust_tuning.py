@@ -6,7 +6,7 @@ import pytest
 from ehservo.analysis.metrics import iae
 from ehservo.model.linear import Linear3Plant
 from ehservo.model.parameters import SystemParameters
-from ehservo.optimize.tuning import Scenario, smc_problem, tune
+from ehservo.optimize.tuning import Scenario, make_problem, tune
 from ehservo.robust.tuning import RobustTuningProblem, robust_problem, sampled_plants
 from ehservo.robust.uncertainty import parse_vary
 from ehservo.sim.signals import Sine, Step
@@ -18,7 +18,7 @@ SCENARIOS = (Scenario(Step(0.02, at=0.2), duration=1.0, name="step"),
 
 
 def _base():
-    return smc_problem(Linear3Plant(), scenarios=SCENARIOS)
+    return make_problem("smc", Linear3Plant(), scenarios=SCENARIOS)
 
 
 @pytest.mark.parametrize("stat", ["mean", "p95", "max"])
@@ -54,3 +54,33 @@ def test_tune_accepts_the_robust_problem():
     assert res.nfev == 8 and res.controller is not None
     assert res.cost == pytest.approx(float(prob.cost(res.x)), rel=0, abs=0)
     assert "robust max over 3 sampled plants" in prob.describe()
+
+
+def test_tune_cli_with_vary_writes_the_robust_optimum(tmp_path, capsys):
+    from ehservo.cli import main
+    from ehservo.control import make_controller
+    from ehservo.sim.config import read_params_file
+
+    out = tmp_path / "t"
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--controller", "pid", "--plant", "linear3", "--agents", "3", "--iterations", "2",
+              "--duration", "1", "--vary", "mt=15..60kg,Ka=±30%", "--robust-samples", "3",
+              "--robust-stat", "max", "--workers", "1", "--quiet", "--out", str(out)])
+    text, err = capsys.readouterr()
+    assert exc.value.code == 0, err
+    assert "robust cost: max over 3 sampled plants" in text
+    assert "--robust-stat max" in (out / "tuned.toml").read_text()
+    gains = read_params_file(out / "tuned.toml")["controller"].gains()
+    # the cost printed is the robust cost of the written gains, recomputed here in-process
+    prob = robust_problem(make_problem("pid", Linear3Plant(), duration=1.0),
+                          parse_vary("mt=15..60kg,Ka=±30%", P0), 3, seed=1, stat="max")
+    cost = float(prob.evaluate([make_controller("pid", gains)]).total[0])
+    assert f"iae cost {cost:.6g} m s" in text
+
+
+def test_tune_cli_robust_options_need_vary(tmp_path, capsys):
+    from ehservo.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--controller", "pid", "--workers", "2", "--out", str(tmp_path / "t")])
+    assert exc.value.code == 2 and "only for robust tuning" in capsys.readouterr().err

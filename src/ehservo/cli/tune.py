@@ -30,6 +30,15 @@ from ehservo.cli._common import UserError, app, option_value, path_option
               help="Weight of the control total variation [V] in the cost.")
 @click.option("--gains", help="Fixed (not tuned) gains, e.g. 'switching=sat'.")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
+@click.option("--vary", help="Robust tuning over sampled plants, e.g. 'beta_e=±30%,mt=20..60kg' (docs/robustness.md).")
+@click.option("--robust-samples", type=click.IntRange(min=1), default=32, show_default=True,
+              help="Sampled plants of the robust cost (with --vary).")
+@click.option("--robust-stat", type=click.Choice(["mean", "p95", "max"]), default="mean", show_default=True,
+              help="Statistic of the cost over the sampled plants (with --vary).")
+@click.option("--robust-seed", type=click.IntRange(min=0), default=1, show_default=True,
+              help="Seed of the sampled plants (with --vary).")
+@click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
+@click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-tune"),
               show_default=True, help="Output folder.")
@@ -46,6 +55,12 @@ def tune(
     tv_weight: float,
     gains: Optional[str],
     params: Optional[Path],
+    vary: Optional[str],
+    robust_samples: int,
+    robust_stat: str,
+    robust_seed: int,
+    workers: Optional[int],
+    scheduler: Optional[str],
     quiet: bool,
     out: Path,
 ) -> None:
@@ -83,6 +98,11 @@ def tune(
         tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"), daq=file.get("daq"),
     )
     problem.default_controller()  # invalid fixed gains fail here, before the run
+    from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
+
+    problem = click.get_current_context().with_resource(robust_tuning_problem(
+        problem, vary=vary, file=file, params_file=params, samples=robust_samples, stat=robust_stat,
+        seed=robust_seed, workers=workers, scheduler=scheduler))
 
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
              "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
@@ -96,6 +116,9 @@ def tune(
         words += ["--gains", gains]
     if params is not None:
         words += ["--params", str(params)]
+    if hasattr(problem, "sampled"):  # robust tuning (--vary or the [uncertainty] table of --params)
+        words += (["--vary", vary] if vary else []) + [
+            "--robust-samples", str(robust_samples), "--robust-stat", robust_stat, "--robust-seed", str(robust_seed)]
     command = shlex.join(words)
 
     show = not quiet and sys.stdout.isatty()
@@ -129,6 +152,8 @@ def tune(
     click.echo(f"{controller} on {plant}, {method} {agents}x{iterations}, seed {seed}: "
                f"{index} cost {result.cost:.6g} {unit} (hand-set defaults {default_cost:.6g}), "
                f"{result.nfev} candidates in {result.wall_time:.1f} s")
+    if hasattr(problem, "sampled"):
+        click.echo(f"robust cost: {robust_stat} over {len(problem.sampled)} sampled plants (nominal design model)")
     click.echo(f"gains: {shown}")
     click.echo(f"wrote {', '.join(str(p) for p in files)}")
     if plant != "linear3":
