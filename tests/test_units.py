@@ -189,10 +189,10 @@ def test_malformed_rejected(text: str, kind: str, pattern: str) -> None:
 
 
 def test_unknown_kind_rejected() -> None:
-    with pytest.raises(ValueError, match=r"^kind: unknown quantity kind 'mass'; accepted: length"):
-        parse_quantity("1kg", "mass")
+    with pytest.raises(ValueError, match=r"^kind: unknown quantity kind 'charge'; accepted: length"):
+        parse_quantity("1C", "charge")
     with pytest.raises(ValueError, match="^kind: "):
-        format_quantity(1.0, "mass")
+        format_quantity(1.0, "charge")
 
 
 def test_non_string_rejected() -> None:
@@ -261,7 +261,8 @@ def test_accepted_units() -> None:
     assert accepted_units("angular_frequency") == ("rad/s", "Hz")
     assert accepted_units("dimensionless") == ("",)
     assert set(KINDS) == {"length", "time", "angular_frequency", "angle", "force",
-                          "voltage", "dimensionless"}
+                          "voltage", "pressure", "mass", "dimensionless"}
+    assert accepted_units("pressure")[0] == "Pa" and accepted_units("mass")[0] == "kg"
 
 
 # --- parse_time_option ---------------------------------------------------------
