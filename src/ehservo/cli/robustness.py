@@ -11,33 +11,7 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
-
-
-def resolve_controller(name: str, file_ctrl, tuned: bool, gains: Optional[str], source: str):
-    """The controller from a parameter file's table, the shipped tuned gains and ``--gains``."""
-    from ehservo.control import CONTROLLERS, make_controller, parse_gains
-
-    if name not in CONTROLLERS:
-        raise UserError(f"--controller: unknown controller {name!r}; known: {', '.join(sorted(CONTROLLERS))}")
-    if file_ctrl is not None and file_ctrl.name != name:
-        raise UserError(f"--params: {source} holds gains for {file_ctrl.name!r}, not {name!r}")
-    merged = dict(file_ctrl.gains()) if file_ctrl is not None else {}
-    if tuned:
-        from ehservo.study.scenarios import load_tuned
-
-        if file_ctrl is not None:
-            raise UserError(f"--tuned: {source} already holds gains for {name!r}; give one or the other")
-        shipped = load_tuned()
-        if name not in shipped:
-            raise UserError(f"--tuned: no shipped tuned gains for {name!r}; shipped: {', '.join(sorted(shipped))}")
-        merged = dict(shipped[name].gains)
-    if gains:
-        merged.update(option_value(parse_gains, "--gains", gains))
-    try:
-        return make_controller(name, merged)
-    except (TypeError, ValueError) as exc:
-        raise UserError(f"--gains: {exc}") from None
+from ehservo.cli._common import UserError, app, option_value, path_option, resolve_controller
 
 
 def uncertainty_space(vary: Optional[str], file: dict, params_file: Optional[Path], plant):
@@ -166,8 +140,11 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
     file = read_params_file(params) if params is not None else {}
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     file_ctrl = file.get("controller")
-    ctrl = resolve_controller(controller or (file_ctrl.name if file_ctrl else "pid"), file_ctrl, tuned, gains,
-                              str(params))
+    try:
+        ctrl = resolve_controller(controller or (file_ctrl.name if file_ctrl else "pid"), file_ctrl=file_ctrl,
+                                  tuned=tuned, gains=gains, source=str(params))
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"--gains: {exc}") from None
     space = uncertainty_space(vary, file, params, plant_obj)
     if space.dim == 0 and noise_seeds == 1:
         raise UserError("--vary: nothing varies; give --vary, an [uncertainty] table or --noise-seeds > 1")

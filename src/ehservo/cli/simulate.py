@@ -7,7 +7,7 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
+from ehservo.cli._common import UserError, app, option_value, path_option, resolve_controller
 
 
 @app.command()
@@ -45,7 +45,6 @@ def simulate(
 ) -> None:
     """Simulate one closed loop; write timeseries.csv, metrics.json, run.json, response.png."""
     from ehservo.sim.config import RunSpec, build_plant, read_params_file, read_run_json
-    from ehservo.control import CONTROLLERS, make_controller, parse_gains
     from ehservo.sim.estimators import make_estimator
     from ehservo.sim.simulation import default_daq, default_estimator
     from ehservo.model.registry import PLANTS
@@ -67,31 +66,9 @@ def simulate(
     file_ctrl = file.get("controller")
     ctrl_name = controller or (file_ctrl.name if file_ctrl else None) or (
         base.controller.name if base else "pid")
-    if ctrl_name not in CONTROLLERS:
-        raise UserError(
-            f"--controller: unknown controller {ctrl_name!r}; known: {', '.join(sorted(CONTROLLERS))}"
-        )
-    if file_ctrl is not None and file_ctrl.name != ctrl_name:
-        raise UserError(f"--params: {params} holds gains for {file_ctrl.name!r}, not {ctrl_name!r}")
-    start = file_ctrl or (base.controller if base and base.controller.name == ctrl_name else None)
-    merged = dict(start.gains()) if start is not None else {}
-    if tuned:
-        from ehservo.study.scenarios import load_tuned
-
-        if file_ctrl is not None:
-            raise UserError(f"--tuned: {params} already holds gains for {file_ctrl.name!r}; give one or the other")
-        shipped = load_tuned()
-        if ctrl_name not in shipped:
-            raise UserError(
-                f"--tuned: no shipped tuned gains for {ctrl_name!r}; shipped: {', '.join(sorted(shipped)) or 'none'}"
-            )
-        merged = dict(shipped[ctrl_name].gains)
-    if gains:
-        try:
-            merged.update(parse_gains(gains))
-        except ValueError as exc:
-            raise UserError(f"--gains: {exc}") from None
-    ctrl_obj = make_controller(ctrl_name, merged)
+    ctrl_obj = resolve_controller(
+        ctrl_name, file_ctrl=file_ctrl, tuned=tuned, gains=gains, source=str(params),
+        start=base.controller if base and base.controller.name == ctrl_name else None)
 
     ref = option_value(parse_reference, "--reference", reference) if reference else (
         base.reference if base else parse_reference("step:final=20mm,at=1s"))
