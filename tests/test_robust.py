@@ -12,7 +12,8 @@ from scipy.stats import norm, qmc
 
 from ehservo.control import DSVSC, PID, SMC
 from ehservo.core.units import parse_quantity
-from ehservo.model.bench import BENCH_FLAGS, BenchParameters, BenchPlant
+from ehservo.model.bench import BenchPlant
+from ehservo.model.bench_parameters import BENCH_FLAGS, BenchParameters
 from ehservo.model.linear import Linear3Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.robust.design import sample_design

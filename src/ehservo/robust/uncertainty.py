@@ -49,7 +49,8 @@ import numpy as np
 
 from ehservo.core.units import parse_quantity
 from ehservo.model.base import Plant
-from ehservo.model.bench import BENCH_FLAGS, BenchParameters, BenchPlant
+from ehservo.model.bench import BenchPlant
+from ehservo.model.bench_parameters import BENCH_FLAGS, BenchParameters
 from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
 
 __all__ = [
