@@ -95,4 +95,5 @@ def test_scheduler_path_matches_the_in_process_cluster(tmp_path, capsys, two_wor
     summary = json.loads((tmp_path / "remote" / "summary.json").read_text())
     assert summary["executor"]["kind"] == "remote" and summary["executor"]["n_workers"] == 2
     assert summary["samples"] == SAMPLES and summary["failed"] == two_workers.n_failed > 0
-    assert "--scheduler" in summary["command"]
+    assert "--scheduler tcp://127.0.0.1:" in summary["command"] and " --quiet " in summary["command"]
+    assert "False" not in summary["command"]

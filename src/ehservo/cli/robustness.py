@@ -72,9 +72,10 @@ def _command_line(ctx: click.Context) -> str:
     words = ["ehservo", ctx.info_name or "robustness"]
     for param in ctx.command.params:
         value = ctx.params.get(param.name)
-        if value is None or value == param.default or not param.opts:
-            continue
-        words += [param.opts[0]] if value is True else [param.opts[0], str(value)]
+        if getattr(param, "is_flag", False):
+            words += [param.opts[0]] if value else []
+        elif value is not None and value != param.default and param.opts:
+            words += [param.opts[0], str(value)]
     return shlex.join(words)
 
 
