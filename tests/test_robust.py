@@ -17,7 +17,8 @@ from ehservo.model.bench_parameters import BENCH_FLAGS, BenchParameters
 from ehservo.model.linear import Linear3Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.robust.design import sample_design
-from ehservo.robust.report import MARKER, sensitivity, worst_samples, write_study
+from ehservo.core.atomic import MARKER
+from ehservo.robust.report import sensitivity, worst_samples, write_study
 from ehservo.robust.study import StudyResult, StudySpec, make_jobs, run_chunk, sample_plant
 from ehservo.robust.uncertainty import (
     BENCH_UNITS, UncertaintySpace, parse_vary, uncertainty_table,
@@ -249,7 +250,7 @@ def test_write_study_files_and_worst_case_replays_exactly(tmp_path):
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("keep")
-    with pytest.raises(ValueError, match="not an ehservo robustness study"):
+    with pytest.raises(ValueError, match="was not written by ehservo robustness"):
         write_study(result, foreign)
     assert (foreign / "notes.txt").read_text() == "keep"
     assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
@@ -282,7 +283,7 @@ def test_robustness_cli_refuses_a_foreign_folder(tmp_path, capsys):
     (tmp_path / "keep.txt").write_text("x")
     with pytest.raises(SystemExit) as exc:
         main(["robustness", "--vary", "mt=20..60kg", "--out", str(tmp_path)])
-    assert exc.value.code == 2 and "not an ehservo robustness study" in capsys.readouterr().err
+    assert exc.value.code == 2 and "was not written by ehservo robustness" in capsys.readouterr().err
 
 
 class _OneTaskLost:

@@ -64,7 +64,7 @@ def test_tune_cli_with_vary_writes_the_robust_optimum(tmp_path, capsys):
     out = tmp_path / "t"
     with pytest.raises(SystemExit) as exc:
         main(["tune", "--controller", "pid", "--plant", "linear3", "--agents", "3", "--iterations", "2",
-              "--duration", "1", "--vary", "mt=15..60kg,Ka=±30%", "--robust-samples", "3",
+              "--duration", "1.5", "--vary", "mt=15..60kg,Ka=±30%", "--robust-samples", "3",
               "--robust-stat", "max", "--workers", "1", "--quiet", "--out", str(out)])
     text, err = capsys.readouterr()
     assert exc.value.code == 0, err
@@ -72,7 +72,7 @@ def test_tune_cli_with_vary_writes_the_robust_optimum(tmp_path, capsys):
     assert "--robust-stat max" in (out / "tuned.toml").read_text()
     gains = read_params_file(out / "tuned.toml")["controller"].gains()
     # the cost printed is the robust cost of the written gains, recomputed here in-process
-    prob = robust_problem(make_problem("pid", Linear3Plant(), duration=1.0),
+    prob = robust_problem(make_problem("pid", Linear3Plant(), duration=1.5),
                           parse_vary("mt=15..60kg,Ka=±30%", P0), 3, seed=1, stat="max")
     cost = float(prob.evaluate([make_controller("pid", gains)]).total[0])
     assert f"iae cost {cost:.6g} m s" in text

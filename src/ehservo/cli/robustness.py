@@ -11,7 +11,9 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option, resolve_controller
+from ehservo.cli._common import (
+    CONTROLLER_NAMES, UserError, app, check_name, option_value, out_option, path_option, resolve_controller,
+)
 
 
 def uncertainty_space(vary: Optional[str], file: dict, params_file: Optional[Path], plant):
@@ -109,13 +111,13 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--worst", type=click.IntRange(min=0), default=5, show_default=True,
               help="Worst cases written as replayable run.json.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-robustness"),
-              show_default=True, help="Output folder.")
+@click.option("--out", type=out_option, default="ehservo-robustness", show_default=True,
+              help="Output folder (replaces only a previous 'ehservo robustness' output).")
 def robustness(plant: str, controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
                vary: Optional[str], samples: int, seed: int, design: str, noise_seeds: int,
                duration: Optional[str], ts: Optional[str], estimator: Optional[str], substeps: Optional[int],
                load: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
-               scheduler: Optional[str], rank_metric: str, worst: int, quiet: bool, out: Path) -> None:
+               scheduler: Optional[str], rank_metric: str, worst: int, quiet: bool, out: str) -> None:
     """Monte Carlo robustness study: the controller, designed on the nominal model, on sampled plants.
 
     Writes samples.parquet, summary.json, metrics.png, influence.png and
@@ -124,9 +126,10 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
     from ehservo.core.units import parse_time_option
     from ehservo.model.registry import PLANTS
     from ehservo.robust.executor import DaskExecutor, check_address
-    from ehservo.robust.report import check_output_dir, write_study
+    from ehservo.core.atomic import check_output_dir
+    from ehservo.robust.report import GENERATOR, write_study
     from ehservo.robust.study import StudySpec, run_study
-    from ehservo.sim.config import build_plant, read_params_file
+    from ehservo.sim.config import build_plant, daq_for, read_params_file
     from ehservo.sim.estimators import make_estimator
     from ehservo.sim.signals import parse_load, parse_reference
 
@@ -137,7 +140,9 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
         option_value(check_address, "--scheduler", scheduler)
         if workers is not None:
             raise UserError("--workers: sizes the local cluster only; with --scheduler the cluster has its own")
-    check_output_dir(out.absolute())
+    check_output_dir(out, generator=GENERATOR)
+    if controller is not None:
+        check_name("--controller", controller, CONTROLLER_NAMES, "controller")
     file = read_params_file(params) if params is not None else {}
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     file_ctrl = file.get("controller")
@@ -156,7 +161,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
         ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3, substeps=substeps,
         estimator=(option_value(make_estimator, "--estimator", estimator) if estimator
                    else file.get("estimator")),
-        daq=file.get("daq"), load=option_value(parse_load, "--load", load) if load else None,
+        daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"), load=option_value(parse_load, "--load", load) if load else None,
         chunk_size=chunk_size,
     )
     ctrl.pack(spec.nominal, spec.ts)  # an infeasible design fails here, before any cluster starts

@@ -8,7 +8,12 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
+from ehservo.cli._common import (
+    CONTROLLER_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text, option_value,
+    out_option, path_option,
+)
+
+GENERATOR = "ehservo tune"
 
 
 @app.command()
@@ -40,8 +45,8 @@ from ehservo.cli._common import UserError, app, option_value, path_option
 @click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
 @click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-tune"),
-              show_default=True, help="Output folder.")
+@click.option("--out", type=out_option, default="ehservo-tune", show_default=True,
+              help="Output folder (replaces only a previous 'ehservo tune' output).")
 def tune(
     controller: str,
     plant: str,
@@ -62,7 +67,7 @@ def tune(
     workers: Optional[int],
     scheduler: Optional[str],
     quiet: bool,
-    out: Path,
+    out: str,
 ) -> None:
     """Tune a controller by simulation; write tuned.toml, convergence.csv, convergence.png.
 
@@ -70,65 +75,86 @@ def tune(
     20 mm / 0.4 pi rad/s sine; run the result with
     'ehservo simulate --params DIR/tuned.toml'.
     """
-    import shlex
-
-    from ehservo.sim.config import build_plant, read_params_file
-    from ehservo.control import parse_gains
-    from ehservo.model.registry import PLANTS
-    from ehservo.optimize.tuning import (make_problem, plot_convergence, tunable_controllers, write_convergence_csv,
-                                         write_tuned_toml)
-    from ehservo.optimize.tuning import tune as run_tuning
+    from ehservo.core.atomic import check_output_dir
     from ehservo.core.units import parse_time_option
 
-    if controller not in tunable_controllers():
-        raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(tunable_controllers())}")
-    if plant not in PLANTS:
-        raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
-    file = read_params_file(params) if params is not None else {}
-    if file.get("controller") is not None:
-        raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")
-    try:
-        fixed = parse_gains(gains) if gains else {}
-    except ValueError as exc:
-        raise UserError(f"--gains: {exc}") from None
-    dur = option_value(parse_time_option, "--duration", duration) if duration else 10.0
-    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
-    problem = make_problem(
-        controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
-        tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"), daq=file.get("daq"),
-    )
-    problem.default_controller()  # invalid fixed gains fail here, before the run
+    # ---- checks that need no numerical library
+    check_output_dir(out, generator=GENERATOR)
+    check_name("--controller", controller, CONTROLLER_NAMES, "controller")
+    check_name("--plant", plant, PLANT_NAMES, "plant")
+    if gains is not None:
+        gains_text("--gains", gains)
+    dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
+        if duration is not None else 10.0
+
+    problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
+                                     agents)
     from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
+    from ehservo.sim.config import read_params_file
 
     problem = click.get_current_context().with_resource(robust_tuning_problem(
-        problem, vary=vary, file=file, params_file=params, samples=robust_samples, stat=robust_stat,
-        seed=robust_seed, workers=workers, scheduler=scheduler))
-
+        problem, vary=vary, file=read_params_file(params) if params is not None else {}, params_file=params,
+        samples=robust_samples, stat=robust_stat, seed=robust_seed, workers=workers, scheduler=scheduler))
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
              "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
-    if duration:
-        words += ["--duration", duration]
-    if overshoot_weight:
-        words += ["--overshoot-weight", repr(overshoot_weight)]
-    if tv_weight:
-        words += ["--tv-weight", repr(tv_weight)]
-    if gains:
-        words += ["--gains", gains]
-    if params is not None:
-        words += ["--params", str(params)]
+    for flag, value in (("--duration", duration), ("--overshoot-weight", overshoot_weight and repr(overshoot_weight)),
+                        ("--tv-weight", tv_weight and repr(tv_weight)), ("--gains", gains),
+                        ("--params", params and str(params))):
+        if value:
+            words += [flag, value]
     if hasattr(problem, "sampled"):  # robust tuning (--vary or the [uncertainty] table of --params)
         words += (["--vary", vary] if vary else []) + [
             "--robust-samples", str(robust_samples), "--robust-stat", robust_stat, "--robust-seed", str(robust_seed)]
-    command = shlex.join(words)
+        click.echo(f"robust cost: {robust_stat} over {len(problem.sampled)} sampled plants (nominal design model)")
 
-    show = not quiet and sys.stdout.isatty()
+    result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty())
+    default_cost = float(problem.evaluate([default_ctrl]).total[0])
+    _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost)
+
+
+def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents):
+    """The tuning problem and the default controller, every input checked before the search."""
+    from ehservo.control import parse_gains
+    from ehservo.core.budget import check_run_size
+    from ehservo.optimize.tuning import make_problem, tunable_controllers
+    from ehservo.sim.config import build_plant, daq_for, read_params_file
+
+    if controller not in tunable_controllers():
+        raise UserError(f"--controller: no tuning problem for {controller!r}; known: {', '.join(tunable_controllers())}")
+    file = read_params_file(params) if params is not None else {}
+    if file.get("controller") is not None:
+        raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")
+    fixed = option_value(parse_gains, "--gains", gains) if gains else {}
+    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
+    problem = make_problem(
+        controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
+        tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"),
+        daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"),
+    )
+    default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
+    for scen in problem.scenarios:
+        at = getattr(scen.reference, "at", None)
+        if getattr(scen.reference, "kind", "") in ("step", "smoothstep") and at is not None and at >= scen.duration:
+            raise UserError(f"--duration: {scen.duration:g} s ends before the step of the {scen.name!r} scenario "
+                            f"at {at:g} s; give more than {at:g} s")
+        check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
+                       signals=len(default_ctrl.signal_names), log=False)
+    compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
+                                                                if agents > 1 else []))
+    return problem, default_ctrl
+
+
+def _search(problem, method, agents, iterations, seed, *, show: bool):
+    """Run the optimizer, with a progress bar on a terminal."""
+    from ehservo.optimize.tuning import tune as run_tuning
+
     if show:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                        TextColumn("best cost {task.fields[best]}"), TimeElapsedColumn())
         with bar:
-            task = bar.add_task(f"{method} {controller}/{plant}", total=iterations, best="-")
+            task = bar.add_task(f"{method} {problem.controller}/{problem.plant.name}", total=iterations, best="-")
             result = run_tuning(
                 problem, method, n_agents=agents, n_iter=iterations, rng=seed,
                 callback=lambda p: bar.update(task, completed=p.nit, best=f"{p.cost:.6g}"),
@@ -137,24 +163,33 @@ def tune(
         result = run_tuning(problem, method, n_agents=agents, n_iter=iterations, rng=seed)
     if result.controller is None:
         raise UserError(f"tune: {result.message} (every candidate was infeasible or unstable)")
-    default_cost = float(problem.evaluate([problem.default_controller()]).total[0])
+    return result
 
-    out.mkdir(parents=True, exist_ok=True)
-    files = [
-        write_tuned_toml(result, out / "tuned.toml", command=command),
-        write_convergence_csv(result, out / "convergence.csv"),
-        out / "convergence.png",
-    ]
-    plot_convergence(result, files[2], title=f"{method}: {controller} on {plant}, {index.upper()}")
+
+def _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost):
+    """tuned.toml, convergence.csv and .png moved into ``out`` together; the summary on stdout."""
+    import shlex
+
+    from ehservo.core.atomic import atomic_output
+    from ehservo.core.warn import warn
+    from ehservo.optimize.tuning import plot_convergence, write_convergence_csv, write_tuned_toml
+
+    unit = "m s" if index == "iae" else "m s^2"
+    with atomic_output(out, generator=GENERATOR) as tmp:
+        write_tuned_toml(result, tmp / "tuned.toml", command=shlex.join(words))
+        write_convergence_csv(result, tmp / "convergence.csv")
+        plot_convergence(result, tmp / "convergence.png", title=f"{method}: {controller} on {plant}, {index.upper()}",
+                         unit=unit)
+    files = [Path(out) / name for name in ("tuned.toml", "convergence.csv", "convergence.png")]
     shown = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
                       for k, v in result.gains().items())
-    unit = "m s" if index == "iae" else "m s^2"
     click.echo(f"{controller} on {plant}, {method} {agents}x{iterations}, seed {seed}: "
                f"{index} cost {result.cost:.6g} {unit} (hand-set defaults {default_cost:.6g}), "
                f"{result.nfev} candidates in {result.wall_time:.1f} s")
-    if hasattr(problem, "sampled"):
-        click.echo(f"robust cost: {robust_stat} over {len(problem.sampled)} sampled plants (nominal design model)")
     click.echo(f"gains: {shown}")
     click.echo(f"wrote {', '.join(str(p) for p in files)}")
-    if plant != "linear3":
-        click.echo(f"run it with: ehservo simulate --params {files[0]} --plant {plant}")
+    if not result.cost <= default_cost:
+        warn(f"the tuned gains cost more than the hand-set defaults ({result.cost:.6g} > {default_cost:.6g} "
+             f"{unit}); raise --agents / --iterations or keep the defaults")
+    click.echo(f"run it with: ehservo simulate --params {files[0]}"
+               + ("" if plant == "linear3" else f"   (the {plant} plant is recorded in it)"))

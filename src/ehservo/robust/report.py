@@ -1,8 +1,8 @@
 """Outputs of a robustness study: table, summary, worst cases, sensitivity, figures.
 
-``write_study(result, out)`` writes, atomically (built in a hidden partial
-folder next to ``out`` and moved into place; an existing ``out`` is replaced
-only if it holds the ``.ehservo-robustness`` marker of an earlier study)::
+``write_study(result, out)`` writes, atomically (``core/atomic.py``: built in
+a hidden partial folder next to ``out`` and moved into place; an existing
+``out`` is replaced only if its marker says an earlier study wrote it)::
 
     samples.parquet      one row per sample: parameters (SI), failed, reason, metrics
     summary.json         quantiles, failure rate and reasons, worst cases,
@@ -26,24 +26,22 @@ parameter drives the failures.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
+from ehservo.core.atomic import atomic_output
 from ehservo.robust.study import StudyResult, sample_plant
 from ehservo.sim.config import RunSpec, spec_to_dict
 
-__all__ = ["summarize", "sensitivity", "worst_samples", "run_config", "write_study", "MARKER",
+__all__ = ["summarize", "sensitivity", "worst_samples", "run_config", "write_study", "GENERATOR",
            "KEY_METRICS"]
 
-MARKER = ".ehservo-robustness"
+#: the generator named in the output folder's marker (``core/atomic.py``)
+GENERATOR = "ehservo robustness"
 #: metrics shown in the figures and analysed for sensitivity (those present)
 KEY_METRICS = ("iae", "max_abs_error_m", "overshoot_pct", "settling_time_s",
                "amplitude_attenuation_pct", "phase_lag_deg", "control_total_variation_v",
@@ -234,37 +232,6 @@ def plot_influence(result: StudyResult, path: Path, param: str, metric: str) -> 
     return path
 
 
-def check_output_dir(out: Path) -> Path:
-    """``out`` may be written: absent, empty or an earlier study (marker); else ``ValueError``."""
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise ValueError(f"--out: {out} exists and is not a folder; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
-        raise ValueError(f"--out: {out} is not an ehservo robustness study (no {MARKER}); "
-                         f"choose another --out or remove it")
-    return out
-
-
-@contextlib.contextmanager
-def _staged(out: Path) -> Iterator[Path]:
-    """Yield a partial folder next to ``out``; on success it replaces ``out``."""
-    out = check_output_dir(out.absolute())
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private; the study folder is an ordinary one
-    try:
-        yield tmp
-        (tmp / MARKER).write_text("ehservo robustness study\n", encoding="utf-8")
-        check_output_dir(out)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def write_study(result: StudyResult, out: str | Path, *, rank_metric: str = "iae", worst: int = 5,
                 command: str = "") -> dict[str, Any]:
     """Write the study folder (module docstring); return the summary written."""
@@ -275,7 +242,7 @@ def write_study(result: StudyResult, out: str | Path, *, rank_metric: str = "iae
     sens = sensitivity(result)
     summary["sensitivity"] = sens
     summary["command"] = command
-    with _staged(out) as tmp:
+    with atomic_output(out, generator=GENERATOR) as tmp:
         pq.write_table(result.to_arrow(), tmp / "samples.parquet")
         for n, case in enumerate(summary["worst_cases"], start=1):
             folder = tmp / "worst" / f"{n:02d}-sample-{case['sample']}"

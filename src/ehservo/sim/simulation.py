@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from ehservo.control.base import Controller
+from ehservo.core.budget import check_run_size
 from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
@@ -552,6 +553,7 @@ def simulate_batch(
     controllers = [controllers] * b if isinstance(controllers, Controller) else controllers
     if len(plants) != b or len(controllers) != b or b == 0:
         raise ValueError("plants, controllers: need equal, non-zero batch sizes (or single objects)")
+    check_run_size(duration, ts, batch=b, states=plants[0].n_states, signals=len(controllers[0].signal_names), log=log)
     if model is None:
         models = [p.params for p in plants]
     elif isinstance(model, SystemParameters):
