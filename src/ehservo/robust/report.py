@@ -111,7 +111,8 @@ def sensitivity(result: StudyResult, metrics: list[str] | None = None) -> dict[s
         if keep.sum() <= 2 * _RBD_M or np.ptp(y[keep]) == 0:
             out["skipped"][name] = f"needs > {2 * _RBD_M} finite, non-constant values (has {int(keep.sum())})"
             continue
-        res = rbd_fast.analyze(problem, X[keep], y[keep], M=_RBD_M, num_resamples=20, seed=1)
+        with np.errstate(invalid="ignore", divide="ignore"):  # a resample of zero variance gives NaN
+            res = rbd_fast.analyze(problem, X[keep], y[keep], M=_RBD_M, num_resamples=20, seed=1)
         out["indices"][name] = {p: float(s) for p, s in zip(space.names, res["S1"])}
     return out
 
