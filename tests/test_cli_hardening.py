@@ -321,6 +321,7 @@ def test_compile_notice_when_cache_is_cold(tmp_path, monkeypatch):
     from ehservo.core import cache
 
     monkeypatch.setattr(cache, "cache_dir", lambda: tmp_path)
+    monkeypatch.setenv("EHSERVO_COMPILE_NOTICE", "1")
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
         assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is True
@@ -337,6 +338,8 @@ def test_compile_notice_when_cache_is_cold(tmp_path, monkeypatch):
         _write(tmp_path / sub / f"_kernels.run_one__{name}-19.py311.nbi", "")
     assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is False
     assert _common.loop_cache_warm("one", "linear", "pid") and not _common.loop_cache_warm("batch", "linear", "pid")
+    monkeypatch.setenv("EHSERVO_COMPILE_NOTICE", "0")
+    assert _common.compiling_notice([("one", "linear5", "smc")]) is False  # cold, but turned off
 
 
 def test_warm_cache_is_found_where_numba_writes_it(tmp_path):
@@ -411,10 +414,14 @@ def test_sigint_leaves_folder_untouched_or_complete(tmp_path, command):
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     exe = [sys.executable, "-m", "ehservo.cli"]
-    started = time.perf_counter()
-    first = subprocess.run(exe + args(0) + ["--out", str(out)], capture_output=True, text=True, env=env, timeout=600)
-    full = time.perf_counter() - started
-    assert first.returncode == 0, first.stderr
+    # the first run may compile the loop (cold cache): time the second, which loads it as the
+    # interrupted runs will, so that the moments below fall inside a run
+    for _ in range(2):
+        started = time.perf_counter()
+        first = subprocess.run(exe + args(0) + ["--out", str(out)], capture_output=True, text=True, env=env,
+                               timeout=600)
+        full = time.perf_counter() - started
+        assert first.returncode == 0, first.stderr
     rng = np.random.default_rng(14)
     # one moment in the first half of a run (it is interrupted), the others anywhere in it or after
     moments = [rng.uniform(0.3, 0.5 * full), *rng.uniform(0.3, 1.1 * full, size=2 if command == "simulate" else 1)]

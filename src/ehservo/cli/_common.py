@@ -103,7 +103,10 @@ def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
     """Say on stderr that loop entries compile now, when their cache is cold; returns whether it did.
 
     ``entries``: ``(kind, family, controller)`` of every entry the command will run.
+    ``EHSERVO_COMPILE_NOTICE=0`` in the environment turns the notice off.
     """
+    if os.environ.get("EHSERVO_COMPILE_NOTICE", "1") == "0":  # e.g. the test suite's exact-stderr checks
+        return False
     cold = sorted({e for e in entries if not loop_cache_warm(*e)})
     if not cold:
         return False
