@@ -35,6 +35,15 @@ GENERATOR = "ehservo tune"
               help="Weight of the control total variation [V] in the cost.")
 @click.option("--gains", help="Fixed (not tuned) gains, e.g. 'switching=sat'.")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
+@click.option("--vary", help="Robust tuning over sampled plants, e.g. 'beta_e=±30%,mt=20..60kg' (docs/robustness.md).")
+@click.option("--robust-samples", type=click.IntRange(min=1), default=32, show_default=True,
+              help="Sampled plants of the robust cost (with --vary).")
+@click.option("--robust-stat", type=click.Choice(["mean", "p95", "max"]), default="mean", show_default=True,
+              help="Statistic of the cost over the sampled plants (with --vary).")
+@click.option("--robust-seed", type=click.IntRange(min=0), default=1, show_default=True,
+              help="Seed of the sampled plants (with --vary).")
+@click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
+@click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=out_option, default="ehservo-tune", show_default=True,
               help="Output folder (replaces only a previous 'ehservo tune' output).")
@@ -51,6 +60,12 @@ def tune(
     tv_weight: float,
     gains: Optional[str],
     params: Optional[Path],
+    vary: Optional[str],
+    robust_samples: int,
+    robust_stat: str,
+    robust_seed: int,
+    workers: Optional[int],
+    scheduler: Optional[str],
     quiet: bool,
     out: str,
 ) -> None:
@@ -74,6 +89,12 @@ def tune(
 
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
                                      agents)
+    from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
+    from ehservo.sim.config import read_params_file
+
+    problem = click.get_current_context().with_resource(robust_tuning_problem(
+        problem, vary=vary, file=read_params_file(params) if params is not None else {}, params_file=params,
+        samples=robust_samples, stat=robust_stat, seed=robust_seed, workers=workers, scheduler=scheduler))
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
              "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
     for flag, value in (("--duration", duration), ("--overshoot-weight", overshoot_weight and repr(overshoot_weight)),
@@ -81,6 +102,10 @@ def tune(
                         ("--params", params and str(params))):
         if value:
             words += [flag, value]
+    if hasattr(problem, "sampled"):  # robust tuning (--vary or the [uncertainty] table of --params)
+        words += (["--vary", vary] if vary else []) + [
+            "--robust-samples", str(robust_samples), "--robust-stat", robust_stat, "--robust-seed", str(robust_seed)]
+        click.echo(f"robust cost: {robust_stat} over {len(problem.sampled)} sampled plants (nominal design model)")
 
     result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty())
     default_cost = float(problem.evaluate([default_ctrl]).total[0])

@@ -43,8 +43,9 @@ from ehservo.sim.signals import Reference, reference_from_dict
 
 __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_plant", "implausible_parameters"]
 
-# [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant
-_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench"}
+# [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant;
+# [uncertainty]: read by `ehservo robustness` and `ehservo tune --vary`, passed on raw
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "u0_v", "daq", "load_n", "seed", "versions",
@@ -85,12 +86,13 @@ class RunSpec:
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant"}``.
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant", "uncertainty"}``.
 
     Absent tables give ``None`` entries. ``daq`` is the mapping of the
     ``[daq]`` fields given (validated; :func:`daq_for` completes it from the
     plant's own DAQ); ``plant`` is ``[tuning] plant``, the plant a
-    ``tuned.toml`` was tuned on. Raises ``ValueError`` naming the file and the
+    ``tuned.toml`` was tuned on; ``uncertainty`` the raw ``[uncertainty]``
+    table (read by ``ehservo robustness``). Raises ``ValueError`` naming the file and the
     key on unknown tables, keys or invalid values.
     """
     path = Path(path)
@@ -101,7 +103,7 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
             f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
         )
     out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
-                           "bench": None, "plant": None}
+                           "bench": None, "plant": None, "uncertainty": data.get("uncertainty")}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
