@@ -29,6 +29,12 @@ from ehservo.cli._common import UserError, app, option_value, path_option
 @click.option("--tv-weight", type=float, default=0.0, show_default=True,
               help="Weight of the control total variation [V] in the cost.")
 @click.option("--gains", help="Fixed (not tuned) gains, e.g. 'switching=sat'.")
+@click.option("--scenarios", "scenario_set", type=click.Choice(["paper", "holdout"]), default="paper",
+              show_default=True, help="Tuning runs: the paper's 20 mm step and sine, or the held-out "
+                                      "25 mm step and 25 mm / 0.5 pi sine (none of the paper's cases).")
+@click.option("--noise-seeds", help="Sensor-noise seeds, e.g. '11,12,13': every run once per seed, mean "
+                                    "cost (default: seed 0).")
+@click.option("--no-constraints", is_flag=True, help="Drop the controller's constraints (docs/tuning.md).")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("ehservo-tune"),
@@ -45,6 +51,9 @@ def tune(
     overshoot_weight: float,
     tv_weight: float,
     gains: Optional[str],
+    scenario_set: str,
+    noise_seeds: Optional[str],
+    no_constraints: bool,
     params: Optional[Path],
     quiet: bool,
     out: Path,
@@ -78,10 +87,21 @@ def tune(
         raise UserError(f"--gains: {exc}") from None
     dur = option_value(parse_time_option, "--duration", duration) if duration else 10.0
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
-    problem = make_problem(
-        controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
-        tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"), daq=file.get("daq"),
-    )
+    try:
+        seeds = tuple(int(w) for w in noise_seeds.split(",")) if noise_seeds else ()
+    except ValueError:
+        raise UserError(f"--noise-seeds: must be integers separated by commas (got {noise_seeds!r})") from None
+    from ehservo.optimize.tuning.problem import SCENARIO_SETS
+
+    scen = SCENARIO_SETS[scenario_set](dur) if scenario_set != "paper" else None
+    try:
+        problem = make_problem(
+            controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
+            tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"), daq=file.get("daq"),
+            scenarios=scen, noise_seeds=seeds, constraints=() if no_constraints else None,
+        )
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     problem.default_controller()  # invalid fixed gains fail here, before the run
 
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
@@ -94,6 +114,12 @@ def tune(
         words += ["--tv-weight", repr(tv_weight)]
     if gains:
         words += ["--gains", gains]
+    if scenario_set != "paper":
+        words += ["--scenarios", scenario_set]
+    if noise_seeds:
+        words += ["--noise-seeds", noise_seeds]
+    if no_constraints:
+        words.append("--no-constraints")
     if params is not None:
         words += ["--params", str(params)]
     command = shlex.join(words)
@@ -130,6 +156,15 @@ def tune(
                f"{index} cost {result.cost:.6g} {unit} (hand-set defaults {default_cost:.6g}), "
                f"{result.nfev} candidates in {result.wall_time:.1f} s")
     click.echo(f"gains: {shown}")
+    import tomllib
+
+    record = tomllib.loads(files[0].read_text(encoding="utf-8"))["tuning"]
+    for con in record["constraints"]:
+        state = "active" if con["active"] else ("satisfied" if con["satisfied"] else "VIOLATED")
+        click.echo(f"constraint {con['name']}: {con['description']}: {state} (margin {con['margin']:.3g})")
+    if record["on_bound"]:
+        click.echo("on a bound of the search box: "
+                   + ", ".join(f"{k} ({v})" for k, v in record["on_bound"].items()))
     click.echo(f"wrote {', '.join(str(p) for p in files)}")
     if plant != "linear3":
         click.echo(f"run it with: ehservo simulate --params {files[0]} --plant {plant}")

@@ -64,17 +64,17 @@ def hydraulic_poles(lam: float, zeta: float, model: SystemParameters) -> list[co
 
 
 #: The DSVSC search space (module docstring).
-DSVSC_PARAMETERS: tuple[Parameter, ...] = (
-    Parameter("lam", 0.5, 200.0),                 # real base pole -lam [1/s]
-    Parameter("zeta", 0.05, 0.95, "linear"),      # damping of the base hydraulic pair
-    Parameter("lam_fast", 0.5, 500.0),            # real pole of the p = 1 law [1/s]
-    Parameter("zeta_fast", 0.05, 0.95, "linear"),  # damping of its hydraulic pair
-    Parameter("Q2", 1e-6, 1.0),                   # Q = diag(1, Q2, Q3)
-    Parameter("Q3", 1e-10, 1e-2),
-    Parameter("q", 1e-3, 1e3),                    # weight of p in V
-    Parameter("mu", 0.005, 0.9),                  # anti-windup width of r
-    Parameter("mu0", 0.005, 0.99),                # r inside (alpha, beta)
-    Parameter("P", 0.05, 20.0),                   # |p| <= P
+DSVSC_PARAMETERS: tuple[Parameter, ...] = (   # boxes wide enough that no tuned value sits on a bound
+    Parameter("lam", 0.01, 2000.0),               # real base pole -lam [1/s]
+    Parameter("zeta", 0.01, 0.99, "linear"),      # damping of the base hydraulic pair
+    Parameter("lam_fast", 0.01, 5000.0),          # real pole of the p = 1 law [1/s]
+    Parameter("zeta_fast", 0.01, 0.99, "linear"),  # damping of its hydraulic pair
+    Parameter("Q2", 1e-9, 1e3),                   # Q = diag(1, Q2, Q3)
+    Parameter("Q3", 1e-14, 1.0),
+    Parameter("q", 1e-6, 1e5),                    # weight of p in V
+    Parameter("mu", 0.001, 0.99),                 # anti-windup width of r
+    Parameter("mu0", 0.001, 0.999),               # r inside (alpha, beta)
+    Parameter("P", 0.01, 1e3),                    # |p| <= P
 )
 
 #: DSVSC gains that pass through the pole parametrisation unchanged (and may be fixed)

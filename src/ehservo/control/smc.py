@@ -137,8 +137,8 @@ class SMC(Controller):
     signal_units: ClassVar[tuple[str, ...]] = ("V", "V", "V")
     n_state: ClassVar[int] = 0
     search_space: ClassVar[SearchSpace] = SearchSpace((  # docs/tuning.md; phi only with a boundary layer
-        Parameter("c1", 1e2, 1e5), Parameter("c2", 10.0, 1e3), Parameter("eps", 1.0, 1e6),
-        Parameter("k", 1.0, 3e3), Parameter("phi", 0.1, 1e4)), unless=(("phi", "switching", "sign"),))
+        Parameter("c1", 10.0, 1e7), Parameter("c2", 1.0, 1e4), Parameter("eps", 1.0, 1e8),
+        Parameter("k", 0.1, 1e4), Parameter("phi", 0.01, 1e5)), unless=(("phi", "switching", "sign"),))
     kernel: ClassVar[str] = "smc_step"
 
     def __post_init__(self) -> None:

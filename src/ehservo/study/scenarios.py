@@ -66,16 +66,20 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 from ehservo.analysis.select import reference_kind
-from ehservo.analysis.vocabulary import METRICS, MetricDef
-from ehservo.sim.daq import Daq
-from ehservo.sim.estimators import ESTIMATORS, Estimator, make_estimator
-from ehservo.model.base import Plant
-from ehservo.model.registry import PLANTS, make_plant, plant_from_dict
-from ehservo.sim.signals import Reference, parse_reference
+from ehservo.analysis.vocabulary import METRICS
 from ehservo.core.units import parse_quantity
+from ehservo.model.base import Plant
+from ehservo.model.registry import PLANTS
+from ehservo.sim.daq import Daq
+from ehservo.sim.estimators import Estimator
+from ehservo.sim.signals import Reference, parse_reference
+from ehservo.study._parse import (TABLE_KEYS, _Ctx, _daq, _entries, _estimator, _gains, _identifier, _labels,
+                                  _number, _paper_values, _plant, _seeds, _string, _table, _time, _u_limit,
+                                  _unknown)
+from ehservo.study.tuned import TunedEntry, load_tuned, packaged_tuned_path, write_tuned
 
 __all__ = [
     "FORMAT",
@@ -87,7 +91,7 @@ __all__ = [
     "load_scenarios",
     "parse_scenarios",
     "packaged_scenarios_path",
-    "TunedEntry",
+    "TunedEntry",       # re-exported from ehservo.study.tuned
     "load_tuned",
     "write_tuned",
     "packaged_tuned_path",
@@ -97,17 +101,6 @@ __all__ = [
 FORMAT = 1
 
 _STUDIES = ("simulation", "bench")
-
-
-# --------------------------------------------------------------------------- metric vocabulary
-# (ehservo.analysis.vocabulary.METRICS): the keys a scenario file may give the paper's values under
-_PAPER_KEYS: Mapping[str, MetricDef] = MappingProxyType(
-    {m.paper_key: m for m in METRICS.values() if m.paper_key is not None}
-)
-# a table may name a metric by its JSON key or by its paper key
-_TABLE_KEYS: Mapping[str, str] = MappingProxyType(
-    {**{k: k for k in METRICS}, **{m.paper_key: m.key for m in METRICS.values() if m.paper_key}}
-)
 
 
 # --------------------------------------------------------------------------- data model
@@ -165,9 +158,16 @@ class Case:
     daq : Daq or None
         Data-acquisition path (``None``: the plant's default).
     seed : int
-        Seed of the sensor noise.
+        Seed of the sensor noise of the recorded run (the first of ``seeds``).
     band : float
         Settling band as a fraction of the step (the paper's Delta = 0.05).
+    u_limit : float or None
+        The loop's actuator clamp [V]: ``None`` the design model's ``u0`` (the
+        file's ``"10V"`` on Table 1), ``inf`` none (``u_limit = "none"``, the
+        paper's simulation regime).
+    seeds : tuple of int
+        Every sensor-noise seed the case runs with (claims on noisy cases are
+        checked on each); ``(seed,)`` unless the file gives ``seeds``.
     """
 
     id: str
@@ -187,6 +187,19 @@ class Case:
     daq: Daq | None = None
     seed: int = 0
     band: float = 0.05
+    u_limit: float | None = None
+    seeds: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.seeds:
+            object.__setattr__(self, "seeds", (int(self.seed),))
+
+    @property
+    def regime(self) -> str:
+        """``"u <= 10 V"`` or ``"no limit"``: the actuator regime, for labels."""
+        if self.u_limit is None:
+            return f"|u| <= {self.plant.params.u0:g} V"
+        return "no limit" if math.isinf(self.u_limit) else f"|u| <= {self.u_limit:g} V"
 
     @property
     def kind(self) -> str:
@@ -291,16 +304,7 @@ class ScenarioSet:
 
 
 # --------------------------------------------------------------------------- loading
-class _Ctx:
-    """Error context: the file name, for ``FILE: KEY: PROBLEM`` messages."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def error(self, key: str, problem: str) -> ValueError:
-        return ValueError(f"{self.source}: {key}: {' '.join(str(problem).split())}")
-
-
+# --------------------------------------------------------------------------- loading
 def packaged_scenarios_path() -> Path:
     """Path of the packaged ``paper.toml``."""
     return Path(str(resources.files("ehservo.study") / "data" / "paper.toml"))
@@ -341,176 +345,11 @@ def load_scenarios(path: str | Path | None = None) -> ScenarioSet:
 
 _TOP_KEYS = ("format", "title", "description", "tuned", "defaults", "controllers", "claims", "case",
              "table")
-_DEFAULT_KEYS = ("duration", "ts", "controllers", "seed", "band", "plant", "estimator", "daq")
+_DEFAULT_KEYS = ("duration", "ts", "controllers", "seed", "band", "plant", "estimator", "daq",
+                 "u_limit", "seeds")
 _CASE_KEYS = ("id", "title", "label", "figure", "study", "plant", "reference", "duration", "ts",
-              "controllers", "gains", "paper", "estimator", "daq", "seed", "band")
+              "controllers", "gains", "paper", "estimator", "daq", "seed", "band", "u_limit", "seeds")
 _TABLE_KEYS_ALLOWED = ("id", "title", "cases", "metrics", "note")
-
-
-def _unknown(ctx: _Ctx, where: str, table: Mapping[str, Any], allowed) -> None:
-    unknown = sorted(set(table) - set(allowed))
-    if unknown:
-        prefix = f"{where}." if where else ""
-        raise ctx.error(f"{prefix}{unknown[0]}", f"unknown key; known keys here: {', '.join(allowed)}")
-
-
-def _table(ctx: _Ctx, key: str, value: Any) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise ctx.error(key, f"must be a table (got {type(value).__name__})")
-    return value
-
-
-def _string(ctx: _Ctx, key: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ctx.error(key, f"must be a string (got {value!r})")
-    return value
-
-
-def _entries(ctx, kind: str, raws: list, allowed) -> Iterator[tuple[Mapping, str, str]]:
-    """Check an array of tables ``[[kind]]``: each a table with a unique ``id`` and known keys.
-
-    Yields ``(raw table, id, "kind.id")``.
-    """
-    seen: set[str] = set()
-    for i, raw in enumerate(raws):
-        if not isinstance(raw, Mapping):
-            raise ctx.error(f"{kind}[{i}]", f"must be a table ([[{kind}]])")
-        if "id" not in raw:
-            raise ctx.error(f"{kind}[{i}].id", f"missing; every {kind} needs an id")
-        ident = _identifier(ctx, f"{kind}[{i}].id", raw["id"])
-        where = f"{kind}.{ident}"
-        if ident in seen:
-            raise ctx.error(f"{where}.id", f"duplicate {kind} id")
-        seen.add(ident)
-        _unknown(ctx, where, raw, allowed)
-        yield raw, ident, where
-
-
-def _identifier(ctx: _Ctx, key: str, value: Any) -> str:
-    text = _string(ctx, key, value)
-    if not text or not all(ch.isalnum() or ch in "_-" for ch in text):
-        raise ctx.error(key, f"must be a non-empty name of letters, digits, '_' or '-' (got {text!r})")
-    return text
-
-
-def _time(ctx: _Ctx, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, str):
-        raise ctx.error(key, f"must be a string with a unit, e.g. '10s' or '1ms' (got {value!r})")
-    try:
-        seconds = parse_quantity(value, "time", name=key.rsplit(".", 1)[-1])
-    except ValueError as exc:
-        raise ctx.error(key, str(exc).split(": ", 1)[-1]) from None
-    if not seconds > 0:
-        raise ctx.error(key, f"must be > 0 (got {value!r})")
-    return seconds
-
-
-def _number(ctx: _Ctx, key: str, value: Any, *, low: float | None = None, high: float | None = None,
-            integer: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
-        kind = "an integer" if integer else "a number"
-        raise ctx.error(key, f"must be {kind} (got {value!r})")
-    if not math.isfinite(value):
-        raise ctx.error(key, f"must be finite (got {value!r})")
-    if low is not None and not value > low:
-        raise ctx.error(key, f"must be > {low} (got {value!r})")
-    if high is not None and not value < high:
-        raise ctx.error(key, f"must be < {high} (got {value!r})")
-    return value
-
-
-def _labels(ctx: _Ctx, key: str, value: Any) -> tuple[str, ...]:
-    if not isinstance(value, list) or not value:
-        raise ctx.error(key, f"must be a non-empty list of controller labels (got {value!r})")
-    labels = tuple(_identifier(ctx, f"{key}[{i}]", v) for i, v in enumerate(value))
-    if len(set(labels)) != len(labels):
-        raise ctx.error(key, f"names a controller twice ({', '.join(labels)})")
-    return labels
-
-
-def _plant(ctx: _Ctx, key: str, value: Any) -> Plant:
-    if isinstance(value, str):
-        if value not in PLANTS:
-            raise ctx.error(key, f"unknown plant {value!r}; known: {', '.join(sorted(PLANTS))}")
-        return make_plant(value)
-    table = _table(ctx, key, value)
-    if "kind" not in table:
-        raise ctx.error(f"{key}.kind", f"missing; one of {', '.join(sorted(PLANTS))}")
-    if table["kind"] not in PLANTS:
-        raise ctx.error(f"{key}.kind", f"unknown plant {table['kind']!r}; known: {', '.join(sorted(PLANTS))}")
-    try:
-        return plant_from_dict(dict(table), source=key)
-    except (TypeError, ValueError) as exc:  # the message already starts with the key
-        raise ValueError(f"{ctx.source}: {' '.join(str(exc).split())}") from None
-
-
-def _estimator(ctx: _Ctx, key: str, value: Any) -> Estimator:
-    if isinstance(value, str):
-        kind, options = value, {}
-    else:
-        table = _table(ctx, key, value)
-        _unknown(ctx, key, table, ("kind", "options"))
-        kind = table.get("kind")
-        options = _table(ctx, f"{key}.options", table.get("options", {}))
-    if kind not in ESTIMATORS:
-        raise ctx.error(key, f"unknown estimator {kind!r}; known: {', '.join(sorted(ESTIMATORS))}")
-    try:
-        return make_estimator(kind, dict(options))
-    except (TypeError, ValueError) as exc:
-        raise ctx.error(key, str(exc)) from None
-
-
-def _daq(ctx: _Ctx, key: str, value: Any) -> Daq:
-    if value == "ideal":
-        return Daq()
-    if value == "bench":
-        return Daq.bench()
-    if isinstance(value, str):
-        raise ctx.error(key, f"must be 'ideal', 'bench' or a table of Daq fields (got {value!r})")
-    table = _table(ctx, key, value)
-    try:
-        return Daq.from_dict(dict(table), source=key)
-    except (TypeError, ValueError) as exc:
-        text = str(exc)
-        raise (ValueError(f"{ctx.source}: {text}") if text.startswith(key) else ctx.error(key, text)) from None
-
-
-def _paper_values(ctx: _Ctx, key: str, value: Any, reference: Reference) -> dict[str, float]:
-    table = _table(ctx, key, value)
-    kind = reference_kind(reference) or "step"
-    out: dict[str, float] = {}
-    for name, raw in table.items():
-        where = f"{key}.{name}"
-        metric = _PAPER_KEYS.get(name)
-        if metric is None:
-            raise ctx.error(where, f"unknown metric; known: {', '.join(_PAPER_KEYS)}")
-        if metric.applies not in ("any", kind):
-            raise ctx.error(where, f"is a {metric.applies} metric, but the case's reference is a {kind}")
-        if metric.quantity is None:
-            out[metric.key] = float(_number(ctx, where, raw))
-            continue
-        if not isinstance(raw, str):
-            unit = _EXAMPLE_UNIT.get(metric.quantity, "")
-            raise ctx.error(where, f"needs a unit: write it as a string such as '{raw!r}{unit}' (got {raw!r})")
-        try:
-            si = parse_quantity(raw, metric.quantity, name=name)
-        except ValueError as exc:
-            raise ctx.error(where, str(exc).split(": ", 1)[-1]) from None
-        out[metric.key] = si * metric.to_json
-    return out
-
-
-_EXAMPLE_UNIT = {"length": "mm", "time": "s", "angle": "deg", "voltage": "V"}
-
-
-def _gains(ctx: _Ctx, key: str, value: Any) -> dict[str, Any]:
-    table = _table(ctx, key, value)
-    out: dict[str, Any] = {}
-    for name, raw in table.items():
-        if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
-            raise ctx.error(f"{key}.{name}", f"must be a number or a string (got {raw!r})")
-        out[name] = raw
-    return out
 
 
 def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
@@ -533,8 +372,6 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
     ValueError
         ``SOURCE: KEY: PROBLEM`` (see :func:`load_scenarios`).
     """
-    from ehservo.control import CONTROLLERS
-
     ctx = _Ctx(source)
     _unknown(ctx, "", data, _TOP_KEYS)
     if "format" not in data:
@@ -543,22 +380,62 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
         raise ctx.error("format", f"unsupported format {data['format']!r}; this ehservo reads {FORMAT}")
     title = _string(ctx, "title", data.get("title", "ehservo scenarios"))
     description = _string(ctx, "description", data.get("description", ""))
-    tuned = _string(ctx, "tuned", data.get("tuned", "package"))
-    if tuned not in ("package", "none"):
-        tuned_path = Path(tuned)
-        if not tuned_path.is_absolute() and base_dir is not None:
-            tuned_path = base_dir / tuned_path
-        if not tuned_path.is_file():
-            raise ctx.error("tuned", f"no such file {str(tuned_path)!r}; use 'package', 'none' or a path")
-        tuned = str(tuned_path)
+    tuned = _parse_tuned_source(ctx, data.get("tuned", "package"), base_dir)
+    defaults = _parse_defaults(ctx, _table(ctx, "defaults", data.get("defaults", {})))
+    specs = _parse_controllers(ctx, _table(ctx, "controllers", data.get("controllers", {})))
+    raw_cases = data.get("case")
+    if raw_cases is None:
+        raise ctx.error("case", "missing; declare at least one [[case]]")
+    if not isinstance(raw_cases, list) or not raw_cases:
+        raise ctx.error("case", "must be an array of tables [[case]] with at least one entry")
+    cases = [_parse_case(ctx, raw, cid, where, defaults, specs)
+             for raw, cid, where in _entries(ctx, "case", raw_cases, _CASE_KEYS)]
+    tables = _parse_tables(ctx, data.get("table", []), {case.id for case in cases})
+    claims = _parse_claims(ctx, _table(ctx, "claims", data.get("claims", {})))
+    used = {label for c in cases for label in c.controllers}
+    return ScenarioSet(
+        source=source, title=title, description=description, tuned=tuned,
+        controllers=MappingProxyType({k: v for k, v in specs.items() if k in used}),
+        cases=tuple(cases), tables=tuple(tables), claims=claims, text=text,
+    )
 
-    defaults = _table(ctx, "defaults", data.get("defaults", {}))
+
+def _parse_tuned_source(ctx: _Ctx, value: Any, base_dir: Path | None) -> str:
+    tuned = _string(ctx, "tuned", value)
+    if tuned in ("package", "none"):
+        return tuned
+    tuned_path = Path(tuned)
+    if not tuned_path.is_absolute() and base_dir is not None:
+        tuned_path = base_dir / tuned_path
+    if not tuned_path.is_file():
+        raise ctx.error("tuned", f"no such file {str(tuned_path)!r}; use 'package', 'none' or a path")
+    return str(tuned_path)
+
+
+def _parse_defaults(ctx: _Ctx, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[defaults]`` table, checked; the values a case inherits (raw plant, estimator, daq)."""
     _unknown(ctx, "defaults", defaults, _DEFAULT_KEYS)
+    out: dict[str, Any] = {
+        "controllers": (_labels(ctx, "defaults.controllers", defaults["controllers"])
+                        if "controllers" in defaults else ("smc", "dsvsc")),
+        "duration": _time(ctx, "defaults.duration", defaults["duration"]) if "duration" in defaults else 10.0,
+        "ts": _time(ctx, "defaults.ts", defaults["ts"]) if "ts" in defaults else 1e-3,
+        "seed": int(_number(ctx, "defaults.seed", defaults["seed"], integer=True)) if "seed" in defaults else 0,
+        "band": _number(ctx, "defaults.band", defaults["band"], low=0.0, high=1.0) if "band" in defaults else 0.05,
+        "u_limit": _u_limit(ctx, "defaults.u_limit", defaults["u_limit"]) if "u_limit" in defaults else None,
+        "seeds": _seeds(ctx, "defaults.seeds", defaults["seeds"]) if "seeds" in defaults else None,
+    }
+    for name in ("plant", "estimator", "daq"):
+        out[name] = defaults.get(name)
+    return out
 
-    # controllers: label -> spec
-    ctrl_table = _table(ctx, "controllers", data.get("controllers", {}))
+
+def _parse_controllers(ctx: _Ctx, table: Mapping[str, Any]) -> dict[str, ControllerSpec]:
+    """``[controllers.LABEL]``: label -> kind and gain overrides."""
+    from ehservo.control import CONTROLLERS
+
     specs: dict[str, ControllerSpec] = {}
-    for label, raw in ctrl_table.items():
+    for label, raw in table.items():
         where = f"controllers.{label}"
         _identifier(ctx, where, label)
         body = _table(ctx, where, raw)
@@ -567,90 +444,97 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
         if kind not in CONTROLLERS:
             raise ctx.error(f"{where}.kind", f"unknown controller {kind!r}; known: {', '.join(sorted(CONTROLLERS))}")
         specs[label] = ControllerSpec(label, kind, _gains(ctx, f"{where}.gains", body.get("gains", {})))
+    return specs
 
-    default_controllers = (_labels(ctx, "defaults.controllers", defaults["controllers"])
-                           if "controllers" in defaults else ("smc", "dsvsc"))
-    default_duration = _time(ctx, "defaults.duration", defaults["duration"]) if "duration" in defaults else 10.0
-    default_ts = _time(ctx, "defaults.ts", defaults["ts"]) if "ts" in defaults else 1e-3
-    default_seed = int(_number(ctx, "defaults.seed", defaults["seed"], integer=True)) if "seed" in defaults else 0
-    default_band = (_number(ctx, "defaults.band", defaults["band"], low=0.0, high=1.0)
-                    if "band" in defaults else 0.05)
 
-    raw_cases = data.get("case")
-    if raw_cases is None:
-        raise ctx.error("case", "missing; declare at least one [[case]]")
-    if not isinstance(raw_cases, list) or not raw_cases:
-        raise ctx.error("case", "must be an array of tables [[case]] with at least one entry")
-    cases: list[Case] = []
-    for raw, cid, where in _entries(ctx, "case", raw_cases, _CASE_KEYS):
+def _case_controllers(ctx: _Ctx, where: str, raw: Mapping[str, Any], defaults: Mapping[str, Any],
+                      specs: dict[str, ControllerSpec]) -> tuple[str, ...]:
+    """The case's controller labels; a bare registry name becomes a spec of that kind."""
+    from ehservo.control import CONTROLLERS
 
-        def pick(name: str, _raw=raw):
-            return _raw[name] if name in _raw else defaults.get(name)
+    controllers = (_labels(ctx, f"{where}.controllers", raw["controllers"]) if "controllers" in raw
+                   else defaults["controllers"])
+    for label in controllers:
+        if label not in specs:
+            if label not in CONTROLLERS:
+                raise ctx.error(f"{where}.controllers", f"unknown controller {label!r}: declare "
+                                f"[controllers.{label}] with a kind, or use one of "
+                                f"{', '.join(sorted(CONTROLLERS))}")
+            specs[label] = ControllerSpec(label, label, {})
+    return controllers
 
-        if pick("plant") is None:
-            raise ctx.error(f"{where}.plant", f"missing; one of {', '.join(sorted(PLANTS))}")
-        plant = _plant(ctx, f"{where}.plant", pick("plant"))
-        if "reference" not in raw:
-            raise ctx.error(f"{where}.reference", "missing; e.g. 'sine:amp=20mm,omega=0.4pi'")
-        ref_text = _string(ctx, f"{where}.reference", raw["reference"])
-        try:
-            reference = parse_reference(ref_text)
-        except ValueError as exc:
-            raise ctx.error(f"{where}.reference", str(exc)) from None
-        duration = _time(ctx, f"{where}.duration", raw["duration"]) if "duration" in raw else default_duration
-        ts = _time(ctx, f"{where}.ts", raw["ts"]) if "ts" in raw else default_ts
-        steps = duration / ts
-        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 2:
-            raise ctx.error(f"{where}.ts", f"{ts!r} s does not divide the duration {duration!r} s into whole periods")
-        if reference.kind != "sine" and not reference.at < duration:
-            raise ctx.error(f"{where}.reference", f"the step at {reference.at!r} s is not inside the run of "
-                                                  f"{duration!r} s")
-        study = raw.get("study", "bench" if plant.name == "bench" else "simulation")
-        if study not in _STUDIES:
-            raise ctx.error(f"{where}.study", f"must be one of {', '.join(_STUDIES)} (got {study!r})")
-        controllers = (_labels(ctx, f"{where}.controllers", raw["controllers"]) if "controllers" in raw
-                       else default_controllers)
-        for label in controllers:
-            if label not in specs:
-                if label not in CONTROLLERS:
-                    raise ctx.error(f"{where}.controllers", f"unknown controller {label!r}: declare "
-                                    f"[controllers.{label}] with a kind, or use one of "
-                                    f"{', '.join(sorted(CONTROLLERS))}")
-                specs[label] = ControllerSpec(label, label, {})
-        gains_table = _table(ctx, f"{where}.gains", raw.get("gains", {}))
-        gains: dict[str, dict[str, Any]] = {}
-        for label, g in gains_table.items():
-            if label not in controllers:
-                raise ctx.error(f"{where}.gains.{label}", f"not a controller of this case "
-                                                          f"({', '.join(controllers)})")
-            gains[label] = _gains(ctx, f"{where}.gains.{label}", g)
-        paper_table = _table(ctx, f"{where}.paper", raw.get("paper", {}))
-        paper: dict[str, dict[str, float]] = {}
-        for label, values in paper_table.items():
-            if label not in controllers:
-                raise ctx.error(f"{where}.paper.{label}", f"not a controller of this case "
-                                                          f"({', '.join(controllers)})")
-            paper[label] = _paper_values(ctx, f"{where}.paper.{label}", values, reference)
-        estimator = (_estimator(ctx, f"{where}.estimator", pick("estimator"))
-                     if pick("estimator") is not None else None)
-        daq = _daq(ctx, f"{where}.daq", pick("daq")) if pick("daq") is not None else None
-        seed = int(_number(ctx, f"{where}.seed", raw["seed"], integer=True)) if "seed" in raw else default_seed
-        band = _number(ctx, f"{where}.band", raw["band"], low=0.0, high=1.0) if "band" in raw else default_band
-        cases.append(Case(
-            id=cid,
-            title=_string(ctx, f"{where}.title", raw.get("title", f"{cid}: {ref_text} on {plant.name}")),
-            label=_string(ctx, f"{where}.label", raw.get("label", cid)),
-            figure=_string(ctx, f"{where}.figure", raw.get("figure", "")),
-            study=study, plant=plant, reference=reference, reference_text=ref_text,
-            duration=float(duration), ts=float(ts), controllers=controllers,
-            gains=MappingProxyType(gains), paper=MappingProxyType(paper),
-            estimator=estimator, daq=daq, seed=seed, band=float(band),
-        ))
 
-    raw_tables = data.get("table", [])
+def _per_label(ctx: _Ctx, where: str, table: Mapping[str, Any], controllers: tuple[str, ...],
+               parse) -> dict[str, Any]:
+    """``[case.gains.LABEL]`` / ``[case.paper.LABEL]``: one entry per controller of the case."""
+    out: dict[str, Any] = {}
+    for label, value in table.items():
+        if label not in controllers:
+            raise ctx.error(f"{where}.{label}", f"not a controller of this case ({', '.join(controllers)})")
+        out[label] = parse(f"{where}.{label}", value)
+    return out
+
+
+def _parse_case(ctx: _Ctx, raw: Mapping[str, Any], cid: str, where: str, defaults: Mapping[str, Any],
+                specs: dict[str, ControllerSpec]) -> Case:
+    """One ``[[case]]``: plant, reference, timing, regime, controllers, gains, the paper's values."""
+    def pick(name: str):
+        return raw[name] if name in raw else defaults.get(name)
+
+    if pick("plant") is None:
+        raise ctx.error(f"{where}.plant", f"missing; one of {', '.join(sorted(PLANTS))}")
+    plant = _plant(ctx, f"{where}.plant", pick("plant"))
+    if "reference" not in raw:
+        raise ctx.error(f"{where}.reference", "missing; e.g. 'sine:amp=20mm,omega=0.4pi'")
+    ref_text = _string(ctx, f"{where}.reference", raw["reference"])
+    try:
+        reference = parse_reference(ref_text)
+    except ValueError as exc:
+        raise ctx.error(f"{where}.reference", str(exc)) from None
+    duration = _time(ctx, f"{where}.duration", raw["duration"]) if "duration" in raw else defaults["duration"]
+    ts = _time(ctx, f"{where}.ts", raw["ts"]) if "ts" in raw else defaults["ts"]
+    steps = duration / ts
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 2:
+        raise ctx.error(f"{where}.ts", f"{ts!r} s does not divide the duration {duration!r} s into whole periods")
+    if reference.kind != "sine" and not reference.at < duration:
+        raise ctx.error(f"{where}.reference", f"the step at {reference.at!r} s is not inside the run of "
+                                              f"{duration!r} s")
+    study = raw.get("study", "bench" if plant.name == "bench" else "simulation")
+    if study not in _STUDIES:
+        raise ctx.error(f"{where}.study", f"must be one of {', '.join(_STUDIES)} (got {study!r})")
+    controllers = _case_controllers(ctx, where, raw, defaults, specs)
+    gains = _per_label(ctx, f"{where}.gains", _table(ctx, f"{where}.gains", raw.get("gains", {})), controllers,
+                       lambda key, g: _gains(ctx, key, g))
+    paper = _per_label(ctx, f"{where}.paper", _table(ctx, f"{where}.paper", raw.get("paper", {})), controllers,
+                       lambda key, v: _paper_values(ctx, key, v, reference))
+    estimator = (_estimator(ctx, f"{where}.estimator", pick("estimator"))
+                 if pick("estimator") is not None else None)
+    daq = _daq(ctx, f"{where}.daq", pick("daq")) if pick("daq") is not None else None
+    seed = int(_number(ctx, f"{where}.seed", raw["seed"], integer=True)) if "seed" in raw else defaults["seed"]
+    seeds = _seeds(ctx, f"{where}.seeds", raw["seeds"]) if "seeds" in raw else defaults["seeds"]
+    if seeds is not None and "seed" in raw and seeds[0] != seed:
+        raise ctx.error(f"{where}.seeds", f"the first seed is the recorded run's: must be seed = {seed}")
+    if seeds is not None:
+        seed = seeds[0]
+    band = _number(ctx, f"{where}.band", raw["band"], low=0.0, high=1.0) if "band" in raw else defaults["band"]
+    u_limit = _u_limit(ctx, f"{where}.u_limit", raw["u_limit"]) if "u_limit" in raw else defaults["u_limit"]
+    return Case(
+        id=cid,
+        title=_string(ctx, f"{where}.title", raw.get("title", f"{cid}: {ref_text} on {plant.name}")),
+        label=_string(ctx, f"{where}.label", raw.get("label", cid)),
+        figure=_string(ctx, f"{where}.figure", raw.get("figure", "")),
+        study=study, plant=plant, reference=reference, reference_text=ref_text,
+        duration=float(duration), ts=float(ts), controllers=controllers,
+        gains=MappingProxyType(gains), paper=MappingProxyType(paper),
+        estimator=estimator, daq=daq, seed=seed, band=float(band), u_limit=u_limit,
+        seeds=tuple(seeds) if seeds is not None else (seed,),
+    )
+
+
+def _parse_tables(ctx: _Ctx, raw_tables: Any, case_ids: set[str]) -> list[TableSpec]:
+    """``[[table]]``: report tables in the paper's layout."""
     if not isinstance(raw_tables, list):
         raise ctx.error("table", "must be an array of tables [[table]]")
-    case_ids = {case.id for case in cases}
     tables: list[TableSpec] = []
     for raw, tid, where in _entries(ctx, "table", raw_tables, _TABLE_KEYS_ALLOWED):
         for req in ("cases", "metrics"):
@@ -667,154 +551,42 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
             raise ctx.error(f"{where}.metrics", "must be a non-empty list of metric names")
         keys = []
         for j, name in enumerate(tmetrics):
-            if name not in _TABLE_KEYS:
+            if name not in TABLE_KEYS:
                 raise ctx.error(f"{where}.metrics[{j}]", f"unknown metric {name!r}; known: "
                                                         f"{', '.join(METRICS)}")
-            keys.append(_TABLE_KEYS[name])
+            keys.append(TABLE_KEYS[name])
         tables.append(TableSpec(tid, _string(ctx, f"{where}.title", raw.get("title", tid)),
                                 tuple(tcases), tuple(keys), _string(ctx, f"{where}.note", raw.get("note", ""))))
+    return tables
 
-    claims_table = _table(ctx, "claims", data.get("claims", {}))
-    allowed = ("smc", "dsvsc", "phase_unchanged", "time_unchanged", "relative_unchanged", "chatter_index",
+
+_CLAIM_KEYS = ("smc", "dsvsc", "phase_unchanged", "time_unchanged", "relative_unchanged", "chatter_index",
                "chatter_ratio")
-    _unknown(ctx, "claims", claims_table, allowed)
+
+
+def _parse_claims(ctx: _Ctx, table: Mapping[str, Any]) -> ClaimSettings:
+    """``[claims]``: the roles of the paper's SMC and DSVSC and the tolerances."""
+    _unknown(ctx, "claims", table, _CLAIM_KEYS)
     kw: dict[str, Any] = {}
     for role in ("smc", "dsvsc"):
-        if role in claims_table:
-            kw[role] = _identifier(ctx, f"claims.{role}", claims_table[role])
-    if "phase_unchanged" in claims_table:
-        raw = claims_table["phase_unchanged"]
+        if role in table:
+            kw[role] = _identifier(ctx, f"claims.{role}", table[role])
+    if "phase_unchanged" in table:
+        raw = table["phase_unchanged"]
         if not isinstance(raw, str):
             raise ctx.error("claims.phase_unchanged", f"needs a unit, e.g. '0.05deg' (got {raw!r})")
         try:
             kw["phase_unchanged_deg"] = parse_quantity(raw, "angle", name="phase_unchanged") * 180.0 / math.pi
         except ValueError as exc:
             raise ctx.error("claims.phase_unchanged", str(exc).split(": ", 1)[-1]) from None
-    if "time_unchanged" in claims_table:
-        kw["time_unchanged_s"] = _time(ctx, "claims.time_unchanged", claims_table["time_unchanged"])
-    if "relative_unchanged" in claims_table:
-        kw["relative_unchanged"] = float(_number(ctx, "claims.relative_unchanged",
-                                                 claims_table["relative_unchanged"], low=0.0))
-    if "chatter_index" in claims_table:
-        kw["chatter_index"] = float(_number(ctx, "claims.chatter_index", claims_table["chatter_index"],
-                                            low=0.0, high=1.0))
-    if "chatter_ratio" in claims_table:
-        kw["chatter_ratio"] = float(_number(ctx, "claims.chatter_ratio", claims_table["chatter_ratio"],
-                                            low=0.0))
-    claims = ClaimSettings(**kw)
-
-    used = {label for c in cases for label in c.controllers}
-    return ScenarioSet(
-        source=source, title=title, description=description, tuned=tuned,
-        controllers=MappingProxyType({k: v for k, v in specs.items() if k in used}),
-        cases=tuple(cases), tables=tuple(tables), claims=claims, text=text,
-    )
-
-
-# --------------------------------------------------------------------------- tuned gains
-@dataclass(frozen=True)
-class TunedEntry:
-    """Tuned gains of one controller kind and where they came from.
-
-    Attributes
-    ----------
-    kind : str
-        Controller registry name.
-    gains : Mapping
-        The gains (a full or partial set; missing ones keep the defaults).
-    tuning : Mapping
-        The ``[tuning]`` record of ``ehservo tune`` (command, seed, cost ...),
-        empty if unknown.
-    source : str
-        The file the entry was read from.
-    """
-
-    kind: str
-    gains: Mapping[str, Any]
-    tuning: Mapping[str, Any]
-    source: str
-
-
-def packaged_tuned_path() -> Path:
-    """Path of the packaged ``tuned.toml`` (GWO-tuned gains)."""
-    return Path(str(resources.files("ehservo.study") / "data" / "tuned.toml"))
-
-
-def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
-    """Read tuned gains: the packaged multi-controller file, or an ``ehservo tune`` output.
-
-    Two layouts are accepted:
-
-    * one table per controller kind (the packaged ``data/tuned.toml``)::
-
-          [smc]
-          kind = "smc"
-          gains = { c1 = ..., ... }
-          [smc.tuning]            # the [tuning] record of `ehservo tune`
-          command = "ehservo tune --controller smc ..."
-
-    * the ``tuned.toml`` written by ``ehservo tune`` (``[controller]`` kind and
-      gains, ``[tuning]``; its ``[plant]``, ``[estimator]`` and ``[daq]`` tables
-      are ignored here: the scenario file decides what is simulated).
-
-    Parameters
-    ----------
-    path : str or Path, optional
-        Default: the packaged file (a missing packaged file gives ``{}``).
-
-    Returns
-    -------
-    dict
-        kind -> :class:`TunedEntry`.
-
-    Raises
-    ------
-    ValueError
-        ``FILE: KEY: PROBLEM`` for malformed files or unknown controllers.
-    """
-    from ehservo.control import CONTROLLERS
-
-    if path is None:
-        path = packaged_tuned_path()
-        if not path.is_file():
-            return {}
-    path = Path(path)
-    ctx = _Ctx(str(path))
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    if "controller" in data and isinstance(data["controller"], Mapping) and "kind" in data["controller"]:
-        _unknown(ctx, "", data, ("controller", "tuning", "plant", "estimator", "daq"))
-        items = {"controller": {**data["controller"], "tuning": data.get("tuning", {})}}
-    else:
-        items = data
-    out: dict[str, TunedEntry] = {}
-    for name, body in items.items():
-        body = _table(ctx, name, body)
-        _unknown(ctx, name, body, ("kind", "gains", "tuning"))
-        if "kind" not in body:
-            raise ctx.error(f"{name}.kind", "missing")
-        kind = _string(ctx, f"{name}.kind", body["kind"])
-        if kind not in CONTROLLERS:
-            raise ctx.error(f"{name}.kind", f"unknown controller {kind!r}; known: {', '.join(sorted(CONTROLLERS))}")
-        if kind in out:
-            raise ctx.error(f"{name}.kind", f"controller {kind!r} appears twice")
-        gains = _gains(ctx, f"{name}.gains", body.get("gains", {}))
-        tuning = dict(_table(ctx, f"{name}.tuning", body.get("tuning", {})))
-        out[kind] = TunedEntry(kind, MappingProxyType(gains), MappingProxyType(tuning), str(path))
-    return out
-
-
-def write_tuned(entries: Mapping[str, TunedEntry], path: str | Path, *, header: str = "") -> Path:
-    """Write tuned gains in the multi-controller layout that :func:`load_tuned` reads."""
-    import tomli_w
-
-    data = {kind: {"kind": e.kind, "gains": dict(e.gains), **({"tuning": dict(e.tuning)} if e.tuning else {})}
-            for kind, e in entries.items()}
-    text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    path = Path(path)
-    path.write_text(text + tomli_w.dumps(data), encoding="utf-8")
-    return path
+    if "time_unchanged" in table:
+        kw["time_unchanged_s"] = _time(ctx, "claims.time_unchanged", table["time_unchanged"])
+    if "relative_unchanged" in table:
+        kw["relative_unchanged"] = float(_number(ctx, "claims.relative_unchanged", table["relative_unchanged"],
+                                                 low=0.0))
+    if "chatter_index" in table:
+        kw["chatter_index"] = float(_number(ctx, "claims.chatter_index", table["chatter_index"], low=0.0,
+                                            high=1.0))
+    if "chatter_ratio" in table:
+        kw["chatter_ratio"] = float(_number(ctx, "claims.chatter_ratio", table["chatter_ratio"], low=0.0))
+    return ClaimSettings(**kw)

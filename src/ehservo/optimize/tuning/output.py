@@ -66,7 +66,10 @@ def write_tuned_toml(result: TuningResult, path: str | Path, *, command: str = "
     Tables: ``[controller]`` (kind, gains), ``[plant]`` when the plant's
     parameters differ from Table 1, ``[estimator]`` / ``[daq]`` when the problem
     set them explicitly, and ``[tuning]`` (ignored by the reader): command,
-    method, seed, cost, index, budget, scenarios, date (UTC, ISO 8601).
+    method, seed, cost, index, budget, scenarios, noise seeds, date (UTC, ISO
+    8601), the search box (``bounds``), the tuned ``point``, the parameters that
+    sit on a bound (``on_bound``) and the constraint report (``constraints``:
+    name, limit, margin, whether active at the optimum).
     """
     import tomli_w
 
@@ -104,6 +107,11 @@ def write_tuned_toml(result: TuningResult, path: str | Path, *, command: str = "
     }
     if result.seed is not None:
         tuning["seed"] = result.seed
+    tuning["noise_seeds"] = list(problem.seeds)
+    tuning["bounds"] = {p.name: [p.low, p.high] for p in problem.parameters}
+    tuning["point"] = {p.name: float(v) for p, v in zip(problem.parameters, result.x)}
+    tuning["on_bound"] = problem.on_bound(result.x)  # {} when no tuned parameter sits on a bound
+    tuning["constraints"] = [{k: _toml_value(v) for k, v in c.items()} for c in problem.constraint_report(result.x)]
     data["tuning"] = tuning
     path = Path(path)
     path.write_text(tomli_w.dumps(data), encoding="utf-8")

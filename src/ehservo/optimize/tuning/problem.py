@@ -25,6 +25,13 @@ For a candidate ``x`` and scenarios ``s`` with weights ``w_s``::
 * ``w_os`` [s for IAE] and ``w_tv`` [m s / V for IAE] are the optional weights
   ``overshoot_weight`` and ``tv_weight`` (default 0: the pure error index).
 
+Constraints (:mod:`ehservo.optimize.tuning.constraints`) are feasibility, not
+weights: a candidate that violates one costs ``penalty * (1/2 + v / (2 (1 + v)))``
+with ``v`` the summed relative violation, i.e. between half the penalty and the
+penalty, above every feasible cost and graded so that the pack is drawn back
+towards the feasible region. With several ``noise_seeds`` every scenario is run
+once per seed and its term is the mean over the seeds.
+
 Infeasible candidates get the finite ``penalty`` (default 1e3, far above any
 cost a run can reach: the actuator limit bounds the speed of the cylinder to
 ``Kv u0 / Kf``, about 0.23 m/s on Table 1, so a 10 s IAE stays below 12 m s)
@@ -51,6 +58,7 @@ from ehservo.analysis import metrics as _metrics
 from ehservo.analysis.select import reference_kind
 from ehservo.control import CONTROLLERS, Controller
 from ehservo.control.space import Parameter, class_defaults
+from ehservo.optimize.tuning.constraints import Constraint, clamp_fraction, default_constraints
 from ehservo.core.checks import check_finite
 from ehservo.model.base import Plant
 from ehservo.model.linear import Linear3Plant
@@ -67,6 +75,8 @@ __all__ = [
     "TuningProblem",
     "paper_scenarios",
     "validation_scenarios",
+    "holdout_scenarios",
+    "SCENARIO_SETS",
     "tunable_controllers",
     "make_problem",
 ]
@@ -143,6 +153,24 @@ def validation_scenarios(duration: float = 10.0) -> tuple[Scenario, Scenario]:
     )
 
 
+def holdout_scenarios() -> tuple[Scenario, Scenario]:
+    """Tuning scenarios that are none of the paper's cases (out-of-sample evaluation).
+
+    A 25 mm step at 0.5 s (3 s run) and a 25 mm / 0.5 pi rad/s sine (4 s, one
+    period): the paper's cases are 20 and 30 mm steps and 20 and 30 mm sines at
+    0.2 pi and 0.4 pi rad/s, so every case of the report is outside the tuning set.
+    """
+    return (
+        Scenario(Step(0.025, at=0.5), duration=3.0, name="step 25 mm"),
+        Scenario(Sine(amplitude=0.025, omega=0.5 * math.pi), duration=4.0, name="sine 25 mm 0.5pi rad/s"),
+    )
+
+
+#: named scenario sets of ``ehservo tune --scenarios``
+SCENARIO_SETS: dict[str, Callable[..., tuple[Scenario, ...]]] = {
+    "paper": paper_scenarios, "holdout": lambda duration=None: holdout_scenarios()}
+
+
 @dataclass(frozen=True)
 class CostBreakdown:
     """The cost of a batch of candidates, term by term.
@@ -162,6 +190,13 @@ class CostBreakdown:
         Closed-loop runs executed (feasible candidates times scenarios).
     sim_time : float
         Wall time spent inside ``simulate_batch`` [s].
+    margins : dict of str to ndarray, shape (n,)
+        Per constraint name: the relative margin of each candidate (>= 0:
+        satisfied; the smallest over the runs for run constraints; NaN where not
+        evaluated).
+    violated : ndarray of bool, shape (n,)
+        Feasible candidates that violate a constraint (cost between
+        ``penalty / 2`` and ``penalty``).
     """
 
     total: NDArray[np.float64]
@@ -172,6 +207,8 @@ class CostBreakdown:
     failed: NDArray[np.bool_]
     n_runs: int
     sim_time: float
+    margins: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    violated: NDArray[np.bool_] | None = None
 
     @property
     def penalised(self) -> NDArray[np.bool_]:
@@ -230,6 +267,14 @@ class TuningProblem:
         random numbers: candidates see the same noise, results are repeatable).
     penalty : float
         Cost of an infeasible candidate, finite and > 0.
+    constraints : sequence of Constraint
+        Feasibility conditions (:mod:`ehservo.optimize.tuning.constraints`);
+        :func:`make_problem` gives each controller its defaults.
+    noise_seeds : sequence of int
+        Several sensor-noise seeds: each scenario runs once per seed and its term
+        is the mean (default: ``noise_seed`` alone).
+    u_limit : float, optional
+        The loop's actuator clamp [V] (default the design model's ``u0``).
     """
 
     controller: str
@@ -248,6 +293,9 @@ class TuningProblem:
     substeps: int | None = None
     noise_seed: int = 0
     penalty: float = 1e3
+    constraints: tuple[Constraint, ...] = ()
+    noise_seeds: tuple[int, ...] = ()
+    u_limit: float | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -294,6 +342,19 @@ class TuningProblem:
         if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, (int, np.integer)) \
                 or self.noise_seed < 0:
             raise ValueError(f"noise_seed: must be an int >= 0 (got {self.noise_seed!r})")
+        seeds = tuple(int(x) for x in self.noise_seeds)
+        if any(x < 0 for x in seeds) or len(set(seeds)) != len(seeds):
+            raise ValueError(f"noise_seeds: must be distinct ints >= 0 (got {self.noise_seeds!r})")
+        object.__setattr__(self, "noise_seeds", seeds)
+        cons = tuple(self.constraints)
+        if not all(isinstance(c, Constraint) for c in cons):
+            raise ValueError("constraints: need ehservo.optimize.tuning.constraints.Constraint objects")
+        object.__setattr__(self, "constraints", cons)
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """The sensor-noise seeds every scenario runs with."""
+        return self.noise_seeds or (int(self.noise_seed),)
 
     # ----------------------------------------------------------------- the vector
     @property
@@ -362,7 +423,7 @@ class TuningProblem:
             return False
         return True
 
-    def _simulate(self, scen: Scenario, pool: "_Pool", estimator, daq):
+    def _simulate(self, scen: Scenario, pool: "_Pool", estimator, daq, seed: int):
         """``simulate_batch`` of the pool's valid controllers on one scenario (``None`` if none).
 
         Designs are checked lazily: the batch is packed by simulate_batch; only if
@@ -377,7 +438,7 @@ class TuningProblem:
                 batch = simulate_batch(
                     self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
                     substeps=self.substeps, estimator=estimator, daq=daq, model=self.model,
-                    rng=int(self.noise_seed), log=False,
+                    rng=int(seed), log=False, u_limit=self.u_limit,
                 )
             except _INFEASIBLE_ERRORS:
                 if pool.checked:
@@ -387,22 +448,53 @@ class TuningProblem:
             return batch, time.perf_counter() - t0
         return None, 0.0
 
+    def design_margins(self, controllers: Sequence[Controller | None]) -> dict[str, NDArray[np.float64]]:
+        """Relative margins of the design constraints of each controller (NaN where ``None`` or invalid)."""
+        model = self.design_model
+        out: dict[str, NDArray[np.float64]] = {}
+        for con in self.constraints:
+            if con.stage != "design":
+                continue
+            m = np.full(len(controllers), np.nan)
+            for i, c in enumerate(controllers):
+                if c is None:
+                    continue
+                try:
+                    m[i] = con.margin(con.value(c, model))
+                except _INFEASIBLE_ERRORS:
+                    pass
+            out[con.name] = m
+        return out
+
+    def _u_limit(self) -> float:
+        return self.u_limit if self.u_limit is not None else self.design_model.u0
+
     def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True) -> CostBreakdown:
         """Cost of given controller objects (``None`` = infeasible), term by term.
 
-        Every feasible controller is simulated on each scenario in one
-        ``simulate_batch`` call per scenario. With ``all_terms=False`` (the
-        optimizers' fast path) the overshoot and total-variation terms are only
+        Design constraints are checked first; candidates that violate one are not
+        simulated. Every other feasible controller is simulated on each scenario
+        (and noise seed) in one ``simulate_batch`` call. With ``all_terms=False``
+        (the optimizers' fast path) the overshoot and total-variation terms are only
         computed when their weight is non-zero (NaN in the breakdown otherwise);
         the total is the same.
         """
-        pool = _Pool(list(controllers))
-        n = len(pool.controllers)
+        controllers = list(controllers)
+        n = len(controllers)
+        margins = self.design_margins(controllers)
+        violation = np.zeros(n)
+        for m in margins.values():
+            violation += np.where(np.isfinite(m), np.maximum(-m, 0.0), 0.0)
+        design_bad = violation > 0.0
+        pool = _Pool(controllers, excluded=design_bad)
         total = np.zeros(n)
         failed = np.zeros(n, dtype=bool)
         index: dict[str, NDArray[np.float64]] = {}
         overshoot: dict[str, NDArray[np.float64]] = {}
         tv: dict[str, NDArray[np.float64]] = {}
+        run_cons = [c for c in self.constraints if c.stage == "run"]
+        for con in run_cons:
+            margins[con.name] = np.full(n, np.nan)
         sim_time = 0.0
         n_runs = 0
         index_fn = _metrics.iae if self.index == "iae" else _metrics.itae
@@ -410,20 +502,37 @@ class TuningProblem:
         want_tv = all_terms or self.tv_weight > 0.0
         estimator = self.estimator if self.estimator is not None else default_estimator(self.plant)
         daq = self.daq if self.daq is not None else default_daq(self.plant)
+        dac_step = 2.0 * daq.dac_range / 2 ** daq.dac_bits if daq.dac_bits else 0.0
+        seeds = self.seeds
         for scen in self.scenarios:
-            idx_s, os_s, tv_s = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
-            batch, elapsed = self._simulate(scen, pool, estimator, daq)
-            if batch is not None:
+            idx_s, os_s, tv_s = np.zeros(n), np.zeros(n), np.zeros(n)
+            for seed in seeds:
+                batch, elapsed = self._simulate(scen, pool, estimator, daq, seed)
+                if batch is None:
+                    idx_s[:] = np.nan
+                    break
                 sim_time += elapsed
                 n_runs += len(pool.valid)
                 idx = pool.idx
                 i_v, os_v, tv_v, bad = _batch_terms(batch, scen.reference, index_fn, want_os, want_tv)
-                idx_s[idx] = i_v
-                if want_os:
-                    os_s[idx] = os_v
-                if want_tv:
-                    tv_s[idx] = tv_v
+                mask = np.full(n, np.nan)
+                mask[idx] = 1.0
+                idx_s *= mask
+                os_s *= mask
+                tv_s *= mask
+                idx_s[idx] += i_v / len(seeds)
+                os_s[idx] += os_v / len(seeds)
+                tv_s[idx] += tv_v / len(seeds)
                 failed[idx[bad]] = True
+                if run_cons:
+                    frac = clamp_fraction(batch.u, self._u_limit(), dac_step)
+                    for con in run_cons:
+                        m = margins[con.name]
+                        m[idx] = np.fmin(m[idx], con.margin(frac))
+            if not want_os:
+                os_s[:] = np.nan
+            if not want_tv:
+                tv_s[:] = np.nan
             index[scen.name], overshoot[scen.name], tv[scen.name] = idx_s, os_s, tv_s
             term = idx_s.copy()
             with np.errstate(invalid="ignore", over="ignore"):
@@ -432,11 +541,35 @@ class TuningProblem:
                 if self.tv_weight > 0.0:
                     term += self.tv_weight * tv_s
                 total += scen.weight * term
+        for con in run_cons:
+            m = margins[con.name]
+            violation += np.where(np.isfinite(m), np.maximum(-m, 0.0), 0.0)
         feasible = pool.feasible
-        failed |= feasible & ~np.isfinite(total)
+        failed |= feasible & ~design_bad & ~np.isfinite(total)
+        violated = feasible & ~failed & (violation > 0.0)
         total = np.where(feasible & ~failed, total, self.penalty)
+        graded = self.penalty * (0.5 + 0.5 * violation / (1.0 + violation))
+        total = np.where(violated, graded, total)
         return CostBreakdown(total=total, index=index, overshoot=overshoot, tv=tv,
-                             feasible=feasible, failed=failed, n_runs=n_runs, sim_time=sim_time)
+                             feasible=feasible, failed=failed, n_runs=n_runs, sim_time=sim_time,
+                             margins=margins, violated=violated)
+
+    def constraint_report(self, x: ArrayLike) -> list[dict[str, Any]]:
+        """Every constraint at the point ``x``: its limit, margin and whether it is active there.
+
+        Active: the relative margin is below
+        :data:`~ehservo.optimize.tuning.constraints.ACTIVE_MARGIN` (the optimum
+        sits on the constraint's boundary, so the constraint decided it).
+        """
+        from ehservo.optimize.tuning.constraints import ACTIVE_MARGIN
+
+        bd = self.breakdown(np.atleast_2d(np.asarray(x, dtype=float)), all_terms=False)
+        out = []
+        for con in self.constraints:
+            m = float(bd.margins[con.name][0])
+            out.append({**con.to_dict(), "margin": m, "satisfied": bool(m >= 0.0),
+                        "active": bool(math.isfinite(m) and m < ACTIVE_MARGIN)})
+        return out
 
     def controllers(self, X: ArrayLike) -> list[Controller | None]:
         """Controllers of the rows of ``X`` (physical), ``None`` where infeasible."""
@@ -467,6 +600,16 @@ class TuningProblem:
         """The same problem on other scenarios (e.g. for validation)."""
         return replace(self, scenarios=tuple(scenarios))
 
+    def on_bound(self, x: ArrayLike, tol: float = 1e-3) -> dict[str, str]:
+        """Tuned parameters of ``x`` that sit on a bound of the search box: name -> "low" / "high".
+
+        On a bound: within ``tol`` of the end of the unit coordinate (0.05 % of
+        the box width).
+        """
+        z = self.to_unit(np.asarray(x, dtype=float).reshape(-1))
+        return {p.name: ("low" if zj < 0 else "high") for p, zj in zip(self.parameters, z)
+                if abs(zj) >= 1.0 - tol}
+
     def describe(self) -> str:
         """One line: controller, plant, index, parameters."""
         ranges = ", ".join(f"{p.name} in [{p.low:g}, {p.high:g}]{' (log)' if p.scale == 'log' else ''}"
@@ -477,15 +620,18 @@ class TuningProblem:
 class _Pool:
     """The candidates of one evaluation: which are feasible, and the valid ones to simulate."""
 
-    def __init__(self, controllers: list[Controller | None]) -> None:
+    def __init__(self, controllers: list[Controller | None], excluded: NDArray[np.bool_] | None = None) -> None:
         self.controllers = controllers
         self.feasible = np.array([c is not None for c in controllers], dtype=bool)
+        # built, but violating a design constraint: not simulated
+        self.excluded = np.zeros(len(controllers), dtype=bool) if excluded is None else excluded
         self.checked = False
         self._select()
 
     def _select(self) -> None:
-        self.valid = [c for c, ok in zip(self.controllers, self.feasible) if ok]
-        self.idx = np.flatnonzero(self.feasible)
+        run = self.feasible & ~self.excluded
+        self.valid = [c for c, ok in zip(self.controllers, run) if ok]
+        self.idx = np.flatnonzero(run)
 
     def check(self, feasible: Callable[[Controller], bool]) -> None:
         """Check every candidate's design on its own (once) and drop the infeasible ones."""
@@ -544,7 +690,10 @@ def make_problem(controller: str, plant: Plant | None = None, *, duration: float
         parameters and ``fixable`` gains) that are not tuned. A fixed
         ``switching`` of the SMC selects whether ``phi`` is tuned.
     **options
-        Further :class:`TuningProblem` fields (``index``, ``model``, ``estimator`` ...).
+        Further :class:`TuningProblem` fields (``index``, ``model``, ``estimator``,
+        ``noise_seeds`` ...). ``constraints`` defaults to
+        :func:`~ehservo.optimize.tuning.constraints.default_constraints` (pass
+        ``()`` for none).
     """
     cls = CONTROLLERS.get(controller)
     if cls is None or cls.search_space is None:
@@ -556,6 +705,8 @@ def make_problem(controller: str, plant: Plant | None = None, *, duration: float
     fixed = dict(fixed or {})
     tuned = space.tuned(fixed, class_defaults(cls))
     scen = tuple(scenarios) if scenarios is not None else paper_scenarios(duration)
+    if options.get("constraints") is None:
+        options["constraints"] = default_constraints(controller, plant, scen)
     if space.to_gains is None:
         return TuningProblem(controller, tuned, plant=plant, scenarios=scen, fixed=fixed, **options)
     unknown = sorted(set(fixed) - set(space.names) - set(space.fixable))

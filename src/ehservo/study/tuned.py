@@ -1,0 +1,122 @@
+"""Tuned gains: the packaged ``data/tuned.toml`` and the output of ``ehservo tune``."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+from ehservo.study._parse import _Ctx, _gains, _string, _table, _unknown
+
+__all__ = ["TunedEntry", "load_tuned", "write_tuned", "packaged_tuned_path"]
+
+
+@dataclass(frozen=True)
+class TunedEntry:
+    """Tuned gains of one controller kind and where they came from.
+
+    Attributes
+    ----------
+    kind : str
+        Controller registry name.
+    gains : Mapping
+        The gains (a full or partial set; missing ones keep the defaults).
+    tuning : Mapping
+        The ``[tuning]`` record of ``ehservo tune`` (command, seed, cost ...),
+        empty if unknown.
+    source : str
+        The file the entry was read from.
+    """
+
+    kind: str
+    gains: Mapping[str, Any]
+    tuning: Mapping[str, Any]
+    source: str
+
+
+def packaged_tuned_path() -> Path:
+    """Path of the packaged ``tuned.toml`` (GWO-tuned gains)."""
+    return Path(str(resources.files("ehservo.study") / "data" / "tuned.toml"))
+
+
+def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
+    """Read tuned gains: the packaged multi-controller file, or an ``ehservo tune`` output.
+
+    Two layouts are accepted:
+
+    * one table per controller kind (the packaged ``data/tuned.toml``)::
+
+          [smc]
+          kind = "smc"
+          gains = { c1 = ..., ... }
+          [smc.tuning]            # the [tuning] record of `ehservo tune`
+          command = "ehservo tune --controller smc ..."
+
+    * the ``tuned.toml`` written by ``ehservo tune`` (``[controller]`` kind and
+      gains, ``[tuning]``; its ``[plant]``, ``[estimator]`` and ``[daq]`` tables
+      are ignored here: the scenario file decides what is simulated).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        Default: the packaged file (a missing packaged file gives ``{}``).
+
+    Returns
+    -------
+    dict
+        kind -> :class:`TunedEntry`.
+
+    Raises
+    ------
+    ValueError
+        ``FILE: KEY: PROBLEM`` for malformed files or unknown controllers.
+    """
+    from ehservo.control import CONTROLLERS
+
+    if path is None:
+        path = packaged_tuned_path()
+        if not path.is_file():
+            return {}
+    path = Path(path)
+    ctx = _Ctx(str(path))
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    if "controller" in data and isinstance(data["controller"], Mapping) and "kind" in data["controller"]:
+        _unknown(ctx, "", data, ("controller", "tuning", "plant", "estimator", "daq"))
+        items = {"controller": {**data["controller"], "tuning": data.get("tuning", {})}}
+    else:
+        items = data
+    out: dict[str, TunedEntry] = {}
+    for name, body in items.items():
+        body = _table(ctx, name, body)
+        _unknown(ctx, name, body, ("kind", "gains", "tuning"))
+        if "kind" not in body:
+            raise ctx.error(f"{name}.kind", "missing")
+        kind = _string(ctx, f"{name}.kind", body["kind"])
+        if kind not in CONTROLLERS:
+            raise ctx.error(f"{name}.kind", f"unknown controller {kind!r}; known: {', '.join(sorted(CONTROLLERS))}")
+        if kind in out:
+            raise ctx.error(f"{name}.kind", f"controller {kind!r} appears twice")
+        gains = _gains(ctx, f"{name}.gains", body.get("gains", {}))
+        tuning = dict(_table(ctx, f"{name}.tuning", body.get("tuning", {})))
+        out[kind] = TunedEntry(kind, MappingProxyType(gains), MappingProxyType(tuning), str(path))
+    return out
+
+
+def write_tuned(entries: Mapping[str, TunedEntry], path: str | Path, *, header: str = "") -> Path:
+    """Write tuned gains in the multi-controller layout that :func:`load_tuned` reads."""
+    import tomli_w
+
+    data = {kind: {"kind": e.kind, "gains": dict(e.gains), **({"tuning": dict(e.tuning)} if e.tuning else {})}
+            for kind, e in entries.items()}
+    text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    path = Path(path)
+    path.write_text(text + tomli_w.dumps(data), encoding="utf-8")
+    return path
