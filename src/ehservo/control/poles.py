@@ -66,9 +66,9 @@ def hydraulic_poles(lam: float, zeta: float, model: SystemParameters) -> list[co
 #: The DSVSC search space (module docstring).
 DSVSC_PARAMETERS: tuple[Parameter, ...] = (   # boxes wide enough that no tuned value sits on a bound
     Parameter("lam", 0.01, 2000.0),               # real base pole -lam [1/s]
-    Parameter("zeta", 0.01, 0.99, "linear"),      # damping of the base hydraulic pair
+    Parameter("zeta", 0.001, 0.999, "linear"),    # damping of the base hydraulic pair
     Parameter("lam_fast", 0.01, 5000.0),          # real pole of the p = 1 law [1/s]
-    Parameter("zeta_fast", 0.01, 0.99, "linear"),  # damping of its hydraulic pair
+    Parameter("zeta_fast", 0.001, 0.999, "linear"),  # damping of its hydraulic pair
     Parameter("Q2", 1e-9, 1e3),                   # Q = diag(1, Q2, Q3)
     Parameter("Q3", 1e-14, 1.0),
     Parameter("q", 1e-6, 1e5),                    # weight of p in V

@@ -16,10 +16,11 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
-from ehservo.analysis.vocabulary import METRICS
+from ehservo.analysis.vocabulary import METRICS, complete_metrics
 from ehservo.study.scenarios import Case, ClaimSettings
 
-__all__ = ["Comparison", "Verdict", "Claim", "ClaimContext", "ClaimSpec", "CLAIMS", "check_claims"]
+__all__ = ["Comparison", "Verdict", "Claim", "ClaimContext", "ClaimSpec", "CLAIMS", "check_claims",
+           "merge_seeds", "seed_spread", "by_construction"]
 
 
 @dataclass(frozen=True)
@@ -135,7 +136,8 @@ def _pairs(cases: Sequence[Case], vary: str) -> list[tuple[Case, Case]]:
     out = []
     for i, a in enumerate(cases):
         for b in cases[i + 1:]:
-            if a.study != b.study or a.kind != b.kind:
+            if a.study != b.study or a.kind != b.kind or a.u_limit != b.u_limit \
+                    or a.plant.name != b.plant.name:
                 continue
             ra, rb = a.reference, b.reference
             if a.kind == "sine":
@@ -156,12 +158,19 @@ _Getter = Callable[[Case, str], Mapping[str, float | None]]
 
 @dataclass(frozen=True)
 class ClaimContext:
-    """What every claim looks at: the cases, the roles of the paper's controllers, the tolerances."""
+    """What every claim looks at: the cases, the roles of the paper's controllers, the tolerances.
+
+    ``spread(case, label, key)`` is our seed-to-seed spread (max - min over the
+    case's noise seeds) of a metric; 0 for the paper's numbers and for cases run
+    with one seed.
+    """
 
     cases: tuple[Case, ...]
     smc: str
     dsvsc: str
     cfg: ClaimSettings
+    spread: Callable[[Case, str, str], float] = lambda case, label, key: 0.0
+    switching_v: float | None = None
 
     @property
     def labels(self) -> tuple[str, str]:
@@ -198,21 +207,41 @@ def _grows(ctx: ClaimContext, get: _Getter, vary: str, increasing: bool, key: st
     return out
 
 
-def _tolerance(cfg: ClaimSettings, key: str, a: float, b: float) -> tuple[float, str]:
-    """The tolerance of "unchanged" for ``key`` and its text."""
+def _tolerance(ctx: ClaimContext, key: str, a: float, b: float, spread: float) -> tuple[float, str]:
+    """The tolerance of "unchanged" for ``key`` and its text.
+
+    The stated tolerance (the paper's printed precision, ``[claims]`` of the
+    scenario file) or twice our seed-to-seed spread, whichever is larger; the
+    text names both.
+    """
+    cfg = ctx.cfg
     if key.endswith("_s"):
-        return cfg.time_unchanged_s, f"{cfg.time_unchanged_s * 1e3:g} ms"
-    if key.endswith("_pct"):
-        tol = max(cfg.relative_unchanged * max(abs(a), abs(b)), 0.05)
-        return tol, f"{tol:.3g} %"
-    tol = max(cfg.relative_unchanged * max(abs(a), abs(b)), 1e-5)
-    return tol, f"{tol * 1e3:.3g} mm"
+        base, unit, scale = cfg.time_unchanged_s, "ms", 1e3
+    elif key.endswith("_pct"):
+        base, unit, scale = max(cfg.relative_unchanged * max(abs(a), abs(b)), 0.05), "%", 1.0
+    else:
+        base, unit, scale = max(cfg.relative_unchanged * max(abs(a), abs(b)), 1e-5), "mm", 1e3
+    tol = max(base, 2.0 * spread)
+    return tol, f"{tol * scale:.3g} {unit} (stated {base * scale:.3g}, seed spread {spread * scale:.3g})"
+
+
+def by_construction(case: Case) -> bool:
+    """A noise-free run of a linear time-invariant plant: shifting its step in time cannot change it."""
+    daq = case.daq
+    noise = 0.0 if daq is None else float(getattr(daq, "noise_rms", 0.0))
+    return case.plant.name in ("linear3", "linear5") and noise == 0.0
 
 
 def _unchanged(ctx: ClaimContext, get: _Getter, vary: str, keys: Sequence[str]) -> list[Comparison]:
-    """Each of ``keys`` stays within its tolerance along step pairs that differ only in ``vary``."""
+    """Each of ``keys`` stays within its tolerance along step pairs that differ only in ``vary``.
+
+    Pairs identical by construction (:func:`by_construction`, when ``vary`` is the
+    step time) are not comparisons: they could not fail.
+    """
     out = []
     for lo, hi in _pairs(_steps(ctx.cases), vary):
+        if vary == "at" and by_construction(lo) and by_construction(hi):
+            continue
         for label in ctx.labels:
             if label not in lo.controllers or label not in hi.controllers:
                 continue
@@ -220,7 +249,8 @@ def _unchanged(ctx: ClaimContext, get: _Getter, vary: str, keys: Sequence[str]) 
                 a, b = get(lo, label).get(key), get(hi, label).get(key)
                 if a is None or b is None:
                     continue
-                tol, tol_text = _tolerance(ctx.cfg, key, a, b)
+                spread = max(ctx.spread(lo, label, key), ctx.spread(hi, label, key))
+                tol, tol_text = _tolerance(ctx, key, a, b, spread)
                 m = METRICS.get(key)
                 name = (m.label if m else key).split(" (")[0]
                 out.append(Comparison(
@@ -247,28 +277,56 @@ def overshoot(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
     return out
 
 
+def _steady_step_v(case: Case, m: Mapping[str, float | None]) -> float | None:
+    """Mean |u[k+1] - u[k]| over the last 20 % of a run [V] (the steady window of the metrics)."""
+    tv = m.get("steady_total_variation_v")
+    if tv is None:
+        return None
+    n = int(round(case.duration / case.ts)) + 1
+    return tv / max(n - int(0.8 * n) - 1, 1)
+
+
 def chattering(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
-    """Per bench case: SMC chattering index above the threshold, DSVSC below, TV ratio."""
-    smc, dsvsc, cfg = ctx.smc, ctx.dsvsc, ctx.cfg
+    """Per bench case: the SMC's command switches, the DSVSC's does not, and the TV ratio.
+
+    "Switches": the mean change of the command per sample over the steady window
+    (last 20 % of the run) is at least ``ctx.switching_v``, the matched-disturbance
+    bound of the bench (``docs/smc.md``): the smallest switching amplitude that
+    rejects the bench's friction. The chattering index (share of the power of u
+    above 50 Hz over the whole run) is shown beside it.
+    """
+    smc, dsvsc, cfg, thr = ctx.smc, ctx.dsvsc, ctx.cfg, ctx.switching_v
     out = []
     for c in ctx.cases:
-        if c.study != "bench" or not ctx.both(c):
+        if c.study != "bench" or not ctx.both(c) or thr is None:
             continue
         a, b = get(c, smc), get(c, dsvsc)
+        sw_s, sw_d = _steady_step_v(c, a), _steady_step_v(c, b)
         ci_s, ci_d = a.get("chattering_index"), b.get("chattering_index")
         tv_s, tv_d = a.get("control_total_variation_v"), b.get("control_total_variation_v")
-        if None in (ci_s, ci_d, tv_s, tv_d):
+        if None in (sw_s, sw_d, tv_s, tv_d, ci_s, ci_d):
             continue
-        out.append(Comparison(f"{_short(c)}: {smc} chattering index {ci_s:.3g} >= {cfg.chatter_index:g}",
-                              ci_s >= cfg.chatter_index, {"case": c.id, "index": ci_s}))
-        out.append(Comparison(f"{_short(c)}: {dsvsc} chattering index {ci_d:.3g} < {cfg.chatter_index:g}",
-                              ci_d < cfg.chatter_index, {"case": c.id, "index": ci_d}))
+        out.append(Comparison(f"{_short(c)}: {smc} steady |du| per sample {sw_s:.3g} V >= {thr:.3g} V "
+                              f"(chattering index {ci_s:.3g})", sw_s >= thr,
+                              {"case": c.id, "step_v": sw_s, "index": ci_s}))
+        out.append(Comparison(f"{_short(c)}: {dsvsc} steady |du| per sample {sw_d:.3g} V < {thr:.3g} V "
+                              f"(chattering index {ci_d:.3g})", sw_d < thr,
+                              {"case": c.id, "step_v": sw_d, "index": ci_d}))
         ratio = tv_s / tv_d if tv_d > 0 else math.inf
         out.append(Comparison(
             f"{_short(c)}: control total variation {smc} {tv_s:.4g} V vs {dsvsc} {tv_d:.4g} V "
             f"(ratio {ratio:.3g} >= {cfg.chatter_ratio:g})",
             ratio >= cfg.chatter_ratio, {"case": c.id, smc: tv_s, dsvsc: tv_d}))
     return out
+
+
+def switching_threshold(cases: Sequence[Case]) -> float | None:
+    """The matched-disturbance bound [V] over the bench cases (``None`` without one)."""
+    from ehservo.optimize.tuning.constraints import bench_disturbance
+
+    bench = [c for c in cases if c.study == "bench"]
+    bounds = [d.total_v for c in bench if (d := bench_disturbance(c.plant, bench)) is not None]
+    return max(bounds) if bounds else None
 
 
 def smooth(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
@@ -310,9 +368,12 @@ def phase_unchanged(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
         if len(vals) < 2:
             continue
         spread = max(v for _, v in vals) - min(v for _, v in vals)
+        noise = max(ctx.spread(c, label, "phase_lag_deg") for c, _ in vals)
+        tol = max(limit, 2.0 * noise)
         listing = ", ".join(f"{_short(c)} {v:.3g} deg" for c, v in vals)
-        out.append(Comparison(f"{label}: spread {spread:.3g} deg <= {limit:g} deg ({listing})",
-                              spread <= limit, {"label": label, "spread_deg": spread}))
+        out.append(Comparison(f"{label}: spread {spread:.3g} deg <= {tol:.3g} deg (stated {limit:g} deg, "
+                              f"seed spread {noise:.3g} deg; {listing})",
+                              spread <= tol, {"label": label, "spread_deg": spread, "tolerance_deg": tol}))
     return out
 
 
@@ -411,12 +472,41 @@ class ClaimSpec:
     method: str
     compare: Callable[[ClaimContext, _Getter], list[Comparison]]
 
-    def check(self, ctx: ClaimContext, ours: _Getter, paper: _Getter) -> Claim:
-        """The claim's verdicts on both data sources."""
+    def check(self, ctx: ClaimContext, ours: _Getter | Sequence[_Getter], paper: _Getter,
+              paper_ctx: ClaimContext | None = None) -> Claim:
+        """The claim's verdicts on both data sources.
+
+        ``ours`` may be one getter per noise seed: a comparison then holds only if
+        it holds for every seed (:func:`merge_seeds`).
+        """
         words = {"smc": ctx.smc, "dsvsc": ctx.dsvsc, "SMC": ctx.smc.upper(), "DSVSC": ctx.dsvsc.upper(),
                  "cfg": ctx.cfg}
+        getters = [ours] if callable(ours) else list(ours)
+        mine = merge_seeds([self.compare(ctx, g) for g in getters])
         return Claim(self.id, self.statement.format(**words), self.source, self.method.format(**words),
-                     _verdict(self.compare(ctx, ours)), _verdict(self.compare(ctx, paper)))
+                     _verdict(mine), _verdict(self.compare(paper_ctx or ctx, paper)))
+
+
+def merge_seeds(per_seed: Sequence[list[Comparison]]) -> list[Comparison]:
+    """One comparison per comparison of the first seed, holding only if it holds for every seed.
+
+    Comparisons whose numbers do not change with the seed (noise-free cases) are
+    kept as they are; the others say for how many seeds they hold. If the seeds
+    give different sets of comparisons, the first seed's are used.
+    """
+    first = list(per_seed[0]) if per_seed else []
+    if len(per_seed) < 2 or any(len(c) != len(first) for c in per_seed):
+        return first
+    out = []
+    for i, c0 in enumerate(first):
+        row = [comps[i] for comps in per_seed]
+        if all(c.text == c0.text for c in row):
+            out.append(c0)
+            continue
+        k = sum(c.holds for c in row)
+        out.append(Comparison(f"{c0.text} [holds for {k}/{len(row)} noise seeds]", k == len(row),
+                              {**c0.values, "seeds_holding": k, "seeds": len(row)}))
+    return out
 
 
 #: the claims of the paper's sections 5-7, in the order of the report
@@ -424,9 +514,11 @@ CLAIMS: tuple[ClaimSpec, ...] = (
     ClaimSpec("overshoot", "{DSVSC} has a smaller overshoot than {SMC} (simulation and bench).",
               "sections 5, 6.2 and 7", "overshoot % of every step case, compared per case", overshoot),
     ClaimSpec("chattering", "On the bench {SMC} chatters and {DSVSC} does not.", "sections 6.2 and 7",
-              "per bench case: chattering index (share of the power of u above 50 Hz) of {smc} >= "
-              "{cfg.chatter_index:g} and of {dsvsc} below it, and the control total variation of {smc} "
-              "at least {cfg.chatter_ratio:g} times that of {dsvsc}", chattering),
+              "per bench case and noise seed: the mean change of the command per sample over the last "
+              "20 % of the run of {smc} at least the bench's matched-disturbance bound (docs/smc.md: the "
+              "smallest switching that rejects its friction) and of {dsvsc} below it, and the control "
+              "total variation of {smc} at least {cfg.chatter_ratio:g} times that of {dsvsc}; the "
+              "chattering index (share of the power of u above 50 Hz) is shown", chattering),
     ClaimSpec("smooth", "{DSVSC} gives a smoother response curve after reaching steady state (bench).",
               "section 6.2", "total variation of the position over the last 20 % of each bench step run",
               smooth),
@@ -477,9 +569,25 @@ def check_claims(study: Study, claims: Sequence[ClaimSpec] = CLAIMS) -> list[Cla
         In the order of ``claims`` (default :data:`CLAIMS`: the paper's sections 5 and 6).
     """
     sc = study.scenarios
-    ctx = ClaimContext(tuple(sc.cases), sc.claims.smc, sc.claims.dsvsc, sc.claims)
+    thr = switching_threshold(sc.cases)
+    paper_ctx = ClaimContext(tuple(sc.cases), sc.claims.smc, sc.claims.dsvsc, sc.claims, switching_v=thr)
+    ctx = ClaimContext(tuple(sc.cases), sc.claims.smc, sc.claims.dsvsc, sc.claims,
+                       spread=lambda case, label, key: seed_spread(study, case, label, key), switching_v=thr)
+    n_seeds = max((len(c.seeds) for c in sc.cases), default=1)
 
-    def ours(case: Case, label: str) -> Mapping[str, float | None]:
-        return our_metrics(study, case, label)
+    def ours(seed: int) -> _Getter:
+        return lambda case, label: our_metrics(study, case, label, seed=seed)
 
-    return [spec.check(ctx, ours, paper_metrics) for spec in claims]
+    return [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper_metrics, paper_ctx) for spec in claims]
+
+
+def seed_spread(study: Study, case: Case, label: str, key: str) -> float:
+    """max - min of a metric over the case's noise seeds (0 with one seed or no values)."""
+    run = study.run(case.id, label)
+    if run is None or run.failed:
+        return 0.0
+    vals = [m.get(key) for m in run.seed_metrics] if run.seed_metrics else []
+    if key not in METRICS:  # a derived key
+        vals = [complete_metrics(m, case.reference).get(key) for m in run.seed_metrics]
+    vals = [v for v in vals if v is not None and math.isfinite(v)]
+    return max(vals) - min(vals) if len(vals) > 1 else 0.0

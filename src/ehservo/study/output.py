@@ -31,7 +31,7 @@ from ehservo.study.document import Document
 from ehservo.study.figures import plot_case, plot_overview
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
-from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table,
+from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table, regime_table,
                                   paper_tables, report_notes)
 
 __all__ = ["MARKER", "check_output_dir", "write_report"]
@@ -146,6 +146,7 @@ class _Content:
     claims: Sequence[Claim]
     tables: Sequence[TableData]
     effort: TableData
+    regime: TableData
     allm: TableData
     gains: TableData
     notes: list[str]
@@ -191,6 +192,8 @@ def _document(study: Study, root: Path, c: _Content) -> Document:
                  f"({claim.ours.score}); the paper's own numbers: {claim.paper.verdict} ({claim.paper.score}).")
         doc.bullets([f"ours: {'holds' if x.holds else 'fails'}: {x.text}" for x in claim.ours.comparisons]
                     + [f"paper: {'holds' if x.holds else 'fails'}: {x.text}" for x in claim.paper.comparisons])
+    doc.heading(2, "The regime of each run: guarantee, switching, clamping", "regime")
+    doc.table(c.regime)
     doc.heading(2, "Control effort and chattering", "effort")
     doc.table(c.effort)
     doc.heading(2, "Setup", "setup")
@@ -230,14 +233,19 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
              "study": case.study, "plant": case.plant.name, "reference": case.reference.to_dict(),
              "reference_text": case.reference_text, "duration_s": case.duration, "ts_s": case.ts,
              "band": case.band, "figure_file": c.figures[case.id],
+             "u_limit": "design u0" if case.u_limit is None else ("none" if math.isinf(case.u_limit)
+                                                                   else case.u_limit),
+             "seeds": list(case.seeds),
              "runs": {r.label: {"kind": r.controller.name, "gains": r.controller.gains(),
                                 "gains_source": r.gains_source, "failed": r.failed,
                                 "fail_time_s": r.fail_time, "metrics": dict(r.metrics),
+                                "regime": dict(r.regime),
+                                "seed_metrics": [dict(m) for m in r.seed_metrics[1:]],
                                 "paper": dict(case.paper.get(r.label, {})),
                                 "files": c.files[(case.id, r.label)]}
                       for r in study.runs if r.case.id == case.id}}
             for case in sc.cases],
-        "tables": [t.to_dict() for t in (*c.tables, c.effort, c.allm, c.gains)],
+        "tables": [t.to_dict() for t in (*c.tables, c.regime, c.effort, c.allm, c.gains)],
         "claims": [claim.to_dict() for claim in c.claims],
         "notes": c.notes,
     }
@@ -253,6 +261,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     content = _Content(
         created=_dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         claims=check_claims(study), tables=paper_tables(study), effort=effort_table(study),
+        regime=regime_table(study),
         allm=metrics_table(study), gains=gains_table(study), notes=report_notes(study),
         figures=figures, overviews=overviews, files=files)
     _write_inputs(study, root, extra)

@@ -12,13 +12,15 @@ fit window) are those of :mod:`ehservo.analysis.vocabulary`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from ehservo.analysis.vocabulary import METRICS, complete_metrics, study_metrics
 from ehservo.control import Controller, make_controller
-from ehservo.study.scenarios import Case, ScenarioSet, TunedEntry, load_tuned
+from ehservo.study.regime import run_regime
+from ehservo.study.scenarios import Case, ScenarioSet
+from ehservo.study.tuned import TunedEntry, load_tuned
 
 __all__ = [
     "RunRecord",
@@ -53,6 +55,11 @@ class RunRecord:
     fail_time : float or None
     metrics : dict
         JSON metric key (``analysis.vocabulary.METRICS``) -> value, ``None`` where undefined.
+    seed_metrics : tuple of dict
+        The metrics of the run with each of the case's noise seeds (the first is
+        ``metrics``, the recorded run); one entry when the case has one seed.
+    regime : dict
+        The run's regime (:func:`ehservo.study.regime.run_regime`).
     """
 
     case: Case
@@ -63,6 +70,8 @@ class RunRecord:
     failed: bool
     fail_time: float | None
     metrics: Mapping[str, float | None]
+    seed_metrics: tuple[Mapping[str, float | None], ...] = ()
+    regime: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -146,12 +155,21 @@ def paper_metrics(case: Case, label: str) -> dict[str, float | None]:
     return complete_metrics(case.paper.get(label, {}), case.reference)
 
 
-def our_metrics(study: Study, case: Case, label: str) -> dict[str, float | None]:
-    """Our metrics of a case and controller label with the derived keys (``{}`` if failed or absent)."""
+def our_metrics(study: Study, case: Case, label: str, *, seed: int = 0) -> dict[str, float | None]:
+    """Our metrics of a case and controller label with the derived keys (``{}`` if failed or absent).
+
+    ``seed`` is the index into the case's noise seeds (the last one for a case
+    with fewer seeds; 0 is the recorded run).
+    """
     run = study.run(case.id, label)
     if run is None or run.failed:
         return {}
-    return complete_metrics(run.metrics, case.reference)
+    metrics = run.metrics
+    if seed and run.seed_metrics:
+        metrics = run.seed_metrics[min(seed, len(run.seed_metrics) - 1)]
+    if any(v is None for v in metrics.values()) and all(v is None for v in metrics.values()):
+        return {}
+    return complete_metrics(metrics, case.reference)
 
 
 def short_name(case: Case) -> str:
@@ -203,13 +221,21 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
         daq = case.daq or default_daq(case.plant)
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
-            batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
-                                   estimator=estimator, daq=daq, rng=case.seed, log=True)
+            kw = dict(duration=case.duration, ts=case.ts, estimator=estimator, daq=daq, u_limit=case.u_limit)
+            batch = simulate_batch(case.plant, ctrl, case.reference, rng=case.seed, log=True, **kw)
             result = batch[0]
             failed = bool(batch.failed[0])
             metrics = dict.fromkeys(METRICS) if failed else run_metrics(result, case)
+            per_seed = [metrics]
+            for seed in case.seeds[1:]:
+                other = simulate_batch(case.plant, ctrl, case.reference, rng=seed, log=True, **kw)
+                per_seed.append(dict.fromkeys(METRICS) if other.failed[0] else run_metrics(other[0], case))
+            entry = tuned.get(ctrl.name)
+            on_bound = entry.tuning.get("on_bound") if entry is not None and "tuned" in source else None
+            regime = {} if failed else run_regime(ctrl, case, result, metrics=metrics, on_bound=on_bound)
             runs.append(RunRecord(case, label, ctrl, source, result, failed,
-                                  float(batch.fail_time[0]) if failed else None, metrics))
+                                  float(batch.fail_time[0]) if failed else None, metrics, tuple(per_seed),
+                                  regime))
             if progress is not None:
                 progress(len(runs), total, f"{case.id}/{label}")
     return Study(scenarios, tuple(runs), dict(tuned), tuned_source, time.perf_counter() - start,

@@ -11,7 +11,7 @@ from ehservo.analysis.vocabulary import METRICS
 from ehservo.study.claims import Claim
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
 
-__all__ = ["TableData", "paper_tables", "effort_table", "metrics_table", "gains_table", "claims_table",
+__all__ = ["TableData", "paper_tables", "effort_table", "regime_table", "metrics_table", "gains_table", "claims_table",
            "report_notes"]
 
 
@@ -87,6 +87,35 @@ def effort_table(study: Study) -> TableData:
                      "TV: total variation sum |u[k+1] - u[k]|; chattering index: share of the power of u "
                      "above 50 Hz (metrics.chattering_index); clamp share: samples with |u| at the "
                      "actuator limit u0.")
+
+
+def _num(value: float | None, scale: float = 1.0, digits: int = 3) -> str:
+    return "-" if value is None else f"{value * scale:.{digits}g}"
+
+
+def regime_table(study: Study) -> TableData:
+    """Per case and controller: the regime that decides whether this is the paper's comparison."""
+    header = ("Case", "Regime", "Controller", "max V/c_max", "Guaranteed step (mm)", "Clamp share (%)",
+              "Switching eps/b (V)", "p l share of feedback", "Gains on a bound")
+    rows = []
+    for r in study.runs:
+        g = r.regime
+        if not g:
+            rows.append((_short(r.case), r.case.regime, r.label + " (failed)", *("-",) * 6))
+            continue
+        bound = ", ".join(f"{k} ({v})" for k, v in g.get("on_bound", {}).items()) or "none"
+        rows.append((_short(r.case), r.case.regime, r.label, _num(g.get("level_max")),
+                     _num(g.get("max_step_m"), 1e3, 4), _num(g.get("clamp_share_pct")),
+                     _num(g.get("switching_v")), _num(g.get("pl_share")), bound))
+    return TableData("regime", "The regime of every run", header, tuple(rows),
+                     "max V/c_max: the largest level of the DSVSC's Lyapunov function over the run relative "
+                     "to its guaranteed level c_max (<= 1: the run starts and stays inside the guaranteed "
+                     "ellipsoid); guaranteed step: the largest step from rest inside it (DSVSC.max_step); "
+                     "clamp share: samples at the actuator limit (0 without a limit); eps/b: the SMC's "
+                     "switching amplitude in volts (it must exceed the matched-disturbance bound of "
+                     "docs/smc.md on the bench); p l share: rms(p l^T x) / rms((k + p l)^T x), the part of "
+                     "the DSVSC's feedback that the selection strategy changes; gains on a bound: tuned "
+                     "parameters at an end of the tuning's search box (from the tuned file).")
 
 
 def metrics_table(study: Study) -> TableData:

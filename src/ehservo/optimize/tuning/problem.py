@@ -568,7 +568,7 @@ class TuningProblem:
         for con in self.constraints:
             m = float(bd.margins[con.name][0])
             out.append({**con.to_dict(), "margin": m, "satisfied": bool(m >= 0.0),
-                        "active": bool(math.isfinite(m) and m < ACTIVE_MARGIN)})
+                        "active": bool(math.isfinite(m) and 0.0 <= m < ACTIVE_MARGIN)})
         return out
 
     def controllers(self, X: ArrayLike) -> list[Controller | None]:

@@ -1,0 +1,78 @@
+"""The regime a run operates in: inside the DSVSC's guarantee? does the SMC switch? clamped?
+
+For every (case, controller) run :func:`run_regime` reports what decides whether the
+comparison is the paper's comparison (``docs/reproduce.md``, "The regime"):
+
+* DSVSC: the guaranteed level ``c_max``, the largest guaranteed step, the largest
+  level ``V / c_max`` reached in the run (<= 1: the run starts, and stays, inside the
+  guaranteed ellipsoid), and the share of the ``p l`` term in the feedback
+  ``v = -(k + p l)^T x`` (RMS ratio ``rms(p l^T x) / rms(v)``);
+* SMC family: the switching amplitude ``eps / b`` [V];
+* every run: the clamp share (samples at the actuator limit) and the gains that sit on
+  a bound of the search box of the tuning that produced them (from the tuned file).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = ["run_regime", "REGIME_KEYS"]
+
+#: keys of a run's regime record, in the order of the report's table
+REGIME_KEYS = ("level_max", "c_max", "max_step_m", "pl_share", "switching_v", "clamp_share_pct", "on_bound")
+
+
+def _error_state(result: Any, reference: Any, kf: float) -> np.ndarray | None:
+    """Volt-scale error state ``x = Kf [r, r', r''] - xh`` the controller saw, shape (N, 3)."""
+    sig = result.signals
+    names = (("est_pos", "est_vel", "est_acc"), ("x_pos", "x_vel", "x_acc"))
+    for triple in names:
+        if all(n in sig for n in triple):
+            xh = np.column_stack([sig[n] for n in triple])
+            rd = np.asarray(reference.evaluate(result.t))[:, :3]
+            return kf * (rd - xh)
+    return None
+
+
+def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str, Any],
+               on_bound: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The regime record of one run (``None`` where a quantity does not apply).
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller simulated.
+    case : Case
+        Supplies the plant (design model) and the reference.
+    result : SimulationResult
+        The logged run.
+    metrics : Mapping
+        The run's metrics (``clamp_share_pct``).
+    on_bound : Mapping, optional
+        Gains on a bound of the tuning box (``[KIND.tuning] on_bound`` of the tuned file).
+    """
+    model = case.plant.params
+    out: dict[str, Any] = dict.fromkeys(REGIME_KEYS)
+    out["clamp_share_pct"] = metrics.get("clamp_share_pct")
+    out["on_bound"] = dict(on_bound) if on_bound else {}
+    if controller.name == "dsvsc":
+        design = controller.design(model)
+        out["c_max"] = float(design.c_max)
+        out["max_step_m"] = float(controller.max_step(model))
+        V = result.signals.get("V")
+        if V is not None and np.any(np.isfinite(V)):
+            out["level_max"] = float(np.nanmax(V) / design.c_max)
+        x = _error_state(result, case.reference, model.Kf)
+        p = result.signals.get("p")
+        if x is not None and p is not None:
+            pl = p * (x @ controller.l)
+            v = x @ controller.k + pl
+            rms_v = math.sqrt(float(np.nanmean(v * v)))
+            out["pl_share"] = math.sqrt(float(np.nanmean(pl * pl))) / rms_v if rms_v > 0 else 0.0
+    eps = getattr(controller, "eps", None)
+    if eps is not None:
+        out["switching_v"] = float(eps) / model.b
+    return out
