@@ -396,6 +396,7 @@ def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
 def test_packaged_paper_study():
     sc = load_scenarios()
     assert [c.id for c in sc.cases] == ["fig8a", "fig8b", "fig8c", "fig8d", "fig8e", "fig8f",
+                                        "fig8b_limited", "fig8d_limited",
                                         "g1_sine", "g1_step", "g2_sine", "g2_step", "g3_sine", "g3_step"]
     expected = {  # the paper's cases, typed from section 5 and Fig. 10 independently of paper.toml
         "fig8a": ("sine", 0.02, 0.4 * math.pi), "fig8b": ("step", 0.02, 1.0), "fig8c": ("sine", 0.03, 0.4 * math.pi),
@@ -403,6 +404,7 @@ def test_packaged_paper_study():
         "g1_sine": ("sine", 0.02, 0.4 * math.pi), "g1_step": ("step", 0.02, 2.0),
         "g2_sine": ("sine", 0.02, 0.2 * math.pi), "g2_step": ("step", 0.02, 3.5),
         "g3_sine": ("sine", 0.03, 0.4 * math.pi), "g3_step": ("step", 0.03, 2.0),
+        "fig8b_limited": ("step", 0.02, 1.0), "fig8d_limited": ("step", 0.03, 1.0),
     }
     for c in sc.cases:
         kind, size, x = expected[c.id]
@@ -410,6 +412,11 @@ def test_packaged_paper_study():
         assert c.controllers == ("smc", "dsvsc")
         assert c.study == ("bench" if c.id.startswith("g") else "simulation")
         assert (c.plant.name == "bench") == (c.study == "bench")
+        # the paper's simulation ran without an actuator limit; the limited steps are extra cases
+        if c.study == "simulation":
+            assert c.u_limit == (10.0 if c.id.endswith("_limited") else math.inf)
+        else:
+            assert c.u_limit is None and c.seeds == (0, 1, 2, 3, 4)
         if kind == "sine":
             assert c.reference.amplitude == pytest.approx(size) and c.reference.omega == pytest.approx(x)
         else:
@@ -480,7 +487,7 @@ def test_packaged_tuned_gains_build_valid_controllers():
         assert entry.tuning["command"].startswith(f"ehservo tune --controller {kind} ")
         assert isinstance(entry.tuning["seed"], int)
     ctrls = resolve_controllers(load_scenarios(), tuned)
-    assert {k for _, k in ctrls} == {"smc", "dsvsc"} and len(ctrls) == 24
+    assert {k for _, k in ctrls} == {"smc", "dsvsc"} and len(ctrls) == 28
 
 
 def test_cases_option_and_unknown_case(tmp_path, capsys):
@@ -571,3 +578,219 @@ def test_the_documented_format_example_is_a_valid_scenario_file():
     assert case.paper["dsvsc"]["phase_lag_deg"] == pytest.approx(0.005) and case.gains["smc"]["eps"] == 50.0
     assert [t.id for t in sc.tables] == ["table3"] and sc.tables[0].metrics == (
         "amplitude_attenuation_pct", "phase_lag_deg")
+
+
+# --------------------------------------------------------------------------- the regime of the shipped gains
+def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
+    """Every DSVSC step case starts inside the guaranteed ellipsoid; no clamping (linear), < 0.5 % (bench)."""
+    from ehservo.sim.simulation import default_daq, default_estimator, simulate_batch
+    from ehservo.study.regime import run_regime
+
+    sc = load_scenarios()
+    tuned = load_tuned(None)
+    record = tuned["dsvsc"].tuning
+    assert all(c["satisfied"] for c in record["constraints"]), record["constraints"]
+    ctrls = resolve_controllers(sc, tuned)
+    for case in (c for c in sc.cases if c.kind == "step"):
+        ctrl = ctrls[(case.id, "dsvsc")][0]
+        model = case.plant.params
+        step = abs(case.reference.final_value - case.reference.initial)
+        design = ctrl.design(model)
+        x0 = np.array([model.Kf * step, 0.0, 0.0])  # the error state at the step, from rest
+        assert design.level(x0) <= 1.0 and ctrl.max_step(model) >= step
+        batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
+                               estimator=default_estimator(case.plant), daq=default_daq(case.plant),
+                               rng=case.seed, log=True, u_limit=case.u_limit)
+        res = batch[0]
+        clamp = float(np.mean(res.signals["clamped"]))
+        if case.study == "simulation":
+            assert clamp == 0.0, case.id
+        else:
+            assert clamp < 0.005, case.id
+        regime = run_regime(ctrl, case, res, metrics={"clamp_share_pct": 100 * clamp})
+        assert regime["level_max"] is not None and regime["max_step_m"] >= step
+
+
+def test_shipped_smc_switching_dominates_the_bench_disturbance():
+    from ehservo.model.registry import make_plant
+    from ehservo.optimize.tuning.constraints import bench_disturbance
+    from ehservo.optimize.tuning.problem import holdout_scenarios
+
+    entry = load_tuned(None)["smc"]
+    bound = bench_disturbance(make_plant("bench"), holdout_scenarios()).total_v
+    model = make_plant("bench").params
+    assert entry.gains["switching"] == "sign"  # the paper's law
+    assert entry.gains["eps"] / model.b >= bound
+    (con,) = entry.tuning["constraints"]
+    assert con["name"] == "switching_bound" and con["satisfied"]
+    assert con["limit_v"] == pytest.approx(bound)
+
+
+def test_shipped_gains_are_tuned_out_of_sample():
+    """The tuning scenarios are none of the paper's cases, over several noise seeds, none equal to a case's."""
+    sc = load_scenarios()
+    refs = {c.reference_text for c in sc.cases}
+    seeds = {s for c in sc.cases for s in c.seeds}
+    for kind in ("smc", "dsvsc"):
+        record = load_tuned(None)[kind].tuning
+        assert "--scenarios holdout" in record["command"]
+        assert set(record["scenarios"]) == {"step 25 mm", "sine 25 mm 0.5pi rad/s"}
+        assert len(record["noise_seeds"]) >= 3 and not set(record["noise_seeds"]) & seeds
+        assert "on_bound" in record and isinstance(record["on_bound"], dict)
+    assert not any("25mm" in r for r in refs)
+
+
+# --------------------------------------------------------------------------- claims that can fail
+_FLIP_FILE = """
+format = 1
+[defaults]
+duration = "10s"
+[[case]]
+id = "s1"
+plant = "linear3"
+reference = "sine:amp=20mm,omega=0.4pi"
+[[case]]
+id = "s2"
+plant = "linear3"
+reference = "sine:amp=30mm,omega=0.4pi"
+[[case]]
+id = "s3"
+plant = "linear3"
+reference = "sine:amp=20mm,omega=0.2pi"
+[[case]]
+id = "t1"
+plant = "linear3"
+reference = "step:final=20mm,at=1s"
+[[case]]
+id = "t2"
+plant = "linear3"
+reference = "step:final=30mm,at=1s"
+[[case]]
+id = "b1"
+plant = "bench"
+reference = "sine:amp=20mm,omega=0.4pi"
+[[case]]
+id = "b2"
+plant = "bench"
+reference = "sine:amp=30mm,omega=0.4pi"
+[[case]]
+id = "b3"
+plant = "bench"
+reference = "sine:amp=20mm,omega=0.2pi"
+[[case]]
+id = "c1"
+plant = "bench"
+reference = "step:final=20mm,at=2s"
+[[case]]
+id = "c2"
+plant = "bench"
+reference = "step:final=20mm,at=3.5s"
+[[case]]
+id = "c3"
+plant = "bench"
+reference = "step:final=30mm,at=2s"
+"""
+
+
+def _flip_metrics(override=None):
+    """Metrics for which every claim holds; ``override`` maps (case, label, key) to a changed value."""
+    base = {}
+    for cid in ("s1", "s2", "s3", "b1", "b2", "b3"):
+        bench = cid.startswith("b")
+        amp_err = {"1": 1.0, "2": 2.0, "3": 1.5}[cid[1]]  # grows with amplitude and as the frequency falls
+        phase = {"1": 0.1, "2": 0.2, "3": 0.05}[cid[1]] if bench else 0.005
+        for label, f in (("dsvsc", 1.0), ("smc", 2.0)):
+            base[(cid, label)] = {"amplitude_error_pct": amp_err * f * (3 if bench else 1), "phase_lag_deg": phase,
+                                  "iae": 1e-3 * f * (3 if bench else 1), "rmse_m": 1e-3 * f * (3 if bench else 1)}
+    for cid in ("t1", "t2", "c1", "c2", "c3"):
+        bench = cid.startswith("c")
+        big = cid in ("t2", "c3")
+        for label, f in (("dsvsc", 1.0), ("smc", 2.0)):
+            base[(cid, label)] = {
+                "overshoot_pct": (1.0 + big) * f, "steady_state_abs_error_m": (1e-4 + big * 1e-4) * f * (3 if bench else 1),
+                "rise_time_s": 0.1, "settling_time_s": 0.2, "iae": 1e-3 * f, "rmse_m": 1e-3 * f * (3 if bench else 1),
+                "output_steady_variation_m": 1e-4 * f ** 4}
+    for key in list(base):
+        if key[0].startswith(("b", "c")):
+            smc = key[1] == "smc"
+            base[key].update({"chattering_index": 0.5 if smc else 0.001, "steady_total_variation_v": 400.0 if smc
+                              else 1.0, "control_total_variation_v": 1000.0 if smc else 50.0})
+    for (cid, label, key), value in (override or {}).items():
+        base[(cid, label)][key] = value
+    return base
+
+
+# claim -> a change of one number that flips its verdict to "partly" / "not supported"
+_FLIPS = {
+    "overshoot": {("t1", "dsvsc", "overshoot_pct"): 5.0},
+    "chattering": {("c1", "smc", "steady_total_variation_v"): 1.0},
+    "smooth": {("c1", "dsvsc", "output_steady_variation_m"): 1.0},
+    "sine_amplitude": {("s2", "smc", "amplitude_error_pct"): 0.1},
+    "sine_frequency": {("s3", "dsvsc", "amplitude_error_pct"): 0.1},
+    "phase_unchanged_sim": {("s2", "dsvsc", "phase_lag_deg"): 0.01},
+    "phase_grows_bench": {("b2", "smc", "phase_lag_deg"): 0.0},
+    "step_amplitude": {("c3", "smc", "overshoot_pct"): 0.1},
+    "step_time": {("c2", "dsvsc", "rise_time_s"): 0.2},
+    "step_times_unchanged": {("c3", "dsvsc", "settling_time_s"): 0.3},
+    "sim_vs_bench": {("b1", "smc", "rmse_m"): 1e-9},
+    "tracking": {("t1", "dsvsc", "iae"): 1.0},
+}
+
+
+@pytest.mark.parametrize("claim_id", sorted(_FLIPS))
+def test_every_claim_has_a_change_that_flips_its_verdict(claim_id):
+    """Each claim holds on one set of numbers and fails when one of them changes (docs/reproduce.md)."""
+    from ehservo.study.claims import CLAIMS, ClaimContext, switching_threshold
+
+    sc = parse_scenarios(tomllib.loads(_FLIP_FILE), source="flip.toml")
+    spec = next(c for c in CLAIMS if c.id == claim_id)
+    ctx = ClaimContext(sc.cases, "smc", "dsvsc", sc.claims, switching_v=switching_threshold(sc.cases))
+
+    def getter(metrics):
+        return lambda case, label: metrics.get((case.id, label), {})
+
+    good = spec.check(ctx, getter(_flip_metrics()), getter({}))
+    bad = spec.check(ctx, getter(_flip_metrics(_FLIPS[claim_id])), getter({}))
+    assert good.ours.verdict == "supported", [c.text for c in good.ours.comparisons if not c.holds]
+    assert bad.ours.verdict in ("partly", "not supported")
+
+
+def test_step_time_on_a_noise_free_lti_model_is_not_evidence():
+    """fig8b vs fig8f are identical by construction: no comparison; with sensor noise they count."""
+    from ehservo.study.claims import CLAIMS, ClaimContext
+
+    text = ('format = 1\n[[case]]\nid = "a"\nplant = "linear3"\nreference = "step:final=20mm,at=1s"\n'
+            '[[case]]\nid = "b"\nplant = "linear3"\nreference = "step:final=20mm,at=2s"\n')
+    spec = next(c for c in CLAIMS if c.id == "step_time")
+    metrics = {"rise_time_s": 0.1, "overshoot_pct": 1.0, "settling_time_s": 0.2, "steady_state_abs_error_m": 0.0}
+    for extra, expected in (("", "not checked"), ('daq = { noise_rms = 0.001 }\n', "supported")):
+        src = text.replace('at=1s"\n', 'at=1s"\n' + extra).replace('at=2s"\n', 'at=2s"\n' + extra)
+        sc = parse_scenarios(tomllib.loads(src), source="t.toml")
+        ctx = ClaimContext(sc.cases, "smc", "dsvsc", sc.claims)
+        verdict = spec.check(ctx, lambda c, l: metrics, lambda c, l: {}).ours.verdict
+        assert verdict == expected
+
+
+def test_a_claim_on_noisy_cases_must_hold_for_every_seed():
+    from ehservo.study.claims import Comparison, merge_seeds
+
+    a = [Comparison("x 1.0", True, {}), Comparison("y", True, {})]
+    b = [Comparison("x 2.0", False, {}), Comparison("y", True, {})]
+    merged = merge_seeds([a, a, b])
+    assert [c.holds for c in merged] == [False, True]
+    assert "holds for 2/3 noise seeds" in merged[0].text and merged[1].text == "y"
+
+
+def test_limited_and_unlimited_cases_are_not_paired():
+    """A 20 mm step without limit and a 30 mm step with the 10 V limit differ in two things: no pair."""
+    from ehservo.study.claims import _pairs
+
+    text = ('format = 1\n[[case]]\nid = "a"\nplant = "linear3"\nreference = "step:final=20mm,at=1s"\n'
+            'u_limit = "none"\n[[case]]\nid = "b"\nplant = "linear3"\nreference = "step:final=30mm,at=1s"\n'
+            'u_limit = "10V"\n')
+    sc = parse_scenarios(tomllib.loads(text), source="t.toml")
+    assert _pairs(list(sc.cases), "final") == []
+    same = parse_scenarios(tomllib.loads(text.replace('"10V"', '"none"')), source="t.toml")
+    assert len(_pairs(list(same.cases), "final")) == 1
+    with pytest.raises(ValueError, match=r"t.toml: case.a.u_limit: must be 'none' or a voltage"):
+        parse_scenarios(tomllib.loads(text.replace('u_limit = "none"', "u_limit = 10")), source="t.toml")

@@ -23,7 +23,7 @@ from ehservo.sim.simulation import default_daq
 from ehservo.sim import simulation as sim_mod
 from ehservo.cli import main
 from ehservo.sim.config import read_params_file
-from ehservo.control import DSVSC
+from ehservo.control import DSVSC, SMC
 from ehservo.control.dsvsc_design import error_model
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim.signals import Sine, Step
@@ -41,6 +41,7 @@ from ehservo.optimize.tuning import (
     tunable_controllers,
     tune,
     validation_scenarios,
+    write_tuned_toml,
 )
 from ehservo.optimize.tuning.problem import _overshoot
 
@@ -542,3 +543,119 @@ def test_a_new_controller_is_tunable_from_its_class_declaration(monkeypatch):
     assert type(ctrl) is NarrowPID and (ctrl.kp, ctrl.kd, ctrl.ki) == (5.0, 1e-2, 0.0)
     assert make_problem("narrowpid", fixed={"ki": 0.5}).names == ("kp",)  # the 'unless' condition
     assert make_problem("narrowpid", fixed={"kp": 3.0}).names == ("kd",)
+
+
+# --------------------------------------------------------------------------- constraints (issue 10)
+def test_matched_disturbance_is_the_voltage_that_cancels_the_force():
+    """d/b of docs/smc.md: a force F(t) and the voltage -(d/b)(t) together leave the piston at rest.
+
+    Integrates the two physical equations (load-pressure continuity and force balance) with
+    scipy, independently of the code's formula, and checks the formula's two terms against it.
+    """
+    from scipy.integrate import solve_ivp
+
+    from ehservo.model.parameters import SystemParameters
+    from ehservo.optimize.tuning.constraints import matched_disturbance
+
+    p = SystemParameters()
+    kq = p.Ka * p.Ksv
+    amp, w = 150.0, 40.0  # a force F = amp sin(w t) [N]
+
+    unit = dict(coulomb_force=0.0, velocity=0.0)
+    k_static = matched_disturbance(p, static_force=1.0, smoothing_velocity=1.0, acceleration=0.0, **unit).static_v
+    k_rate = matched_disturbance(p, static_force=1.0, smoothing_velocity=1.0, acceleration=1.0, **unit).rate_v
+
+    def volts(t):  # the code's volt equivalent of F(t) = amp sin(w t): per newton and per newton/second
+        return k_static * amp * math.sin(w * t) + k_rate * amp * w * math.cos(w * t)
+
+    def rhs(t, z):
+        x, v, pl = z
+        f = amp * math.sin(w * t)
+        u = volts(t)
+        return [v, (p.Ap * pl - p.Bp * v - f) / p.mt, (4 * p.beta_e / p.Vt) * (kq * u - p.Kce * pl - p.Ap * v)]
+
+    # start at the equilibrium of the force: PL = F(0)/Ap = 0, at rest
+    sol = solve_ivp(rhs, (0.0, 0.5), [0.0, 0.0, 0.0], rtol=1e-10, atol=1e-14, max_step=1e-4)
+    assert np.max(np.abs(sol.y[0])) < 1e-9  # metres: the force is cancelled (without u: ~1e-5 m)
+    free = solve_ivp(lambda t, z: [z[1], (p.Ap * z[2] - p.Bp * z[1] - amp * math.sin(w * t)) / p.mt,
+                                   (4 * p.beta_e / p.Vt) * (-p.Kce * z[2] - p.Ap * z[1])],
+                     (0.0, 0.5), [0.0, 0.0, 0.0], rtol=1e-10, atol=1e-14, max_step=1e-4)
+    assert np.max(np.abs(free.y[0])) > 1e3 * np.max(np.abs(sol.y[0]))
+
+
+def test_dsvsc_outside_its_guarantee_is_infeasible_not_simulated():
+    from ehservo.optimize.tuning.constraints import ClampLimit, GuaranteedStep
+
+    prob = make_problem("dsvsc", duration=2.0)
+    assert prob.constraints == (GuaranteedStep(0.03), ClampLimit(0.005))
+    default = DSVSC()  # guaranteed step 24 mm < 30 mm
+    assert default.max_step(prob.design_model) < 0.03
+    bd = prob.evaluate([default])
+    assert bd.violated[0] and bd.n_runs == 0
+    assert prob.penalty / 2 <= bd.total[0] < prob.penalty
+    assert bd.margins["guaranteed_step"][0] == pytest.approx(default.max_step(prob.design_model) / 0.03 - 1)
+    loose = make_problem("dsvsc", duration=2.0, constraints=(GuaranteedStep(0.02),))
+    assert not loose.evaluate([default]).violated[0] and loose.evaluate([default]).total[0] < 1.0
+    # graded: further outside costs more
+    worse = make_problem("dsvsc", duration=2.0, constraints=(GuaranteedStep(0.06),)).evaluate([default]).total[0]
+    assert worse > bd.total[0]
+
+
+def test_clamp_limit_is_checked_on_the_runs():
+    from ehservo.optimize.tuning.constraints import ClampLimit, GuaranteedStep
+
+    fast = DSVSC(P=20.0)  # its fast law saturates the actuator on a 20 mm step
+    prob = make_problem("dsvsc", duration=2.0, constraints=(GuaranteedStep(0.02), ClampLimit(0.005)))
+    bd = prob.evaluate([DSVSC(), fast])
+    assert not bd.violated[0] and bd.margins["clamp_fraction"][0] == 1.0  # the default never clamps
+    from ehservo.sim.simulation import simulate
+
+    res = simulate(prob.plant, fast, Step(0.02, at=1.0), duration=2.0)
+    share = float(np.mean(res.signals["clamped"]))
+    if share > 0.005:
+        assert bd.violated[1] and bd.total[1] >= prob.penalty / 2
+    assert bd.margins["clamp_fraction"][1] <= 1.0 - share / 0.005 + 1e-12
+
+
+def test_smc_switching_bound_on_the_bench_only():
+    from ehservo.model.registry import make_plant
+    from ehservo.optimize.tuning.constraints import SwitchingBound
+
+    assert make_problem("smc", duration=2.0).constraints == ()
+    bench = make_problem("smc", make_plant("bench"), duration=2.0)
+    (con,) = bench.constraints
+    assert isinstance(con, SwitchingBound) and 0.01 < con.min_amplitude < 0.04  # 0.0173 V on the paper sine
+    b = bench.design_model.b
+    small, big = SMC(eps=0.5 * con.min_amplitude * b), SMC(eps=2.0 * con.min_amplitude * b)
+    m = bench.design_margins([small, big])["switching_bound"]
+    assert m[0] == pytest.approx(-0.5) and m[1] == pytest.approx(1.0)
+
+
+def test_constraint_report_and_bounds_in_tuned_toml(tmp_path):
+    prob = make_problem("dsvsc", duration=1.5)
+    res = tune(prob, n_agents=4, n_iter=2, rng=3)
+    report = prob.constraint_report(res.x)
+    assert [c["name"] for c in report] == ["guaranteed_step", "clamp_fraction"]
+    for c in report:
+        assert c["active"] == (0.0 <= c["margin"] < 0.02) and c["satisfied"] == (c["margin"] >= 0)
+    x = prob.bounds[:, 1].copy()  # every parameter at its upper bound
+    assert prob.on_bound(x) == {name: "high" for name in prob.names}
+    assert prob.on_bound(prob.from_unit(np.zeros(prob.dim))) == {}
+    if res.controller is not None:
+        path = write_tuned_toml(res, tmp_path / "tuned.toml", command="test")
+        rec = tomllib.loads(path.read_text())["tuning"]
+        assert [c["name"] for c in rec["constraints"]] == ["guaranteed_step", "clamp_fraction"]
+        assert set(rec["bounds"]) == set(prob.names) and isinstance(rec["on_bound"], dict)
+
+
+def test_several_noise_seeds_average_the_cost():
+    from ehservo.sim.daq import Daq
+    from ehservo.sim.estimators import make_estimator
+
+    noisy = dict(daq=Daq(noise_rms=0.01), estimator=make_estimator("fd", {}))  # the noise reaches the loop
+    one = [make_problem("pid", duration=1.5, noise_seed=s, **noisy) for s in (4, 5)]
+    both = make_problem("pid", duration=1.5, noise_seeds=(4, 5), **noisy)
+    x = one[0].from_unit(np.zeros(one[0].dim))
+    assert both.seeds == (4, 5)
+    assert both.cost(x) == pytest.approx(0.5 * (one[0].cost(x) + one[1].cost(x)), rel=1e-12)
+    assert one[0].cost(x) != one[1].cost(x)

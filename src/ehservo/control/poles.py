@@ -69,7 +69,7 @@ DSVSC_PARAMETERS: tuple[Parameter, ...] = (   # boxes wide enough that no tuned 
     Parameter("zeta", 0.001, 0.999, "linear"),    # damping of the base hydraulic pair
     Parameter("lam_fast", 0.01, 5000.0),          # real pole of the p = 1 law [1/s]
     Parameter("zeta_fast", 0.001, 0.999, "linear"),  # damping of its hydraulic pair
-    Parameter("Q2", 1e-9, 1e3),                   # Q = diag(1, Q2, Q3)
+    Parameter("Q2", 1e-9, 1e7),                   # Q = diag(1, Q2, Q3)
     Parameter("Q3", 1e-14, 1.0),
     Parameter("q", 1e-6, 1e5),                    # weight of p in V
     Parameter("mu", 0.001, 0.99),                 # anti-windup width of r

@@ -3,9 +3,10 @@
 For every (case, controller) run :func:`run_regime` reports what decides whether the
 comparison is the paper's comparison (``docs/reproduce.md``, "The regime"):
 
-* DSVSC: the guaranteed level ``c_max``, the largest guaranteed step, the largest
-  level ``V / c_max`` reached in the run (<= 1: the run starts, and stays, inside the
-  guaranteed ellipsoid), and the share of the ``p l`` term in the feedback
+* DSVSC: the guaranteed level ``c_max``, the largest guaranteed step, the level
+  ``V(x0) / c_max`` of the initial error state (<= 1: the run starts inside the
+  guaranteed ellipsoid), the largest level reached in the run (the continuous-time
+  guarantee keeps it <= the start; the sampled, noisy loop may exceed it), and the share of the ``p l`` term in the feedback
   ``v = -(k + p l)^T x`` (RMS ratio ``rms(p l^T x) / rms(v)``);
 * SMC family: the switching amplitude ``eps / b`` [V];
 * every run: the clamp share (samples at the actuator limit) and the gains that sit on
@@ -22,7 +23,7 @@ import numpy as np
 __all__ = ["run_regime", "REGIME_KEYS"]
 
 #: keys of a run's regime record, in the order of the report's table
-REGIME_KEYS = ("level_max", "c_max", "max_step_m", "pl_share", "switching_v", "clamp_share_pct", "on_bound")
+REGIME_KEYS = ("level_start", "level_max", "c_max", "max_step_m", "pl_share", "switching_v", "clamp_share_pct", "on_bound")
 
 
 def _error_state(result: Any, reference: Any, kf: float) -> np.ndarray | None:
@@ -35,6 +36,19 @@ def _error_state(result: Any, reference: Any, kf: float) -> np.ndarray | None:
             rd = np.asarray(reference.evaluate(result.t))[:, :3]
             return kf * (rd - xh)
     return None
+
+
+def initial_error(reference: Any, kf: float) -> np.ndarray:
+    """The error state the DSVSC starts from, the plant at rest at the reference's initial value.
+
+    A step: ``Kf [final - initial, 0, 0]`` at the step instant; a sine (or any
+    reference from t = 0): ``Kf [r(0) - r0, r'(0), r''(0)]`` with ``r0`` the
+    plant's rest position (the reference's offset).
+    """
+    if getattr(reference, "kind", "") in ("step", "smoothstep"):
+        return kf * np.array([reference.final_value - reference.initial, 0.0, 0.0])
+    r = np.asarray(reference.evaluate(np.array([0.0])))[0, :3]
+    return kf * (r - np.array([getattr(reference, "offset", 0.0), 0.0, 0.0]))
 
 
 def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str, Any],
@@ -62,6 +76,7 @@ def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str,
         design = controller.design(model)
         out["c_max"] = float(design.c_max)
         out["max_step_m"] = float(controller.max_step(model))
+        out["level_start"] = float(design.level(initial_error(case.reference, model.Kf)))
         V = result.signals.get("V")
         if V is not None and np.any(np.isfinite(V)):
             out["level_max"] = float(np.nanmax(V) / design.c_max)

@@ -241,8 +241,8 @@ class ClaimSettings:
 
     smc: str = "smc"
     dsvsc: str = "dsvsc"
-    phase_unchanged_deg: float = 0.05
-    time_unchanged_s: float = 0.005
+    phase_unchanged_deg: float = 0.001   # one unit of the paper's printed phase lags (0.005 deg)
+    time_unchanged_s: float = 0.001      # one unit of the paper's printed times (1.015 s)
     relative_unchanged: float = 0.01
     chatter_index: float = 0.05
     chatter_ratio: float = 2.0

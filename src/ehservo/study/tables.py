@@ -95,22 +95,24 @@ def _num(value: float | None, scale: float = 1.0, digits: int = 3) -> str:
 
 def regime_table(study: Study) -> TableData:
     """Per case and controller: the regime that decides whether this is the paper's comparison."""
-    header = ("Case", "Regime", "Controller", "max V/c_max", "Guaranteed step (mm)", "Clamp share (%)",
+    header = ("Case", "Regime", "Controller", "V(x0)/c_max", "max V/c_max", "Guaranteed step (mm)", "Clamp share (%)",
               "Switching eps/b (V)", "p l share of feedback", "Gains on a bound")
     rows = []
     for r in study.runs:
         g = r.regime
         if not g:
-            rows.append((_short(r.case), r.case.regime, r.label + " (failed)", *("-",) * 6))
+            rows.append((_short(r.case), r.case.regime, r.label + " (failed)", *("-",) * 7))
             continue
         bound = ", ".join(f"{k} ({v})" for k, v in g.get("on_bound", {}).items()) or "none"
-        rows.append((_short(r.case), r.case.regime, r.label, _num(g.get("level_max")),
+        rows.append((_short(r.case), r.case.regime, r.label, _num(g.get("level_start")), _num(g.get("level_max")),
                      _num(g.get("max_step_m"), 1e3, 4), _num(g.get("clamp_share_pct")),
                      _num(g.get("switching_v")), _num(g.get("pl_share")), bound))
     return TableData("regime", "The regime of every run", header, tuple(rows),
-                     "max V/c_max: the largest level of the DSVSC's Lyapunov function over the run relative "
-                     "to its guaranteed level c_max (<= 1: the run starts and stays inside the guaranteed "
-                     "ellipsoid); guaranteed step: the largest step from rest inside it (DSVSC.max_step); "
+                     "V(x0)/c_max: the level of the DSVSC's Lyapunov function at the initial error state "
+                     "(the step from rest, or the sine's start) relative to its guaranteed level c_max (<= 1: "
+                     "the run starts inside the guaranteed ellipsoid); max V/c_max: the largest level over "
+                     "the run (the continuous-time design never exceeds the start; the sampled loop, the "
+                     "bench's nonlinearity and its noise can); guaranteed step: the largest step from rest inside it (DSVSC.max_step); "
                      "clamp share: samples at the actuator limit (0 without a limit); eps/b: the SMC's "
                      "switching amplitude in volts (it must exceed the matched-disturbance bound of "
                      "docs/smc.md on the bench); p l share: rms(p l^T x) / rms((k + p l)^T x), the part of "
