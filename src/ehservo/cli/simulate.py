@@ -74,7 +74,10 @@ def simulate(
     if file_ctrl is not None and file_ctrl.name != ctrl_name:
         raise UserError(f"--params: {params} holds gains for {file_ctrl.name!r}, not {ctrl_name!r}")
     start = file_ctrl or (base.controller if base and base.controller.name == ctrl_name else None)
-    merged = dict(start.gains()) if start is not None else {}
+    from ehservo.control.defaults import plant_defaults
+
+    # no gains from a file or a previous run: the plant may select defaults designed for it
+    merged = dict(start.gains()) if start is not None else plant_defaults(plant_name, ctrl_name)
     if tuned:
         from ehservo.study.scenarios import load_tuned
 
