@@ -794,3 +794,27 @@ def test_limited_and_unlimited_cases_are_not_paired():
     assert len(_pairs(list(same.cases), "final")) == 1
     with pytest.raises(ValueError, match=r"t.toml: case.a.u_limit: must be 'none' or a voltage"):
         parse_scenarios(tomllib.loads(text.replace('u_limit = "none"', "u_limit = 10")), source="t.toml")
+
+
+def test_the_bench_selects_a_dsvsc_designed_for_it(tmp_path, capsys):
+    """`ehservo simulate --plant bench --controller dsvsc` (no gains): the bench's default, no chattering."""
+    from ehservo.control import DSVSC
+    from ehservo.control.defaults import plant_defaults
+    from ehservo.model.registry import make_plant
+
+    gains = plant_defaults("bench", "dsvsc")
+    assert gains and plant_defaults("linear3", "dsvsc") == {}
+    ctrl = DSVSC(**gains)
+    params = make_plant("bench").params
+    assert ctrl.max_step(params) >= 0.03  # its guarantee covers the paper's steps
+    out = tmp_path / "run"
+    code, stdout, err = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc",
+                                "--reference", "step:final=20mm,at=0.5s", "--duration", "3", "--out", str(out))
+    assert code == 0, err
+    run = json.loads((out / "run.json").read_text())
+    assert run["controller"]["gains"]["k1"] == pytest.approx(gains["k1"])
+    rows = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    du = np.abs(np.diff(rows["u"]))
+    assert du.sum() < 500.0  # the class defaults: about 12,600 V over 3 s
+    assert du[int(0.8 * du.size):].mean() < 0.0236  # below the switching bound of docs/smc.md
+    assert np.mean(rows["clamped"]) < 0.005

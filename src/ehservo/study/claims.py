@@ -578,7 +578,31 @@ def check_claims(study: Study, claims: Sequence[ClaimSpec] = CLAIMS) -> list[Cla
     def ours(seed: int) -> _Getter:
         return lambda case, label: our_metrics(study, case, label, seed=seed)
 
-    return [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper_metrics, paper_ctx) for spec in claims]
+    repeated = _repeated_paper_cases(sc.cases)
+
+    def paper(case: Case, label: str) -> Mapping[str, float | None]:
+        return {} if case.id in repeated else paper_metrics(case, label)
+
+    return [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper, paper_ctx) for spec in claims]
+
+
+def _repeated_paper_cases(cases: Sequence[Case]) -> set[str]:
+    """Cases that repeat an earlier case's published numbers for the same figure (another reading).
+
+    Fig. 8(b) with the actuator limit shows the paper's Fig. 8(b) numbers beside a second
+    reading; the paper's numbers are counted once, on the first case.
+    """
+    seen: list[tuple[str, str, Any]] = []
+    out = set()
+    for c in cases:
+        if not c.paper:
+            continue
+        key = (c.plant.name, c.reference_text, {k: dict(v) for k, v in c.paper.items()})
+        if key in seen:
+            out.add(c.id)
+        else:
+            seen.append(key)
+    return out
 
 
 def seed_spread(study: Study, case: Case, label: str, key: str) -> float:

@@ -173,7 +173,13 @@ def report_notes(study: Study) -> list[str]:
                              f"no amplitude attenuation or phase lag.")
         else:
             p = case.plant.params
-            vmax = p.Kv * p.u0 / p.Kf  # no-load speed at the actuator limit [m/s]
+            if case.u_limit is not None and math.isinf(case.u_limit):
+                notes.append(f"{_short(case)}: simulated without an actuator limit (u_limit = none), the regime "
+                             f"the paper's simulation evidently used (docs/reproduce.md): the speed bound "
+                             f"Kv u0 / Kf of the limited actuator does not apply to it.")
+                continue
+            limit = case.u_limit if case.u_limit is not None else p.u0
+            vmax = p.Kv * limit / p.Kf  # no-load speed at the actuator limit [m/s]
             span = abs(case.reference.final_value - case.reference.initial)
             bound = 0.8 * span / vmax
             below = [f"{label.upper()} {v['rise_time_s']:.4g} s" for label in case.controllers
@@ -181,7 +187,7 @@ def report_notes(study: Study) -> list[str]:
                      and v["rise_time_s"] < bound]
             paper = (f" The paper's rise time{'s' if len(below) > 1 else ''} ({', '.join(below)}) "
                      f"{'are' if len(below) > 1 else 'is'} below this bound.") if below else ""
-            notes.append(f"{_short(case)}: at |u| <= u0 = {p.u0:g} V the linear model moves at most "
+            notes.append(f"{_short(case)}: at |u| <= u0 = {limit:g} V the linear model moves at most "
                          f"Kv u0 / Kf = {vmax * 1e3:.4g} mm/s, so a 10-90 % rise over {span * 1e3:.4g} mm takes "
                          f"at least {bound:.4g} s (t0 + {bound:.4g} s = {case.reference.at + bound:.4g} s)."
                          + paper)
