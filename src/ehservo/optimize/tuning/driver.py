@@ -83,6 +83,7 @@ class _Objective:
         self.n_runs = 0
         self.n_penalised = 0
         self.best = math.inf
+        self.best_feasible = False  # the best candidate met every constraint and was not penalised
         self.best_z = np.full(problem.dim, np.nan)
         self.history: list[float] = []
         self.nfev_history: list[int] = []
@@ -104,6 +105,8 @@ class _Objective:
         if values[j] < self.best:
             self.best = float(values[j])
             self.best_z = Z[j].copy()
+            bad = bd.penalised if bd.violated is None else bd.penalised | bd.violated
+            self.best_feasible = not bool(bad[j])
         self.history.append(self.best)
         self.nfev_history.append(self.nfev)
         self.eval_time += time.perf_counter() - t0
@@ -313,7 +316,7 @@ def tune(
     _search(obj, problem, method, gen, n_agents, n_iter, options)
     wall = time.perf_counter() - t_start
 
-    found = math.isfinite(obj.best) and obj.best < problem.penalty
+    found = math.isfinite(obj.best) and obj.best < problem.penalty and obj.best_feasible
     x = problem.from_unit(obj.best_z) if np.all(np.isfinite(obj.best_z)) else np.full(problem.dim, np.nan)
     controller = problem.to_controller(x) if found else None
     if obj.stop:
