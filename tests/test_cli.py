@@ -174,15 +174,19 @@ def test_tuned_flag_uses_the_shipped_gains(tmp_path, capsys):
     assert code == 0, err
     gains = json.loads((tmp_path / "t" / "run.json").read_text())["controller"]["gains"]
     assert gains == pytest.approx(shipped["dsvsc"]["gains"])
-    # the hand-set defaults are designed on the linear model and chatter on the bench; the shipped
-    # bench-tuned gains do not
+    # the class defaults are designed on the linear model and chatter on the bench (issue 10): without
+    # gains the bench selects its own DSVSC default (ehservo.control.defaults), which does not
+    from ehservo.control.defaults import plant_defaults
+
     code, *_ = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc", "--duration", "2",
                        "--out", str(tmp_path / "d"))
     assert code == 0
+    default_gains = json.loads((tmp_path / "d" / "run.json").read_text())["controller"]["gains"]
+    assert default_gains == pytest.approx(plant_defaults("bench", "dsvsc"))
     tv_tuned = json.loads((tmp_path / "t" / "metrics.json").read_text())["control_total_variation_v"]
     tv_default = json.loads((tmp_path / "d" / "metrics.json").read_text())["control_total_variation_v"]
     with capsys.disabled():
-        print(f"\nbench, 20 mm step, 2 s: control TV tuned {tv_tuned:.1f} V, hand-set default {tv_default:.1f} V")
-    assert tv_tuned < tv_default / 10
+        print(f"\nbench, 20 mm step, 2 s: control TV tuned {tv_tuned:.1f} V, bench default {tv_default:.1f} V")
+    assert tv_tuned < 500.0 and tv_default < 500.0  # the class defaults: about 12,600 V over 3 s
     code, _, err = run_cli(capsys, "simulate", "--controller", "pid", "--tuned", "--out", str(tmp_path / "p"))
     assert code == 2 and "no shipped tuned gains for 'pid'" in err

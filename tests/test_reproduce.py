@@ -552,7 +552,7 @@ def test_a_diverged_run_is_reported_not_hidden(tmp_path, capsys, monkeypatch):
         y[k:] = np.nan
         u[k:] = np.nan
         run = dataclasses.replace(run, y=y, u=u, e=run.r - y)
-        return dataclasses.replace(batch, y=y[None], u=u[None], e=run.e[None], failed=np.array([True]),
+        return dataclasses.replace(batch, y=y[None], u=u[None], failed=np.array([True]),
                                    fail_time=np.array([run.t[k]]), runs=(run,))
 
     monkeypatch.setattr(simulation, "simulate_batch", diverging)
