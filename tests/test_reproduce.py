@@ -818,3 +818,18 @@ def test_the_bench_selects_a_dsvsc_designed_for_it(tmp_path, capsys):
     assert du.sum() < 500.0  # the class defaults: about 12,600 V over 3 s
     assert du[int(0.8 * du.size):].mean() < 0.0236  # below the switching bound of docs/smc.md
     assert np.mean(rows["clamped"]) < 0.005
+
+
+def test_chattering_verdict_flips_with_a_boundary_layer_on_the_bench():
+    """A scenario change, simulated: the shipped SMC with a tanh boundary layer no longer switches."""
+    from ehservo.study.run import run_study
+
+    text = ('format = 1\n[defaults]\nduration = "3s"\nseeds = [0, 1]\n[[case]]\nid = "b"\nplant = "bench"\n'
+            'reference = "step:final=20mm,at=0.5s"\n')
+    layer = text + '[controllers.smc]\nkind = "smc"\ngains = { switching = "tanh", phi = 1e5 }\n'
+    verdicts = []
+    for src in (text, layer):
+        sc = parse_scenarios(tomllib.loads(src), source="t.toml")
+        claims = {c.id: c for c in check_claims(run_study(sc))}
+        verdicts.append(claims["chattering"].ours.verdict)
+    assert verdicts == ["supported", "partly"] or verdicts == ["supported", "not supported"], verdicts
