@@ -1,12 +1,24 @@
-"""Shared pieces of the command line: the click group, user errors, option parsing."""
+"""Shared pieces of the command line: the click group, user errors, option parsing, progress.
+
+Nothing here imports numpy or numba: options are parsed and checked (names,
+units, output folder, run size) before the simulation kernels load, so
+``--help`` and every such error answer at once.
+"""
 
 from __future__ import annotations
 
+import os
+import sys
+import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import click
 
-__all__ = ["UserError", "app", "option_value", "path_option"]
+__all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
+           "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
+           "compiling_notice", "COMPILE_SECONDS", "working"]
 
 
 class UserError(Exception):
@@ -22,6 +34,15 @@ def app() -> None:
 
 #: a file argument
 path_option = click.Path(path_type=Path, dir_okay=False)
+#: an output folder (as typed: '' is refused by ehservo.core.atomic, not turned into '.')
+out_option = click.STRING
+
+# Names the registries hold (ehservo.model.registry.PLANTS, ehservo.control.CONTROLLERS,
+# ehservo.sim.estimators.ESTIMATORS), kept here so that a misspelt name is refused before
+# numba loads; tests/test_cli_hardening.py checks that they agree with the registries.
+PLANT_NAMES = ("bench", "linear3", "linear5")
+CONTROLLER_NAMES = ("dsvsc", "ismc", "pid", "smc", "stsmc", "tsmc")
+ESTIMATOR_NAMES = ("fd", "full", "levant", "observer")
 
 
 def option_value(parse, option: str, text: str):
@@ -32,3 +53,82 @@ def option_value(parse, option: str, text: str):
         raise UserError(f"{option}: {exc}") from None
 
 
+def check_name(option: str, value: str, known: tuple[str, ...], what: str) -> str:
+    """``value`` if it is one of ``known``, else a one-line error naming the option."""
+    if value not in known:
+        raise UserError(f"{option}: unknown {what} {value!r}; known: {', '.join(known)}")
+    return value
+
+
+def gains_text(option: str, text: str) -> str:
+    """Refuse empty items in a gains list (``kp=5,,ki=1``); returns ``text``."""
+    items = text.split(",")
+    if any(not item.strip() for item in items):
+        raise UserError(f"{option}: empty item in {text!r}; write 'name=value' items separated by single commas")
+    return text
+
+
+# --------------------------------------------------------------------------- first contact
+#: the one-off numba compilation of one loop entry point (a plant family x controller
+#: pair, single run or batch), on the 2-core development machine at load about 8
+#: (benchmarks/bench_cli_startup.py --cold, after the per-pair loop landed): 3-8 s for
+#: linear3/pid, linear and pid entries 3-4 s each, the paper study's bench smc, bench dsvsc
+#: and linear3 dsvsc about 19 s each (a cold paper reproduce 73 s against 16 s warm)
+COMPILE_SECONDS = 15
+
+def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
+    """Whether numba's on-disk cache holds the loop entry ``run_<kind>__<family>__<controller>``.
+
+    Cheap: looks for numba's index file (``_kernels.run_one__linear__pid-*.nbi``) in the
+    cache folder of the current kernel sources (``ehservo.core.cache.cache_dir``), without
+    importing numba. ``kind`` is ``"one"`` (single runs) or ``"batch"``.
+    """
+    import hashlib
+    import importlib.util
+
+    from ehservo.core.cache import cache_dir
+
+    spec = importlib.util.find_spec("ehservo.sim")
+    if spec is None or not spec.submodule_search_locations:  # pragma: no cover
+        return False
+    # numba's own sub-folder for a source folder: '<name>_<sha1 of its absolute path>'
+    # (numba.core.caching._CacheLocator.get_suitable_cache_subpath)
+    folder = os.path.abspath(list(spec.submodule_search_locations)[0])
+    sub = f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
+    pattern = f"_kernels.run_{kind}__{family}__{controller}-*.nbi"
+    return any(True for _ in (cache_dir() / sub).glob(pattern))
+
+
+def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
+    """Say on stderr that loop entries compile now, when their cache is cold; returns whether it did.
+
+    ``entries``: ``(kind, family, controller)`` of every entry the command will run.
+    """
+    cold = sorted({e for e in entries if not loop_cache_warm(*e)})
+    if not cold:
+        return False
+    what = "the simulation loop" if len(cold) == 1 else f"{len(cold)} variants of the simulation loop"
+    click.echo(f"compiling {what} once (about {COMPILE_SECONDS * len(cold)} s; later runs load it "
+               f"from the cache)", err=True)
+    return True
+
+
+@contextmanager
+def working(message: str, *, show: bool) -> Iterator[None]:
+    """A spinner with elapsed time on stderr while a long step runs (``show``: terminal only).
+
+    Without a terminal a single line says what is running.
+    """
+    if not show:
+        yield
+        return
+    if not sys.stderr.isatty():
+        click.echo(f"{message} ...", err=True)
+        started = time.perf_counter()
+        yield
+        click.echo(f"{message}: done in {time.perf_counter() - started:.1f} s", err=True)
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status(message):
+        yield

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from ehservo.control.base import Controller
+from ehservo.core.budget import check_run_size
 from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
@@ -335,12 +336,11 @@ class SimulationResult:
         return {"t": self.t, "r": self.r, "y": self.y, "u": self.u, "e": self.e, **self.signals}
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write the time series (SI units, header ``t,r,y,u,e,...``)."""
-        path = Path(path)
-        cols = self.columns
-        data = np.column_stack(list(cols.values()))
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
-        return path
+        """Write the time series (SI units, header ``t [s],r [m],y [m],u [V],e [m],...``;
+        ``ehservo.sim.timeseries``)."""
+        from ehservo.sim.timeseries import write_timeseries_csv
+
+        return write_timeseries_csv(self, path)
 
     def metrics(self, *, band: float = 0.05, cutoff_hz: float = 50.0) -> dict[str, float | None]:
         """The metrics of spec section 7 that apply to this reference, as a dict.
@@ -552,6 +552,7 @@ def simulate_batch(
     controllers = [controllers] * b if isinstance(controllers, Controller) else controllers
     if len(plants) != b or len(controllers) != b or b == 0:
         raise ValueError("plants, controllers: need equal, non-zero batch sizes (or single objects)")
+    check_run_size(duration, ts, batch=b, states=plants[0].n_states, signals=len(controllers[0].signal_names), log=log)
     if model is None:
         models = [p.params for p in plants]
     elif isinstance(model, SystemParameters):

@@ -153,7 +153,10 @@ def _estimator(ctx: _Ctx, key: str, value: Any) -> Estimator:
         raise ctx.error(key, str(exc)) from None
 
 
-def _daq(ctx: _Ctx, key: str, value: Any) -> Daq:
+def _daq(ctx: _Ctx, key: str, value: Any, plant: Plant) -> Daq:
+    """``'ideal'``, ``'bench'``, or a table of the fields that differ from the plant's own DAQ."""
+    from ehservo.sim.simulation import default_daq
+
     if value == "ideal":
         return Daq()
     if value == "bench":
@@ -162,7 +165,7 @@ def _daq(ctx: _Ctx, key: str, value: Any) -> Daq:
         raise ctx.error(key, f"must be 'ideal', 'bench' or a table of Daq fields (got {value!r})")
     table = _table(ctx, key, value)
     try:
-        return Daq.from_dict(dict(table), source=key)
+        return Daq.from_dict({**default_daq(plant).to_dict(), **table}, source=key)
     except (TypeError, ValueError) as exc:
         text = str(exc)
         raise (ValueError(f"{ctx.source}: {text}") if text.startswith(key) else ctx.error(key, text)) from None

@@ -222,7 +222,10 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
             kw = dict(duration=case.duration, ts=case.ts, estimator=estimator, daq=daq, u_limit=case.u_limit)
-            batch = simulate_batch(case.plant, ctrl, case.reference, rng=case.seed, log=True, **kw)
+            try:
+                batch = simulate_batch(case.plant, ctrl, case.reference, rng=case.seed, log=True, **kw)
+            except ValueError as exc:  # a design or packing error: name the file, case and controller
+                raise ValueError(f"{scenarios.source} [case {case.id}] {label} ({ctrl.name}): {exc}") from None
             result = batch[0]
             failed = bool(batch.failed[0])
             metrics = dict.fromkeys(METRICS) if failed else run_metrics(result, case)

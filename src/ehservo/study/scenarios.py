@@ -61,7 +61,6 @@ Sine(amplitude=0.02, omega=1.2566370614359172, phase=0.0, offset=0.0)
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -70,6 +69,7 @@ from typing import Any, Mapping
 
 from ehservo.analysis.select import reference_kind
 from ehservo.analysis.vocabulary import METRICS
+from ehservo.core.toml import parse_toml, read_text
 from ehservo.core.units import parse_quantity
 from ehservo.model.base import Plant
 from ehservo.model.registry import PLANTS
@@ -330,16 +330,8 @@ def load_scenarios(path: str | Path | None = None) -> ScenarioSet:
         controller or metric, a duplicate case id ...
     """
     path = packaged_scenarios_path() if path is None else Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a UTF-8 text file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    text = read_text(path)
+    data = parse_toml(text, path)
     return parse_scenarios(data, source=str(path), base_dir=path.parent, text=text)
 
 
@@ -509,7 +501,7 @@ def _parse_case(ctx: _Ctx, raw: Mapping[str, Any], cid: str, where: str, default
                        lambda key, v: _paper_values(ctx, key, v, reference))
     estimator = (_estimator(ctx, f"{where}.estimator", pick("estimator"))
                  if pick("estimator") is not None else None)
-    daq = _daq(ctx, f"{where}.daq", pick("daq")) if pick("daq") is not None else None
+    daq = _daq(ctx, f"{where}.daq", pick("daq"), plant) if pick("daq") is not None else None
     seed = int(_number(ctx, f"{where}.seed", raw["seed"], integer=True)) if "seed" in raw else defaults["seed"]
     seeds = _seeds(ctx, f"{where}.seeds", raw["seeds"]) if "seeds" in raw else defaults["seeds"]
     if seeds is not None and "seed" in raw and seeds[0] != seed:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from ehservo.core.toml import read_toml
 from ehservo.study._parse import _Ctx, _gains, _string, _table, _unknown
 
 __all__ = ["TunedEntry", "load_tuned", "write_tuned", "packaged_tuned_path"]
@@ -82,12 +82,7 @@ def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
             return {}
     path = Path(path)
     ctx = _Ctx(str(path))
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path)
     if "controller" in data and isinstance(data["controller"], Mapping) and "kind" in data["controller"]:
         _unknown(ctx, "", data, ("controller", "tuning", "plant", "estimator", "daq"))
         items = {"controller": {**data["controller"], "tuning": data.get("tuning", {})}}
