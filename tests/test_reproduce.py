@@ -814,7 +814,9 @@ def test_the_bench_selects_a_dsvsc_designed_for_it(tmp_path, capsys):
     assert code == 0, err
     run = json.loads((out / "run.json").read_text())
     assert run["controller"]["gains"]["k1"] == pytest.approx(gains["k1"])
-    rows = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    rows = {name.split(" [")[0]: data[:, j] for j, name in enumerate(header)}
     du = np.abs(np.diff(rows["u"]))
     assert du.sum() < 500.0  # the class defaults: about 12,600 V over 3 s
     assert du[int(0.8 * du.size):].mean() < 0.0236  # below the switching bound of docs/smc.md
