@@ -54,16 +54,17 @@ def option_value(parse, option: str, text: str):
 
 
 def resolve_controller(name: str, *, file_ctrl=None, start=None, tuned: bool = False, gains: str | None = None,
-                       source: str = "--params"):
+                       source: str = "--params", defaults=None):
     """The controller ``name``: gains from a parameter file's [controller] (``file_ctrl``) or
-    ``start`` (e.g. a run.json's), replaced by the shipped tuned gains (``--tuned``) and
+    ``start`` (e.g. a run.json's), else ``defaults`` (e.g. the plant's own defaults,
+    ``ehservo.control.defaults``), replaced by the shipped tuned gains (``--tuned``) and
     updated by ``--gains``. Errors are one-line ``UserError``s naming the option."""
     from ehservo.control import make_controller, parse_gains
 
     if file_ctrl is not None and file_ctrl.name != name:
         raise UserError(f"--params: {source} holds gains for {file_ctrl.name!r}, not {name!r}")
     start = file_ctrl or start
-    merged = dict(start.gains()) if start is not None else {}
+    merged = dict(start.gains()) if start is not None else dict(defaults or {})
     if tuned:
         from ehservo.study.scenarios import load_tuned
 

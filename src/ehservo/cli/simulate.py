@@ -119,9 +119,13 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     file_ctrl = file.get("controller")
     ctrl_name = controller or (file_ctrl.name if file_ctrl else None) or (
         base.controller.name if base else "pid")
+    from ehservo.control.defaults import plant_defaults
+
+    # no gains from a file or a previous run: the plant may select defaults designed for it
     ctrl_obj = resolve_controller(
         ctrl_name, file_ctrl=file_ctrl, tuned=tuned, gains=gains, source=str(params),
-        start=base.controller if base and base.controller.name == ctrl_name else None)
+        start=base.controller if base and base.controller.name == ctrl_name else None,
+        defaults=plant_defaults(plant_name, ctrl_name))
 
     ref = option_value(parse_reference, "--reference", reference) if reference is not None else (
         base.reference if base else parse_reference("step:final=20mm,at=1s"))

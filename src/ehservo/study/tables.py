@@ -11,7 +11,7 @@ from ehservo.analysis.vocabulary import METRICS
 from ehservo.study.claims import Claim
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
 
-__all__ = ["TableData", "paper_tables", "effort_table", "metrics_table", "gains_table", "claims_table",
+__all__ = ["TableData", "paper_tables", "effort_table", "regime_table", "metrics_table", "gains_table", "claims_table",
            "report_notes"]
 
 
@@ -89,6 +89,37 @@ def effort_table(study: Study) -> TableData:
                      "actuator limit u0.")
 
 
+def _num(value: float | None, scale: float = 1.0, digits: int = 3) -> str:
+    return "-" if value is None else f"{value * scale:.{digits}g}"
+
+
+def regime_table(study: Study) -> TableData:
+    """Per case and controller: the regime that decides whether this is the paper's comparison."""
+    header = ("Case", "Regime", "Controller", "V(x0)/c_max", "max V/c_max", "Guaranteed step (mm)", "Clamp share (%)",
+              "Switching eps/b (V)", "p l share of feedback", "Gains on a bound")
+    rows = []
+    for r in study.runs:
+        g = r.regime
+        if not g:
+            rows.append((_short(r.case), r.case.regime, r.label + " (failed)", *("-",) * 7))
+            continue
+        bound = ", ".join(f"{k} ({v})" for k, v in g.get("on_bound", {}).items()) or "none"
+        rows.append((_short(r.case), r.case.regime, r.label, _num(g.get("level_start")), _num(g.get("level_max")),
+                     _num(g.get("max_step_m"), 1e3, 4), _num(g.get("clamp_share_pct")),
+                     _num(g.get("switching_v")), _num(g.get("pl_share")), bound))
+    return TableData("regime", "The regime of every run", header, tuple(rows),
+                     "V(x0)/c_max: the level of the DSVSC's Lyapunov function at the initial error state "
+                     "(the step from rest, or the sine's start) relative to its guaranteed level c_max (<= 1: "
+                     "the run starts inside the guaranteed ellipsoid); max V/c_max: the largest level over "
+                     "the run (the continuous-time design never exceeds the start; the sampled loop, the "
+                     "bench's nonlinearity and its noise can); guaranteed step: the largest step from rest inside it (DSVSC.max_step); "
+                     "clamp share: samples at the actuator limit (0 without a limit); eps/b: the SMC's "
+                     "switching amplitude in volts (it must exceed the matched-disturbance bound of "
+                     "docs/smc.md on the bench); p l share: rms(p l^T x) / rms((k + p l)^T x), the part of "
+                     "the DSVSC's feedback that the selection strategy changes; gains on a bound: tuned "
+                     "parameters at an end of the tuning's search box (from the tuned file).")
+
+
 def metrics_table(study: Study) -> TableData:
     """Our main metrics of every run."""
     keys = ("amplitude_attenuation_pct", "phase_lag_deg", "rise_time_s", "overshoot_pct",
@@ -142,7 +173,13 @@ def report_notes(study: Study) -> list[str]:
                              f"no amplitude attenuation or phase lag.")
         else:
             p = case.plant.params
-            vmax = p.Kv * p.u0 / p.Kf  # no-load speed at the actuator limit [m/s]
+            if case.u_limit is not None and math.isinf(case.u_limit):
+                notes.append(f"{_short(case)}: simulated without an actuator limit (u_limit = none), the regime "
+                             f"the paper's simulation evidently used (docs/reproduce.md): the speed bound "
+                             f"Kv u0 / Kf of the limited actuator does not apply to it.")
+                continue
+            limit = case.u_limit if case.u_limit is not None else p.u0
+            vmax = p.Kv * limit / p.Kf  # no-load speed at the actuator limit [m/s]
             span = abs(case.reference.final_value - case.reference.initial)
             bound = 0.8 * span / vmax
             below = [f"{label.upper()} {v['rise_time_s']:.4g} s" for label in case.controllers
@@ -150,7 +187,7 @@ def report_notes(study: Study) -> list[str]:
                      and v["rise_time_s"] < bound]
             paper = (f" The paper's rise time{'s' if len(below) > 1 else ''} ({', '.join(below)}) "
                      f"{'are' if len(below) > 1 else 'is'} below this bound.") if below else ""
-            notes.append(f"{_short(case)}: at |u| <= u0 = {p.u0:g} V the linear model moves at most "
+            notes.append(f"{_short(case)}: at |u| <= u0 = {limit:g} V the linear model moves at most "
                          f"Kv u0 / Kf = {vmax * 1e3:.4g} mm/s, so a 10-90 % rise over {span * 1e3:.4g} mm takes "
                          f"at least {bound:.4g} s (t0 + {bound:.4g} s = {case.reference.at + bound:.4g} s)."
                          + paper)
