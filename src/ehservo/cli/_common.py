@@ -18,7 +18,7 @@ import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
            "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
-           "compiling_notice", "COMPILE_SECONDS", "working"]
+           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller"]
 
 
 class UserError(Exception):
@@ -51,6 +51,34 @@ def option_value(parse, option: str, text: str):
         return parse(text)
     except ValueError as exc:
         raise UserError(f"{option}: {exc}") from None
+
+
+def resolve_controller(name: str, *, file_ctrl=None, start=None, tuned: bool = False, gains: str | None = None,
+                       source: str = "--params", defaults=None):
+    """The controller ``name``: gains from a parameter file's [controller] (``file_ctrl``) or
+    ``start`` (e.g. a run.json's), else ``defaults`` (e.g. the plant's own defaults,
+    ``ehservo.control.defaults``), replaced by the shipped tuned gains (``--tuned``) and
+    updated by ``--gains``. Errors are one-line ``UserError``s naming the option."""
+    from ehservo.control import make_controller, parse_gains
+
+    if file_ctrl is not None and file_ctrl.name != name:
+        raise UserError(f"--params: {source} holds gains for {file_ctrl.name!r}, not {name!r}")
+    start = file_ctrl or start
+    merged = dict(start.gains()) if start is not None else dict(defaults or {})
+    if tuned:
+        from ehservo.study.scenarios import load_tuned
+
+        if file_ctrl is not None:
+            raise UserError(f"--tuned: {source} already holds gains for {file_ctrl.name!r}; give one or the other")
+        shipped = load_tuned()
+        if name not in shipped:
+            raise UserError(
+                f"--tuned: no shipped tuned gains for {name!r}; shipped: {', '.join(sorted(shipped)) or 'none'}"
+            )
+        merged = dict(shipped[name].gains)
+    if gains:
+        merged.update(option_value(parse_gains, "--gains", gains))
+    return option_value(lambda g: make_controller(name, g), "--gains", merged)
 
 
 def check_name(option: str, value: str, known: tuple[str, ...], what: str) -> str:
@@ -103,7 +131,10 @@ def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
     """Say on stderr that loop entries compile now, when their cache is cold; returns whether it did.
 
     ``entries``: ``(kind, family, controller)`` of every entry the command will run.
+    ``EHSERVO_COMPILE_NOTICE=0`` in the environment turns the notice off.
     """
+    if os.environ.get("EHSERVO_COMPILE_NOTICE", "1") == "0":  # e.g. the test suite's exact-stderr checks
+        return False
     cold = sorted({e for e in entries if not loop_cache_warm(*e)})
     if not cold:
         return False

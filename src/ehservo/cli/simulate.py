@@ -10,7 +10,7 @@ import click
 
 from ehservo.cli._common import (
     CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text,
-    option_value, out_option, path_option, working,
+    option_value, out_option, path_option, resolve_controller, working,
 )
 
 GENERATOR = "ehservo simulate"
@@ -96,7 +96,6 @@ def simulate(
 def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, substeps, seed, load,
                 params, config):
     """The ``RunSpec`` from the options, a ``--params`` file and a ``--config`` run.json."""
-    from ehservo.control import make_controller, parse_gains
     from ehservo.core.warn import warn
     from ehservo.model.bench import BenchPlant
     from ehservo.sim.config import RunSpec, build_plant, daq_for, read_params_file, read_run_json
@@ -120,24 +119,13 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     file_ctrl = file.get("controller")
     ctrl_name = controller or (file_ctrl.name if file_ctrl else None) or (
         base.controller.name if base else "pid")
-    if file_ctrl is not None and file_ctrl.name != ctrl_name:
-        raise UserError(f"--params: {params} holds gains for {file_ctrl.name!r}, not {ctrl_name!r}")
-    start = file_ctrl or (base.controller if base and base.controller.name == ctrl_name else None)
-    merged = dict(start.gains()) if start is not None else {}
-    if tuned:
-        from ehservo.study.scenarios import load_tuned
+    from ehservo.control.defaults import plant_defaults
 
-        if file_ctrl is not None:
-            raise UserError(f"--tuned: {params} already holds gains for {file_ctrl.name!r}; give one or the other")
-        shipped = load_tuned()
-        if ctrl_name not in shipped:
-            raise UserError(
-                f"--tuned: no shipped tuned gains for {ctrl_name!r}; shipped: {', '.join(sorted(shipped)) or 'none'}"
-            )
-        merged = dict(shipped[ctrl_name].gains)
-    if gains:
-        merged.update(option_value(parse_gains, "--gains", gains))
-    ctrl_obj = option_value(lambda g: make_controller(ctrl_name, g), "--gains", merged)
+    # no gains from a file or a previous run: the plant may select defaults designed for it
+    ctrl_obj = resolve_controller(
+        ctrl_name, file_ctrl=file_ctrl, tuned=tuned, gains=gains, source=str(params),
+        start=base.controller if base and base.controller.name == ctrl_name else None,
+        defaults=plant_defaults(plant_name, ctrl_name))
 
     ref = option_value(parse_reference, "--reference", reference) if reference is not None else (
         base.reference if base else parse_reference("step:final=20mm,at=1s"))

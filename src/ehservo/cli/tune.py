@@ -34,7 +34,22 @@ GENERATOR = "ehservo tune"
 @click.option("--tv-weight", type=float, default=0.0, show_default=True,
               help="Weight of the control total variation [V] in the cost.")
 @click.option("--gains", help="Fixed (not tuned) gains, e.g. 'switching=sat'.")
+@click.option("--scenarios", "scenario_set", type=click.Choice(["paper", "holdout"]), default="paper",
+              show_default=True, help="Tuning runs: the paper's 20 mm step and sine, or the held-out "
+                                      "25 mm step and 25 mm / 0.5 pi sine (none of the paper's cases).")
+@click.option("--noise-seeds", help="Sensor-noise seeds, e.g. '11,12,13': every run once per seed, mean "
+                                    "cost (default: seed 0).")
+@click.option("--no-constraints", is_flag=True, help="Drop the controller's constraints (docs/tuning.md).")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
+@click.option("--vary", help="Robust tuning over sampled plants, e.g. 'beta_e=±30%,mt=20..60kg' (docs/robustness.md).")
+@click.option("--robust-samples", type=click.IntRange(min=1), default=32, show_default=True,
+              help="Sampled plants of the robust cost (with --vary).")
+@click.option("--robust-stat", type=click.Choice(["mean", "p95", "max"]), default="mean", show_default=True,
+              help="Statistic of the cost over the sampled plants (with --vary).")
+@click.option("--robust-seed", type=click.IntRange(min=0), default=1, show_default=True,
+              help="Seed of the sampled plants (with --vary).")
+@click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
+@click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=out_option, default="ehservo-tune", show_default=True,
               help="Output folder (replaces only a previous 'ehservo tune' output).")
@@ -50,7 +65,16 @@ def tune(
     overshoot_weight: float,
     tv_weight: float,
     gains: Optional[str],
+    scenario_set: str,
+    noise_seeds: Optional[str],
+    no_constraints: bool,
     params: Optional[Path],
+    vary: Optional[str],
+    robust_samples: int,
+    robust_stat: str,
+    robust_seed: int,
+    workers: Optional[int],
+    scheduler: Optional[str],
     quiet: bool,
     out: str,
 ) -> None:
@@ -72,22 +96,43 @@ def tune(
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else 10.0
 
+    try:
+        seeds = tuple(int(w) for w in noise_seeds.split(",")) if noise_seeds else ()
+    except ValueError:
+        raise UserError(f"--noise-seeds: must be integers separated by commas (got {noise_seeds!r})") from None
+    if any(x < 0 for x in seeds) or len(set(seeds)) != len(seeds):
+        raise UserError(f"--noise-seeds: must be distinct integers >= 0 (got {noise_seeds!r})")
+    extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None}
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
-                                     agents)
+                                     agents, **extra)
+    from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
+    from ehservo.sim.config import read_params_file
+
+    problem = click.get_current_context().with_resource(robust_tuning_problem(
+        problem, vary=vary, file=read_params_file(params) if params is not None else {}, params_file=params,
+        samples=robust_samples, stat=robust_stat, seed=robust_seed, workers=workers, scheduler=scheduler))
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
              "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
     for flag, value in (("--duration", duration), ("--overshoot-weight", overshoot_weight and repr(overshoot_weight)),
                         ("--tv-weight", tv_weight and repr(tv_weight)), ("--gains", gains),
-                        ("--params", params and str(params))):
+                        ("--scenarios", scenario_set if scenario_set != "paper" else None),
+                        ("--noise-seeds", noise_seeds), ("--params", params and str(params))):
         if value:
             words += [flag, value]
+    if no_constraints:
+        words.append("--no-constraints")
+    if hasattr(problem, "sampled"):  # robust tuning (--vary or the [uncertainty] table of --params)
+        words += (["--vary", vary] if vary else []) + [
+            "--robust-samples", str(robust_samples), "--robust-stat", robust_stat, "--robust-seed", str(robust_seed)]
+        click.echo(f"robust cost: {robust_stat} over {len(problem.sampled)} sampled plants (nominal design model)")
 
     result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty())
     default_cost = float(problem.evaluate([default_ctrl]).total[0])
     _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost)
 
 
-def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents):
+def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents, *,
+             scenario_set="paper", noise_seeds=(), constraints=None):
     """The tuning problem and the default controller, every input checked before the search."""
     from ehservo.control import parse_gains
     from ehservo.core.budget import check_run_size
@@ -101,10 +146,14 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
         raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")
     fixed = option_value(parse_gains, "--gains", gains) if gains else {}
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
+    from ehservo.optimize.tuning.problem import SCENARIO_SETS
+
+    scen = SCENARIO_SETS[scenario_set](dur) if scenario_set != "paper" else None
     problem = make_problem(
         controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
         tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"),
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"),
+        scenarios=scen, noise_seeds=noise_seeds, constraints=constraints,
     )
     default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
     for scen in problem.scenarios:
@@ -162,6 +211,14 @@ def _write_and_say(result, out, words, method, controller, plant, index, agents,
                f"{index} cost {result.cost:.6g} {unit} (hand-set defaults {default_cost:.6g}), "
                f"{result.nfev} candidates in {result.wall_time:.1f} s")
     click.echo(f"gains: {shown}")
+    import tomllib
+
+    record = tomllib.loads(files[0].read_text(encoding="utf-8"))["tuning"]
+    for con in record["constraints"]:
+        state = "active" if con["active"] else ("satisfied" if con["satisfied"] else "VIOLATED")
+        click.echo(f"constraint {con['name']}: {con['description']}: {state} (margin {con['margin']:.3g})")
+    if record["on_bound"]:
+        click.echo("on a bound of the search box: " + ", ".join(f"{k} ({v})" for k, v in record["on_bound"].items()))
     click.echo(f"wrote {', '.join(str(p) for p in files)}")
     if not result.cost <= default_cost:
         warn(f"the tuned gains cost more than the hand-set defaults ({result.cost:.6g} > {default_cost:.6g} "
