@@ -118,7 +118,8 @@ def test_identified_file_runs_in_simulate_and_tune(tmp_path, capsys):
     fitted = json.loads((out / "fit.json").read_text())
     assert set(fitted["parameters"]) == {"beta_e", "mt", "Ksv", "coulomb_force"}
     assert fitted["parameters"]["Ksv"]["estimate"] == pytest.approx(0.0062, rel=0.02)
-    assert (out / "fit.png").stat().st_size > 0 and not (tmp_path / "fit.partial").exists()
+    assert (out / "fit.png").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["est.csv", "fit"]  # no partial folder left
     params = str(out / "identified.toml")
     for argv in (["simulate", "--plant", "bench", "--params", params, "--duration", "1.5s",
                   "--out", str(tmp_path / "sim")],
@@ -129,9 +130,13 @@ def test_identified_file_runs_in_simulate_and_tune(tmp_path, capsys):
         assert code.value.code == 0, capsys.readouterr().err
     # a folder identify did not write is never replaced
     (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
     with pytest.raises(SystemExit) as code:
         main(base[:-1] + [str(tmp_path / "other")])
-    assert code.value.code == 2 and "not written by this command" in capsys.readouterr().err
+    assert code.value.code == 2 and "was not written by ehservo identify" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as code:  # its own folder is replaced
+        main(base)
+    assert code.value.code == 0 and (out / "fit.json").exists()
 
 
 def test_calibrate_to_metric_targets_recovers_a_valve_gain():

@@ -11,6 +11,8 @@ import click
 
 from ehservo.cli._common import UserError, app, option_value, path_option
 
+GENERATOR = "ehservo identify"
+
 
 def _controller(name, gains, file_ctrl, params):
     from ehservo.control import CONTROLLERS, make_controller, parse_gains
@@ -68,12 +70,13 @@ def identify(data_path: Path, validate_path: Optional[Path], plant: str, free: s
     from ehservo.identify.data import read_dataset
     from ehservo.identify.output_error import Experiment, fit
     from ehservo.identify.parameters import parse_bounds
-    from ehservo.identify.report import (atomic_folder, plot_fit, summary_lines, validate, write_fit_json,
-                                         write_params)
+    from ehservo.core.atomic import atomic_output, check_output_dir
+    from ehservo.identify.report import plot_fit, summary_lines, validate, write_fit_json, write_params
     from ehservo.model.registry import PLANTS
     from ehservo.sim.config import build_plant, read_params_file
     from ehservo.sim.estimators import make_estimator
 
+    check_output_dir(out, generator=GENERATOR)
     if plant not in PLANTS:
         raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
     file = read_params_file(params) if params is not None else {}
@@ -98,8 +101,6 @@ def identify(data_path: Path, validate_path: Optional[Path], plant: str, free: s
     box = option_value(parse_bounds, "--bounds", bounds) if bounds else None
     options = dict(bounds=box, use_pressures=not no_pressures, global_start="gwo" if iterations else "none",
                    n_agents=agents, n_iter=max(iterations, 1), max_nfev=max_evals, rng=seed)
-    partial, commit = atomic_folder(out, "fit.json")
-
     if not quiet and sys.stdout.isatty():
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -122,11 +123,11 @@ def identify(data_path: Path, validate_path: Optional[Path], plant: str, free: s
                         ("--estimator", estimator)):
         if value is not None:
             words += [flag, str(value)]
-    files = [write_params(result, partial / "identified.toml", command=shlex.join(words)),
-             write_fit_json(result, partial / "fit.json", validation=validation,
-                            validation_source=val_data.source if val_data else None),
-             plot_fit(result, partial / "fit.png")]
-    commit()
+    with atomic_output(out, generator=GENERATOR) as tmp:
+        files = [write_params(result, tmp / "identified.toml", command=shlex.join(words)),
+                 write_fit_json(result, tmp / "fit.json", validation=validation,
+                                validation_source=val_data.source if val_data else None),
+                 plot_fit(result, tmp / "fit.png")]
     loop = f"closed loop ({ctrl.name})" if ctrl is not None else "open loop"
     click.echo(f"{plant} from {data.source} ({data.n} samples, {loop}): {result.nsim} simulations "
                f"in {result.wall_time:.1f} s ({result.sim_time:.1f} s simulating); {result.message}")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +14,7 @@ from ehservo.identify.experiment import fit_percent, simulate_experiment
 from ehservo.identify.uncertainty import FitResult
 from ehservo.model.bench import BenchPlant
 
-__all__ = ["validate", "write_params", "write_fit_json", "plot_fit", "atomic_folder"]
+__all__ = ["validate", "write_params", "write_fit_json", "plot_fit", "summary_lines"]
 
 
 def validate(result: FitResult, data: Dataset) -> dict[str, float]:
@@ -99,36 +98,6 @@ def plot_fit(result: FitResult, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def atomic_folder(out: Path, marker: str) -> tuple[Path, Any]:
-    """A partial folder to build ``out`` in, and a function that moves it into place.
-
-    ``out`` is replaced only if it does not exist or holds ``marker`` (a file
-    this command writes); otherwise ``ValueError``. (Local until the shared
-    ``core/atomic.py`` lands.)
-    """
-    out = Path(out)
-    if out.exists() and not (out / marker).exists():
-        raise ValueError(f"--out: {out} exists and was not written by this command; choose another folder")
-    partial = out.with_name(out.name + ".partial")
-    if partial.exists():
-        shutil.rmtree(partial)
-    partial.mkdir(parents=True)
-
-    def commit() -> Path:
-        if out.exists():
-            old = out.with_name(out.name + ".old")
-            if old.exists():
-                shutil.rmtree(old)
-            out.rename(old)
-            partial.rename(out)
-            shutil.rmtree(old)
-        else:
-            partial.rename(out)
-        return out
-
-    return partial, commit
 
 
 def summary_lines(result: FitResult, validation: dict[str, float] | None = None) -> list[str]:
