@@ -265,6 +265,14 @@ def test_accepted_units() -> None:
     assert accepted_units("pressure")[0] == "Pa" and accepted_units("mass")[0] == "kg"
 
 
+@pytest.mark.parametrize(("text", "kind", "si"), [
+    ("300MPa", "pressure", 3e8), ("0.7GPa", "pressure", 7e8), ("50bar", "pressure", 5e6),
+    ("2.5kPa", "pressure", 2500.0), ("25kg", "mass", 25.0), ("500g", "mass", 0.5)])
+def test_mass_and_pressure_units(text, kind, si) -> None:
+    assert parse_quantity(text, kind) == si
+    assert parse_quantity(format_quantity(si, kind), kind) == si
+
+
 # --- parse_time_option ---------------------------------------------------------
 
 @pytest.mark.parametrize(
