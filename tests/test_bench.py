@@ -220,7 +220,7 @@ def test_linearisation_identifies_omega_h_and_xi_h_of_table1(orifice):
 
 def test_linearisation_with_dead_volume_is_the_paper_model_with_vt_plus_dead_volume():
     """Default dead volume: the Jacobian's u -> x_pos response equals Eq. (5) with Vt + 2 V_dead,
-    and Linear5Plant(Vt + 2 V_dead) (the spec's omega_h / xi_h form) within 1 %."""
+    and Linear5Plant(Vt + 2 V_dead) (the omega_h / xi_h form of docs/equations.md §2) within 1 %."""
     plant = BenchPlant(P, BenchParameters.linear(orifice=True, leakage=True))
     jac, b = numeric_jacobian(plant, plant.initial_state())
     c = np.zeros((1, 6))

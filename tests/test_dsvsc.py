@@ -1,7 +1,7 @@
 """DSVSC (issue 5): design routine, selection strategy, closed loop.
 
 Every reference value here is computed independently of the code under test:
-the error model is rebuilt from spec sections 2-5, ``R`` from a Kronecker
+the error model is rebuilt from docs/equations.md §2-§5, ``R`` from a Kronecker
 solve, poles with python-control, the selection strategy's r from the formula
 in docs/dsvsc.md, its exact integration with scipy's Radau, the plant with
 ``scipy.linalg.expm`` and metrics with ``ehservo.analysis.metrics`` (tested elsewhere).
@@ -45,7 +45,7 @@ CP = CTRL.pack(M, 1e-3)
 
 # --------------------------------------------------------------------------- independent model
 def spec_model(m: SystemParameters) -> tuple[np.ndarray, np.ndarray]:
-    """Error model of spec sections 4-5 from the Table 1 formulas of spec section 2."""
+    """Error model of docs/equations.md §4-§5 from the Table 1 formulas of docs/equations.md §2."""
     omega_h = math.sqrt(4 * m.beta_e * m.Ap**2 / (m.mt * m.Vt))
     xi_h = ((m.Kc + m.Ctp) / m.Ap) * math.sqrt(m.beta_e * m.mt / m.Vt) + (
         m.Bp / (4 * m.Ap)) * math.sqrt(m.Vt / (m.beta_e * m.mt))

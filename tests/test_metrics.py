@@ -1,4 +1,4 @@
-"""Tests of ehservo.analysis.metrics (spec section 7) against independent computations.
+"""Tests of ehservo.analysis.metrics (docs/equations.md §7) against independent computations.
 
 Reference values come from closed forms, from root finding on analytic
 expressions (scipy.optimize.brentq) and from python-control's step_info,

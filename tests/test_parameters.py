@@ -1,4 +1,4 @@
-"""Table 1 parameters and the derived quantities of spec section 2."""
+"""Table 1 parameters and the derived quantities of docs/equations.md §2."""
 
 import math
 from dataclasses import fields
@@ -12,7 +12,7 @@ from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
 
 def test_derived_values_match_spec():
     p = SystemParameters()
-    # the numbers printed in spec section 2
+    # the numbers printed in docs/equations.md §2
     assert p.omega_h == pytest.approx(748.33, abs=0.005)
     assert p.xi_h == pytest.approx(0.01518, abs=5e-6)
     assert p.Kv == pytest.approx(1.158, abs=5e-4)

@@ -1,4 +1,4 @@
-"""Linear plants (spec section 3) against python-control and closed forms."""
+"""Linear plants (docs/equations.md §3) against python-control and closed forms."""
 
 import control
 import numpy as np
@@ -18,7 +18,7 @@ P = SystemParameters()
 
 
 def spec_tf3(p):
-    # Uf(s)/u(s) = Kv / (s (s^2/wh^2 + 2 xi_h s/wh + 1))            (spec 3)
+    # Uf(s)/u(s) = Kv / (s (s^2/wh^2 + 2 xi_h s/wh + 1))            (docs/equations.md §3.2)
     return control.tf([p.Kv], [1 / p.omega_h**2, 2 * p.xi_h / p.omega_h, 1, 0])
 
 

@@ -1,4 +1,4 @@
-"""Sliding mode controllers (issue 4, spec section 4, paper Eqs. 19-23).
+"""Sliding mode controllers (issue 4, docs/equations.md §4, paper Eqs. 19-23).
 
 Every control law is checked against an independent computation: the
 derivative of the sliding variable is rebuilt from the plant's own state-space

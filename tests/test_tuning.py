@@ -57,7 +57,7 @@ def _p_only_problem(scenarios, **kw) -> TuningProblem:
 
 def _independent_p_loop(kp: float, reference, duration: float, prm=SystemParameters()):
     """x_pos and u of ``u_k = kp Kf (r_k - x_pos_k)`` on the ZOH plant, via expm + dlsim."""
-    # third-order model of spec section 3, states [x_pos, x_vel, x_acc] in SI
+    # third-order model of docs/equations.md §3.2, states [x_pos, x_vel, x_acc] in SI
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -prm.omega_h**2, -2 * prm.xi_h * prm.omega_h]])
     b = np.array([[0.0], [0.0], [prm.Kv * prm.omega_h**2 / prm.Kf]])
     m = np.zeros((4, 4))

@@ -1,4 +1,4 @@
-"""Performance metrics of step, sine and tracking responses (spec section 7).
+"""Performance metrics of step, sine and tracking responses (docs/equations.md §7).
 
 Every metric here is a small pure function of sampled signals. The scalar
 entry points (:func:`step_metrics`, :func:`sine_metrics`,
@@ -15,9 +15,9 @@ evaluates whole swarms with them. They do not reject non-finite samples: a
 diverged run propagates ``inf``/``nan`` into its cost so the caller can
 penalise it.
 
-Units are SI (spec section 1): seconds, metres, volts.
+Units are SI (docs/equations.md §1): seconds, metres, volts.
 
-Conventions (spec section 7)
+Conventions (docs/equations.md §7)
 ----------------------------
 * Step times (peak time, settling time) are durations measured from the step
   instant ``t0``. The paper's Table 4 prints absolute times (``t0`` plus the
@@ -98,7 +98,7 @@ def _opt(x: float | None) -> float | None:
 
 @dataclass(frozen=True)
 class StepMetrics:
-    """Step-response metrics (spec section 7, "Step").
+    """Step-response metrics (docs/equations.md §7.1).
 
     Attributes
     ----------
@@ -138,7 +138,7 @@ class StepMetrics:
 
 @dataclass(frozen=True)
 class SineMetrics:
-    """Sine-tracking metrics (spec section 7, "Sine").
+    """Sine-tracking metrics (docs/equations.md §7.2).
 
     Attributes
     ----------
@@ -168,7 +168,7 @@ class SineMetrics:
 
 @dataclass(frozen=True)
 class TrackingMetrics:
-    """Error integrals and norms (spec section 7, "Tracking").
+    """Error integrals and norms (docs/equations.md §7.3).
 
     Attributes
     ----------
@@ -203,7 +203,7 @@ class TrackingMetrics:
 
 @dataclass(frozen=True)
 class EffortMetrics:
-    """Control-effort metrics (spec section 7, "effort").
+    """Control-effort metrics (docs/equations.md §7.4).
 
     Attributes
     ----------
@@ -359,7 +359,7 @@ def step_metrics(
 ) -> StepMetrics:
     """Rise, peak and settling time, overshoot and steady state of a step.
 
-    Spec section 7, "Step". Only samples with ``t >= t0`` are used; times are
+    docs/equations.md §7.1. Only samples with ``t >= t0`` are used; times are
     durations from the step instant ``t0``.
 
     Parameters
@@ -537,7 +537,7 @@ def sine_metrics(
 ) -> SineMetrics:
     """Amplitude attenuation and phase lag of a sine response.
 
-    Spec section 7, "Sine". The reference is ``r = amplitude sin(omega t +
+    docs/equations.md §7.2. The reference is ``r = amplitude sin(omega t +
     phase)``. The output is fitted by least squares (``numpy.linalg.lstsq``)
     as ``y ~ a sin(omega t) + b cos(omega t) + c`` over the largest whole
     number of periods starting at ``t_start`` (samples in the half-open
@@ -721,14 +721,14 @@ def max_abs(e: ArrayLike) -> FloatOrArray:
 def tracking_metrics(
     t: ArrayLike, e: ArrayLike, *, t_from: float | None = None
 ) -> TrackingMetrics:
-    """IAE, ISE, ITAE, RMS and maximum of a tracking error (spec section 7).
+    """IAE, ISE, ITAE, RMS and maximum of a tracking error (docs/equations.md §7).
 
     Parameters
     ----------
     t : array_like, shape (N,)
         Sample times, s; finite and strictly increasing.
     e : array_like, shape (N,)
-        Error ``r - y`` (spec section 1), m.
+        Error ``r - y`` (docs/equations.md §1), m.
     t_from : float, optional
         Use only samples with ``t >= t_from`` (e.g. to skip the start-up).
         The window is cut first, then every metric is computed on it, so the
@@ -869,7 +869,7 @@ def chattering_index(
 def effort_metrics(
     t: ArrayLike, u: ArrayLike, *, cutoff_hz: float = DEFAULT_CHATTER_CUTOFF_HZ
 ) -> EffortMetrics:
-    """Total variation and chattering index of a control signal (spec section 7).
+    """Total variation and chattering index of a control signal (docs/equations.md §7).
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 :func:`reference_kind` decides whether a reference is a step (any reference
 with a final value: the ideal and the smoothed step) or a sine, and
-:func:`reference_metrics` computes the metrics of spec section 7 that apply
+:func:`reference_metrics` computes the metrics of docs/equations.md §7 that apply
 to it. Every caller goes through these two (``SimulationResult.metrics``, the
 study's metrics in :mod:`ehservo.analysis.vocabulary`, the tuning cost's
 overshoot term, the scenario files' checks), so a new reference kind is
@@ -54,7 +54,7 @@ def metric_keys(cls: type) -> list[str]:
 def reference_metrics(t: ArrayLike, y: ArrayLike, u: ArrayLike, e: ArrayLike, reference: Any, *,
                       band: float = 0.05,
                       cutoff_hz: float = _m.DEFAULT_CHATTER_CUTOFF_HZ) -> dict[str, float | None]:
-    """The metrics of spec section 7 that apply to ``reference``, as a JSON-able dict.
+    """The metrics of docs/equations.md §7 that apply to ``reference``, as a JSON-able dict.
 
     * a step-like reference: :func:`~.metrics.step_metrics` from the step
       instant ``reference.at``, with the step size measured from the

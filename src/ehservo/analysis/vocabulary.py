@@ -8,7 +8,7 @@ study's derived keys); :func:`complete_metrics` fills the derived keys of a set
 of values both ways (durations <-> absolute times, |error| from values), so our
 numbers and the paper's are compared on the same keys.
 
-Conventions (spec section 7, ``docs/reproduce.md``): step times are durations
+Conventions (docs/equations.md §7, ``docs/reproduce.md``): step times are durations
 from the step instant t0, and the ``*_abs_s`` keys add t0 back as the paper's
 Table 4 and section 5 print them; the sine fit uses the whole periods after the
 first one (or the whole record when it holds only one period, as the paper's

@@ -25,13 +25,13 @@ controller period ``ts``::
 * ``cs`` float64 array: the controller's own state (integrators, the DSVSC
   selection parameter ...), updated in place; ``Controller.initial_state()``;
 * ``rd`` = ``Kf [r, r', r'', r''']``: the reference and its derivatives on the
-  bench's volt scale (spec section 1);
+  bench's volt scale (docs/equations.md §1);
 * ``xh`` = ``[y, y', y'']``: the (measured or estimated) feedback voltage and its
   derivatives;
 * ``log``: one slot per name in ``signal_names``, written by the step;
 * returns the command ``u`` [V] before the actuator limit (the loop clamps).
 
-Errors follow spec section 1: ``e1 = r - y``, ``e2 = e1'``, ``e3 = e1''``.
+Errors follow docs/equations.md §1: ``e1 = r - y``, ``e2 = e1'``, ``e3 = e1''``.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
-"""Dynamic soft variable structure controller (paper section 4, spec section 5).
+"""Dynamic soft variable structure controller (paper section 4, docs/equations.md §5).
 
 Error-state regulation on the bench's volt scale with tracking feedforward::
 
-    x    = [e1, e2, e3] = Kf [r, r', r''] - [y, y', y'']        (spec section 1)
-    u_ff = z / b,  z = a2 r' + a3 r'' + r'''                     (spec sections 4-5)
+    x    = [e1, e2, e3] = Kf [r, r', r''] - [y, y', y'']        (docs/equations.md §1)
+    u_ff = z / b,  z = a2 r' + a3 r'' + r'''                     (docs/equations.md §4.1, §5.1)
     u    = u_ff + v,   v = -(k + p l)^T x                        (paper Eq. 26)
 
 so that on the nominal third-order model ``x' = A x + B v`` with
@@ -261,7 +261,7 @@ class DSVSC(Controller):
     """Dynamic soft variable structure controller on the third-order error model.
 
     Gains act on the volt-scale error state ``x = [e1, e2, e3]`` (V, V/s,
-    V/s^2) with the sign convention of spec section 5: ``v = -(k + p l)^T x``
+    V/s^2) with the sign convention of docs/equations.md §5.1: ``v = -(k + p l)^T x``
     and ``B = [0, 0, -b]``, so a stabilising ``k`` has negative entries.
 
     Parameters

@@ -1,4 +1,4 @@
-"""Design routine of the dynamic soft variable structure controller (spec section 5).
+"""Design routine of the dynamic soft variable structure controller (docs/equations.md §5).
 
 The DSVSC regulates the error state ``x`` of ``x' = A x + B v`` with
 
@@ -13,7 +13,7 @@ offline part: it checks that ``A0`` is Hurwitz, solves the Lyapunov equation
 with :func:`scipy.linalg.solve_continuous_lyapunov`, checks that ``R`` is
 positive definite and computes the guaranteed ellipsoid level
 
-    c_max = u0^2 / (k^T R^-1 k)                          (spec section 5)
+    c_max = u0^2 / (k^T R^-1 k)                          (docs/equations.md §5.5)
 
 ``max_{x^T R x <= c} |k^T x| = sqrt(c k^T R^-1 k)``, so inside the ellipsoid
 ``x^T R x <= c_max`` the linear law ``v = -k^T x`` alone respects ``|v| <= u0``
@@ -57,7 +57,7 @@ class OutsideEllipsoidWarning(UserWarning):
 
 
 def error_model(a2: float, a3: float, b: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Regulation model ``(A, B)`` of the third-order error dynamics (spec sections 4-5).
+    """Regulation model ``(A, B)`` of the third-order error dynamics (docs/equations.md §4.1, §5.1).
 
     ``e1' = e2, e2' = e3, e3' = -a2 e2 - a3 e3 - b v`` once the feedforward
     ``u_ff = z / b`` has cancelled ``z = a2 r' + a3 r'' + r'''``, so
@@ -192,7 +192,7 @@ def design_dsvsc(
     *,
     x0: ArrayLike | None = None,
 ) -> DSVSCDesign:
-    """Check and complete a DSVSC design (spec section 5, paper Eqs. 26-40).
+    """Check and complete a DSVSC design (docs/equations.md §5, paper Eqs. 26-40).
 
     Parameters
     ----------
@@ -279,7 +279,7 @@ def design_dsvsc(
             "k: A0 = A - B k^T is too ill-conditioned"
         ) from None
     kRk = float(k @ cho_solve(cR, k))
-    c_max = math.inf if kRk <= 0.0 else u0 * u0 / kRk                 # spec section 5
+    c_max = math.inf if kRk <= 0.0 else u0 * u0 / kRk                 # docs/equations.md §5.5
     design = DSVSCDesign(
         A=A, B=B, k=k, l=l, Q=Q, R=R, q=q, P=P, u0=u0, mu=mu, mu0=mu0, A0=A0, poles=poles,
         c_max=c_max,

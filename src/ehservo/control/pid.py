@@ -1,7 +1,7 @@
 """PID position controller: the linear baseline.
 
 ``u = Kp e1 + Ki integral(e1) dt + Kd e2`` with ``e1 = r - y`` and
-``e2 = r' - y'`` in volts (spec section 1). The derivative acts on the error
+``e2 = r' - y'`` in volts (docs/equations.md §1). The derivative acts on the error
 rate computed from the reference derivative and the estimated output rate, so a
 reference step gives no derivative kick. The integrator is advanced by forward
 Euler and frozen while the command is beyond ``+/-u0`` in the direction of the

@@ -1,10 +1,10 @@
-"""The paper's sliding mode controller, Eqs. 19-23 (paper section 3, spec section 4).
+"""The paper's sliding mode controller, Eqs. 19-23 (paper section 3, docs/equations.md §4).
 
 The sliding-mode family shares this module's conventions; its chattering remedies
 live one per file: ``stsmc.py``, ``ismc.py``, ``tsmc.py``; the switching
 functions and checks they share are in ``sliding.py``.
 
-All four controllers act on the error model of spec section 4 (paper Eq. 18),
+All four controllers act on the error model of docs/equations.md §4.1 (paper Eq. 18),
 on the bench's volt scale (``e1 = r - y``, ``e2 = e1'``, ``e3 = e1''``)::
 
     e1' = e2,   e2' = e3,   e3' = -a2 e2 - a3 e3 - b u + z,
@@ -65,14 +65,14 @@ __all__ = ["SMC", "SWITCHING", "smc_step", "switch_function"]
 class SMC(Controller):
     """Sliding mode controller with exponential reaching law (paper Eqs. 19-23).
 
-    Sliding variable (paper Eq. 19, spec section 4)::
+    Sliding variable (paper Eq. 19, docs/equations.md §4.2)::
 
         s = c1 e1 + c2 e2 + e3
 
     with ``p^2 + c2 p + c1`` Hurwitz, so that on ``s = 0`` the error obeys
     ``[e1', e2'] = [[0, 1], [-c1, -c2]] [e1, e2]`` (Eq. 21). The exponential
     reaching law ``s' = -eps sw(s) - k s`` (Eq. 22) and the error model give
-    the control law (Eq. 23, spec section 4)::
+    the control law (Eq. 23, docs/equations.md §4.3)::
 
         u = (c1 e2 + c2 e3 + a2 y' + a3 y'' + r''' + eps sw(s) + k s) / b
 

@@ -28,7 +28,7 @@ class SuperTwistingSMC(Controller):
 
         s' = -k1 |s|^(1/2) sgn(s) - k3 s + v,     v' = -k2 sgn(s)
 
-    so that, with the error model of spec section 4::
+    so that, with the error model of docs/equations.md §4.1::
 
         u = (c1 e2 + c2 e3 + a2 y' + a3 y'' + r''' + k1 |s|^(1/2) sgn(s) + k3 s - v) / b
 

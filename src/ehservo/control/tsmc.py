@@ -27,7 +27,7 @@ class TerminalSMC(Controller):
     + eta sgn(s))``. No negative power of a state appears (nonsingular), ``s``
     reaches 0 in finite time and on ``s = 0`` ``x1`` reaches 0 in finite time.
 
-    Adaptation to the third-order error model (spec section 4): the
+    Adaptation to the third-order error model (docs/equations.md §4.1): the
     auxiliary variable ``sigma = lam e1 + e2`` has relative degree two,
     ``sigma' = e3 + lam e2`` and ``sigma'' = -a2 e2 - (a3 - lam) e3 - b u + z``,
     so ``(sigma, sigma')`` is a double integrator driven by ``u``. Feng et al.'s

@@ -1,6 +1,6 @@
 """Parsing and formatting of user-typed physical quantities.
 
-Everything inside ehservo is SI (spec section 1). Units appear only where a
+Everything inside ehservo is SI (docs/equations.md §1). Units appear only where a
 human types or reads a number: command-line options, scenario files, reference
 specs such as ``step:final=20mm``. This module turns such text into SI floats
 and back.

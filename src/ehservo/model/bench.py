@@ -1,4 +1,4 @@
-"""The virtual test bench: a nonlinear valve-controlled cylinder (spec section 8).
+"""The virtual test bench: a nonlinear valve-controlled cylinder (docs/equations.md §8).
 
 ``BenchPlant`` (``--plant bench``) adds to the linear models of
 ``ehservo.model.linear`` the effects that the paper's simulations ignore and its test
@@ -16,7 +16,7 @@ States (SI; CSV column names in brackets)::
 
 Equations (every effect can be switched off by a flag of ``BenchParameters``)::
 
-    amplifier     xv_cmd = clip(Ka u / i_rated, -1, 1)                  (spec 8; paper Eq. 2)
+    amplifier     xv_cmd = clip(Ka u / i_rated, -1, 1)                  (docs/equations.md §8.1; paper Eq. 2)
     spool         xv'' = w_sv^2 (xv_cmd - xv) - 2 xi_sv w_sv xv'       (paper Eq. 3)
                   |xv| <= xv_max (inelastic stop)
     orifices      xv >= 0:  Q1 = Kor xv ssqrt(Ps - P1),  Q2 = -Kor xv ssqrt(P2)
@@ -27,7 +27,7 @@ Equations (every effect can be switched off by a flag of ``BenchParameters``)::
     leakage       Q1 -= Cip (P1 - P2) + Cep P1,  Q2 -= Cip (P2 - P1) + Cep P2
                   Cip + Cep / 2 = Ctp (Table 1)
     chambers      V1 = V0 + Ap x,  V2 = V0 - Ap x,  V0 = Vt / 2 + V_dead
-                  P1' = beta_e / V1 (Q1 - Ap x'),  P2' = beta_e / V2 (Q2 + Ap x')   (spec 8)
+                  P1' = beta_e / V1 (Q1 - Ap x'),  P2' = beta_e / V2 (Q2 + Ap x')   (docs/equations.md §8.3)
                   0 <= P1, P2 <= Ps (cavitation below, relief above: see below)
     force         mt x'' = Ap (P1 - P2) - Bp x' - F_f(x') - F_L             (paper Eq. 4)
                   F_f(v) = (Fc + (Fs - Fc) exp(-(v / v_s)^2)) tanh(v / v_t)
@@ -36,7 +36,7 @@ Equations (every effect can be switched off by a flag of ``BenchParameters``)::
 With the nonlinear effects off (``BenchParameters.linear()``), at mid-stroke
 and for small signals, the bench linearises exactly to the paper's Eq. (5)
 behind the valve, with ``Vt`` replaced by ``2 V0 = Vt + 2 V_dead``, and so to
-the fifth-order model of spec section 3 with that ``Vt``
+the fifth-order model of docs/equations.md §3.3 with that ``Vt``
 (``BenchPlant.linear_equivalent()``; its omega_h / xi_h formulas drop the term
 ``Kce Bp / Ap^2`` ~ 2e-4): the orifice coefficient ``Kor`` is derived so that
 the flow gain at the rest pressures is ``Ksv`` per ampere, the land leakage
@@ -376,7 +376,7 @@ def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
         xo = xvmax
     elif xo < -xvmax:
         xo = -xvmax
-    # ---- valve flows into the chambers (spec 8: four orifices, signed roots)
+    # ---- valve flows into the chambers (docs/equations.md §8.2: four orifices, signed roots)
     if pp[_F_ORIFICE] != 0.0:
         kor = pp[_KOR]
         dpt = pp[_DPT]
@@ -396,7 +396,7 @@ def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
         qi = pp[_CIP] * (p1 - p2)
         q1 -= qi + pp[_CEP] * p1
         q2 += qi - pp[_CEP] * p2
-    # ---- chambers (spec 8: P' = beta_e / V (Q_in - Ap x' - leakage))
+    # ---- chambers (docs/equations.md §8.3: P' = beta_e / V (Q_in - Ap x' - leakage))
     ap = pp[_AP]
     v1 = pp[_V0] + ap * x
     v2 = pp[_V0] - ap * x

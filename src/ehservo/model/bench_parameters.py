@@ -35,7 +35,7 @@ class BenchParameters:
 
     Every effect has a flag (``True`` = modelled). Values are SI. Where a value
     comes from is stated per field; "assumption" means an engineering choice of
-    this project within the ranges of spec section 8, not a number of the paper.
+    this project within the ranges of docs/equations.md §8, not a number of the paper.
 
     Parameters
     ----------
@@ -61,7 +61,7 @@ class BenchParameters:
     pressure_limits : bool
         Chamber pressures kept in ``[0, Ps]`` (cavitation at 0, relief at Ps).
     rated_current : float
-        Rated valve current [A]; default 0.04 A = Ka u0 of Table 1 (spec 8).
+        Rated valve current [A]; default 0.04 A = Ka u0 of Table 1 (docs/equations.md §8).
     spool_max : float
         Spool travel at the stops as a multiple of the rated opening [-];
         default 1.1 (assumption: stop 10 % beyond the rated opening).
@@ -78,12 +78,12 @@ class BenchParameters:
         ``Cep = 2 f Ctp``, ``Cip = (1 - f) Ctp`` (so ``Cip + Cep/2 = Ctp``).
         Default 0.5 (assumption: the paper gives only the total).
     coulomb_force : float
-        Coulomb friction Fc [N]; default 100 N (spec 8: 50-250 N).
+        Coulomb friction Fc [N]; default 100 N (docs/equations.md §8: 50-250 N).
     static_force : float
         Break-away (static) friction Fs >= Fc [N]; default 130 N = 1.3 Fc
-        (spec 8: 1.2-1.5 Fc).
+        (docs/equations.md §8: 1.2-1.5 Fc).
     stribeck_velocity : float
-        Stribeck velocity v_s [m/s]; default 0.01 m/s (spec 8: 5-20 mm/s).
+        Stribeck velocity v_s [m/s]; default 0.01 m/s (docs/equations.md §8: 5-20 mm/s).
     smoothing_velocity : float
         Velocity v_t of the tanh that smooths sgn(v) in the friction [m/s];
         default 1e-3 m/s (assumption: keeps the friction slope Fs/v_t =

@@ -1,4 +1,4 @@
-"""Linear plant models of the valve-controlled cylinder (spec section 3).
+"""Linear plant models of the valve-controlled cylinder (docs/equations.md §3).
 
 Two models, both driven by the controller output ``u`` [V] (servo amplifier
 input) and both with physical states in SI:
@@ -6,7 +6,7 @@ input) and both with physical states in SI:
 ``Linear3Plant`` (third order, servo valve taken as proportional, the paper's
 design model)::
 
-    Uf(s)/u(s) = Kv / ( s (s^2/omega_h^2 + 2 xi_h s/omega_h + 1) )        (spec 3)
+    Uf(s)/u(s) = Kv / ( s (s^2/omega_h^2 + 2 xi_h s/omega_h + 1) )        (docs/equations.md §3.2)
     states  x = [x_pos, x_vel, x_acc]           (m, m/s, m/s^2)
     x_pos''' = -a2 x_pos' - a3 x_pos'' + (b / Kf) u
 
@@ -19,7 +19,7 @@ valve ``1/(s^2/omega_sv^2 + 2 xi_sv s/omega_sv + 1)``::
 
 ``i_valve`` is the valve's flow-equivalent current (its flow is ``Ksv i_valve``);
 in steady state it equals the amplifier current ``Ka u``. The feedback voltage is
-``Uf = Kf x_pos``, so ``b / Kf = Ka Ksv omega_h^2 / Ap`` and the spec's volt-scaled
+``Uf = Kf x_pos``, so ``b / Kf = Ka Ksv omega_h^2 / Ap`` and the volt-scaled
 state ``[y, y', y'']`` is ``Kf`` times ``[x_pos, x_vel, x_acc]``.
 
 Inside the compiled simulation loop a linear plant is advanced exactly over one
@@ -96,7 +96,7 @@ class LinearPlant(Plant):
         Parameters
         ----------
         output : {"feedback", "position"}
-            ``"feedback"`` (default) gives the spec's ``Uf(s)/u(s)`` in V/V;
+            ``"feedback"`` (default) gives ``Uf(s)/u(s)`` of docs/equations.md §3.2 in V/V;
             ``"position"`` gives ``x_pos`` in metres.
         """
         import control
@@ -130,7 +130,7 @@ class LinearPlant(Plant):
 
 @dataclass(frozen=True)
 class Linear3Plant(LinearPlant):
-    """Third-order model: proportional servo valve (spec section 3)."""
+    """Third-order model: proportional servo valve (docs/equations.md §3.2)."""
 
     name: ClassVar[str] = "linear3"
     family: ClassVar[str] = "linear3"

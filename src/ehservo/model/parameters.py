@@ -1,4 +1,4 @@
-"""Physical parameters of the valve-controlled cylinder (spec section 2).
+"""Physical parameters of the valve-controlled cylinder (docs/equations.md §2).
 
 The defaults are Table 1 of Gao et al. (2023) in SI units, with the table's two
 unit typos corrected (``Ap`` is 1e-3 m^2, ``Vt`` is 2e-4 m^3). Derived
@@ -121,7 +121,7 @@ class SystemParameters:
             if rule == "nonnegative" and not value >= 0:
                 raise ValueError(f"{f.name}: must be >= 0 (got {value!r})")
 
-    # ----------------------------------------------------------- derived (spec 2)
+    # ----------------------------------------------------------- derived (docs/equations.md §2)
     @property
     def Kce(self) -> float:
         """Total flow-pressure coefficient ``Kc + Ctp`` [m^3/(s Pa)]."""
@@ -134,7 +134,7 @@ class SystemParameters:
 
     @property
     def xi_h(self) -> float:
-        """Hydraulic damping ratio (spec section 2) [-]."""
+        """Hydraulic damping ratio (docs/equations.md §2) [-]."""
         return (self.Kce / self.Ap) * math.sqrt(self.beta_e * self.mt / self.Vt) + (
             self.Bp / (4.0 * self.Ap)
         ) * math.sqrt(self.Vt / (self.beta_e * self.mt))
@@ -146,12 +146,12 @@ class SystemParameters:
 
     @property
     def a2(self) -> float:
-        """``omega_h^2`` [1/s^2], the coefficient of y' in y''' (spec section 3)."""
+        """``omega_h^2`` [1/s^2], the coefficient of y' in y''' (docs/equations.md §3.2)."""
         return self.omega_h**2
 
     @property
     def a3(self) -> float:
-        """``2 xi_h omega_h`` [1/s], the coefficient of y'' in y''' (spec section 3)."""
+        """``2 xi_h omega_h`` [1/s], the coefficient of y'' in y''' (docs/equations.md §3.2)."""
         return 2.0 * self.xi_h * self.omega_h
 
     @property
@@ -160,7 +160,7 @@ class SystemParameters:
         return self.Kv * self.omega_h**2
 
     def derived(self) -> dict[str, float]:
-        """The derived quantities of spec section 2 as a dict."""
+        """The derived quantities of docs/equations.md §2 as a dict."""
         return {
             name: getattr(self, name) for name in ("Kce", "omega_h", "xi_h", "Kv", "a2", "a3", "b")
         }

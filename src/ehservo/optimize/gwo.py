@@ -7,7 +7,7 @@ A bound-constrained, derivative-free global minimiser after
     doi:10.1016/j.advengsoft.2013.12.007,
 
 and the authors' reference MATLAB code ("GWO source codes version 1.0"), used in
-``ehservo`` to tune the position controllers (spec section 6). The API follows
+``ehservo`` to tune the position controllers (docs/equations.md §6). The API follows
 :mod:`scipy.optimize`: :func:`minimize` returns a :class:`GWOResult`, a subclass of
 :class:`scipy.optimize.OptimizeResult`.
 
@@ -354,7 +354,7 @@ def minimize(
         How alpha, beta and delta are kept.
 
         ``"best_so_far"``
-            The three best wolves found so far (paper, spec section 6): the leaders
+            The three best wolves found so far (paper, docs/equations.md §6): the leaders
             are the three best distinct evaluations of the whole run, ties going to
             the earlier evaluation. When a new alpha is found the old alpha becomes
             beta and the old beta becomes delta (likewise for a new beta).

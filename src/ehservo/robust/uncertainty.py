@@ -24,7 +24,7 @@ table (``beta_e = "±30%"``); ``--vary`` items override the file's.
 
 Coupling: the bench requires ``static_force >= coulomb_force``. When
 ``coulomb_force`` varies and ``static_force`` does not, the static force
-follows at the nominal ratio ``Fs / Fc`` (spec 8: 1.2-1.5), so the issue's
+follows at the nominal ratio ``Fs / Fc`` (docs/equations.md §8: 1.2-1.5), so the issue's
 ``coulomb_force=50..250N`` is a valid range rather than mostly invalid draws.
 
 Examples

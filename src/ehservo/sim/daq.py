@@ -1,4 +1,4 @@
-"""The data-acquisition path between controller and plant (spec section 8).
+"""The data-acquisition path between controller and plant (docs/equations.md §8.6).
 
 On the paper's bench the controller runs on an industrial PC behind a 12-bit
 Advantech card: the position reaches it through the sensor (gain ``Kf``, noise)

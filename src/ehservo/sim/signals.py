@@ -1,7 +1,7 @@
 """Reference signals with analytic derivatives.
 
 The SMC and DSVSC laws need ``r, r', r'', r'''`` at every sample (the
-feed-forward term ``z = a2 r' + a3 r'' + r'''`` of spec section 4). Every
+feed-forward term ``z = a2 r' + a3 r'' + r'''`` of docs/equations.md §4.1). Every
 reference here is a frozen dataclass in SI units (m, s, rad/s, rad) whose
 :meth:`~Reference.evaluate` returns all four exactly, without numerical
 differentiation.

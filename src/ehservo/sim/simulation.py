@@ -343,7 +343,7 @@ class SimulationResult:
         return write_timeseries_csv(self, path)
 
     def metrics(self, *, band: float = 0.05, cutoff_hz: float = 50.0) -> dict[str, float | None]:
-        """The metrics of spec section 7 that apply to this reference, as a dict.
+        """The metrics of docs/equations.md §7 that apply to this reference, as a dict.
 
         Step-like references give the step metrics, sines the attenuation and
         phase lag (fitted over the whole periods after the first, or over the

@@ -152,7 +152,7 @@ class _Content:
 
 
 _METRIC_NOTES = [
-    "Step metrics follow spec section 7: 10-90 % rise time, peak time and settling time "
+    "Step metrics follow docs/equations.md §7: 10-90 % rise time, peak time and settling time "
     "(band Delta of the step) measured from the step instant t0; the 'abs' rows add t0 back, "
     "as the paper's section 5 and Table 4 print absolute times. Table 4's row 'Amplitude "
     "attenuation (%)' holds the steady-state value in mm and its row 'Phase lag' the rise "

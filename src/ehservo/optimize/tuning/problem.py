@@ -3,7 +3,7 @@
 A :class:`TuningProblem` turns a vector of controller parameters into a number:
 it builds the controller (:meth:`TuningProblem.to_controller`), simulates it on
 every scenario (a reference and a duration) and sums a tracking-error index
-over the scenarios (spec section 6). :func:`make_problem` builds the standard
+over the scenarios (docs/equations.md §6). :func:`make_problem` builds the standard
 problem of any controller from the search space the controller class declares
 (``search_space``, :mod:`ehservo.control.space`).
 

@@ -3,7 +3,7 @@
 The SMC and the DSVSC need the output and its first two derivatives. In a
 simulation study the plant's true state can be used (``FullState``); on the
 bench only the position is measured and the derivatives must be estimated
-(paper section 3.3, spec section 8).
+(paper section 3.3, docs/equations.md §8.7).
 
 Every estimator has two compiled calls per controller period::
 

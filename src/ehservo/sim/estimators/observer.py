@@ -19,7 +19,7 @@ __all__ = ["Observer", "observer_update", "observer_predict"]
 
 @dataclass(frozen=True)
 class Observer(Estimator):
-    """Steady-state Kalman filter on the nominal linear model (spec section 3).
+    """Steady-state Kalman filter on the nominal linear model (docs/equations.md §8.7).
 
     The model is the third-order plant (``order=3``, default: the paper's
     design model) or the fifth-order one with the servo valve (``order=5``),
@@ -121,7 +121,7 @@ def _kalman_design(model: SystemParameters, ts: float, order: int, q_rms: float,
     from ehservo.model.linear import Linear3Plant, Linear5Plant
 
     plant = Linear3Plant(model) if order == 3 else Linear5Plant(model)
-    ad, bd = plant.discretize(ts)  # spec 3, exact ZOH; SI states, input u [V]
+    ad, bd = plant.discretize(ts)  # docs/equations.md §3.4, exact ZOH; SI states, input u [V]
     # volt scale for the mechanical states: x_v = T x_SI, T = diag(Kf, Kf, Kf, 1, 1)
     t = np.ones(order)
     t[:3] = model.Kf
