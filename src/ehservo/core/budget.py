@@ -96,6 +96,11 @@ def _parse_bytes(text: str) -> int:
     return int(value * scale)
 
 
+#: runs whose estimate is below this fit on any machine ehservo runs on; the memory limit is only
+#: looked up (``/proc/meminfo``) above it
+_ALWAYS_FITS = 64 * 2**20
+
+
 def memory_limit() -> tuple[int, str]:
     """The memory a run may use [bytes] and where that number comes from."""
     env = os.environ.get("EHSERVO_MEMORY_LIMIT")
@@ -185,6 +190,8 @@ of memory, above the limit of 1 GB (given); shorten the run or lengthen ts
         raise RunTooLarge(f"duration {duration:g} s at ts {ts:g} s: too many samples "
                           f"({duration / ts:.3g})")
     size = estimate_run_size(duration, ts, batch=batch, states=states, signals=signals, log=log)
+    if limit is None and size.memory_bytes <= _ALWAYS_FITS and not os.environ.get("EHSERVO_MEMORY_LIMIT"):
+        return size  # small enough for any machine: no need to ask the system (a tuning loop calls this)
     if limit is None:
         limit, source = memory_limit()
     else:

@@ -62,7 +62,12 @@ def default_estimator(plant: Plant) -> Estimator:
 
 def default_daq(plant: Plant) -> Daq:
     """The data-acquisition path of a run on ``plant`` unless told otherwise (``plant.default_daq_name``)."""
-    return Daq.bench() if plant.default_daq_name == "bench" else Daq()
+    return _named_daq(plant.default_daq_name)
+
+
+@functools.lru_cache(maxsize=8)
+def _named_daq(name: str) -> Daq:  # a frozen Daq: one object per name serves every run
+    return Daq.bench() if name == "bench" else Daq()
 
 
 # --------------------------------------------------------------------------- helpers
