@@ -33,7 +33,11 @@ from ehservo.model.parameters import SystemParameters
 from ehservo.model.linear import Linear5Plant
 from ehservo.sim.reference_loop import simulate_python
 from ehservo.sim.signals import Step
+from ehservo.sim.estimators import FullState
 from ehservo.sim.simulation import simulate, simulate_batch
+
+#: the loop feeds back the true state, as the python-control and plain-Python loops it is checked against
+FULL = FullState()
 
 KP, KI = 5.0, 2.0
 
@@ -73,11 +77,12 @@ def startup_times() -> tuple[float, float]:
         "import time; t0 = time.perf_counter();"
         "from ehservo.sim.simulation import simulate; from ehservo.model.linear import Linear5Plant;"
         "from ehservo.control import PID; from ehservo.sim.signals import Step;"
-        "simulate(Linear5Plant(), PID(kp=5.0), Step(0.02, at=1.0), duration=10.0);"
+        "from ehservo.sim.estimators import FullState;"
+        "simulate(Linear5Plant(), PID(kp=5.0), Step(0.02, at=1.0), duration=10.0, estimator=FullState());"
         "print(time.perf_counter() - t0)"
     )
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(os.environ, EHSERVO_CACHE_DIR=cache)
         out = []
         for _ in range(2):
             t0 = time.perf_counter()
@@ -96,7 +101,7 @@ def main() -> None:
     ctrl = PID(kp=KP, ki=KI)
     ref = Step(final=0.02, at=1.0)
 
-    ours = simulate(plant, ctrl, ref, duration=duration, ts=ts)
+    ours = simulate(plant, ctrl, ref, duration=duration, ts=ts, estimator=FULL)
     sys_pc = python_control_loop(plant, ts)
     t0 = time.perf_counter()
     pc = control.input_output_response(sys_pc, T=ours.t, U=ours.r)
@@ -107,11 +112,11 @@ def main() -> None:
     dev_pc = np.max(np.abs(np.squeeze(pc.outputs) - ours.y))
     dev_py = np.max(np.abs(py["y"] - ours.y))
 
-    t_single = best_of(lambda: simulate_batch(plant, ctrl, ref, duration=duration, ts=ts), args.repeat)
-    t_logged = best_of(lambda: simulate(plant, ctrl, ref, duration=duration, ts=ts), args.repeat)
+    t_single = best_of(lambda: simulate_batch(plant, ctrl, ref, duration=duration, ts=ts, estimator=FULL), args.repeat)
+    t_logged = best_of(lambda: simulate(plant, ctrl, ref, duration=duration, ts=ts, estimator=FULL), args.repeat)
     ctrls = [PID(kp=k, ki=KI) for k in np.linspace(1.0, 12.0, 30)]
-    t_batch = best_of(lambda: simulate_batch(plant, ctrls, ref, duration=duration, ts=ts), max(3, args.repeat // 4))
-    t_30 = best_of(lambda: [simulate_batch(plant, c, ref, duration=duration, ts=ts) for c in ctrls], 3)
+    t_batch = best_of(lambda: simulate_batch(plant, ctrls, ref, duration=duration, ts=ts, estimator=FULL), max(3, args.repeat // 4))
+    t_30 = best_of(lambda: [simulate_batch(plant, c, ref, duration=duration, ts=ts, estimator=FULL) for c in ctrls], 3)
     first, cached = startup_times()
 
     print("ehservo closed-loop benchmark: linear5 plant, PI + clamp, 10 s at 1 ms (10001 samples)")

@@ -16,6 +16,7 @@ from ehservo.model.parameters import SystemParameters
 from ehservo.model.linear import Linear3Plant, Linear5Plant
 from ehservo.sim.reference_loop import simulate_python
 from ehservo.sim.signals import Sine, Step
+from ehservo.sim.estimators import FullState
 from ehservo.sim.simulation import SimulationError, simulate, simulate_batch, time_grid
 
 P = SystemParameters()
@@ -26,7 +27,7 @@ def test_p_loop_matches_python_control_closed_loop():
     kp, ts = 4.0, 1e-3
     plant = Linear5Plant(P)
     ref = Step(final=0.02, at=0.05)
-    res = simulate(plant, PID(kp=kp), ref, duration=1.0, ts=ts)
+    res = simulate(plant, PID(kp=kp), ref, duration=1.0, ts=ts, estimator=FullState())  # full-state loop
     assert np.max(np.abs(res.u)) < P.u0  # stays linear (no clamp)
     dplant = control.c2d(plant.to_control("position"), ts, method="zoh")
     loop = control.feedback(kp * P.Kf * dplant, 1)
@@ -55,7 +56,8 @@ def test_compiled_loop_equals_plain_python(kp, ki, kd, delay, bits, noise, order
     daq = Daq(delay_samples=delay, noise_rms=noise, adc_bits=bits, dac_bits=bits)
     ref = Sine(amplitude=abs(final_mm) * 1e-3, omega=3.0) if final_mm < 0 else Step(final_mm * 1e-3, at=0.01)
     rng = np.random.default_rng(5)
-    res = simulate(plant, ctrl, ref, duration=0.5, ts=1e-3, daq=daq, rng=np.random.default_rng(5))
+    res = simulate(plant, ctrl, ref, duration=0.5, ts=1e-3, daq=daq, rng=np.random.default_rng(5),
+                   estimator=FullState())  # the plain loop feeds back the true state
     py = simulate_python(plant, ctrl, ref.evaluate(res.t), ts=1e-3, daq=daq,
                          noise=rng.standard_normal(res.t.size) if noise > 0 else None)
     np.testing.assert_allclose(res.y, py["y"], rtol=1e-10, atol=1e-13)

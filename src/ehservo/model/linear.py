@@ -156,6 +156,11 @@ class Linear5Plant(LinearPlant):
     name: ClassVar[str] = "linear5"
     family: ClassVar[str] = "linear5"
     step_kernel: ClassVar[str] = "linear5_step"
+    # Only y, y', y'' of the third-order design model are what the SMC- and DSVSC-type laws
+    # expect; fed the true, valve-lagged y'' of this model they chatter (docs/reproduce.md,
+    # "Defaults on every plant"). As on the bench, the state source is the Kalman observer on
+    # the nominal third-order model (it sees the applied command, not the valve's lag).
+    default_estimator_name: ClassVar[str] = "observer"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc", "i_valve", "di_valve")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2", "A", "A/s")
 

@@ -518,8 +518,9 @@ def simulate_batch(
         plant's own); linear plants are integrated exactly and ignore it.
     estimator : Estimator, optional
         Source of ``[y, y', y'']`` (default: the plant's own,
-        ``default_estimator(plant)``: the true state on linear plants, an
-        observer on the bench, where only the position is measured).
+        ``default_estimator(plant)``: the true state on linear3, the
+        observer on linear5, whose valve-lagged y'' the third-order laws cannot
+        take, and on the bench, where only the position is measured).
     daq : Daq, optional
         Sensor, converters, delay (default: ``default_daq(plant)``: ideal on
         linear plants, the 12-bit DAQ with one sample of delay on the bench).
