@@ -9,7 +9,7 @@ from numba import njit
 
 from ehservo.control.base import Controller, check_nonnegative, check_positive
 from ehservo.control.space import Parameter, SearchSpace
-from ehservo.control.sliding import SWITCHING, _check_surface, _check_switching, _set, switch_function
+from ehservo.control.sliding import paper_surface, SWITCHING, _check_surface, _check_switching, _set, switch_function
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
 
@@ -110,16 +110,12 @@ def ismc_step(cp, cs, rd, xh, ts, log):
     a3 = cp[_A3]
     b = cp[_B]
     u0 = cp[_U0]
-    e1 = rd[0] - xh[0]
-    e2 = rd[1] - xh[1]
-    e3 = rd[2] - xh[2]
-    s0 = c1 * e1 + c2 * e2 + e3
+    s0, u_eq = paper_surface(c1, c2, a2, a3, b, rd, xh)  # Eqs. 19, 23
     if cs[1] == 0.0:  # w(0) = -s0(0): start on the integral surface
         cs[0] = -s0
         cs[1] = 1.0
     w = cs[0]
     s = s0 + w
-    u_eq = (c1 * e2 + c2 * e3 + a2 * xh[1] + a3 * xh[2] + rd[3]) / b
     u_reach = (k * s0 + eps * switch_function(s, int(cp[_SWITCHING]), cp[_PHI])) / b
     u = u_eq + u_reach
     # w' = k s0 (forward Euler); a growing w raises s and so u

@@ -8,7 +8,7 @@ import math
 from ehservo.core.checks import check_finite
 from numba import njit
 
-__all__ = ["SWITCHING", "switch_function"]
+__all__ = ["SWITCHING", "switch_function", "paper_surface"]
 
 #: switching function name -> integer code in the packed gains
 SWITCHING: dict[str, int] = {"sign": 0, "sat": 1, "tanh": 2}
@@ -74,3 +74,19 @@ def _sign(x):
 def _sig(x, power):
     """Sign-preserving power ``|x|^power sgn(x)``."""
     return _sign(x) * abs(x) ** power
+
+
+@njit(cache=True, inline="always")
+def paper_surface(c1, c2, a2, a3, b, rd, xh):
+    """The paper's sliding variable and equivalent control, shared by smc, stsmc and ismc.
+
+    Returns ``(s, u_eq)``: ``s = c1 e1 + c2 e2 + e3`` (Eq. 19) and the control that keeps
+    ``s' = 0`` on the error model, ``u_eq = (c1 e2 + c2 e3 + a2 y' + a3 y'' + r''') / b``
+    (Eq. 23), with ``e = rd - xh`` on the volt scale (docs/equations.md §4).
+    """
+    e1 = rd[0] - xh[0]
+    e2 = rd[1] - xh[1]
+    e3 = rd[2] - xh[2]
+    s = c1 * e1 + c2 * e2 + e3
+    u_eq = (c1 * e2 + c2 * e3 + a2 * xh[1] + a3 * xh[2] + rd[3]) / b
+    return s, u_eq

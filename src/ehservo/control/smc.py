@@ -53,7 +53,7 @@ from typing import ClassVar
 from numba import njit
 
 from ehservo.control.base import Controller, check_nonnegative, check_positive
-from ehservo.control.sliding import SWITCHING, _check_surface, _check_switching, _set, switch_function
+from ehservo.control.sliding import paper_surface, SWITCHING, _check_surface, _check_switching, _set, switch_function
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
 from ehservo.control.space import Parameter, SearchSpace
@@ -169,12 +169,8 @@ def smc_step(cp, cs, rd, xh, ts, log):
     a2 = cp[_A2]
     a3 = cp[_A3]
     b = cp[_B]
-    e1 = rd[0] - xh[0]
-    e2 = rd[1] - xh[1]
-    e3 = rd[2] - xh[2]
-    s = c1 * e1 + c2 * e2 + e3  # Eq. 19
+    s, u_eq = paper_surface(c1, c2, a2, a3, b, rd, xh)  # Eqs. 19, 23
     # Eq. 23: equivalent control (s' = 0) plus the reaching law of Eq. 22
-    u_eq = (c1 * e2 + c2 * e3 + a2 * xh[1] + a3 * xh[2] + rd[3]) / b
     u_reach = (eps * switch_function(s, int(cp[_SWITCHING]), cp[_PHI]) + k * s) / b
     log[0] = s
     log[1] = u_eq

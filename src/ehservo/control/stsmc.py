@@ -9,7 +9,7 @@ from numba import njit
 
 from ehservo.control.base import Controller, check_nonnegative
 from ehservo.control.space import Parameter, SearchSpace
-from ehservo.control.sliding import _check_surface, _set, _sig, _sign
+from ehservo.control.sliding import paper_surface, _check_surface, _set, _sig, _sign
 from ehservo.core.layout import Layout
 from ehservo.model.parameters import SystemParameters
 
@@ -111,12 +111,8 @@ def stsmc_step(cp, cs, rd, xh, ts, log):
     a3 = cp[_A3]
     b = cp[_B]
     u0 = cp[_U0]
-    e1 = rd[0] - xh[0]
-    e2 = rd[1] - xh[1]
-    e3 = rd[2] - xh[2]
-    s = c1 * e1 + c2 * e2 + e3
+    s, u_eq = paper_surface(c1, c2, a2, a3, b, rd, xh)  # Eqs. 19, 23
     v = cs[0]
-    u_eq = (c1 * e2 + c2 * e3 + a2 * xh[1] + a3 * xh[2] + rd[3]) / b
     # s' = -k1 |s|^(1/2) sgn(s) - k3 s + v   (Levant 1993; Moreno & Osorio 2012)
     u_reach = (k1 * _sig(s, 0.5) + k3 * s - v) / b
     u = u_eq + u_reach
