@@ -192,23 +192,10 @@ def _zoh(plant: LinearPlant, ts: float) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(ad), np.ascontiguousarray(bd[:, 0])
 
 
-@njit(cache=True)
-def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
-    """Advance ``x`` in place by ``x = Ad x + Bd u`` (layout of ``LinearPlant.pack``)."""
-    n = int(pp[0])
-    for i in range(n):
-        acc = pp[1 + n * n + i] * u
-        row = 1 + i * n
-        for j in range(n):
-            acc += pp[row + j] * x[j]
-        tmp[i] = acc
-    for i in range(n):
-        x[i] = tmp[i]
-
-
 @njit(cache=True, inline="always")
 def lti_fixed(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray, n: int) -> None:
-    """``lti_step`` for a state size ``n`` that is a compile-time constant (unrolled loops)."""
+    """``x = Ad x + Bd u`` in place for ``n`` states (layout of ``LinearPlant.pack``); with ``n`` a
+    compile-time constant, as in the loop's linear3/linear5 steps, the loops unroll."""
     for i in range(n):
         acc = pp[1 + n * n + i] * u
         row = 1 + i * n
@@ -217,6 +204,12 @@ def lti_fixed(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray, n: int) 
         tmp[i] = acc
     for i in range(n):
         x[i] = tmp[i]
+
+
+@njit(cache=True)
+def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
+    """Advance ``x`` in place by ``x = Ad x + Bd u``, the state size read from ``pp[0]``."""
+    lti_fixed(pp, x, u, tmp, int(pp[0]))
 
 
 # The plant steps of the loop: the exact ZOH update (the load ``d`` and ``nsub`` are unused).
