@@ -104,6 +104,9 @@ BENCH_LAYOUT = Layout(
  _FC, _FS, _VS, _VT, _STROKE, _F_VALVE, _F_SPOOL, _F_ORIFICE, _F_LEAK, _F_FRICTION, _F_STOPS, _F_PLIM,
  _LMAX) = BENCH_LAYOUT.constants()
 
+if BENCH_LAYOUT.size != 30:  # pragma: no cover - a guard for whoever extends the layout
+    raise RuntimeError("bench._unpack reads the 30 fields of BENCH_LAYOUT: extend it with the layout")
+
 #: RK4's stability limit on the negative real axis, h |lambda| (2.785...)
 RK4_LIMIT = 2.78
 #: states smaller than this (in SI) are set to 0 after each period (no subnormals)
@@ -348,20 +351,31 @@ class BenchPlant(Plant):
 
 # ======================================================================== compiled
 @njit(cache=True, inline="always")
+def _unpack(pp):
+    """The packed parameters as a tuple of scalars, read once per call of a kernel.
+
+    The right-hand side then reads registers: with the array, every one of its
+    40 evaluations per period reloads about 30 parameters, because the rare
+    split sub-step calls a separately compiled function that could write to it.
+    """
+    return (pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], pp[8], pp[9], pp[10], pp[11], pp[12], pp[13], pp[14], pp[15], pp[16], pp[17], pp[18], pp[19], pp[20], pp[21], pp[22], pp[23], pp[24], pp[25], pp[26], pp[27], pp[28], pp[29])
+
+
+@njit(cache=True, inline="always")
 def _ssqrt(dp, dpt):
     """Signed square root, linear for |dp| << dpt: ``dp / (dp^2 + dpt^2)^(1/4)``."""
     return dp / math.sqrt(math.sqrt(dp * dp + dpt * dpt))
 
 
 @njit(cache=True, inline="always")
-def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
+def _derivs(q, x, v, p1, p2, xv, dxv, xcmd, load):
     """Right-hand side on scalars; ``xcmd`` is the (amplifier-limited) spool command."""
-    ps = pp[_PS]
+    ps = q[_PS]
     # ---- spool (paper Eq. 3 with the spool as state), inelastic stops
-    xvmax = pp[_XVMAX]
-    if pp[_F_VALVE] != 0.0:
-        w = pp[_WSV]
-        ddxv = w * w * (xcmd - xv) - 2.0 * pp[_XISV] * w * dxv
+    xvmax = q[_XVMAX]
+    if q[_F_VALVE] != 0.0:
+        w = q[_WSV]
+        ddxv = w * w * (xcmd - xv) - 2.0 * q[_XISV] * w * dxv
         if xv >= xvmax and dxv >= 0.0 and ddxv > 0.0:
             ddxv = 0.0
         elif xv <= -xvmax and dxv <= 0.0 and ddxv < 0.0:
@@ -377,9 +391,9 @@ def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
     elif xo < -xvmax:
         xo = -xvmax
     # ---- valve flows into the chambers (docs/equations.md §8.2: four orifices, signed roots)
-    if pp[_F_ORIFICE] != 0.0:
-        kor = pp[_KOR]
-        dpt = pp[_DPT]
+    if q[_F_ORIFICE] != 0.0:
+        kor = q[_KOR]
+        dpt = q[_DPT]
         if xo >= 0.0:
             q1 = kor * xo * _ssqrt(ps - p1, dpt)
             q2 = -kor * xo * _ssqrt(p2, dpt)
@@ -387,45 +401,45 @@ def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
             q1 = kor * xo * _ssqrt(p1, dpt)
             q2 = -kor * xo * _ssqrt(ps - p2, dpt)
     else:
-        q1 = pp[_QR] * xo
+        q1 = q[_QR] * xo
         q2 = -q1
-    kc = pp[_KC]
+    kc = q[_KC]
     q1 += kc * (ps - 2.0 * p1)  # land leakage: dQL/dPL = -Kc (Table 1)
     q2 += kc * (ps - 2.0 * p2)
-    if pp[_F_LEAK] != 0.0:
-        qi = pp[_CIP] * (p1 - p2)
-        q1 -= qi + pp[_CEP] * p1
-        q2 += qi - pp[_CEP] * p2
+    if q[_F_LEAK] != 0.0:
+        qi = q[_CIP] * (p1 - p2)
+        q1 -= qi + q[_CEP] * p1
+        q2 += qi - q[_CEP] * p2
     # ---- chambers (docs/equations.md §8.3: P' = beta_e / V (Q_in - Ap x' - leakage))
-    ap = pp[_AP]
-    v1 = pp[_V0] + ap * x
-    v2 = pp[_V0] - ap * x
+    ap = q[_AP]
+    v1 = q[_V0] + ap * x
+    v2 = q[_V0] - ap * x
     if v1 <= 0.0 or v2 <= 0.0:  # a chamber collapsed (end stops off): no solution
         nan = math.nan
         return nan, nan, nan, nan, nan, nan
-    g = pp[_BETA] / (v1 * v2)  # one division for beta/V1 = g V2 and beta/V2 = g V1
+    g = q[_BETA] / (v1 * v2)  # one division for beta/V1 = g V2 and beta/V2 = g V1
     dp1 = g * v2 * (q1 - ap * v)
     dp2 = g * v1 * (q2 + ap * v)
-    if pp[_F_PLIM] != 0.0:
+    if q[_F_PLIM] != 0.0:
         if (p1 >= ps and dp1 > 0.0) or (p1 <= 0.0 and dp1 < 0.0):
             dp1 = 0.0
         if (p2 >= ps and dp2 > 0.0) or (p2 <= 0.0 and dp2 < 0.0):
             dp2 = 0.0
     # ---- force balance (paper Eq. 4 with friction and load)
-    force = ap * (p1 - p2) - pp[_BP] * v - load
-    if pp[_F_FRICTION] != 0.0:
-        r = v * pp[_VS]  # packed as 1/v_s
-        fc = pp[_FC]
+    force = ap * (p1 - p2) - q[_BP] * v - load
+    if q[_F_FRICTION] != 0.0:
+        r = v * q[_VS]  # packed as 1/v_s
+        fc = q[_FC]
         # tanh(v / v_t) through exp: 15 % faster in the loop than math.tanh, and
         # exact to 1e-16 absolute (relative 1e-13 for |v| > 1e-3 v_t)
-        z = v * pp[_VT]  # packed as 1/v_t
+        z = v * q[_VT]  # packed as 1/v_t
         e = math.exp(-2.0 * abs(z))
         th = (1.0 - e) / (1.0 + e)
         if z < 0.0:
             th = -th
-        force -= (fc + (pp[_FS] - fc) * math.exp(-r * r)) * th
-    acc = force * pp[_MT]  # packed as 1/mt
-    stroke = pp[_STROKE]
+        force -= (fc + (q[_FS] - fc) * math.exp(-r * r)) * th
+    acc = force * q[_MT]  # packed as 1/mt
+    stroke = q[_STROKE]
     if x >= stroke and v >= 0.0 and acc > 0.0:
         acc = 0.0
     elif x <= -stroke and v <= 0.0 and acc < 0.0:
@@ -434,10 +448,10 @@ def _derivs(pp, x, v, p1, p2, xv, dxv, xcmd, load):
 
 
 @njit(cache=True)
-def _spool_command(pp, u):
+def _spool_command(q, u):
     """Amplifier: normalised spool command ``Ka u / i_rated``, limited to +/-1 if on."""
-    xc = pp[_GCMD] * u
-    lim = pp[_AMP]
+    xc = q[_GCMD] * u
+    lim = q[_AMP]
     if xc > lim:
         xc = lim
     elif xc < -lim:
@@ -448,8 +462,9 @@ def _spool_command(pp, u):
 @njit(cache=True)
 def bench_rhs(pp, x, u, load, dx):
     """``dx = f(x, u, load)`` on arrays (the right-hand side RK4 integrates)."""
-    xc = _spool_command(pp, u)
-    d = _derivs(pp, x[0], x[1], x[2], x[3], x[4], x[5], xc, load)
+    q = _unpack(pp)
+    xc = _spool_command(q, u)
+    d = _derivs(q, x[0], x[1], x[2], x[3], x[4], x[5], xc, load)
     for i in range(6):
         dx[i] = d[i]
     if pp[_F_VALVE] == 0.0:
@@ -460,22 +475,22 @@ def bench_rhs(pp, x, u, load, dx):
 @njit(cache=True)
 def bench_mech(pp, x, load, mech):
     """Position, velocity and acceleration (force balance) of the bench state."""
-    d = _derivs(pp, x[0], x[1], x[2], x[3], x[4], x[5], 0.0, load)
+    d = _derivs(_unpack(pp), x[0], x[1], x[2], x[3], x[4], x[5], 0.0, load)
     mech[0] = x[0]
     mech[1] = x[1]
     mech[2] = d[1]
 
 
 @njit(cache=True, inline="always")
-def _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h):
+def _rk4(q, x0, x1, x2, x3, x4, x5, xc, load, h):
     """One classic Runge-Kutta step of length ``h`` on the scalar state."""
-    a0, a1, a2, a3, a4, a5 = _derivs(pp, x0, x1, x2, x3, x4, x5, xc, load)
+    a0, a1, a2, a3, a4, a5 = _derivs(q, x0, x1, x2, x3, x4, x5, xc, load)
     hh = 0.5 * h
-    b0, b1, b2, b3, b4, b5 = _derivs(pp, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
+    b0, b1, b2, b3, b4, b5 = _derivs(q, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
                                      x4 + hh * a4, x5 + hh * a5, xc, load)
-    c0, c1, c2, c3, c4, c5 = _derivs(pp, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
+    c0, c1, c2, c3, c4, c5 = _derivs(q, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
                                      x4 + hh * b4, x5 + hh * b5, xc, load)
-    d0, d1, d2, d3, d4, d5 = _derivs(pp, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+    d0, d1, d2, d3, d4, d5 = _derivs(q, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
                                      x4 + h * c4, x5 + h * c5, xc, load)
     s = h / 6.0
     return (x0 + s * (a0 + 2.0 * (b0 + c0) + d0), x1 + s * (a1 + 2.0 * (b1 + c1) + d1),
@@ -484,19 +499,19 @@ def _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h):
 
 
 @njit(cache=True)
-def _rk4_call(pp, x0, x1, x2, x3, x4, x5, xc, load, h):
+def _rk4_call(q, x0, x1, x2, x3, x4, x5, xc, load, h):
     """``_rk4`` as a separately compiled function, for the rare split sub-steps at a contact
     (one more inlined copy of the four right-hand sides would cost about 8 s of compilation)."""
-    return _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h)
+    return _rk4(q, x0, x1, x2, x3, x4, x5, xc, load, h)
 
 
 @njit(cache=True, inline="always")
-def _project(pp, x0, x1, x2, x3, x4, x5):
+def _project(q, x0, x1, x2, x3, x4, x5):
     """Projection onto the constraints: inelastic stops, pressures in [0, Ps].
 
     Comparisons rather than min/max, so that a NaN stays a NaN.
     """
-    stroke = pp[_STROKE]
+    stroke = q[_STROKE]
     if x0 > stroke:
         x0 = stroke
         if x1 > 0.0:
@@ -505,7 +520,7 @@ def _project(pp, x0, x1, x2, x3, x4, x5):
         x0 = -stroke
         if x1 < 0.0:
             x1 = 0.0
-    xvmax = pp[_XVMAX]
+    xvmax = q[_XVMAX]
     if x4 > xvmax:
         x4 = xvmax
         if x5 > 0.0:
@@ -514,8 +529,8 @@ def _project(pp, x0, x1, x2, x3, x4, x5):
         x4 = -xvmax
         if x5 < 0.0:
             x5 = 0.0
-    if pp[_F_PLIM] != 0.0:
-        ps = pp[_PS]
+    if q[_F_PLIM] != 0.0:
+        ps = q[_PS]
         if x2 < 0.0:
             x2 = 0.0
         elif x2 > ps:
@@ -547,9 +562,10 @@ def bench_step(pp, x, u, load, ts, nsub, work):
     over the rest. After every sub-step the state is projected onto the
     admissible set (stops, pressures in [0, Ps]).
     """
-    xc = _spool_command(pp, u)
+    q = _unpack(pp)
+    xc = _spool_command(q, u)
     h = ts / nsub
-    if h * pp[_LMAX] > RK4_LIMIT:  # RK4 would be unstable: fail loudly (see stiffness)
+    if h * q[_LMAX] > RK4_LIMIT:  # RK4 would be unstable: fail loudly (see stiffness)
         for i in range(6):
             x[i] = math.nan
         return
@@ -559,27 +575,27 @@ def bench_step(pp, x, u, load, ts, nsub, work):
     x3 = x[3]
     x4 = x[4]
     x5 = x[5]
-    if pp[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
+    if q[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
         x4 = xc
         x5 = 0.0
-    stroke = pp[_STROKE]
-    xvmax = pp[_XVMAX]
+    stroke = q[_STROKE]
+    xvmax = q[_XVMAX]
     for _ in range(nsub):
-        n0, n1, n2, n3, n4, n5 = _rk4(pp, x0, x1, x2, x3, x4, x5, xc, load, h)
+        n0, n1, n2, n3, n4, n5 = _rk4(q, x0, x1, x2, x3, x4, x5, xc, load, h)
         tp = _crossing(x0, n0, stroke)
         tv = _crossing(x4, n4, xvmax)
         theta = min(tp, tv)
         if theta <= 1.0:  # contact inside the sub-step: split it there (rare: not inlined)
-            m0, m1, m2, m3, m4, m5 = _rk4_call(pp, x0, x1, x2, x3, x4, x5, xc, load, theta * h)
-            m0, m1, m2, m3, m4, m5 = _project(pp, m0, m1, m2, m3, m4, m5)
+            m0, m1, m2, m3, m4, m5 = _rk4_call(q, x0, x1, x2, x3, x4, x5, xc, load, theta * h)
+            m0, m1, m2, m3, m4, m5 = _project(q, m0, m1, m2, m3, m4, m5)
             if tp == theta:  # the impact: at the stop, outward velocity lost
                 m0 = stroke if n0 > 0.0 else -stroke
                 m1 = 0.0
             if tv == theta:
                 m4 = xvmax if n4 > 0.0 else -xvmax
                 m5 = 0.0
-            n0, n1, n2, n3, n4, n5 = _rk4_call(pp, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
-        x0, x1, x2, x3, x4, x5 = _project(pp, n0, n1, n2, n3, n4, n5)
+            n0, n1, n2, n3, n4, n5 = _rk4_call(q, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
+        x0, x1, x2, x3, x4, x5 = _project(q, n0, n1, n2, n3, n4, n5)
     x[0] = x0
     x[1] = x1
     x[2] = x2
