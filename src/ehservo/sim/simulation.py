@@ -274,9 +274,13 @@ def _prepare(
 def _execute(prep: _Prepared, n_log: int, log_full: bool) -> dict[str, np.ndarray]:
     b, n, nx = prep.pp.shape[0], prep.t.size, prep.x0.shape[1]
     full = (b, n) if log_full else (b, 1)
+    # y and u share one allocation: glibc then reuses the freed block on the next call
+    # instead of returning two blocks to the kernel and faulting their pages in again
+    # (measured 0.2-1.2 ms of page faults per call for a batch of 30 ten-second runs)
+    yu = np.empty((2, b, n))
     out = {
-        "y": np.empty((b, n)),
-        "u": np.empty((b, n)),
+        "y": yu[0],
+        "u": yu[1],
         "y_meas": np.zeros(full),
         "clamped": np.zeros(full),
         "x": np.zeros(full + (nx,)),
