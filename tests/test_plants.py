@@ -114,3 +114,23 @@ def test_registry_and_dict_round_trip():
         make_plant("linear7")
     with pytest.raises(ValueError, match="needs a 'kind'"):
         plant_from_dict({"parameters": {}})
+
+
+@settings(max_examples=40, deadline=None)
+@given(order=st.sampled_from([3, 5]), ts=st.floats(1e-4, 1e-2),
+       x=st.lists(st.floats(-1e3, 1e3), min_size=5, max_size=5), u=st.floats(-10, 10))
+def test_loop_step_kernels_are_the_zoh_update(order, ts, x, u):
+    """The loop's written-out tuple steps are ``Ad x + Bd u`` of the ZOH pair (scipy), and bitwise
+    what the run-time-size array loop ``lti_step`` computes."""
+    from ehservo.model.linear import linear3_step, linear5_step, lti_step
+    plant = (Linear3Plant if order == 3 else Linear5Plant)(P)
+    pp = plant.pack(P, ts)
+    x = np.array(x[:order])
+    step = linear3_step if order == 3 else linear5_step
+    got = np.array(step(pp, tuple(x), u, 0.0, ts, 1))
+    ad, bd = plant.discretize(ts)
+    scale = np.abs(ad) @ np.abs(x) + np.abs(bd) * abs(u)  # rounding scales with the terms summed
+    assert np.all(np.abs(got - (ad @ x + bd * u)) <= 1e-14 * scale)
+    ref = x.copy()
+    lti_step(pp, ref, u, np.zeros(order))
+    assert np.array_equal(got, ref)

@@ -36,12 +36,15 @@ class Plant(Packed):
     default_substeps: ClassVar[int] = 1
     #: fields of the packed parameter array ``pp``
     layout: ClassVar[Layout] = Layout()
-    #: the compiled family: plants of one family share ``step`` and ``mech`` kernels
+    #: the compiled family: plants of one family share ``state``, ``step`` and ``mech`` kernels
     #: (``inline="always"``, or a plain compiled function for a large integrator such as the
-    #: bench's); state 0 is the position [m] for every plant
-    #: (``step(pp, x, u, d, ts, nsub, work)``, ``mech(pp, x, d, mech)``: position, velocity,
-    #: acceleration) named here, in the class's module
+    #: bench's), named here, in the class's module. The loop's plant state is a tuple of
+    #: ``n_states`` floats (kept in registers): ``state(x0)`` makes it from the initial-state
+    #: array, ``step(pp, x, u, d, ts, nsub)`` returns it one period ``ts`` later (command ``u``
+    #: and load ``d`` held), ``mech(pp, x, d)`` returns (position, velocity, acceleration);
+    #: state 0 is the position [m] for every plant
     family: ClassVar[str] = ""
+    state_kernel: ClassVar[str] = ""
     step_kernel: ClassVar[str] = ""
     mech_kernel: ClassVar[str] = ""
     #: what a run on this plant uses unless told otherwise (names resolved by ``ehservo.sim``:

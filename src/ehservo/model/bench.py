@@ -87,6 +87,7 @@ __all__ = [
     "BENCH_FLAGS",
     "bench_step",
     "bench_mech",
+    "bench_state",
     "bench_rhs",
     "RK4_LIMIT",
 ]
@@ -139,6 +140,7 @@ class BenchPlant(Plant):
     layout: ClassVar[Layout] = BENCH_LAYOUT
     family: ClassVar[str] = "bench"
     step_kernel: ClassVar[str] = "bench_step"
+    state_kernel: ClassVar[str] = "bench_state"
     mech_kernel: ClassVar[str] = "bench_mech"
     default_estimator_name: ClassVar[str] = "observer"
     default_daq_name: ClassVar[str] = "bench"
@@ -318,15 +320,17 @@ class BenchPlant(Plant):
              substeps: int | None = None) -> np.ndarray:
         """A copy of ``x`` advanced over one period ``ts`` with ``u`` held (the loop's step)."""
         x = np.array(x, dtype=np.float64)
+        if x.shape != (6,):
+            raise ValueError(f"x: the bench state has 6 entries ({', '.join(self.state_names)}), got shape {x.shape}")
         nsub = self.default_substeps if substeps is None else int(substeps)
-        bench_step(self.pack(self.params, ts), x, float(u), float(load), float(ts), nsub, np.zeros(16))
+        x[:] = bench_step(self.pack(self.params, ts), tuple(float(v) for v in x), float(u), float(load),
+                          float(ts), nsub)
         return x
 
     def acceleration(self, x: np.ndarray, load: float = 0.0) -> float:
         """Piston acceleration [m/s^2] from the force balance (with the stops)."""
-        mech = np.zeros(3)
-        bench_mech(self.pack(self.params, 0.0), np.ascontiguousarray(x, dtype=np.float64), float(load), mech)
-        return float(mech[2])
+        state = tuple(float(v) for v in np.asarray(x, dtype=np.float64))
+        return float(bench_mech(self.pack(self.params, 0.0), state, float(load))[2])
 
     def replace(self, **bench_changes: Any) -> "BenchPlant":
         """A copy with some ``BenchParameters`` fields changed."""
@@ -472,13 +476,17 @@ def bench_rhs(pp, x, u, load, dx):
         dx[5] = 0.0
 
 
+@njit(cache=True, inline="always")
+def bench_state(x0):
+    """The loop's state tuple from an initial-state array (a tuple stays in registers)."""
+    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5])
+
+
 @njit(cache=True)
-def bench_mech(pp, x, load, mech):
-    """Position, velocity and acceleration (force balance) of the bench state."""
+def bench_mech(pp, x, load):
+    """Position, velocity and acceleration (force balance) of the bench state tuple."""
     d = _derivs(_unpack(pp), x[0], x[1], x[2], x[3], x[4], x[5], 0.0, load)
-    mech[0] = x[0]
-    mech[1] = x[1]
-    mech[2] = d[1]
+    return (x[0], x[1], d[1])
 
 
 @njit(cache=True, inline="always")
@@ -553,8 +561,8 @@ def _crossing(old, new, lim):
 
 
 @njit(cache=True)
-def bench_step(pp, x, u, load, ts, nsub, work):
-    """Advance ``x`` in place over ``ts`` by ``nsub`` RK4 sub-steps, ``u`` and ``load`` held.
+def bench_step(pp, x, u, load, ts, nsub):
+    """The state tuple ``x`` advanced over ``ts`` by ``nsub`` RK4 sub-steps, ``u`` and ``load`` held.
 
     A sub-step in which the piston or the spool reaches its stop is split at
     the contact (located by linear interpolation of the trial step): RK4 up
@@ -566,15 +574,9 @@ def bench_step(pp, x, u, load, ts, nsub, work):
     xc = _spool_command(q, u)
     h = ts / nsub
     if h * q[_LMAX] > RK4_LIMIT:  # RK4 would be unstable: fail loudly (see stiffness)
-        for i in range(6):
-            x[i] = math.nan
-        return
-    x0 = x[0]
-    x1 = x[1]
-    x2 = x[2]
-    x3 = x[3]
-    x4 = x[4]
-    x5 = x[5]
+        nan = math.nan
+        return (nan, nan, nan, nan, nan, nan)
+    x0, x1, x2, x3, x4, x5 = x
     if q[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
         x4 = xc
         x5 = 0.0
@@ -596,15 +598,13 @@ def bench_step(pp, x, u, load, ts, nsub, work):
                 m5 = 0.0
             n0, n1, n2, n3, n4, n5 = _rk4_call(q, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
         x0, x1, x2, x3, x4, x5 = _project(q, n0, n1, n2, n3, n4, n5)
-    x[0] = x0
-    x[1] = x1
-    x[2] = x2
-    x[3] = x3
-    x[4] = x4
-    x[5] = x5
     # Flush values that are physically zero: a state decaying towards 0 (the spool
     # under a held zero command: rate xi_sv omega_sv = 314 1/s) reaches subnormal
     # numbers within seconds, and subnormal arithmetic is 10-100x slower.
-    for i in range(6):
-        if abs(x[i]) < _TINY:
-            x[i] = 0.0
+    return (_flush(x0), _flush(x1), _flush(x2), _flush(x3), _flush(x4), _flush(x5))
+
+
+@njit(cache=True, inline="always")
+def _flush(v):
+    """``v``, or 0 if it is smaller than ``_TINY`` in magnitude (NaN passes)."""
+    return 0.0 if abs(v) < _TINY else v

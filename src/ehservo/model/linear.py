@@ -54,7 +54,9 @@ __all__ = [
     "LinearPlant",
     "Linear3Plant",
     "Linear5Plant",
+    "linear3_state",
     "linear3_step",
+    "linear5_state",
     "linear5_step",
     "linear_mech",
     "lti_step",
@@ -135,6 +137,7 @@ class Linear3Plant(LinearPlant):
     name: ClassVar[str] = "linear3"
     family: ClassVar[str] = "linear3"
     step_kernel: ClassVar[str] = "linear3_step"
+    state_kernel: ClassVar[str] = "linear3_state"
     state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "x_acc")
     state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "m/s^2")
 
@@ -156,6 +159,7 @@ class Linear5Plant(LinearPlant):
     name: ClassVar[str] = "linear5"
     family: ClassVar[str] = "linear5"
     step_kernel: ClassVar[str] = "linear5_step"
+    state_kernel: ClassVar[str] = "linear5_state"
     # Only y, y', y'' of the third-order design model are what the SMC- and DSVSC-type laws
     # expect; fed the true, valve-lagged y'' of this model they chatter (docs/reproduce.md,
     # "Defaults on every plant"). As on the bench, the state source is the Kalman observer on
@@ -212,25 +216,53 @@ def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
     lti_fixed(pp, x, u, tmp, int(pp[0]))
 
 
-# The plant steps of the loop: the exact ZOH update (the load ``d`` and ``nsub`` are unused).
+# The plant kernels of the loop (docs/architecture.md, "Component contract"). The state is a
+# tuple of ``n`` floats, which the compiler keeps in registers (a heap array it must reload
+# after every store to an output): ``*_state`` makes it from the initial-state array, ``*_step``
+# returns the state one period later (the exact ZOH update; the load ``d`` and ``nsub`` are
+# unused), ``linear_mech`` returns (position, velocity, acceleration).
 # ``inline="always"``: each is inlined into the loop of its own (plant, controller) pairs only.
 @njit(cache=True, inline="always")
-def linear3_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
-                 work: np.ndarray) -> None:
-    """One period of ``Linear3Plant``."""
-    lti_fixed(pp, x, u, work, 3)
+def linear3_state(x0):
+    """The state tuple of ``Linear3Plant`` from an array."""
+    return (x0[0], x0[1], x0[2])
 
 
 @njit(cache=True, inline="always")
-def linear5_step(pp: np.ndarray, x: np.ndarray, u: float, d: float, ts: float, nsub: int,
-                 work: np.ndarray) -> None:
-    """One period of ``Linear5Plant``."""
-    lti_fixed(pp, x, u, work, 5)
+def linear5_state(x0):
+    """The state tuple of ``Linear5Plant`` from an array."""
+    return (x0[0], x0[1], x0[2], x0[3], x0[4])
 
 
 @njit(cache=True, inline="always")
-def linear_mech(pp: np.ndarray, x: np.ndarray, d: float, mech: np.ndarray) -> None:
+def linear3_step(pp, x, u, d, ts, nsub):
+    """One period of ``Linear3Plant``: the state tuple ``Ad x + Bd u``.
+
+    Written out (the rows of ``lti_fixed`` with ``n = 3``, the same operations in the same
+    order, so bitwise equal to ``lti_step``): a tuple stays in registers.
+    """
+    x0, x1, x2 = x
+    return (pp[10] * u + pp[1] * x0 + pp[2] * x1 + pp[3] * x2,
+            pp[11] * u + pp[4] * x0 + pp[5] * x1 + pp[6] * x2,
+            pp[12] * u + pp[7] * x0 + pp[8] * x1 + pp[9] * x2)
+
+
+@njit(cache=True, inline="always")
+def linear5_step(pp, x, u, d, ts, nsub):
+    """One period of ``Linear5Plant``: the state tuple ``Ad x + Bd u``.
+
+    Written out (the rows of ``lti_fixed`` with ``n = 5``, the same operations in the same
+    order, so bitwise equal to ``lti_step``): a tuple stays in registers.
+    """
+    x0, x1, x2, x3, x4 = x
+    return (pp[26] * u + pp[1] * x0 + pp[2] * x1 + pp[3] * x2 + pp[4] * x3 + pp[5] * x4,
+            pp[27] * u + pp[6] * x0 + pp[7] * x1 + pp[8] * x2 + pp[9] * x3 + pp[10] * x4,
+            pp[28] * u + pp[11] * x0 + pp[12] * x1 + pp[13] * x2 + pp[14] * x3 + pp[15] * x4,
+            pp[29] * u + pp[16] * x0 + pp[17] * x1 + pp[18] * x2 + pp[19] * x3 + pp[20] * x4,
+            pp[30] * u + pp[21] * x0 + pp[22] * x1 + pp[23] * x2 + pp[24] * x3 + pp[25] * x4)
+
+
+@njit(cache=True, inline="always")
+def linear_mech(pp, x, d):
     """Position, velocity and acceleration: the first three states."""
-    mech[0] = x[0]
-    mech[1] = x[1]
-    mech[2] = x[2]
+    return (x[0], x[1], x[2])

@@ -22,8 +22,8 @@ from ehservo.control.pid import pid_step
 from ehservo.control.smc import smc_step
 from ehservo.control.stsmc import stsmc_step
 from ehservo.control.tsmc import tsmc_step
-from ehservo.model.bench import bench_mech, bench_step
-from ehservo.model.linear import linear3_step, linear5_step, linear_mech
+from ehservo.model.bench import bench_mech, bench_state, bench_step
+from ehservo.model.linear import linear3_state, linear3_step, linear5_state, linear5_step, linear_mech
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
 from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _KF, _NOISE, _ULIM, quantize
 
@@ -31,7 +31,6 @@ from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _
 @njit(cache=True)
 def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -41,11 +40,10 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -56,9 +54,9 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -100,7 +98,7 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -124,7 +122,6 @@ def run_batch__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 @njit(cache=True)
 def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -134,11 +131,10 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -149,9 +145,9 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -193,7 +189,7 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -217,7 +213,6 @@ def run_batch__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 @njit(cache=True)
 def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -227,11 +222,10 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -242,9 +236,9 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -286,7 +280,7 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -310,7 +304,6 @@ def run_batch__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
 @njit(cache=True)
 def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -320,11 +313,10 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -335,9 +327,9 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -379,7 +371,7 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -403,7 +395,6 @@ def run_batch__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 @njit(cache=True)
 def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -413,11 +404,10 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -428,9 +418,9 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -472,7 +462,7 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -496,7 +486,6 @@ def run_batch__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 @njit(cache=True)
 def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -506,11 +495,10 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -521,9 +509,9 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -565,7 +553,7 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -589,7 +577,6 @@ def run_batch__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
 @njit(cache=True)
 def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -599,11 +586,10 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear3_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -614,9 +600,9 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -658,7 +644,7 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear3_step(pp, x, ua, d, ts, nsub, work)
+            x = linear3_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -682,7 +668,6 @@ def run_batch__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, d
 @njit(cache=True)
 def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -692,11 +677,10 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -707,9 +691,9 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -751,7 +735,7 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -775,7 +759,6 @@ def run_batch__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 @njit(cache=True)
 def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -785,11 +768,10 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -800,9 +782,9 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -844,7 +826,7 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -868,7 +850,6 @@ def run_batch__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 @njit(cache=True)
 def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -878,11 +859,10 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -893,9 +873,9 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -937,7 +917,7 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -961,7 +941,6 @@ def run_batch__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
 @njit(cache=True)
 def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -971,11 +950,10 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -986,9 +964,9 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1030,7 +1008,7 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1054,7 +1032,6 @@ def run_batch__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 @njit(cache=True)
 def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1064,11 +1041,10 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1079,9 +1055,9 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1123,7 +1099,7 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1147,7 +1123,6 @@ def run_batch__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 @njit(cache=True)
 def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1157,11 +1132,10 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1172,9 +1146,9 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1216,7 +1190,7 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1240,7 +1214,6 @@ def run_batch__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
 @njit(cache=True)
 def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1250,11 +1223,10 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = linear5_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1265,9 +1237,9 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     for k in range(n):
         d = dist[k]
         if need_mech:
-            linear_mech(pp, x, d, mech)
+            mech = linear_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1309,7 +1281,7 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            linear5_step(pp, x, ua, d, ts, nsub, work)
+            x = linear5_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1333,7 +1305,6 @@ def run_batch__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, d
 @njit(cache=True)
 def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1343,11 +1314,10 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1358,9 +1328,9 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1402,7 +1372,7 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1426,7 +1396,6 @@ def run_batch__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 @njit(cache=True)
 def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1436,11 +1405,10 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1451,9 +1419,9 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1495,7 +1463,7 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1519,7 +1487,6 @@ def run_batch__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 @njit(cache=True)
 def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1529,11 +1496,10 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1544,9 +1510,9 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1588,7 +1554,7 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1612,7 +1578,6 @@ def run_batch__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 @njit(cache=True)
 def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1622,11 +1587,10 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1637,9 +1601,9 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1681,7 +1645,7 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1705,7 +1669,6 @@ def run_batch__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 @njit(cache=True)
 def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1715,11 +1678,10 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1730,9 +1692,9 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1774,7 +1736,7 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1798,7 +1760,6 @@ def run_batch__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 @njit(cache=True)
 def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1808,11 +1769,10 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1823,9 +1783,9 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1867,7 +1827,7 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1891,7 +1851,6 @@ def run_batch__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 @njit(cache=True)
 def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -1901,11 +1860,10 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = bench_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -1916,9 +1874,9 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     for k in range(n):
         d = dist[k]
         if need_mech:
-            bench_mech(pp, x, d, mech)
+            mech = bench_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -1960,7 +1918,7 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            bench_step(pp, x, ua, d, ts, nsub, work)
+            x = bench_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):

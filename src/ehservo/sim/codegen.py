@@ -171,7 +171,8 @@ def _kernels(reg: Registries, package: str) -> str:
     body, used, placeholders = _template()
     from_dispatch = sorted(n for n in used if n in ("EST_FULL", "estimator_update", "estimator_predict"))
     from_loop = sorted(n for n in used if n not in from_dispatch and n not in ("np", "math"))
-    leaves = [(c.__module__, c.step_kernel) for c in fams] + [(c.__module__, c.mech_kernel) for c in fams]
+    leaves = [(c.__module__, getattr(c, attr)) for attr in placeholders.values() if attr != "kernel"
+              for c in fams]
     leaves += [(c.__module__, c.kernel) for c in reg.controllers]
     out = [_HEADER.format(what="Entry points of the compiled loop, one per (plant family, controller).\n\n"
                                 "Each ``run_one__F__C`` is the template ``ehservo.sim.loop.loop`` with the\n"

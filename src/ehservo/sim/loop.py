@@ -12,9 +12,9 @@ One controller period ``ts`` of the loop (all batch members alike)::
 
 ``loop`` is a template: ``ehservo.sim.codegen`` copies its source once per
 (plant family, controller) pair into ``_kernels.py``, with the pair's own
-compiled functions in place of the placeholders ``plant_step``, ``plant_mech``
-and ``controller_step`` (all ``inline="always"``, so the compiler sees one flat
-loop). A run thus neither executes nor compiles the other components' code; an
+compiled functions in place of the placeholders ``plant_state``, ``plant_step``,
+``plant_mech`` and ``controller_step`` (``inline="always"``, so the compiler sees
+one flat loop; the plant state is a tuple, kept in registers). A run thus neither executes nor compiles the other components' code; an
 entry point compiles on its first call and is cached on disk
 (``docs/architecture.md``). The state source stays a run-time choice, through
 the generated ``_dispatch.py`` chains.
@@ -64,10 +64,11 @@ def _placeholder(*args):  # pragma: no cover - never called: codegen substitutes
     raise TypeError("loop is a template: ehservo.sim.codegen generates one compiled copy per pair")
 
 
-plant_step = plant_mech = controller_step = _placeholder
+plant_state = plant_step = plant_mech = controller_step = _placeholder
 
 #: the placeholders of ``loop`` and what each is replaced by (attributes of the component classes)
-TEMPLATE_NAMES = {"plant_step": "step_kernel", "plant_mech": "mech_kernel", "controller_step": "kernel"}
+TEMPLATE_NAMES = {"plant_state": "state_kernel", "plant_step": "step_kernel", "plant_mech": "mech_kernel",
+                  "controller_step": "kernel"}
 
 
 # The loop body is one function on purpose (about 90 lines): the compiler sees one
@@ -79,7 +80,6 @@ def loop(
 ):
     """Simulate one parameter set; return the failing sample index or ``OK`` (template)."""
     n = ref.shape[0]
-    nx = x0.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
     delay = int(cfg[_DELAY])
@@ -89,11 +89,10 @@ def loop(
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = x0.copy()
+    x = plant_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    work = np.zeros(max(8 * nx, 16))
-    mech = np.zeros(3)
     xh = np.zeros(3)
     rd = np.zeros(4)
     log = np.zeros(max(out_log.shape[1], 1))
@@ -104,9 +103,9 @@ def loop(
     for k in range(n):
         d = dist[k]
         if need_mech:
-            plant_mech(pp, x, d, mech)
+            mech = plant_mech(pp, x, d)
         else:
-            mech[0] = x[0]  # state 0 is the position of every plant
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
         if est_code == EST_FULL:
             xh[0] = kf * mech[0]
@@ -148,7 +147,7 @@ def loop(
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            plant_step(pp, x, ua, d, ts, nsub, work)
+            x = plant_step(pp, x, ua, d, ts, nsub)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
