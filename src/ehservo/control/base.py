@@ -24,10 +24,11 @@ controller period ``ts``::
   may include model terms such as ``a2, a3, b`` of the nominal design model;
 * ``cs`` float64 array: the controller's own state (integrators, the DSVSC
   selection parameter ...), updated in place; ``Controller.initial_state()``;
-* ``rd`` = ``Kf [r, r', r'', r''']``: the reference and its derivatives on the
-  bench's volt scale (docs/equations.md §1);
-* ``xh`` = ``[y, y', y'']``: the (measured or estimated) feedback voltage and its
-  derivatives;
+* ``rd`` = ``Kf (r, r', r'', r''')``: the reference and its derivatives on the
+  bench's volt scale (docs/equations.md §1), a tuple of 4 floats;
+* ``xh`` = ``(y, y', y'')``: the (measured or estimated) feedback voltage and its
+  derivatives, a tuple of 3 floats (the loop passes tuples because they stay in
+  registers; the step only reads them, so it may also be called with arrays);
 * ``log``: one slot per name in ``signal_names``, written by the step;
 * returns the command ``u`` [V] before the actuator limit (the loop clamps).
 

@@ -44,8 +44,7 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -58,14 +57,13 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = pid_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -135,8 +133,7 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -149,14 +146,13 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = smc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -226,8 +222,7 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -240,14 +235,13 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = stsmc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -317,8 +311,7 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -331,14 +324,13 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = ismc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -408,8 +400,7 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -422,14 +413,13 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = tsmc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -499,8 +489,7 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -513,14 +502,13 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = dsvsc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -590,8 +578,7 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -604,14 +591,13 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = openloop_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -681,8 +667,7 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -695,14 +680,13 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = pid_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -772,8 +756,7 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -786,14 +769,13 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = smc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -863,8 +845,7 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -877,14 +858,13 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = stsmc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -954,8 +934,7 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -968,14 +947,13 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = ismc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1045,8 +1023,7 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1059,14 +1036,13 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = tsmc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1136,8 +1112,7 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1150,14 +1125,13 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = dsvsc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1227,8 +1201,7 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1241,14 +1214,13 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = openloop_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1318,8 +1290,7 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1332,14 +1303,13 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = pid_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1409,8 +1379,7 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1423,14 +1392,13 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = smc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1500,8 +1468,7 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1514,14 +1481,13 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = stsmc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1591,8 +1557,7 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1605,14 +1570,13 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = ismc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1682,8 +1646,7 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1696,14 +1659,13 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = tsmc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1773,8 +1735,7 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1787,14 +1748,13 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = dsvsc_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
@@ -1864,8 +1824,7 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -1878,14 +1837,13 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = openloop_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k

@@ -93,8 +93,7 @@ def loop(
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
-    xh = np.zeros(3)
-    rd = np.zeros(4)
+    xe = np.zeros(3)  # what an estimator writes
     log = np.zeros(max(out_log.shape[1], 1))
     queue = np.zeros(max(delay, 1))
     head = 0
@@ -107,14 +106,13 @@ def loop(
         else:
             mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
         ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
         if est_code == EST_FULL:
-            xh[0] = kf * mech[0]
-            xh[1] = kf * mech[1]
-            xh[2] = kf * mech[2]
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
         else:
-            estimator_update(est_code, ep, es, ym, ts, xh)
-        for j in range(4):
-            rd[j] = kf * ref[k, j]
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
         uc = controller_step(cp, cs, rd, xh, ts, log)
         if not math.isfinite(uc):
             fail = k
