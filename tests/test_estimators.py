@@ -202,3 +202,19 @@ def test_estimators_on_the_bench_are_finite_and_track():
         res = simulate(plant, PID(kp=5.0), Step(final=0.02, at=0.1), duration=1.0, estimator=est,
                        daq=default_daq(plant))
         assert abs(res.y[-1] - 0.02) < 2e-4, est
+
+
+@settings(max_examples=20, deadline=None)
+@given(order=st.sampled_from([3, 5]), q=st.floats(1e-3, 3.0), r=st.floats(1e-4, 1e-1),
+       ts=st.floats(2e-4, 5e-3))
+def test_observer_riccati_is_python_controls_dlqe(order, q, r, ts):
+    """The scipy-only DARE of the observer design returns what control.dlqe does, bit for bit."""
+    from ehservo.sim.estimators.observer import _dlqe
+    ad, bd = volt_model(order, P, ts)
+    c = np.zeros((1, order))
+    c[0, 0] = 1.0
+    qn = q * q * np.outer(bd, bd)
+    qn = 0.5 * (qn + qn.T)
+    rn = np.array([[r * r]])
+    for ours, theirs in zip(_dlqe(ad, c, qn, rn), control.dlqe(ad, np.eye(order), c, qn, rn)):
+        assert np.array_equal(np.asarray(ours), np.asarray(theirs))

@@ -116,8 +116,6 @@ def _kalman_design(model: SystemParameters, ts: float, order: int, q_rms: float,
 
     Returns tuples ``(Ad, Bd, M, L, poles)`` so the cached values cannot be mutated.
     """
-    import control
-
     from ehservo.model.linear import Linear3Plant, Linear5Plant
 
     plant = Linear3Plant(model) if order == 3 else Linear5Plant(model)
@@ -132,7 +130,7 @@ def _kalman_design(model: SystemParameters, ts: float, order: int, q_rms: float,
     q = q_rms**2 * np.outer(bd, bd)  # input disturbance w enters like u
     q = 0.5 * (q + q.T)  # exactly symmetric (control.dare checks it)
     r = np.array([[r_rms**2]])
-    lp, p, poles = control.dlqe(ad, np.eye(order), c, q, r)  # DARE; predictor gain L
+    lp, p, poles = _dlqe(ad, c, q, r)  # DARE; predictor gain L
     m = (p @ c.T) / (c @ p @ c.T + r)[0, 0]  # filter ("current") gain from the prior P
     return (tuple(map(tuple, ad)), tuple(bd), tuple(m[:, 0]), tuple(np.asarray(lp)[:, 0]),
             tuple(np.asarray(poles)))
@@ -168,3 +166,23 @@ def observer_predict(ep, es, u, ts):
         if abs(acc) < 1e-150:  # no subnormal numbers (10-100x slower) while the error decays
             acc = 0.0
         es[1 + i] = acc
+
+
+def _dlqe(ad: np.ndarray, c: np.ndarray, q: np.ndarray, r: np.ndarray):
+    """``(L, P, poles)`` of the steady-state discrete Kalman predictor (noise input matrix I).
+
+    What ``control.dlqe(ad, I, c, q, r)`` returns without slycot (the DARE of the dual
+    problem, solved by ``scipy.linalg.solve_discrete_are``), written with scipy directly:
+    importing python-control costs 0.7-1.2 s (it loads matplotlib's pyplot), more than
+    the whole simulation of ``ehservo reproduce``. Bitwise equal to ``control.dlqe``
+    (tests/test_estimators.py).
+    """
+    from scipy.linalg import eigvals, solve, solve_discrete_are
+
+    a = np.array(ad.T, ndmin=2, dtype=float)
+    b = np.array(c.T, ndmin=2, dtype=float)
+    q = np.array(q, ndmin=2, dtype=float)
+    r = np.array(r, ndmin=2, dtype=float)
+    p = solve_discrete_are(a, b, q, r)
+    gain = solve(b.T @ p @ b + r, b.T @ p @ a)
+    return gain.T, p, eigvals(a - b @ gain)
