@@ -634,3 +634,22 @@ def test_total_variation_flushes_subnormals():
     u = np.array([0.0, 5e-321, 0.0, 1e-3])
     assert total_variation(u[:3]) == 0.0
     assert total_variation(u) == pytest.approx(1e-3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(rows=st.integers(1, 13), n=st.integers(2, 300), seed=st.integers(0, 2**16), fn=st.sampled_from(
+    ["iae", "ise", "itae", "total_variation"]), shape3=st.booleans())
+def test_batch_indices_are_the_single_run_values_bit_for_bit(rows, n, seed, fn, shape3):
+    """A batch's integral indices and total variation, evaluated a block of rows at a time, equal
+    each run's own value exactly, whatever the batch size (also for (..., N) batches)."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, n))
+    e = rng.normal(0.0, 1e-3, (rows, n)) * rng.choice([1.0, 1e-9, 1e6], (rows, 1))
+    f = getattr(M, fn)
+    call = (lambda x: f(x)) if fn == "total_variation" else (lambda x: f(t, x))
+    if shape3 and rows % 2 == 0:
+        e = e.reshape(2, rows // 2, n)
+    got = np.asarray(call(e))
+    ref = np.array([call(row) for row in e.reshape(-1, n)]).reshape(e.shape[:-1])
+    assert got.shape == e.shape[:-1]
+    assert np.array_equal(got, ref)

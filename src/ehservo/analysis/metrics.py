@@ -291,6 +291,26 @@ def _batch(x: ArrayLike, name: str, *, min_len: int = 1) -> NDArray[np.float64]:
     return a
 
 
+#: rows of a batch reduced at a time by the integral indices: the temporaries of a block
+#: (|e|, the trapezoid's sums) stay in the cache and in malloc's heap, where those of a whole
+#: batch of 30 ten-second runs (2.4 MB each) were faulted in afresh on every call
+_ROWS = 4
+
+
+def _by_rows(fn, ee: NDArray) -> NDArray:
+    """``fn(ee)`` for a row-wise reduction ``fn`` over the last axis, a block of rows at a time.
+
+    The values are those of ``fn(ee)``: numpy reduces every row on its own, in the same order
+    (tests/test_metrics.py checks it bit for bit).
+    """
+    if ee.ndim < 2 or ee.shape[0] <= _ROWS:
+        return fn(ee)
+    out = np.empty(ee.shape[:-1])
+    for i in range(0, ee.shape[0], _ROWS):
+        out[i:i + _ROWS] = fn(ee[i:i + _ROWS])
+    return out
+
+
 def _scalar_out(x: NDArray | np.floating) -> FloatOrArray:
     """Return a Python float for 0-d results, the array otherwise."""
     arr = np.asarray(x, dtype=float)
@@ -655,7 +675,7 @@ def iae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """
     tt, ee = _batch_time(t, e, "e")
     with np.errstate(invalid="ignore", over="ignore"):
-        return _scalar_out(trapezoid(np.abs(ee), tt, axis=-1))
+        return _scalar_out(_by_rows(lambda b: trapezoid(np.abs(b), tt, axis=-1), ee))
 
 
 def ise(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
@@ -672,7 +692,7 @@ def ise(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """
     tt, ee = _batch_time(t, e, "e")
     with np.errstate(invalid="ignore", over="ignore"):
-        return _scalar_out(trapezoid(np.square(ee), tt, axis=-1))
+        return _scalar_out(_by_rows(lambda b: trapezoid(np.square(b), tt, axis=-1), ee))
 
 
 def itae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
@@ -690,7 +710,8 @@ def itae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """
     tt, ee = _batch_time(t, e, "e")
     with np.errstate(invalid="ignore", over="ignore"):
-        return _scalar_out(trapezoid((tt - tt[0]) * np.abs(ee), tt, axis=-1))
+        w = tt - tt[0]
+        return _scalar_out(_by_rows(lambda b: trapezoid(w * np.abs(b), tt, axis=-1), ee))
 
 
 def rmse(e: ArrayLike) -> FloatOrArray:
@@ -784,7 +805,7 @@ def total_variation(u: ArrayLike) -> FloatOrArray:
     """
     uu = _batch(u, "u")
     with np.errstate(invalid="ignore", over="ignore"):
-        tv = np.sum(np.abs(np.diff(uu, axis=-1)), axis=-1)
+        tv = _by_rows(lambda b: np.sum(np.abs(np.diff(b, axis=-1)), axis=-1), uu)
     # subnormal sums (a control decaying below 1e-308 V) are rounding residue: 0
     return _scalar_out(np.where(np.abs(tv) < np.finfo(np.float64).tiny, 0.0, tv))
 
