@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["column_units", "header", "write_timeseries_csv", "read_timeseries_csv", "split_header"]
+__all__ = ["column_units", "csv_text", "header", "write_timeseries_csv", "read_timeseries_csv", "split_header"]
 
 #: columns every run has, and the shared optional ones
 _COMMON = {"t": "s", "r": "m", "y": "m", "u": "V", "e": "m", "clamped": "1", "y_meas": "m",
@@ -50,11 +50,52 @@ def header(result: Any) -> list[str]:
     return [name if unit is None else f"{name} [{unit}]" for name, unit in units.items()]
 
 
+#: rows formatted per ``%`` call by :func:`csv_text` (bounds the temporary tuple and string)
+_CHUNK_ROWS = 4096
+
+
+def csv_text(data: np.ndarray, header_line: str = "", *, fmt: str = "%.12g", delimiter: str = ",") -> str:
+    """The text ``np.savetxt(f, data, fmt=fmt, delimiter=delimiter, header=header_line, comments="")`` writes.
+
+    Byte for byte the same (``tests/test_reproduce.py`` checks it on random
+    arrays with NaN, infinities, -0.0, subnormals ...), about a third faster:
+    instead of one ``%`` per row it applies one row format repeated over a
+    block of rows to the block's values (``ndarray.tolist`` gives the Python
+    floats ``%`` formats, exactly as the NumPy scalars of ``savetxt`` do).
+    Arrays that are not 2-D real numbers go through ``np.savetxt`` itself.
+
+    Examples
+    --------
+    >>> print(csv_text(np.array([[0.1, -0.0], [np.nan, 1e300]]), "a,b"), end="")
+    a,b
+    0.1,-0
+    nan,1e+300
+    """
+    data = np.asarray(data)
+    if data.ndim != 2 or data.dtype.kind not in "fiub":
+        import io
+
+        buf = io.StringIO()
+        np.savetxt(buf, data, fmt=fmt, delimiter=delimiter, header=header_line, comments="")
+        return buf.getvalue()
+    row = delimiter.join([fmt] * data.shape[1]) + "\n"
+    parts = [header_line + "\n"] if header_line else []
+    for start in range(0, data.shape[0], _CHUNK_ROWS):
+        block = data[start:start + _CHUNK_ROWS]
+        parts.append((row * block.shape[0]) % tuple(block.ravel().tolist()))
+    return "".join(parts)
+
+
 def write_timeseries_csv(result: Any, path: str | Path) -> Path:
-    """Write ``result``'s columns as CSV with a ``name [unit]`` header (``%.12g``)."""
+    """Write ``result``'s columns as CSV with a ``name [unit]`` header (``%.12g``).
+
+    The text is what ``np.savetxt(path, data, fmt="%.12g", delimiter=",",
+    header=..., comments="")`` writes (:func:`csv_text`), written at once.
+    """
     path = Path(path)
     data = np.column_stack(list(result.columns.values()))
-    np.savetxt(path, data, delimiter=",", header=",".join(header(result)), comments="", fmt="%.12g")
+    with path.open("w", encoding="utf-8") as fh:  # line ends as np.savetxt's text mode
+        fh.write(csv_text(data, ",".join(header(result))))
     return path
 
 
