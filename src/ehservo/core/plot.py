@@ -1,8 +1,8 @@
-"""matplotlib's ``pyplot`` on the headless ``Agg`` backend, for every figure of ehservo."""
+"""matplotlib on the headless ``Agg`` backend, for every figure of ehservo."""
 
 from __future__ import annotations
 
-__all__ = ["pyplot"]
+__all__ = ["figure", "pyplot"]
 
 
 def pyplot():
@@ -13,3 +13,19 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def figure(**kwargs):
+    """A new ``matplotlib.figure.Figure`` drawn by ``Agg``, without ``pyplot``.
+
+    The same figure as ``pyplot.figure(**kwargs)`` on the Agg backend, but it is
+    not registered with pyplot (no global list of open figures to close, freed
+    when dropped) and importing it skips pyplot and its backend selection,
+    which keeps figure worker processes light (``ehservo.study.output``).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig

@@ -1,18 +1,59 @@
-"""The report's figures: one per case in the paper's layout, one overview per study (matplotlib)."""
+"""The report's figures: one per case in the paper's layout, one overview per study (matplotlib).
+
+Each figure is made in two steps: :func:`case_figure` / :func:`overview_figure`
+take what the figure shows out of the study (plain numbers, strings and arrays:
+:class:`FigureCase`, :class:`FigureRun`, picklable), and :func:`draw_case` /
+:func:`draw_overview` draw it. The drawing needs only numpy and matplotlib, so
+``ehservo reproduce`` runs it in worker processes that never load the
+simulation (:mod:`ehservo.study.output`); :func:`plot_case` and
+:func:`plot_overview` do both steps in this process.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from ehservo.core.plot import pyplot as _pyplot
-from ehservo.study.run import RunRecord, Study
-from ehservo.study.scenarios import Case
+from ehservo.core.plot import figure as _figure
 
-__all__ = ["plot_case", "plot_overview"]
+if TYPE_CHECKING:  # only for the annotations: the drawing functions need neither
+    from ehservo.study.run import RunRecord, Study
+    from ehservo.study.scenarios import Case
+
+__all__ = ["FigureCase", "FigureRun", "case_figure", "overview_figure", "draw_case", "draw_overview",
+           "plot_case", "plot_overview"]
+
+
+@dataclass(frozen=True, eq=False)
+class FigureRun:
+    """What a figure shows of one run: its label, whether it failed, its signals."""
+
+    label: str
+    failed: bool
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    e: np.ndarray | None = None
+    u: np.ndarray | None = None
+    #: the steady-state value [m] of a step (widens the zoom), None if undefined
+    steady_state: float | None = None
+    #: the controller's internal signal shown in its own panel: ("s" or "p", values), if logged
+    internal: tuple[str, np.ndarray] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class FigureCase:
+    """What a figure shows of its case: kind, reference numbers, title."""
+
+    id: str
+    kind: str  # "step" or "sine"
+    heading: str  # the figure's title
+    panel: str  # the case's title in an overview panel
+    reference: Mapping[str, float | None]  # at, initial, final_value (step); omega, amplitude (sine)
 
 _INTERNAL = ("s", "p")  # the sliding variable (SMC family) and the DSVSC selection parameter
 
@@ -46,54 +87,94 @@ def _line(ax, t, y, *args, **kwargs):
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
 
 
-def _crest(case: Case, t: np.ndarray, r: np.ndarray) -> float:
+def _crest(case: FigureCase, t: np.ndarray, r: np.ndarray) -> float:
     """Time of the highest reference sample in the last period of a sine."""
-    period = 2.0 * math.pi / case.reference.omega
+    period = 2.0 * math.pi / case.reference["omega"]
     last = np.flatnonzero(t >= t[-1] - period)
     return float(t[last[np.argmax(r[last])]]) if last.size else float(t[-1])
 
 
-def _zoom_window(case: Case, runs: Sequence[RunRecord]) -> slice:
+def _zoom_window(case: FigureCase, runs: Sequence[FigureRun]) -> slice:
     """Samples shown in the zoom panel: after the step, or around a crest of the last period."""
-    t = runs[0].result.t
+    t = runs[0].t
     if case.kind == "step":
-        return slice(int(np.searchsorted(t, case.reference.at)), None)
-    tc = _crest(case, t, runs[0].result.r)
-    win = 2.0 * math.pi / case.reference.omega / 40.0
+        return slice(int(np.searchsorted(t, case.reference["at"])), None)
+    tc = _crest(case, t, runs[0].r)
+    win = 2.0 * math.pi / case.reference["omega"] / 40.0
     return slice(int(np.searchsorted(t, tc - win)), int(np.searchsorted(t, tc + win, side="right")))
 
 
-def _zoom(ax, case: Case, runs: Sequence[RunRecord]) -> None:
-    t = runs[0].result.t
-    r = runs[0].result.r
+def _zoom(ax, case: FigureCase, runs: Sequence[FigureRun]) -> None:
+    t = runs[0].t
+    r = runs[0].r
     ref = case.reference
     if case.kind == "step":
-        final = ref.final_value
-        span = abs(final - ref.initial)
+        final = ref["final_value"]
+        span = abs(final - ref["initial"])
         lo, hi = final - 0.03 * span, final + 0.03 * span
         for run in runs:
-            ss = run.metrics.get("steady_state_value_m")
+            ss = run.steady_state
             if ss is not None:
                 lo, hi = min(lo, ss - 0.01 * span), max(hi, ss + 0.01 * span)
-        ax.set_xlim(ref.at, t[-1])
+        ax.set_xlim(ref["at"], t[-1])
         ax.set_ylim(lo * 1e3, hi * 1e3)
-        ax.set_title("zoom: steady state", fontsize=9)
+        _title(ax, "zoom: steady state")
     else:
         sel = _zoom_window(case, runs)
         tc = _crest(case, t, r)
-        win = 2.0 * math.pi / ref.omega / 40.0
-        crest, amp = float(r[sel].max()), ref.amplitude
+        win = 2.0 * math.pi / ref["omega"] / 40.0
+        crest, amp = float(r[sel].max()), ref["amplitude"]
         lo, hi = crest - 0.02 * amp, crest + 0.01 * amp
         for run in runs:  # widen to show the outputs, but not beyond +/-10 % of the amplitude
             if not run.failed:
-                lo = max(min(lo, float(np.nanmin(run.result.y[sel]))), crest - 0.1 * amp)
-                hi = min(max(hi, float(np.nanmax(run.result.y[sel]))), crest + 0.1 * amp)
+                lo = max(min(lo, float(np.nanmin(run.y[sel]))), crest - 0.1 * amp)
+                hi = min(max(hi, float(np.nanmax(run.y[sel]))), crest + 0.1 * amp)
         ax.set_xlim(tc - win, tc + win)
         ax.set_ylim(lo * 1e3, hi * 1e3)
-        ax.set_title("zoom: a crest of the last period", fontsize=9)
+        _title(ax, "zoom: a crest of the last period")
 
 
-def plot_case(case: Case, runs: Sequence[RunRecord], path: str | Path, *, dpi: int = 90) -> Path:
+def _title(ax, text: str, fontsize: float = 9) -> None:
+    ax.set_title(text, fontsize=fontsize)
+
+
+def _figure_run(run: RunRecord, *, signals: bool = True) -> FigureRun:
+    res = run.result
+    internal = None
+    if signals:
+        name = next((n for n in _INTERNAL if n in res.signals), None)
+        if name is not None:
+            internal = (name, np.asarray(res.signals[name]))
+    return FigureRun(run.label, bool(run.failed), res.t, res.r, res.y,
+                     res.e if signals else None, res.u if signals else None,
+                     run.metrics.get("steady_state_value_m") if signals else None, internal)
+
+
+def _figure_case(case: Case) -> FigureCase:
+    ref = case.reference
+    if case.kind == "step":
+        numbers = {"at": float(ref.at), "initial": float(ref.initial), "final_value": float(ref.final_value)}
+    else:
+        numbers = {"omega": float(ref.omega), "amplitude": float(ref.amplitude)}
+    return FigureCase(case.id, case.kind, f"{case.figure + ': ' if case.figure else ''}{case.title}",
+                      f"{case.figure or case.id}: {case.reference_text}", numbers)
+
+
+def case_figure(case: Case, runs: Sequence[RunRecord]) -> tuple[FigureCase, list[FigureRun]]:
+    """What the figure of ``case`` shows of it and of its ``runs`` (the arguments of :func:`draw_case`)."""
+    return _figure_case(case), [_figure_run(r) for r in runs]
+
+
+def overview_figure(cases: Sequence[Case], study: Study) -> list[tuple[FigureCase, list[FigureRun]]]:
+    """What the overview of ``cases`` shows (the argument of :func:`draw_overview`)."""
+    panels = []
+    for case in cases:
+        runs = [study.run(case.id, label) for label in case.controllers]
+        panels.append((_figure_case(case), [_figure_run(r, signals=False) for r in runs if r is not None]))
+    return panels
+
+
+def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, dpi: int = 90) -> Path:
     """The paper's layout for one case: responses, zoom, error, control, s and p.
 
     Panels: reference and every controller's position [mm]; the same zoomed
@@ -101,79 +182,74 @@ def plot_case(case: Case, runs: Sequence[RunRecord], path: str | Path, *, dpi: i
     control u [V]; then one panel per controller that logs ``s`` (SMC family)
     or ``p`` (DSVSC).
     """
-    plt = _pyplot()
-    internal = []  # one internal signal per controller: s (SMC family) or p (DSVSC)
-    for run in runs:
-        name = next((n for n in _INTERNAL if n in run.result.signals), None)
-        if name is not None:
-            internal.append((run, name))
+    internal = [(i, run) for i, run in enumerate(runs) if run.internal is not None]
     nrows = 2 + (len(internal) + 1) // 2
-    fig, axes = plt.subplots(nrows, 2, figsize=(11, 2.6 * nrows + 0.6))
+    fig = _figure(figsize=(11, 2.6 * nrows + 0.6))
+    axes = fig.subplots(nrows, 2)
     fig.subplots_adjust(left=0.085, right=0.985, top=1 - 0.75 / (2.6 * nrows + 0.6), bottom=0.06,
                         hspace=0.5, wspace=0.25)
     axes = np.atleast_2d(axes)
-    t = runs[0].result.t
+    t = runs[0].t
     zoom = _zoom_window(case, runs)
     for ax, sel in ((axes[0, 0], slice(None)), (axes[0, 1], zoom)):
         # the full view draws envelopes, the zoom the samples of its window
         draw = _line if sel == slice(None) else (lambda a, x, y, *p, **k: a.plot(x, y, *p, **k))
-        draw(ax, t[sel], runs[0].result.r[sel] * 1e3, "k--", lw=1.0, label="reference")
+        draw(ax, t[sel], runs[0].r[sel] * 1e3, "k--", lw=1.0, label="reference")
         for i, run in enumerate(runs):
-            draw(ax, t[sel], run.result.y[sel] * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.1,
+            draw(ax, t[sel], run.y[sel] * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.1,
                  label=run.label.upper() + (" (failed)" if run.failed else ""))
         ax.set_ylabel("position [mm]")
     axes[0, 0].legend(loc="best", fontsize=8)
-    axes[0, 0].set_title("response", fontsize=9)
+    _title(axes[0, 0], "response")
     _zoom(axes[0, 1], case, runs)
     for i, run in enumerate(runs):
         color = _COLORS[i % len(_COLORS)]
-        _line(axes[1, 0], t, run.result.e * 1e3, color=color, lw=0.8, label=run.label.upper())
-        _line(axes[1, 1], t, run.result.u, color=color, lw=0.6, label=run.label.upper())
+        _line(axes[1, 0], t, run.e * 1e3, color=color, lw=0.8, label=run.label.upper())
+        _line(axes[1, 1], t, run.u, color=color, lw=0.6, label=run.label.upper())
     axes[1, 0].set_ylabel("error r - y [mm]")
-    axes[1, 0].set_title("error", fontsize=9)
+    _title(axes[1, 0], "error")
     axes[1, 1].set_ylabel("control u [V]")
-    axes[1, 1].set_title("control signal", fontsize=9)
+    _title(axes[1, 1], "control signal")
     axes[1, 1].legend(loc="best", fontsize=8)
     if case.kind == "step":
         # the error of a step is dominated by the step itself: show the tracking phase
         ref = case.reference
-        span = abs(ref.final_value - ref.initial) * 1e3
+        span = abs(ref["final_value"] - ref["initial"]) * 1e3
         axes[1, 0].set_ylim(-0.1 * span, 0.1 * span)
     slots = [axes[2 + k // 2, k % 2] for k in range(2 * (nrows - 2))]
-    for ax, (run, name) in zip(slots, internal):
-        color = _COLORS[list(runs).index(run) % len(_COLORS)]
-        _line(ax, t, run.result.signals[name], color=color, lw=0.7)
-        ax.set_title(f"{name} ({run.label.upper()})", fontsize=9)
+    for ax, (i, run) in zip(slots, internal):
+        name, values = run.internal
+        color = _COLORS[i % len(_COLORS)]
+        _line(ax, t, values, color=color, lw=0.7)
+        _title(ax, f"{name} ({run.label.upper()})")
         ax.set_ylabel(name)
     for ax in slots[len(internal):]:
         ax.set_visible(False)
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("time [s]", fontsize=8)
-    fig.suptitle(f"{case.figure + ': ' if case.figure else ''}{case.title}", fontsize=10, y=0.995)
+    fig.suptitle(case.heading, fontsize=10, y=0.995)
     path = Path(path)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return path
 
 
-def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: str, *, dpi: int = 80) -> Path:
+def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path: str | Path, title: str, *,
+                  dpi: int = 80) -> Path:
     """The responses of several cases side by side (the paper's Fig. 8 / Fig. 10 grid)."""
-    plt = _pyplot()
-    n = len(cases)
+    n = len(panels)
     ncols = 2 if n > 1 else 1
     nrows = (n + ncols - 1) // ncols
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.5 * ncols, 2.8 * nrows + 0.5), squeeze=False)
+    fig = _figure(figsize=(5.5 * ncols, 2.8 * nrows + 0.5))
+    axes = fig.subplots(nrows, ncols, squeeze=False)
     fig.subplots_adjust(left=0.08, right=0.98, top=1 - 0.7 / (2.8 * nrows + 0.5), bottom=0.07,
                         hspace=0.55, wspace=0.2)
-    for ax, case in zip(axes.flat, cases):
-        runs = [study.run(case.id, label) for label in case.controllers]
-        runs = [r for r in runs if r is not None]
-        t = runs[0].result.t
-        _line(ax, t, runs[0].result.r * 1e3, "k--", lw=1.0, label="reference")
+    for ax, (case, runs) in zip(axes.flat, panels):
+        t = runs[0].t
+        _line(ax, t, runs[0].r * 1e3, "k--", lw=1.0, label="reference")
         for i, run in enumerate(runs):
-            _line(ax, t, run.result.y * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.0, label=run.label.upper())
-        ax.set_title(f"{case.figure or case.id}: {case.reference_text}", fontsize=9)
+            _line(ax, t, run.y * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.0, label=run.label.upper())
+        _title(ax, case.panel)
         ax.set_xlabel("time [s]", fontsize=8)
         ax.set_ylabel("position [mm]", fontsize=8)
         ax.grid(True, alpha=0.3)
@@ -183,5 +259,14 @@ def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: 
     fig.suptitle(title, fontsize=10, y=0.995)
     path = Path(path)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return path
+
+
+def plot_case(case: Case, runs: Sequence[RunRecord], path: str | Path, *, dpi: int = 90) -> Path:
+    """The paper's layout for one case (:func:`draw_case` of :func:`case_figure`)."""
+    return draw_case(*case_figure(case, runs), path, dpi=dpi)
+
+
+def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: str, *, dpi: int = 80) -> Path:
+    """The responses of several cases side by side (:func:`draw_overview` of :func:`overview_figure`)."""
+    return draw_overview(overview_figure(cases, study), path, title, dpi=dpi)
