@@ -30,12 +30,12 @@ _LINE_EVERY_S = 10.0
 @click.option("--retune", is_flag=True, help="Rerun the recorded 'ehservo tune' commands first (slow).")
 @click.option("--cases", help="Only these case ids, e.g. 'fig8a,fig8b'.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
+@click.option("--jobs", type=click.IntRange(min=0), default=None,
+              help="Worker processes drawing the figures while the study runs (0: none) "
+                   "[default: one per CPU beyond the first, at most 2].")
 def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...], retune: bool,
-              cases: Optional[str], quiet: bool) -> None:
+              cases: Optional[str], quiet: bool, jobs: Optional[int]) -> None:
     """Reproduce the paper's study (or a scenario file): report.md, report.html, figures, CSV, JSON."""
-    import shlex
-    import tempfile
-
     from ehservo.core.atomic import check_output_dir as check_out
 
     check_out(out, generator=GENERATOR, marker=REPORT_MARKER)
@@ -45,11 +45,23 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
         if not wanted:
             raise UserError(f"--cases: no case ids in {cases!r}; e.g. 'fig8a,fig8b'")
 
+    from ehservo.study.figures import default_jobs, figure_workers
+
+    started = time.perf_counter()
+    # the workers start now, loading matplotlib while this process loads the simulation
+    with figure_workers(default_jobs() if jobs is None else jobs) as pool:
+        _reproduce(scenarios, out, tuned_files, retune, cases, wanted, quiet, pool, started)
+
+
+def _reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...], retune: bool,
+               cases: Optional[str], wanted: Optional[list[str]], quiet: bool, pool, started: float) -> None:
+    import shlex
+    import tempfile
+
     from ehservo.study.report import reproduce as run_reproduce
     from ehservo.study.run import scenario_tuned_gains
     from ehservo.study.scenarios import load_scenarios, load_tuned
 
-    started = time.perf_counter()
     words = ["ehservo", "reproduce"]
     if scenarios is not None:
         words += ["--scenarios", str(scenarios)]
@@ -89,11 +101,11 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
                 task = bar.add_task("reproducing", total=None)
                 result, report = run_reproduce(
                     study, out, tuned=tuned, tuned_source=source, command=shlex.join(words), extra=extra,
-                    progress=lambda done, total, what: bar.update(task, completed=done, total=total,
+                    pool=pool, progress=lambda done, total, what: bar.update(task, completed=done, total=total,
                                                                   description=what))
         else:
             result, report = run_reproduce(study, out, tuned=tuned, tuned_source=source,
-                                           command=shlex.join(words), extra=extra,
+                                           command=shlex.join(words), extra=extra, pool=pool,
                                            progress=None if quiet else _progress_lines())
     for claim in report["claims"]:
         click.echo(f"{claim['ours']['verdict']:>13} ({claim['ours']['score']}): {claim['statement']}")

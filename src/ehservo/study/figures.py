@@ -12,9 +12,11 @@ simulation (:mod:`ehservo.study.output`); :func:`plot_case` and
 from __future__ import annotations
 
 import math
+from concurrent.futures import Executor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -25,7 +27,7 @@ if TYPE_CHECKING:  # only for the annotations: the drawing functions need neithe
     from ehservo.study.scenarios import Case
 
 __all__ = ["FigureCase", "FigureRun", "case_figure", "overview_figure", "draw_case", "draw_overview",
-           "plot_case", "plot_overview"]
+           "plot_case", "plot_overview", "figure_workers", "default_jobs"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,3 +272,73 @@ def plot_case(case: Case, runs: Sequence[RunRecord], path: str | Path, *, dpi: i
 def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: str, *, dpi: int = 80) -> Path:
     """The responses of several cases side by side (:func:`draw_overview` of :func:`overview_figure`)."""
     return draw_overview(overview_figure(cases, study), path, title, dpi=dpi)
+
+
+# --------------------------------------------------------------------------- worker processes
+def _worker_start() -> None:
+    """Initialiser of a figure worker: leave Ctrl-C to the parent, load matplotlib and its fonts."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (figure_workers)
+    fig = _figure(figsize=(1, 1))
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="a")
+    ax.set_title("a", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.canvas.draw()  # the first draw loads the font files
+
+
+def _ready() -> bool:
+    """A task that only makes the pool start its process."""
+    return True
+
+
+def default_jobs() -> int:
+    """Figure worker processes to use: one per CPU beyond the first, at most two.
+
+    The drawing process itself draws too when it has nothing else to do
+    (:mod:`ehservo.study.output`), so one CPU means no worker at all.
+    """
+    import os
+
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        cpus = os.cpu_count() or 1
+    return max(0, min(2, cpus - 1))
+
+
+@contextmanager
+def figure_workers(jobs: int) -> Iterator[Executor | None]:
+    """A pool of ``jobs`` worker processes that draw figures (``None`` for ``jobs`` = 0).
+
+    The workers are started at once (``spawn``: new interpreters that load only
+    numpy, matplotlib and this module, never the simulation or numba's
+    threads), so their start-up overlaps whatever the caller does next. On
+    leaving the block normally the pool is shut down after its tasks; on an
+    exception (Ctrl-C included) the tasks not started are cancelled and the
+    workers are terminated and joined before the exception goes on, so no
+    worker outlives the block or writes into a folder being removed.
+    """
+    if jobs <= 0:
+        yield None
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_start)
+    try:
+        for _ in range(jobs):  # one task per worker starts every process now
+            pool.submit(_ready)
+        yield pool
+    except BaseException:
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.terminate()
+        for proc in processes:
+            proc.join()
+        pool.shutdown(wait=True)
+        raise
+    pool.shutdown(wait=True)

@@ -20,6 +20,7 @@ import datetime as _dt
 import json
 import math
 import shutil
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -28,13 +29,13 @@ from ehservo.core import atomic
 from ehservo.sim.timeseries import write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
-from ehservo.study.figures import plot_case, plot_overview
+from ehservo.study.figures import case_figure, draw_case, draw_overview, figure_workers, overview_figure
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
 from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table, regime_table,
                                   paper_tables, report_notes)
 
-__all__ = ["MARKER", "check_output_dir", "write_report"]
+__all__ = ["MARKER", "FigureError", "check_output_dir", "write_report"]
 
 #: name of the marker file that identifies a report folder
 MARKER = ".ehservo-report"
@@ -88,28 +89,112 @@ def _write_runs(study: Study, root: Path) -> dict[tuple[str, str], dict[str, str
     return files
 
 
-def _write_figures(study: Study, root: Path, progress: Callable[[int, int, str], None] | None
-                   ) -> tuple[dict[str, str], dict[str, str]]:
-    """One figure per case and one overview per study; their paths relative to ``root``."""
-    sc = study.scenarios
-    (root / "figures").mkdir()
-    figures: dict[str, str] = {}
-    for i, case in enumerate(sc.cases):
-        runs = [study.run(case.id, label) for label in case.controllers]
-        figures[case.id] = plot_case(case, [r for r in runs if r is not None],
-                                     root / "figures" / f"{case.id}.png").relative_to(root).as_posix()
-        if progress is not None:
-            progress(i + 1, len(sc.cases), f"figure {case.id}")
-    overviews: dict[str, str] = {}
-    for stud in ("simulation", "bench"):
-        cases = [c for c in sc.cases if c.study == stud]
-        if cases:
-            figs = sorted({c.figure.split("(")[0].strip() for c in cases if c.figure})
-            plants = ", ".join(sorted({c.plant.name for c in cases}))
-            title = f"{', '.join(figs) + ': ' if figs else ''}{stud} study, plant {plants}"
-            overviews[stud] = plot_overview(cases, study, root / "figures" / f"overview-{stud}.png",
-                                            title).relative_to(root).as_posix()
-    return figures, overviews
+class FigureError(ValueError):
+    """A figure could not be drawn (one line: the figure and the cause)."""
+
+
+class _Figures:
+    """The report's figures, drawn by worker processes (or in this process) while the rest is written.
+
+    A case's figure is handed to the pool as soon as the last of its runs is
+    simulated (:meth:`add_run`, the ``on_run`` of ``run_study``), the overviews
+    once the study is complete (:meth:`submit_rest`). :meth:`wait` draws here
+    the figures no worker has started yet (this process has finished its own
+    work by then), then collects the others; any failure becomes one
+    :class:`FigureError` (``OSError`` is passed on as it is).
+    """
+
+    def __init__(self, root: Path, pool: Executor | None = None) -> None:
+        self.root = root
+        self.pool = pool
+        (root / "figures").mkdir()
+        self._runs: dict[str, list] = {}
+        #: figure file (relative to root) -> [function, arguments, future or None, done]
+        self._jobs: dict[str, list] = {}
+
+    def add_run(self, run) -> None:
+        """Record a simulated run; submit its case's figure when the case is complete."""
+        runs = self._runs.setdefault(run.case.id, [])
+        runs.append(run)
+        if len(runs) == len(run.case.controllers):
+            by_label = {r.label: r for r in runs}
+            self._case(run.case, [by_label[label] for label in run.case.controllers if label in by_label])
+
+    def _case(self, case, runs) -> str:
+        rel = f"figures/{case.id}.png"
+        if rel not in self._jobs:
+            self._submit(rel, draw_case, (*case_figure(case, runs), self.root / rel))
+        return rel
+
+    def _submit(self, rel: str, fn, args: tuple) -> None:
+        future = None
+        if self.pool is not None:
+            try:
+                future = self.pool.submit(fn, *args)
+            except Exception as exc:  # a broken pool (a worker died) refuses new tasks
+                raise FigureError(f"{rel}: {_cause(exc)}") from exc
+        self._jobs[rel] = [fn, args, future, False]
+
+    def submit_rest(self, study: Study) -> tuple[dict[str, str], dict[str, str]]:
+        """Submit the figures not submitted yet; the figure files of the cases and of the overviews."""
+        sc = study.scenarios
+        figures = {}
+        for case in sc.cases:
+            runs = [study.run(case.id, label) for label in case.controllers]
+            figures[case.id] = self._case(case, [r for r in runs if r is not None])
+        overviews: dict[str, str] = {}
+        for stud in ("simulation", "bench"):
+            cases = [c for c in sc.cases if c.study == stud]
+            if cases:
+                figs = sorted({c.figure.split("(")[0].strip() for c in cases if c.figure})
+                plants = ", ".join(sorted({c.plant.name for c in cases}))
+                title = f"{', '.join(figs) + ': ' if figs else ''}{stud} study, plant {plants}"
+                rel = f"figures/overview-{stud}.png"
+                self._submit(rel, draw_overview, (overview_figure(cases, study), self.root / rel, title))
+                overviews[stud] = rel
+        return figures, overviews
+
+    def wait(self, progress: Callable[[int, int, str], None] | None = None) -> None:
+        """Return when every figure is written; ``progress`` after each case figure."""
+        for rel in reversed(list(self._jobs)):  # the last submitted are the last a worker would start
+            job = self._jobs[rel]
+            if job[2] is not None and not job[2].cancel():
+                break  # this one and the ones before it are with the workers
+            self._run_here(rel, job)
+        case_figures = [rel for rel in self._jobs if not rel.startswith("figures/overview-")]
+        for rel, job in self._jobs.items():
+            if not job[3]:
+                try:
+                    job[2].result()
+                except OSError:
+                    raise
+                except Exception as exc:
+                    raise FigureError(f"{rel}: {_cause(exc)}") from exc
+                job[3] = True
+            if progress is not None and rel in case_figures:
+                progress(case_figures.index(rel) + 1, len(case_figures), f"figure {Path(rel).stem}")
+
+    def _run_here(self, rel: str, job: list) -> None:
+        fn, args = job[0], job[1]
+        try:
+            fn(*args)
+        except OSError:
+            raise
+        except Exception as exc:
+            raise FigureError(f"{rel}: {_cause(exc)}") from exc
+        job[3] = True
+
+
+def _cause(exc: BaseException) -> str:
+    """One line naming an exception: ``ValueError: message``, or what a broken pool means."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        return "a figure worker process stopped unexpectedly (killed, or out of memory)"
+    text = " ".join(str(exc).split())
+    if isinstance(exc, FigureError):
+        return text
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _write_inputs(study: Study, root: Path, extra: Mapping[str, Path] | None) -> None:
@@ -248,10 +333,17 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
 
 
 def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
-           progress: Callable[[int, int, str], None] | None = None) -> dict[str, Any]:
-    """Write every file of the report into ``root`` (a fresh folder)."""
+           progress: Callable[[int, int, str], None] | None = None, figs: _Figures | None = None
+           ) -> dict[str, Any]:
+    """Write every file of the report into ``root`` (a fresh folder).
+
+    ``figs`` holds the figures already handed to workers while the study ran
+    (default: none yet, drawn here); the remaining ones are submitted first so
+    that the workers draw while this process writes the CSVs and tables.
+    """
+    figs = figs if figs is not None else _Figures(root)
+    figures, overviews = figs.submit_rest(study)
     files = _write_runs(study, root)
-    figures, overviews = _write_figures(study, root, progress)
     content = _Content(
         created=_dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         claims=check_claims(study), tables=paper_tables(study), effort=effort_table(study),
@@ -259,6 +351,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
         allm=metrics_table(study), gains=gains_table(study), notes=report_notes(study),
         figures=figures, overviews=overviews, files=files)
     _write_inputs(study, root, extra)
+    figs.wait(progress)  # the HTML embeds the figures
     doc = _document(study, root, content)
     (root / "report.md").write_text(doc.render_md(), encoding="utf-8")
     (root / "report.html").write_text(doc.render_html(study.scenarios.title), encoding="utf-8")
@@ -268,7 +361,8 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
 
 
 def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | None = None,
-                 progress: Callable[[int, int, str], None] | None = None) -> dict[str, Any]:
+                 progress: Callable[[int, int, str], None] | None = None, jobs: int = 0,
+                 pool: Executor | None = None) -> dict[str, Any]:
     """Write the report folder atomically; return the ``report.json`` content.
 
     The report is built in a temporary folder next to ``out`` and moved into
@@ -285,7 +379,38 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
         Relative path in the report -> file or folder to copy there (tuning outputs).
     progress : callable, optional
         ``progress(done, total, what)`` after each case figure.
+    jobs : int
+        Worker processes drawing the figures (0: all in this process); ignored with ``pool``.
+    pool : Executor, optional
+        Workers to draw the figures, e.g. from :func:`ehservo.study.figures.figure_workers`.
+        Figures no worker has started when the rest is written are drawn in this process.
     """
-    with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp:
-        report = _build(study, tmp, extra, progress)
+    with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp, \
+            _workers(pool, jobs) as workers:
+        report = _build(study, tmp, extra, progress, _Figures(tmp, workers))
     return report
+
+
+def _workers(pool: Executor | None, jobs: int):
+    """``pool`` itself (its owner stops it), else a new pool of ``jobs`` workers."""
+    from contextlib import nullcontext
+
+    return nullcontext(pool) if pool is not None else figure_workers(jobs)
+
+
+def build_report(study_run: Callable[..., Study], out: str | Path, *, extra: Mapping[str, Path] | None = None,
+                 progress: Callable[[int, int, str], None] | None = None, jobs: int = 0,
+                 pool: Executor | None = None) -> tuple[Study, dict[str, Any]]:
+    """Run the study and write its report, drawing each case's figure as soon as its runs are done.
+
+    ``study_run(on_run=...)`` runs the study (``ehservo.study.run.run_study``
+    with its other arguments bound) and calls ``on_run`` with each run. The
+    report folder is built as by :func:`write_report` (atomically; on any
+    error, in the study too, nothing is left); ``jobs`` and ``pool`` as there.
+    """
+    with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp, \
+            _workers(pool, jobs) as workers:
+        figs = _Figures(tmp, workers)
+        study = study_run(on_run=figs.add_run if workers is not None else None)
+        report = _build(study, tmp, extra, progress, figs)
+    return study, report

@@ -9,16 +9,22 @@ Pipeline (each step a function usable from Python)::
       -> plot_case, plot_overview        ehservo.study.figures
       -> write_report(study, DIR)        ehservo.study.output   (report.md / .html / .json)
 
+With worker processes (``jobs``), ``build_report`` hands each case's figure to
+them as soon as the case is simulated, and writes the CSVs and tables while
+they draw.
+
 :func:`reproduce` chains them; the folder layout is described in
 :mod:`ehservo.study.output`.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import Executor
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from ehservo.study.output import check_output_dir, write_report
+from ehservo.study.output import build_report, check_output_dir
 from ehservo.study.run import Study, run_study
 from ehservo.study.scenarios import ScenarioSet, TunedEntry
 
@@ -27,12 +33,15 @@ __all__ = ["reproduce"]
 
 def reproduce(scenarios: ScenarioSet, out: str | Path, *, tuned: Mapping[str, TunedEntry] | None = None,
               tuned_source: str = "", progress: Callable[[int, int, str], None] | None = None,
-              command: str = "ehservo reproduce", extra: Mapping[str, Path] | None = None
-              ) -> tuple[Study, dict[str, Any]]:
+              command: str = "ehservo reproduce", extra: Mapping[str, Path] | None = None,
+              jobs: int = 0, pool: Executor | None = None) -> tuple[Study, dict[str, Any]]:
     """Run a scenario set and write its report into ``out`` (see :func:`write_report`).
 
     The output folder is checked before anything is simulated, so a refused
     ``out`` costs nothing. Returns the study and the ``report.json`` content.
+    With ``jobs`` worker processes (or a ``pool`` of them,
+    :func:`ehservo.study.figures.figure_workers`) each case's figure is drawn
+    while the following cases are simulated; the files are the same.
 
     Examples
     --------
@@ -45,5 +54,5 @@ def reproduce(scenarios: ScenarioSet, out: str | Path, *, tuned: Mapping[str, Tu
     total = n_runs + len(scenarios.cases)  # one step per run, then one per case figure
     sim = None if progress is None else (lambda done, _n, what: progress(done, total, what))
     fig = None if progress is None else (lambda done, _n, what: progress(n_runs + done, total, what))
-    study = run_study(scenarios, tuned, tuned_source=tuned_source, progress=sim, command=command)
-    return study, write_report(study, out, extra=extra, progress=fig)
+    study_run = partial(run_study, scenarios, tuned, tuned_source=tuned_source, progress=sim, command=command)
+    return build_report(study_run, out, extra=extra, progress=fig, jobs=jobs, pool=pool)

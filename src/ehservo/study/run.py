@@ -188,7 +188,7 @@ def scenario_tuned_gains(scenarios) -> tuple[dict, str]:
 
 def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = None, *,
               tuned_source: str = "", progress: Callable[[int, int, str], None] | None = None,
-              command: str = "ehservo reproduce") -> Study:
+              command: str = "ehservo reproduce", on_run: Callable[[RunRecord], None] | None = None) -> Study:
     """Simulate every case of a scenario set with every compared controller.
 
     Parameters
@@ -203,6 +203,9 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
         ``progress(done, total, what)`` after each run.
     command : str
         The command line to print in the report.
+    on_run : callable, optional
+        ``on_run(record)`` with each :class:`RunRecord` as soon as it is simulated (the
+        report starts drawing a case's figure while the next cases run).
 
     Returns
     -------
@@ -239,6 +242,8 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
             runs.append(RunRecord(case, label, ctrl, source, result, failed,
                                   float(batch.fail_time[0]) if failed else None, metrics, tuple(per_seed),
                                   regime))
+            if on_run is not None:
+                on_run(runs[-1])
             if progress is not None:
                 progress(len(runs), total, f"{case.id}/{label}")
     return Study(scenarios, tuple(runs), dict(tuned), tuned_source, time.perf_counter() - start,
