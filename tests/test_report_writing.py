@@ -1,12 +1,20 @@
 """Writing the report fast without changing it: the CSV text, the figure workers, atomicity.
 
 * ``csv_text`` (``ehservo.sim.timeseries``) must give byte for byte what
-  ``np.savetxt(fmt="%.12g", delimiter=",", comments="")`` writes, for any array.
+  ``np.savetxt(fmt="%.12g", delimiter=",", comments="")`` writes, for any array;
+* ``ehservo reproduce`` writes the same files with figure workers (``--jobs``) as
+  without, and twice the same;
+* a failing or dying worker, or a failure in the main process while workers draw,
+  ends the command with one line and exit 2, leaves no folder and no process.
 """
 
 from __future__ import annotations
 
 import io
+import multiprocessing
+import re
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +22,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from ehservo.cli import main
 from ehservo.sim.timeseries import csv_text, read_timeseries_csv
+from ehservo.study.figures import figure_workers
 
 #: values %.12g treats specially: signed zeros and infinities, NaN, subnormals, the range ends,
 #: integers (exact and beyond 2**53), the %g switch points (1e-5 / 1e-4, 1e11 / 1e12) and ties
@@ -81,3 +91,102 @@ def test_written_timeseries_reads_back(tmp_path):
     cols, units = read_timeseries_csv(path)
     assert units == {"t": "s", "y": "m", "u": "V"}
     np.testing.assert_array_equal(cols["u"], Result.columns["u"])
+
+
+# --------------------------------------------------------------------------- figure workers
+def _run_cli(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return exc.value.code, out, err
+
+
+def _scenarios(tmp_path: Path) -> Path:
+    """Two short cases (a step and a sine), two controllers: four figures, four CSVs."""
+    scen = tmp_path / "cases.toml"
+    scen.write_text('format = 1\ntuned = "none"\n[defaults]\ncontrollers = ["pid", "smc"]\n'
+                    '[claims]\ndsvsc = "pid"\n'
+                    '[[case]]\nid = "step"\nplant = "linear3"\nreference = "step:final=20mm,at=0.1s"\n'
+                    'duration = "0.5s"\n'
+                    '[[case]]\nid = "sine"\nplant = "linear3"\nreference = "sine:amp=20mm,omega=4pi"\n'
+                    'duration = "1s"\n')
+    return scen
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    """Every file of a report, with what changes from run to run (time, folder, duration) blanked."""
+    out = {}
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        data = path.read_bytes()
+        if path.suffix in (".md", ".html", ".json") or path.name.startswith("."):
+            text = data.decode().replace(str(root), "OUT")
+            text = re.sub(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00", "DATE", text)
+            text = re.sub(r'("elapsed_s": )[0-9.e+-]+', r"\1T", text)
+            text = re.sub(r"simulated in [0-9.]+ s", "simulated in T s", text)
+            data = text.encode()
+        out[path.relative_to(root).as_posix()] = data
+    return out
+
+
+def test_workers_write_the_same_files(tmp_path, capsys):
+    scen = _scenarios(tmp_path)
+    reports = {}
+    for name, jobs in (("serial", "0"), ("one", "1"), ("two", "2"), ("two-again", "2")):
+        out = tmp_path / name
+        code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
+                                "--jobs", jobs)
+        assert code == 0, err
+        reports[name] = _files(out)
+    assert len([k for k in reports["serial"] if k.endswith(".png")]) == 3  # two cases and their overview
+    for name in ("one", "two", "two-again"):
+        assert reports[name].keys() == reports["serial"].keys()
+        for rel, data in reports["serial"].items():
+            assert reports[name][rel] == data, f"{name}: {rel} differs"
+    assert multiprocessing.active_children() == []
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+@pytest.mark.parametrize("drawer, message", [("disk_full", "disk full (simulated)"),
+                                             ("worker_dies", "worker process stopped unexpectedly")])
+def test_a_failing_worker_fails_the_command_and_leaves_nothing(tmp_path, capsys, monkeypatch, jobs, drawer,
+                                                              message):
+    import ehservo.study.output as rep
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # the workers import the drawer by name
+    import failing_figures
+
+    scen = _scenarios(tmp_path)
+    monkeypatch.setattr(rep, "draw_case", getattr(failing_figures, drawer))
+    out = tmp_path / "rep"
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
+                            "--jobs", jobs)
+    assert code == 2 and message in err and err.startswith("error: figures/") and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.toml"]  # no report, no partial folder
+    assert multiprocessing.active_children() == []
+
+
+def test_a_failure_here_while_workers_draw_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import ehservo.study.output as rep
+
+    def full(result, path):
+        raise OSError(28, "No space left on device", str(path))
+
+    scen = _scenarios(tmp_path)
+    monkeypatch.setattr(rep, "write_timeseries_csv", full)
+    out = tmp_path / "rep"
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
+                            "--jobs", "1")
+    assert code == 2 and "No space left on device" in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.toml"]
+    assert multiprocessing.active_children() == []
+
+
+def test_figure_workers_are_stopped_when_the_block_fails():
+    """A task still running when the block fails does not keep the block (or a process) waiting."""
+    with pytest.raises(KeyError):
+        with figure_workers(1) as pool:
+            pool.submit(time.sleep, 3600)
+            raise KeyError("stop")
+    assert multiprocessing.active_children() == []
+    with figure_workers(0) as pool:
+        assert pool is None

@@ -380,10 +380,10 @@ def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
     assert run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet")[0] == 0
     before = (out / "report.md").read_text()
 
-    def broken(*args, **kwargs):
-        raise ValueError("figure: disk full (simulated)")
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # a figure worker imports the drawer
+    import failing_figures
 
-    monkeypatch.setattr(rep, "plot_case", broken)
+    monkeypatch.setattr(rep, "draw_case", failing_figures.disk_full)
     code, _, err = run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet")
     assert code == 2 and "disk full" in err
     assert (out / "report.md").read_text() == before  # the previous report is intact
