@@ -1,6 +1,6 @@
 """A warm ``ehservo reproduce`` (numba cache filled): the command's wall time and where it goes.
 
-Two parts:
+Three parts:
 
 1. the command itself, ``ehservo reproduce --quiet --out DIR --jobs J`` in a
    new process, for J = 0 (everything in one process) and the default (figure
@@ -8,7 +8,11 @@ Two parts:
    the CPU time of the process and its workers;
 2. the split of the work, each step alone in this process (so the sum is the
    one-process time, before any overlap): imports, simulation, CSV files,
-   figures, other (claims, tables, JSON, markdown, HTML).
+   figures, other (claims, tables, JSON, markdown, HTML);
+3. the timeline of one report with the default figure workers, in this process
+   (what ``ehservo reproduce`` does after its imports): when the simulation,
+   the CSV files and the tables end, how long this process then draws figures
+   no worker has started and waits for the workers.
 
 Issue 15's target: a warm ``reproduce`` under 5 s on 2 cores on a quiet machine.
 The load average is printed before and after; the machine should be idle.
@@ -128,6 +132,49 @@ def _other(output, study, root: Path) -> None:
     (root / "report.json").write_text(output._dump(output._report_json(study, content)), encoding="utf-8")
 
 
+def _timeline(scenarios: str | None, out: Path, jobs: int) -> None:
+    """One report with ``jobs`` figure workers, timed step by step (the steps overlap the workers)."""
+    from ehservo.study import output
+    from ehservo.study.figures import figure_workers
+    from ehservo.study.report import reproduce
+    from ehservo.study.scenarios import load_scenarios
+
+    study_set = load_scenarios(Path(scenarios) if scenarios else None)
+    n_runs = sum(len(c.controllers) for c in study_set.cases)
+    marks: dict[str, float] = {}
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                marks[name] = marks.get(name, 0.0) + time.perf_counter() - start
+        return wrapper
+
+    def progress(done, total, what):
+        if done == n_runs:
+            marks["simulation ends at"] = time.perf_counter() - start
+
+    originals = (output._write_runs, output._Figures.wait, output._Figures._run_here)
+    output._write_runs = timed("CSV + metrics/run JSON", output._write_runs)
+    output._Figures.wait = timed("drawing left-over figures here + waiting for the workers", output._Figures.wait)
+    output._Figures._run_here = timed("  of which drawing here", output._Figures._run_here)
+    try:
+        start = time.perf_counter()
+        with figure_workers(jobs) as pool:
+            marks["workers started"] = time.perf_counter() - start
+            reproduce(study_set, out, pool=pool, progress=progress)
+        total = time.perf_counter() - start
+    finally:
+        output._write_runs, output._Figures.wait, output._Figures._run_here = originals
+    print(f"\ntimeline with --jobs {jobs}, in this process after its imports (load {_load()}):")
+    for name in ("workers started", "simulation ends at", "CSV + metrics/run JSON",
+                 "drawing left-over figures here + waiting for the workers", "  of which drawing here"):
+        print(f"  {name:<62} {marks.get(name, 0.0):6.2f} s")
+    print(f"  {'total (the command adds its imports, see the split)':<62} {total:6.2f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -148,6 +195,7 @@ def main() -> None:
                   f"max {max(walls):5.2f}), {statistics.median(c for _, c in runs):5.2f} s CPU   "
                   f"[load {_load()}]")
         _split(opts.scenarios, Path(tmp) / "split")
+        _timeline(opts.scenarios, Path(tmp) / "timeline", default_jobs())
 
 
 if __name__ == "__main__":
