@@ -156,10 +156,10 @@ def _timeline(scenarios: str | None, out: Path, jobs: int) -> None:
         if done == n_runs:
             marks["simulation ends at"] = time.perf_counter() - start
 
-    originals = (output._write_runs, output._Figures.wait, output._Figures._run_here)
+    originals = (output._write_runs, output._Figures.wait, output._Figures.__dict__["_run_here"])
     output._write_runs = timed("CSV + metrics/run JSON", output._write_runs)
     output._Figures.wait = timed("drawing left-over figures here + waiting for the workers", output._Figures.wait)
-    output._Figures._run_here = timed("  of which drawing here", output._Figures._run_here)
+    output._Figures._run_here = staticmethod(timed("  of which drawing here", originals[2].__func__))
     try:
         start = time.perf_counter()
         with figure_workers(jobs) as pool:

@@ -21,3 +21,10 @@ def worker_dies(*args, **kwargs):
     """
     if multiprocessing.parent_process() is not None:
         os._exit(3)
+
+
+def sleeps(*args, **kwargs):
+    """A drawer that takes an hour (a worker busy when its block fails)."""
+    import time
+
+    time.sleep(3600)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import io
 import multiprocessing
 import re
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ from hypothesis.extra import numpy as hnp
 
 from ehservo.cli import main
 from ehservo.sim.timeseries import csv_text, read_timeseries_csv
-from ehservo.study.figures import figure_workers
+from ehservo.study.figures import FigureWorkers, figure_workers
 
 #: values %.12g treats specially: signed zeros and infinities, NaN, subnormals, the range ends,
 #: integers (exact and beyond 2**53), the %g switch points (1e-5 / 1e-4, 1e11 / 1e12) and ties
@@ -157,10 +156,12 @@ def test_a_failing_worker_fails_the_command_and_leaves_nothing(tmp_path, capsys,
 
     scen = _scenarios(tmp_path)
     monkeypatch.setattr(rep, "draw_case", getattr(failing_figures, drawer))
+    # this process takes no task from the workers' queue: the workers draw (and fail) every figure
+    monkeypatch.setattr(FigureWorkers, "take", lambda self: None)
     out = tmp_path / "rep"
     code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
                             "--jobs", jobs)
-    assert code == 2 and message in err and err.startswith("error: figures/") and err.count("\n") == 1, err
+    assert code == 2 and message in err and err.startswith("error: figures") and err.count("\n") == 1, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.toml"]  # no report, no partial folder
     assert multiprocessing.active_children() == []
 
@@ -181,12 +182,42 @@ def test_a_failure_here_while_workers_draw_leaves_nothing(tmp_path, capsys, monk
     assert multiprocessing.active_children() == []
 
 
-def test_figure_workers_are_stopped_when_the_block_fails():
+def test_figure_workers_are_stopped_when_the_block_fails(monkeypatch):
     """A task still running when the block fails does not keep the block (or a process) waiting."""
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    import failing_figures
+
     with pytest.raises(KeyError):
         with figure_workers(1) as pool:
-            pool.submit(time.sleep, 3600)
+            pool.submit("sleeps", failing_figures.sleeps, ())
             raise KeyError("stop")
     assert multiprocessing.active_children() == []
     with figure_workers(0) as pool:
         assert pool is None
+
+
+def test_a_reused_canvas_draws_the_same_png_as_a_new_figure(tmp_path):
+    """Figures of alternating layouts and kinds drawn on reused canvases, byte for byte as new ones."""
+    from ehservo.study.figures import case_figure, draw_case, draw_overview, overview_figure
+    from ehservo.study.run import run_study
+    from ehservo.study.scenarios import load_scenarios
+
+    scen = _scenarios(tmp_path)
+    scen.write_text(scen.read_text() + '[[case]]\nid = "pid_only"\nplant = "linear3"\ncontrollers = ["pid"]\n'
+                                       'reference = "step:final=10mm,at=0.2s,initial=5mm"\nduration = "0.4s"\n')
+    study = run_study(load_scenarios(scen))
+    tasks = []
+    for case in study.scenarios.cases:
+        data = case_figure(case, [study.run(case.id, label) for label in case.controllers])
+        tasks.append((case.id, draw_case, data))
+    tasks.append(("overview", draw_overview, (overview_figure(study.scenarios.cases, study),)))
+    order = [0, 2, 1, 3, 0, 2, 1, 3]  # step, pid-only (2 rows), sine, overview, and again
+    reuse: dict = {}
+    for n, i in enumerate(order):
+        name, fn, data = tasks[i]
+        extra = ("title",) if fn is draw_overview else ()
+        fresh, reused = tmp_path / f"{name}-new.png", tmp_path / f"{name}-{n}.png"
+        fn(*data, fresh, *extra)
+        fn(*data, reused, *extra, reuse=reuse)
+        assert reused.read_bytes() == fresh.read_bytes(), f"{name} (drawing {n + 1})"
+    assert len(reuse) == 3  # two case layouts and the overview's

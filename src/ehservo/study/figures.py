@@ -12,7 +12,6 @@ simulation (:mod:`ehservo.study.output`); :func:`plot_case` and
 from __future__ import annotations
 
 import math
-from concurrent.futures import Executor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +26,8 @@ if TYPE_CHECKING:  # only for the annotations: the drawing functions need neithe
     from ehservo.study.scenarios import Case
 
 __all__ = ["FigureCase", "FigureRun", "case_figure", "overview_figure", "draw_case", "draw_overview",
-           "plot_case", "plot_overview", "figure_workers", "default_jobs"]
+           "plot_case", "plot_overview", "FigureWorkers", "WorkerDied", "figure_workers", "default_jobs",
+           "run_task"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,21 +176,57 @@ def overview_figure(cases: Sequence[Case], study: Study) -> list[tuple[FigureCas
     return panels
 
 
-def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, dpi: int = 90) -> Path:
+def _canvas(reuse: dict | None, key: tuple, figsize: tuple[float, float], nrows: int, ncols: int,
+            adjust: Mapping[str, float]):
+    """A figure with its grid of axes: new, or the one of the same layout in ``reuse``, emptied.
+
+    Making the axes and their ticks is about a third of a figure's time; a
+    process that draws many figures of one layout keeps them in ``reuse`` (a
+    dict it owns, e.g. a figure worker's) and empties them between figures:
+    the lines, legends, titles and labels go, the axes become visible and
+    autoscaled again, so the figure draws exactly as a new one (the tests
+    compare the PNG bytes).
+    """
+    if reuse is not None and key in reuse:
+        from matplotlib.transforms import Bbox
+
+        fig, axes = reuse[key]
+        for ax in fig.axes:
+            for line in list(ax.lines):
+                line.remove()
+            if ax.get_legend() is not None:
+                ax.get_legend().remove()
+            ax.set_visible(True)
+            ax.set_title("")
+            ax.set_xlabel("")
+            ax.set_ylabel("")
+            ax.dataLim.set_points(Bbox.null().get_points())
+            ax.ignore_existing_data_limits = True
+            ax.set_autoscale_on(True)
+        fig.suptitle("")
+        return fig, axes
+    fig = _figure(figsize=figsize)
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    fig.subplots_adjust(**adjust)
+    if reuse is not None:
+        reuse[key] = (fig, axes)
+    return fig, axes
+
+
+def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, dpi: int = 90,
+              reuse: dict | None = None) -> Path:
     """The paper's layout for one case: responses, zoom, error, control, s and p.
 
     Panels: reference and every controller's position [mm]; the same zoomed
     on the steady state (step) or a crest (sine); the error r - y [mm]; the
     control u [V]; then one panel per controller that logs ``s`` (SMC family)
-    or ``p`` (DSVSC).
+    or ``p`` (DSVSC). ``reuse``: see :func:`_canvas`.
     """
     internal = [(i, run) for i, run in enumerate(runs) if run.internal is not None]
     nrows = 2 + (len(internal) + 1) // 2
-    fig = _figure(figsize=(11, 2.6 * nrows + 0.6))
-    axes = fig.subplots(nrows, 2)
-    fig.subplots_adjust(left=0.085, right=0.985, top=1 - 0.75 / (2.6 * nrows + 0.6), bottom=0.06,
-                        hspace=0.5, wspace=0.25)
-    axes = np.atleast_2d(axes)
+    fig, axes = _canvas(reuse, ("case", nrows), (11, 2.6 * nrows + 0.6), nrows, 2,
+                        dict(left=0.085, right=0.985, top=1 - 0.75 / (2.6 * nrows + 0.6), bottom=0.06,
+                             hspace=0.5, wspace=0.25))
     t = runs[0].t
     zoom = _zoom_window(case, runs)
     for ax, sel in ((axes[0, 0], slice(None)), (axes[0, 1], zoom)):
@@ -237,15 +273,14 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
 
 
 def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path: str | Path, title: str, *,
-                  dpi: int = 80) -> Path:
+                  dpi: int = 80, reuse: dict | None = None) -> Path:
     """The responses of several cases side by side (the paper's Fig. 8 / Fig. 10 grid)."""
     n = len(panels)
     ncols = 2 if n > 1 else 1
     nrows = (n + ncols - 1) // ncols
-    fig = _figure(figsize=(5.5 * ncols, 2.8 * nrows + 0.5))
-    axes = fig.subplots(nrows, ncols, squeeze=False)
-    fig.subplots_adjust(left=0.08, right=0.98, top=1 - 0.7 / (2.8 * nrows + 0.5), bottom=0.07,
-                        hspace=0.55, wspace=0.2)
+    fig, axes = _canvas(reuse, ("overview", nrows, ncols), (5.5 * ncols, 2.8 * nrows + 0.5), nrows, ncols,
+                        dict(left=0.08, right=0.98, top=1 - 0.7 / (2.8 * nrows + 0.5), bottom=0.07,
+                             hspace=0.55, wspace=0.2))
     for ax, (case, runs) in zip(axes.flat, panels):
         t = runs[0].t
         _line(ax, t, runs[0].r * 1e3, "k--", lw=1.0, label="reference")
@@ -276,7 +311,7 @@ def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: 
 
 # --------------------------------------------------------------------------- worker processes
 def _worker_start() -> None:
-    """Initialiser of a figure worker: leave Ctrl-C to the parent, load matplotlib and its fonts."""
+    """Start of a figure worker: leave Ctrl-C to the parent, load matplotlib and its fonts."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (figure_workers)
@@ -288,9 +323,132 @@ def _worker_start() -> None:
     fig.canvas.draw()  # the first draw loads the font files
 
 
-def _ready() -> bool:
-    """A task that only makes the pool start its process."""
-    return True
+def _describe(exc: BaseException) -> str:
+    """One line naming an exception: ``ValueError: message``."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def run_task(task: bytes, reuse: dict | None = None) -> None:
+    """Draw one figure task (``pickle.dumps((function, arguments))``, see :class:`FigureWorkers`)."""
+    import pickle
+
+    fn, args = pickle.loads(task)
+    fn(*args, reuse=reuse)
+
+
+def _serve(todo, done) -> None:
+    """A figure worker: draw the tasks of ``todo`` until ``None``, report each on ``done``.
+
+    The figures of one layout are drawn on one reused canvas (``reuse``, owned
+    by this loop). A failing task is reported as ``(key, "Type: message")`` and
+    the loop goes on; the loop ends by itself if the parent process is gone.
+    """
+    import multiprocessing
+    import queue
+
+    _worker_start()
+    parent = multiprocessing.parent_process()
+    reuse: dict = {}
+    while True:
+        try:
+            item = todo.get(timeout=1.0)
+        except queue.Empty:
+            if parent is not None and not parent.is_alive():
+                return
+            continue
+        if item is None:
+            return
+        key, task = item
+        try:
+            run_task(task, reuse)
+        except Exception as exc:
+            done.put((key, _describe(exc)))
+        else:
+            done.put((key, None))
+
+
+class WorkerDied(RuntimeError):
+    """A figure worker process ended while figures were being drawn."""
+
+
+class FigureWorkers:
+    """Worker processes that draw figures from one shared queue (made by :func:`figure_workers`).
+
+    ``submit(key, function, arguments)`` queues ``function(*arguments, reuse=...)``;
+    :meth:`take` hands a task no worker has taken yet to the caller (to draw it
+    itself, :func:`run_task`); :meth:`results` yields ``(key, error)`` as the
+    workers finish, ``error`` being ``None`` or one line.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")  # new interpreters: no numba threads, no simulation
+        self._todo = ctx.Queue()
+        self._done = ctx.Queue()
+        self._procs = [ctx.Process(target=_serve, args=(self._todo, self._done), daemon=True,
+                                   name=f"ehservo-figures-{i + 1}") for i in range(jobs)]
+        for proc in self._procs:
+            proc.start()
+
+    def submit(self, key: str, fn, args: tuple) -> None:
+        """Queue ``fn(*args, reuse=...)`` under ``key`` (pickled here: an unpicklable task fails here)."""
+        import pickle
+
+        self._todo.put((key, pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)))
+
+    def take(self) -> tuple[str, bytes] | None:
+        """A queued task no worker has taken (``(key, task)``), or ``None``."""
+        import queue
+
+        try:
+            item = self._todo.get(timeout=0.05)
+        except queue.Empty:
+            return None
+        if item is None:  # pragma: no cover - the sentinels are only queued by close()
+            self._todo.put(None)
+            return None
+        return item
+
+    def results(self, keys) -> Iterator[tuple[str, str | None]]:
+        """``(key, error)`` of each of ``keys`` as it is done; :class:`WorkerDied` if a worker ended."""
+        import queue
+
+        pending = set(keys)
+        while pending:
+            try:
+                key, error = self._done.get(timeout=0.2)
+            except queue.Empty:
+                dead = [p for p in self._procs if not p.is_alive()]
+                if dead:
+                    raise WorkerDied(f"a figure worker process stopped unexpectedly (exit status "
+                                     f"{dead[0].exitcode}; killed, or out of memory?)") from None
+                continue
+            pending.discard(key)
+            yield key, error
+
+    def close(self) -> None:
+        """Let the workers finish their queue and end; wait for them."""
+        for _ in self._procs:
+            self._todo.put(None)
+        for proc in self._procs:
+            proc.join()
+        self._release()
+
+    def terminate(self) -> None:
+        """Stop the workers now (their tasks are dropped) and wait for them."""
+        for proc in self._procs:
+            proc.terminate()
+        for proc in self._procs:
+            proc.join()
+        self._todo.cancel_join_thread()  # queued tasks nobody will read
+        self._release()
+
+    def _release(self) -> None:
+        for q in (self._todo, self._done):
+            q.close()
+        self._done.cancel_join_thread()
 
 
 def default_jobs() -> int:
@@ -309,36 +467,24 @@ def default_jobs() -> int:
 
 
 @contextmanager
-def figure_workers(jobs: int) -> Iterator[Executor | None]:
-    """A pool of ``jobs`` worker processes that draw figures (``None`` for ``jobs`` = 0).
+def figure_workers(jobs: int) -> Iterator[FigureWorkers | None]:
+    """``jobs`` worker processes that draw figures (:class:`FigureWorkers`; ``None`` for ``jobs`` = 0).
 
     The workers are started at once (``spawn``: new interpreters that load only
     numpy, matplotlib and this module, never the simulation or numba's
     threads), so their start-up overlaps whatever the caller does next. On
-    leaving the block normally the pool is shut down after its tasks; on an
-    exception (Ctrl-C included) the tasks not started are cancelled and the
-    workers are terminated and joined before the exception goes on, so no
-    worker outlives the block or writes into a folder being removed.
+    leaving the block normally they finish their queue and end; on an
+    exception (Ctrl-C included) they are terminated and joined before the
+    exception goes on, so no worker outlives the block or writes into a folder
+    being removed.
     """
     if jobs <= 0:
         yield None
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_worker_start)
+    workers = FigureWorkers(jobs)
     try:
-        for _ in range(jobs):  # one task per worker starts every process now
-            pool.submit(_ready)
-        yield pool
+        yield workers
     except BaseException:
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for proc in processes:
-            proc.terminate()
-        for proc in processes:
-            proc.join()
-        pool.shutdown(wait=True)
+        workers.terminate()
         raise
-    pool.shutdown(wait=True)
+    workers.close()

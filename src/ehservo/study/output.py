@@ -20,7 +20,6 @@ import datetime as _dt
 import json
 import math
 import shutil
-from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -29,7 +28,8 @@ from ehservo.core import atomic
 from ehservo.sim.timeseries import write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
-from ehservo.study.figures import case_figure, draw_case, draw_overview, figure_workers, overview_figure
+from ehservo.study.figures import (FigureWorkers, WorkerDied, case_figure, draw_case, draw_overview, figure_workers,
+                                   overview_figure, run_task)
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
 from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table, regime_table,
@@ -96,21 +96,22 @@ class FigureError(ValueError):
 class _Figures:
     """The report's figures, drawn by worker processes (or in this process) while the rest is written.
 
-    A case's figure is handed to the pool as soon as the last of its runs is
+    A case's figure is handed to the workers as soon as the last of its runs is
     simulated (:meth:`add_run`, the ``on_run`` of ``run_study``), the overviews
     once the study is complete (:meth:`submit_rest`). :meth:`wait` draws here
-    the figures no worker has started yet (this process has finished its own
-    work by then), then collects the others; any failure becomes one
-    :class:`FigureError` (``OSError`` is passed on as it is).
+    the figures no worker has taken yet (this process has finished its own
+    work by then), then waits for the others; any failure becomes one
+    :class:`FigureError` (an ``OSError`` here is passed on as it is).
     """
 
-    def __init__(self, root: Path, pool: Executor | None = None) -> None:
+    def __init__(self, root: Path, workers: FigureWorkers | None = None) -> None:
         self.root = root
-        self.pool = pool
+        self.workers = workers
         (root / "figures").mkdir()
         self._runs: dict[str, list] = {}
-        #: figure file (relative to root) -> [function, arguments, future or None, done]
-        self._jobs: dict[str, list] = {}
+        #: figure file (relative to root) -> the task (function, arguments) if it is drawn here, else None
+        self._jobs: dict[str, tuple | None] = {}
+        self._reuse: dict = {}  # this process's canvases (ehservo.study.figures._canvas)
 
     def add_run(self, run) -> None:
         """Record a simulated run; submit its case's figure when the case is complete."""
@@ -127,13 +128,14 @@ class _Figures:
         return rel
 
     def _submit(self, rel: str, fn, args: tuple) -> None:
-        future = None
-        if self.pool is not None:
-            try:
-                future = self.pool.submit(fn, *args)
-            except Exception as exc:  # a broken pool (a worker died) refuses new tasks
-                raise FigureError(f"{rel}: {_cause(exc)}") from exc
-        self._jobs[rel] = [fn, args, future, False]
+        if self.workers is None:
+            self._jobs[rel] = (fn, args)
+            return
+        try:
+            self.workers.submit(rel, fn, args)
+        except Exception as exc:  # e.g. a task that cannot be pickled
+            raise FigureError(f"{rel}: {_cause(exc)}") from exc
+        self._jobs[rel] = None
 
     def submit_rest(self, study: Study) -> tuple[dict[str, str], dict[str, str]]:
         """Submit the figures not submitted yet; the figure files of the cases and of the overviews."""
@@ -155,42 +157,39 @@ class _Figures:
         return figures, overviews
 
     def wait(self, progress: Callable[[int, int, str], None] | None = None) -> None:
-        """Return when every figure is written; ``progress`` after each case figure."""
-        for rel in reversed(list(self._jobs)):  # the last submitted are the last a worker would start
-            job = self._jobs[rel]
-            if job[2] is not None and not job[2].cancel():
-                break  # this one and the ones before it are with the workers
-            self._run_here(rel, job)
+        """Return when every figure is written; then ``progress`` for each case figure."""
+        for rel, task in self._jobs.items():
+            if task is not None:
+                self._run_here(rel, lambda fn=task[0], args=task[1]: fn(*args, reuse=self._reuse))
+        if self.workers is not None:
+            with_workers = {rel for rel, task in self._jobs.items() if task is None}
+            while (item := self.workers.take()) is not None:  # tasks no worker has started
+                rel, blob = item
+                self._run_here(rel, lambda blob=blob: run_task(blob, self._reuse))
+                with_workers.discard(rel)
+            try:
+                for rel, error in self.workers.results(with_workers):
+                    if error is not None:
+                        raise FigureError(f"{rel}: {error}")
+            except WorkerDied as exc:
+                raise FigureError(f"figures: {exc}") from None
         case_figures = [rel for rel in self._jobs if not rel.startswith("figures/overview-")]
-        for rel, job in self._jobs.items():
-            if not job[3]:
-                try:
-                    job[2].result()
-                except OSError:
-                    raise
-                except Exception as exc:
-                    raise FigureError(f"{rel}: {_cause(exc)}") from exc
-                job[3] = True
-            if progress is not None and rel in case_figures:
-                progress(case_figures.index(rel) + 1, len(case_figures), f"figure {Path(rel).stem}")
+        if progress is not None:
+            for i, rel in enumerate(case_figures):
+                progress(i + 1, len(case_figures), f"figure {Path(rel).stem}")
 
-    def _run_here(self, rel: str, job: list) -> None:
-        fn, args = job[0], job[1]
+    @staticmethod
+    def _run_here(rel: str, draw: Callable[[], Any]) -> None:
         try:
-            fn(*args)
+            draw()
         except OSError:
             raise
         except Exception as exc:
             raise FigureError(f"{rel}: {_cause(exc)}") from exc
-        job[3] = True
 
 
 def _cause(exc: BaseException) -> str:
-    """One line naming an exception: ``ValueError: message``, or what a broken pool means."""
-    from concurrent.futures.process import BrokenProcessPool
-
-    if isinstance(exc, BrokenProcessPool):
-        return "a figure worker process stopped unexpectedly (killed, or out of memory)"
+    """One line naming an exception: ``ValueError: message``."""
     text = " ".join(str(exc).split())
     if isinstance(exc, FigureError):
         return text
@@ -362,7 +361,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
 
 def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | None = None,
                  progress: Callable[[int, int, str], None] | None = None, jobs: int = 0,
-                 pool: Executor | None = None) -> dict[str, Any]:
+                 pool: FigureWorkers | None = None) -> dict[str, Any]:
     """Write the report folder atomically; return the ``report.json`` content.
 
     The report is built in a temporary folder next to ``out`` and moved into
@@ -381,9 +380,9 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
         ``progress(done, total, what)`` after each case figure.
     jobs : int
         Worker processes drawing the figures (0: all in this process); ignored with ``pool``.
-    pool : Executor, optional
-        Workers to draw the figures, e.g. from :func:`ehservo.study.figures.figure_workers`.
-        Figures no worker has started when the rest is written are drawn in this process.
+    pool : FigureWorkers, optional
+        Workers to draw the figures, from :func:`ehservo.study.figures.figure_workers`.
+        Figures no worker has taken when the rest is written are drawn in this process.
     """
     with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp, \
             _workers(pool, jobs) as workers:
@@ -391,7 +390,7 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
     return report
 
 
-def _workers(pool: Executor | None, jobs: int):
+def _workers(pool: FigureWorkers | None, jobs: int):
     """``pool`` itself (its owner stops it), else a new pool of ``jobs`` workers."""
     from contextlib import nullcontext
 
@@ -400,7 +399,7 @@ def _workers(pool: Executor | None, jobs: int):
 
 def build_report(study_run: Callable[..., Study], out: str | Path, *, extra: Mapping[str, Path] | None = None,
                  progress: Callable[[int, int, str], None] | None = None, jobs: int = 0,
-                 pool: Executor | None = None) -> tuple[Study, dict[str, Any]]:
+                 pool: FigureWorkers | None = None) -> tuple[Study, dict[str, Any]]:
     """Run the study and write its report, drawing each case's figure as soon as its runs are done.
 
     ``study_run(on_run=...)`` runs the study (``ehservo.study.run.run_study``
