@@ -1,0 +1,223 @@
+"""Writing the report fast without changing it: the CSV text, the figure workers, atomicity.
+
+* ``csv_text`` (``ehservo.sim.timeseries``) must give byte for byte what
+  ``np.savetxt(fmt="%.12g", delimiter=",", comments="")`` writes, for any array;
+* ``ehservo reproduce`` writes the same files with figure workers (``--jobs``) as
+  without, and twice the same;
+* a failing or dying worker, or a failure in the main process while workers draw,
+  ends the command with one line and exit 2, leaves no folder and no process.
+"""
+
+from __future__ import annotations
+
+import io
+import multiprocessing
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from ehservo.cli import main
+from ehservo.sim.timeseries import csv_text, read_timeseries_csv
+from ehservo.study.figures import FigureWorkers, figure_workers
+
+#: values %.12g treats specially: signed zeros and infinities, NaN, subnormals, the range ends,
+#: integers (exact and beyond 2**53), the %g switch points (1e-5 / 1e-4, 1e11 / 1e12) and ties
+_SPECIAL = [0.0, -0.0, np.nan, -np.nan, np.inf, -np.inf, 5e-324, -5e-324, 2.2250738585072014e-308,
+            1.7976931348623157e308, -1.7976931348623157e308, 1.0, -1.0, 3.0, 1e15, 2.0**53 + 2, 1e22,
+            1e-5, 9.99999999999e-5, 1e-4, 0.0001000000000005, 99999999999.5, 999999999999.5, 1e12,
+            123456789012.5, 0.5, 1.5, 2.5, 0.125, 1e-300, 123456789012345678.0]
+
+
+def _savetxt(data: np.ndarray, header: str = "") -> str:
+    buf = io.StringIO()
+    np.savetxt(buf, data, fmt="%.12g", delimiter=",", header=header, comments="")
+    return buf.getvalue()
+
+
+_floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True),
+                    st.sampled_from(_SPECIAL),
+                    st.integers(-10**18, 10**18).map(float),
+                    st.floats(min_value=-1e6, max_value=1e6).map(lambda v: round(v, 3)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(hnp.arrays(np.float64, hnp.array_shapes(min_dims=2, max_dims=2, min_side=0, max_side=12),
+                  elements=_floats),
+       st.sampled_from(["", "t [s],y [m]", "a"]))
+def test_csv_text_is_what_savetxt_writes(data, header):
+    assert csv_text(data, header) == _savetxt(data, header)
+
+
+@settings(max_examples=50, deadline=None)
+@given(hnp.arrays(st.sampled_from([np.int64, np.int32, np.bool_, np.float32, np.uint8]),
+                  hnp.array_shapes(min_dims=2, max_dims=2, min_side=0, max_side=6)))
+def test_csv_text_other_dtypes(data):
+    assert csv_text(data, "h") == _savetxt(data, "h")
+
+
+def test_csv_text_long_arrays_cross_blocks():
+    """More rows than one formatting block (the block size is an implementation detail)."""
+    rng = np.random.default_rng(7)
+    data = rng.standard_normal((10_001, 5)) * np.logspace(-12, 12, 5)
+    data[::97, 1] = np.nan
+    data[::89, 2] = -0.0
+    data[5000:5003, 3] = [np.inf, -np.inf, 5e-324]
+    assert csv_text(data, "a,b,c,d,e") == _savetxt(data, "a,b,c,d,e")
+
+
+def test_csv_text_falls_back_for_other_shapes():
+    one = np.array([1.5, np.nan])
+    assert csv_text(one) == _savetxt(one)
+    cplx = np.array([[1 + 2j, -0.5j]])
+    assert csv_text(cplx) == _savetxt(cplx)
+
+
+def test_written_timeseries_reads_back(tmp_path):
+    from ehservo.sim.timeseries import write_timeseries_csv
+
+    class Result:
+        columns = {"t": np.array([0.0, 0.001]), "y": np.array([1e-7, -0.0]), "u": np.array([np.nan, 10.0])}
+        config = {"controller": {"kind": "smc"}, "plant": {"kind": "linear3"}}
+
+    path = write_timeseries_csv(Result(), tmp_path / "timeseries.csv")
+    assert path.read_bytes() == _savetxt(np.column_stack(list(Result.columns.values())),
+                                         "t [s],y [m],u [V]").encode()
+    cols, units = read_timeseries_csv(path)
+    assert units == {"t": "s", "y": "m", "u": "V"}
+    np.testing.assert_array_equal(cols["u"], Result.columns["u"])
+
+
+# --------------------------------------------------------------------------- figure workers
+def _run_cli(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return exc.value.code, out, err
+
+
+def _scenarios(tmp_path: Path) -> Path:
+    """Two short cases (a step and a sine), two controllers: four figures, four CSVs."""
+    scen = tmp_path / "cases.toml"
+    scen.write_text('format = 1\ntuned = "none"\n[defaults]\ncontrollers = ["pid", "smc"]\n'
+                    '[claims]\ndsvsc = "pid"\n'
+                    '[[case]]\nid = "step"\nplant = "linear3"\nreference = "step:final=20mm,at=0.1s"\n'
+                    'duration = "0.5s"\n'
+                    '[[case]]\nid = "sine"\nplant = "linear3"\nreference = "sine:amp=20mm,omega=4pi"\n'
+                    'duration = "1s"\n')
+    return scen
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    """Every file of a report, with what changes from run to run (time, folder, duration) blanked."""
+    out = {}
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        data = path.read_bytes()
+        if path.suffix in (".md", ".html", ".json") or path.name.startswith("."):
+            text = data.decode().replace(str(root), "OUT")
+            text = re.sub(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00", "DATE", text)
+            text = re.sub(r'("elapsed_s": )[0-9.e+-]+', r"\1T", text)
+            text = re.sub(r"simulated in [0-9.]+ s", "simulated in T s", text)
+            data = text.encode()
+        out[path.relative_to(root).as_posix()] = data
+    return out
+
+
+def test_workers_write_the_same_files(tmp_path, capsys):
+    scen = _scenarios(tmp_path)
+    reports = {}
+    for name, jobs in (("serial", "0"), ("one", "1"), ("two", "2"), ("two-again", "2")):
+        out = tmp_path / name
+        code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
+                                "--jobs", jobs)
+        assert code == 0, err
+        reports[name] = _files(out)
+    assert len([k for k in reports["serial"] if k.endswith(".png")]) == 3  # two cases and their overview
+    for name in ("one", "two", "two-again"):
+        assert reports[name].keys() == reports["serial"].keys()
+        for rel, data in reports["serial"].items():
+            assert reports[name][rel] == data, f"{name}: {rel} differs"
+    assert multiprocessing.active_children() == []
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+@pytest.mark.parametrize("drawer, message", [("disk_full", "disk full (simulated)"),
+                                             ("worker_dies", "worker process stopped unexpectedly")])
+def test_a_failing_worker_fails_the_command_and_leaves_nothing(tmp_path, capsys, monkeypatch, jobs, drawer,
+                                                              message):
+    import ehservo.study.output as rep
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # the workers import the drawer by name
+    import failing_figures
+
+    scen = _scenarios(tmp_path)
+    monkeypatch.setattr(rep, "draw_case", getattr(failing_figures, drawer))
+    # this process takes no task from the workers' queue: the workers draw (and fail) every figure
+    monkeypatch.setattr(FigureWorkers, "take", lambda self: None)
+    out = tmp_path / "rep"
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
+                            "--jobs", jobs)
+    assert code == 2 and message in err and err.startswith("error: figures") and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.toml"]  # no report, no partial folder
+    assert multiprocessing.active_children() == []
+
+
+def test_a_failure_here_while_workers_draw_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import ehservo.study.output as rep
+
+    def full(result, path):
+        raise OSError(28, "No space left on device", str(path))
+
+    scen = _scenarios(tmp_path)
+    monkeypatch.setattr(rep, "write_timeseries_csv", full)
+    out = tmp_path / "rep"
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
+                            "--jobs", "1")
+    assert code == 2 and "No space left on device" in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.toml"]
+    assert multiprocessing.active_children() == []
+
+
+def test_figure_workers_are_stopped_when_the_block_fails(monkeypatch):
+    """A task still running when the block fails does not keep the block (or a process) waiting."""
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    import failing_figures
+
+    with pytest.raises(KeyError):
+        with figure_workers(1) as pool:
+            pool.submit("sleeps", failing_figures.sleeps, ())
+            raise KeyError("stop")
+    assert multiprocessing.active_children() == []
+    with figure_workers(0) as pool:
+        assert pool is None
+
+
+def test_a_reused_canvas_draws_the_same_png_as_a_new_figure(tmp_path):
+    """Figures of alternating layouts and kinds drawn on reused canvases, byte for byte as new ones."""
+    from ehservo.study.figures import case_figure, draw_case, draw_overview, overview_figure
+    from ehservo.study.run import run_study
+    from ehservo.study.scenarios import load_scenarios
+
+    scen = _scenarios(tmp_path)
+    scen.write_text(scen.read_text() + '[[case]]\nid = "pid_only"\nplant = "linear3"\ncontrollers = ["pid"]\n'
+                                       'reference = "step:final=10mm,at=0.2s,initial=5mm"\nduration = "0.4s"\n')
+    study = run_study(load_scenarios(scen))
+    tasks = []
+    for case in study.scenarios.cases:
+        data = case_figure(case, [study.run(case.id, label) for label in case.controllers])
+        tasks.append((case.id, draw_case, data))
+    tasks.append(("overview", draw_overview, (overview_figure(study.scenarios.cases, study),)))
+    order = [0, 2, 1, 3, 0, 2, 1, 3]  # step, pid-only (2 rows), sine, overview, and again
+    reuse: dict = {}
+    for n, i in enumerate(order):
+        name, fn, data = tasks[i]
+        extra = ("title",) if fn is draw_overview else ()
+        fresh, reused = tmp_path / f"{name}-new.png", tmp_path / f"{name}-{n}.png"
+        fn(*data, fresh, *extra)
+        fn(*data, reused, *extra, reuse=reuse)
+        assert reused.read_bytes() == fresh.read_bytes(), f"{name} (drawing {n + 1})"
+    assert len(reuse) == 3  # two case layouts and the overview's
