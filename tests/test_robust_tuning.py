@@ -84,3 +84,26 @@ def test_tune_cli_robust_options_need_vary(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["tune", "--controller", "pid", "--workers", "2", "--out", str(tmp_path / "t")])
     assert exc.value.code == 2 and "only for robust tuning" in capsys.readouterr().err
+
+
+def test_robust_cost_applies_the_nominal_constraints_on_every_plant():
+    """The robust problem keeps the controller's constraints: design margins as on the nominal
+    model, run margins the smallest over the plants, and a constraint report (ehservo tune's
+    tuned.toml) like the nominal problem's."""
+    base = make_problem("dsvsc", Linear3Plant(), scenarios=SCENARIOS)
+    assert {c.name for c in base.constraints} == {"guaranteed_step", "clamp_fraction"}
+    prob = robust_problem(base, parse_vary("mt=15..60kg,Ka=±30%", P0), 3, seed=2, stat="max")
+    assert prob.constraints == base.constraints
+    x = base.to_unit(np.array([base.parameters[j].from_unit(0.0) for j in range(base.dim)]))
+    X = base.from_unit(np.array([x, np.clip(x + 0.4, -1, 1)]))
+    ctrls = prob.controllers(X)
+    bd = prob.evaluate(ctrls)
+    parts = prob.per_plant(ctrls)
+    for name in ("guaranteed_step", "clamp_fraction"):
+        want = np.fmin.reduce([p.margins[name] for p in parts])
+        assert np.array_equal(bd.margins[name], want, equal_nan=True)
+    assert np.array_equal(bd.margins["guaranteed_step"], base.evaluate(ctrls).margins["guaranteed_step"],
+                          equal_nan=True)
+    assert np.array_equal(bd.violated, np.logical_or.reduce([p.violated for p in parts]))
+    report = prob.constraint_report(X[0])
+    assert [r["name"] for r in report] == ["guaranteed_step", "clamp_fraction"]

@@ -28,6 +28,7 @@ plants.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -100,11 +101,17 @@ class RobustTuningProblem(TuningProblem):
         Statistic of the per-plant costs.
     executor : DaskExecutor, optional
         Where to run the plants (default: in this process). Not compared.
+    uncertainty, sample_seed, design : optional
+        Where ``sampled`` came from (the ``--vary`` items, the design seed and
+        method), for the tuning record; :func:`robust_problem` sets them.
     """
 
     sampled: tuple[Plant, ...] = ()
     stat: str = "mean"
     executor: Any = field(default=None, compare=False, repr=False)
+    uncertainty: str = ""
+    sample_seed: int | None = None
+    design: str = "sobol"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -149,11 +156,20 @@ class RobustTuningProblem(TuningProblem):
         with np.errstate(invalid="ignore"):
             terms = {name: {s: np.mean(np.stack([getattr(bd, name)[s] for bd in parts], axis=-1), axis=-1)
                             for s in parts[0].index} for name in ("index", "overshoot", "tv")}
+        # constraints: a design margin is the same on every plant (nominal design), a run margin is
+        # the smallest over the plants; a candidate violates a constraint if it does on any plant
+        names = [k for bd in parts for k in bd.margins]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: not evaluated anywhere
+            margins = {k: np.fmin.reduce([bd.margins[k] for bd in parts if k in bd.margins])
+                       for k in dict.fromkeys(names)}
+        flags = [bd.violated for bd in parts if bd.violated is not None]
         return CostBreakdown(
             total=statistic(totals, self.stat), index=terms["index"], overshoot=terms["overshoot"],
             tv=terms["tv"], feasible=np.logical_and.reduce([bd.feasible for bd in parts]),
             failed=np.logical_or.reduce([bd.failed for bd in parts]),
             n_runs=sum(bd.n_runs for bd in parts), sim_time=sum(bd.sim_time for bd in parts),
+            margins=margins, violated=np.logical_or.reduce(flags) if flags else None,
         )
 
     def describe(self) -> str:
@@ -166,4 +182,5 @@ def robust_problem(problem: TuningProblem, space: UncertaintySpace, n: int, *, s
     """Wrap ``problem`` into its robust version over ``n`` sampled plants (module docstring)."""
     plants = sampled_plants(problem.plant, space, n, seed=seed, method=method, ts=problem.ts)
     fields = {f.name: getattr(problem, f.name) for f in dataclasses.fields(TuningProblem)}
-    return RobustTuningProblem(**fields, sampled=plants, stat=stat, executor=executor)
+    return RobustTuningProblem(**fields, sampled=plants, stat=stat, executor=executor, uncertainty=space.spec(),
+                               sample_seed=int(seed), design=method)

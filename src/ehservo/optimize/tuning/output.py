@@ -112,6 +112,18 @@ def write_tuned_toml(result: TuningResult, path: str | Path, *, command: str = "
     tuning["point"] = {p.name: float(v) for p, v in zip(problem.parameters, result.x)}
     tuning["on_bound"] = problem.on_bound(result.x)  # {} when no tuned parameter sits on a bound
     tuning["constraints"] = [{k: _toml_value(v) for k, v in c.items()} for c in problem.constraint_report(result.x)]
+    if hasattr(problem, "sampled"):  # robust tuning (ehservo.robust.tuning): where its plants came from
+        tuning["robust_stat"] = problem.stat
+        tuning["robust_samples"] = len(problem.sampled)
+        if problem.uncertainty:
+            tuning["robust_uncertainty"] = problem.uncertainty
+        if problem.sample_seed is not None:
+            tuning["robust_seed"] = int(problem.sample_seed)
+            tuning["robust_design"] = problem.design
+        nominal = problem.nominal_problem
+        tuning["nominal_plant_cost"] = float(nominal.evaluate([result.controller], all_terms=False).total[0])
+        tuning["nominal_plant_constraints"] = [{k: _toml_value(v) for k, v in c.items()}
+                                               for c in nominal.constraint_report(result.x)]
     data["tuning"] = tuning
     path = Path(path)
     path.write_text(tomli_w.dumps(data), encoding="utf-8")
