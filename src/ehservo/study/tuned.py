@@ -29,12 +29,23 @@ class TunedEntry:
         empty if unknown.
     source : str
         The file the entry was read from.
+    variant : str
+        ``""`` for the base gains of the kind (key ``kind`` in :func:`load_tuned`);
+        otherwise another tuning of the same kind, e.g. ``"robust"`` (robust
+        tuning over sampled plants, the held-out study case), keyed
+        ``"KIND_VARIANT"`` (``"dsvsc_robust"``).
     """
 
     kind: str
     gains: Mapping[str, Any]
     tuning: Mapping[str, Any]
     source: str
+    variant: str = ""
+
+    @property
+    def key(self) -> str:
+        """The entry's key in :func:`load_tuned`: ``kind``, or ``kind_variant``."""
+        return f"{self.kind}_{self.variant}" if self.variant else self.kind
 
 
 def packaged_tuned_path() -> Path:
@@ -54,6 +65,9 @@ def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
           gains = { c1 = ..., ... }
           [smc.tuning]            # the [tuning] record of `ehservo tune`
           command = "ehservo tune --controller smc ..."
+          [smc_robust]            # optional: another tuning of the same kind
+          kind = "smc"
+          variant = "robust"      # key "smc_robust" (the table must be named so)
 
     * the ``tuned.toml`` written by ``ehservo tune`` (``[controller]`` kind and
       gains, ``[tuning]``; its ``[plant]``, ``[estimator]`` and ``[daq]`` tables
@@ -67,7 +81,7 @@ def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
     Returns
     -------
     dict
-        kind -> :class:`TunedEntry`.
+        kind -> :class:`TunedEntry` (variants: ``"KIND_VARIANT"`` -> entry).
 
     Raises
     ------
@@ -91,17 +105,22 @@ def load_tuned(path: str | Path | None = None) -> dict[str, TunedEntry]:
     out: dict[str, TunedEntry] = {}
     for name, body in items.items():
         body = _table(ctx, name, body)
-        _unknown(ctx, name, body, ("kind", "gains", "tuning"))
+        _unknown(ctx, name, body, ("kind", "variant", "gains", "tuning"))
         if "kind" not in body:
             raise ctx.error(f"{name}.kind", "missing")
         kind = _string(ctx, f"{name}.kind", body["kind"])
         if kind not in CONTROLLERS:
             raise ctx.error(f"{name}.kind", f"unknown controller {kind!r}; known: {', '.join(sorted(CONTROLLERS))}")
-        if kind in out:
-            raise ctx.error(f"{name}.kind", f"controller {kind!r} appears twice")
+        variant = _string(ctx, f"{name}.variant", body.get("variant", ""))
+        if variant and (not variant.isidentifier() or name != f"{kind}_{variant}"):
+            raise ctx.error(f"{name}.variant", f"a variant {variant!r} of {kind!r} must be the table "
+                                               f"[{kind}_{variant}] (a name of letters, digits and '_')")
         gains = _gains(ctx, f"{name}.gains", body.get("gains", {}))
         tuning = dict(_table(ctx, f"{name}.tuning", body.get("tuning", {})))
-        out[kind] = TunedEntry(kind, MappingProxyType(gains), MappingProxyType(tuning), str(path))
+        entry = TunedEntry(kind, MappingProxyType(gains), MappingProxyType(tuning), str(path), variant)
+        if entry.key in out:
+            raise ctx.error(f"{name}.kind", f"controller {entry.key!r} appears twice")
+        out[entry.key] = entry
     return out
 
 
@@ -109,8 +128,9 @@ def write_tuned(entries: Mapping[str, TunedEntry], path: str | Path, *, header: 
     """Write tuned gains in the multi-controller layout that :func:`load_tuned` reads."""
     import tomli_w
 
-    data = {kind: {"kind": e.kind, "gains": dict(e.gains), **({"tuning": dict(e.tuning)} if e.tuning else {})}
-            for kind, e in entries.items()}
+    data = {e.key: {"kind": e.kind, **({"variant": e.variant} if e.variant else {}), "gains": dict(e.gains),
+                    **({"tuning": dict(e.tuning)} if e.tuning else {})}
+            for e in entries.values()}
     text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     path = Path(path)
     path.write_text(text + tomli_w.dumps(data), encoding="utf-8")
