@@ -107,3 +107,28 @@ def test_robust_cost_applies_the_nominal_constraints_on_every_plant():
     assert np.array_equal(bd.violated, np.logical_or.reduce([p.violated for p in parts]))
     report = prob.constraint_report(X[0])
     assert [r["name"] for r in report] == ["guaranteed_step", "clamp_fraction"]
+
+
+def test_tune_cli_start_puts_a_wolf_at_the_given_tuned_point(tmp_path, capsys):
+    """--start: the first pack holds the file's tuned point, so one iteration is at least as good."""
+    import re
+    import tomllib
+
+    from ehservo.cli import main
+
+    def run(out, *extra):
+        with pytest.raises(SystemExit) as exc:
+            main(["tune", "--controller", "pid", "--plant", "linear3", "--agents", "3", "--iterations", "1",
+                  "--duration", "1.5", "--quiet", "--out", str(out), *extra])
+        text, err = capsys.readouterr()
+        assert exc.value.code == 0, err
+        return float(re.search(r"iae cost (\S+) m s", text).group(1)), tomllib.loads((out / "tuned.toml").read_text())
+
+    first, rec = run(tmp_path / "a", "--iterations", "4", "--seed", "3")
+    again, rec2 = run(tmp_path / "b", "--seed", "5", "--start", str(tmp_path / "a" / "tuned.toml"))
+    assert again <= first
+    assert "--start" in rec2["tuning"]["command"]
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--controller", "smc", "--start", str(tmp_path / "a" / "tuned.toml"), "--out",
+              str(tmp_path / "c")])
+    assert exc.value.code == 2 and "no tuned point of 'smc'" in capsys.readouterr().err

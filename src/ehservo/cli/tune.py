@@ -48,6 +48,9 @@ GENERATOR = "ehservo tune"
               help="Statistic of the cost over the sampled plants (with --vary).")
 @click.option("--robust-seed", type=click.IntRange(min=0), default=1, show_default=True,
               help="Seed of the sampled plants (with --vary).")
+@click.option("--start", type=path_option,
+              help="GWO: one wolf of the first pack at the tuned point of this tuned.toml (an 'ehservo tune' "
+                   "output or the packaged layout, the base gains of --controller), the others uniform.")
 @click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
 @click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
@@ -73,6 +76,7 @@ def tune(
     robust_samples: int,
     robust_stat: str,
     robust_seed: int,
+    start: Optional[Path],
     workers: Optional[int],
     scheduler: Optional[str],
     quiet: bool,
@@ -102,9 +106,12 @@ def tune(
         raise UserError(f"--noise-seeds: must be integers separated by commas (got {noise_seeds!r})") from None
     if any(x < 0 for x in seeds) or len(set(seeds)) != len(seeds):
         raise UserError(f"--noise-seeds: must be distinct integers >= 0 (got {noise_seeds!r})")
+    if start is not None and method != "gwo":
+        raise UserError(f"--start: only for --method gwo (got {method})")
     extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None}
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
                                      agents, **extra)
+    init = _start_pack(start, controller, problem, agents, seed) if start is not None else None
     from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
     from ehservo.sim.config import read_params_file
 
@@ -116,7 +123,8 @@ def tune(
     for flag, value in (("--duration", duration), ("--overshoot-weight", overshoot_weight and repr(overshoot_weight)),
                         ("--tv-weight", tv_weight and repr(tv_weight)), ("--gains", gains),
                         ("--scenarios", scenario_set if scenario_set != "paper" else None),
-                        ("--noise-seeds", noise_seeds), ("--params", params and str(params))):
+                        ("--noise-seeds", noise_seeds), ("--params", params and str(params)),
+                        ("--start", start and str(start))):
         if value:
             words += [flag, value]
     if no_constraints:
@@ -126,7 +134,7 @@ def tune(
             "--robust-samples", str(robust_samples), "--robust-stat", robust_stat, "--robust-seed", str(robust_seed)]
         click.echo(f"robust cost: {robust_stat} over {len(problem.sampled)} sampled plants (nominal design model)")
 
-    result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty())
+    result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty(), init=init)
     default_cost = float(problem.evaluate([default_ctrl]).total[0])
     _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost)
 
@@ -168,9 +176,36 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
     return problem, default_ctrl
 
 
-def _search(problem, method, agents, iterations, seed, *, show: bool):
-    """Run the optimizer, with a progress bar on a terminal."""
+def _start_pack(path: Path, controller: str, problem, agents: int, seed: int):
+    """The first GWO pack of ``--start``: wolf 0 at the file's tuned point, the others uniform (seeded)."""
+    import numpy as np
+
+    from ehservo.study.scenarios import load_tuned
+
+    try:
+        entries = load_tuned(path)
+    except ValueError as exc:
+        raise UserError(f"--start: {exc}") from None
+    entry = entries.get(controller)
+    point = dict(entry.tuning.get("point", {})) if entry is not None else {}
+    missing = [n for n in problem.names if n not in point]
+    if entry is None or missing:
+        raise UserError(f"--start: {path} has no tuned point of {controller!r}"
+                        + (f" (missing {', '.join(missing)})" if entry is not None else ""))
+    z = problem.to_unit(np.array([float(point[n]) for n in problem.names]))
+    if not np.all(np.isfinite(z)) or np.any(np.abs(z) > 1.0 + 1e-12):
+        raise UserError(f"--start: the tuned point of {path} is outside the search box")
+    gen = np.random.default_rng(np.random.SeedSequence([int(seed), 0x57A27]))
+    pack = -1.0 + 2.0 * gen.random((agents, problem.dim))
+    pack[0] = np.clip(z, -1.0, 1.0)
+    return pack
+
+
+def _search(problem, method, agents, iterations, seed, *, show: bool, init=None):
+    """Run the optimizer, with a progress bar on a terminal (``init``: GWO's first pack, unit box)."""
     from ehservo.optimize.tuning import tune as run_tuning
+
+    options = {} if init is None else {"init": init}
 
     if show:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -181,10 +216,10 @@ def _search(problem, method, agents, iterations, seed, *, show: bool):
             task = bar.add_task(f"{method} {problem.controller}/{problem.plant.name}", total=iterations, best="-")
             result = run_tuning(
                 problem, method, n_agents=agents, n_iter=iterations, rng=seed,
-                callback=lambda p: bar.update(task, completed=p.nit, best=f"{p.cost:.6g}"),
+                callback=lambda p: bar.update(task, completed=p.nit, best=f"{p.cost:.6g}"), **options,
             )
     else:
-        result = run_tuning(problem, method, n_agents=agents, n_iter=iterations, rng=seed)
+        result = run_tuning(problem, method, n_agents=agents, n_iter=iterations, rng=seed, **options)
     if result.controller is None:
         raise UserError(f"tune: {result.message} (every candidate was infeasible or unstable)")
     return result
