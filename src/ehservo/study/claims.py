@@ -566,7 +566,8 @@ def check_claims(study: Study, claims: Sequence[ClaimSpec] = CLAIMS) -> list[Cla
     Returns
     -------
     list of Claim
-        In the order of ``claims`` (default :data:`CLAIMS`: the paper's sections 5 and 6).
+        In the order of ``claims`` (default :data:`CLAIMS`: the paper's sections 5 and 6), then
+        the claims of the study's robust-tuning cases (``robust_case.robust_claims``).
     """
     sc = study.scenarios
     thr = switching_threshold(sc.cases)
@@ -583,7 +584,12 @@ def check_claims(study: Study, claims: Sequence[ClaimSpec] = CLAIMS) -> list[Cla
     def paper(case: Case, label: str) -> Mapping[str, float | None]:
         return {} if case.id in repeated else paper_metrics(case, label)
 
-    return [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper, paper_ctx) for spec in claims]
+    checked = [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper, paper_ctx) for spec in claims]
+    if study.robust:  # the robust-tuning cases' claims (ehservo.study.robust_case), computed from their runs
+        from ehservo.study.robust_case import robust_claims
+
+        checked += robust_claims(study.robust)
+    return checked
 
 
 def _repeated_paper_cases(cases: Sequence[Case]) -> set[str]:

@@ -122,6 +122,10 @@ def _write_inputs(study: Study, root: Path, extra: Mapping[str, Path] | None) ->
                                           if r.controller.name in study.tuned else {},
                                           study.tuned_source)
             for r in study.runs}
+    if study.robust:  # the robust-tuned gains of the robust cases ([KIND_robust]), so the file is complete
+        from ehservo.study.robust_case import robust_entries
+
+        used.update(robust_entries(study.robust))
     write_tuned(used, root / "tuned.toml", header=(
         f"Gains used by this report (before per-case overrides), from: {study.tuned_source}.\n"
         "The [KIND.tuning] tables record the `ehservo tune` run that produced them."))
@@ -149,6 +153,8 @@ class _Content:
     figures: Mapping[str, str]
     overviews: Mapping[str, str]
     files: Mapping[tuple[str, str], Mapping[str, str]]
+    robust: Sequence[TableData] = ()
+    robust_files: Mapping[str, Mapping[str, str]] | None = None
 
 
 _METRIC_NOTES = [
@@ -181,6 +187,10 @@ def _document(study: Study, root: Path, c: _Content) -> Document:
     doc.heading(2, "Tables in the paper's layout: the paper's values beside ours", "tables")
     for t in c.tables:
         doc.table(t)
+    if c.robust:  # robust-tuning cases (ehservo.study.robust_case)
+        doc.heading(2, "Nominal vs robust tuning on held-out plants", "robust")
+        for t in c.robust:
+            doc.table(t)
     doc.heading(2, "Claims in detail", "claims")
     for claim in c.claims:
         doc.heading(3, claim.statement, f"claim-{claim.id}")
@@ -243,6 +253,8 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
             for case in sc.cases],
         "tables": [t.to_dict() for t in (*c.tables, c.regime, c.effort, c.allm, c.gains)],
         "claims": [claim.to_dict() for claim in c.claims],
+        **({"robust": [{**oc.to_dict(), "files": (c.robust_files or {}).get(oc.case.id, {})} for oc in study.robust],
+            "robust_tables": [t.to_dict() for t in c.robust]} if study.robust else {}),
         "notes": c.notes,
     }
 
@@ -257,7 +269,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
         claims=check_claims(study), tables=paper_tables(study), effort=effort_table(study),
         regime=regime_table(study),
         allm=metrics_table(study), gains=gains_table(study), notes=report_notes(study),
-        figures=figures, overviews=overviews, files=files)
+        figures=figures, overviews=overviews, files=files, **_robust_content(study, root))
     _write_inputs(study, root, extra)
     doc = _document(study, root, content)
     (root / "report.md").write_text(doc.render_md(), encoding="utf-8")
@@ -265,6 +277,15 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     report = _report_json(study, content)
     (root / "report.json").write_text(_dump(report), encoding="utf-8")
     return report
+
+
+def _robust_content(study: Study, root: Path) -> dict[str, Any]:
+    """The robust-tuning cases' tables and files (``robust/<case>/``), if the study has any."""
+    if not study.robust:
+        return {}
+    from ehservo.study.robust_case import robust_tables, write_robust_files
+
+    return {"robust": robust_tables(study.robust), "robust_files": write_robust_files(study.robust, root)}
 
 
 def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | None = None,

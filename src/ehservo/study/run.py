@@ -84,6 +84,7 @@ class Study:
     tuned_source: str
     elapsed_s: float
     command: str = "ehservo reproduce"
+    robust: tuple = ()   # RobustOutcome per robust-tuning case (ehservo.study.robust_case)
 
     def run(self, case_id: str, label: str) -> RunRecord | None:
         """The run of a case and controller label, if it exists."""
@@ -241,5 +242,14 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
                                   regime))
             if progress is not None:
                 progress(len(runs), total, f"{case.id}/{label}")
+    robust = []
+    if scenarios.robust:
+        from ehservo.study.robust_case import run_robust_case
+
+        for rcase in scenarios.robust:
+            try:
+                robust.append(run_robust_case(rcase, tuned))
+            except ValueError as exc:
+                raise ValueError(f"{scenarios.source}: {exc}") from None
     return Study(scenarios, tuple(runs), dict(tuned), tuned_source, time.perf_counter() - start,
-                 command)
+                 command, tuple(robust))

@@ -266,6 +266,9 @@ class ScenarioSet:
     claims : ClaimSettings
     text : str
         The file's text (copied into the report).
+    robust : tuple of RobustCase
+        The ``[[case]]`` entries with ``kind = "robust"`` (nominal- vs robust-tuned
+        gains on held-out plants, :mod:`ehservo.study.robust_case`), in file order.
     """
 
     source: str
@@ -277,6 +280,7 @@ class ScenarioSet:
     tables: tuple[TableSpec, ...]
     claims: ClaimSettings
     text: str = ""
+    robust: tuple = ()
 
     def case(self, case_id: str) -> Case:
         """The case with this id (``KeyError`` if none)."""
@@ -287,11 +291,12 @@ class ScenarioSet:
 
     def select(self, ids: list[str]) -> "ScenarioSet":
         """The same set restricted to some cases (tables keep the cases that remain)."""
-        known = [c.id for c in self.cases]
+        known = [c.id for c in self.cases] + [c.id for c in self.robust]
         unknown = [i for i in ids if i not in known]
         if unknown:
             raise ValueError(f"--cases: unknown case(s) {', '.join(unknown)}; known: {', '.join(known)}")
         cases = tuple(c for c in self.cases if c.id in ids)
+        robust = tuple(c for c in self.robust if c.id in ids)
         tables = []
         for t in self.tables:
             kept = tuple(i for i in t.cases if i in ids)
@@ -300,7 +305,7 @@ class ScenarioSet:
         used = {label for c in cases for label in c.controllers}
         controllers = {k: v for k, v in self.controllers.items() if k in used}
         return ScenarioSet(self.source, self.title, self.description, self.tuned, controllers, cases,
-                           tuple(tables), self.claims, self.text)
+                           tuple(tables), self.claims, self.text, robust)
 
 
 # --------------------------------------------------------------------------- loading
@@ -339,7 +344,7 @@ _TOP_KEYS = ("format", "title", "description", "tuned", "defaults", "controllers
              "table")
 _DEFAULT_KEYS = ("duration", "ts", "controllers", "seed", "band", "plant", "estimator", "daq",
                  "u_limit", "seeds")
-_CASE_KEYS = ("id", "title", "label", "figure", "study", "plant", "reference", "duration", "ts",
+_CASE_KEYS = ("id", "kind", "title", "label", "figure", "study", "plant", "reference", "duration", "ts",
               "controllers", "gains", "paper", "estimator", "daq", "seed", "band", "u_limit", "seeds")
 _TABLE_KEYS_ALLOWED = ("id", "title", "cases", "metrics", "note")
 
@@ -380,15 +385,25 @@ def parse_scenarios(data: Mapping[str, Any], *, source: str = "scenarios",
         raise ctx.error("case", "missing; declare at least one [[case]]")
     if not isinstance(raw_cases, list) or not raw_cases:
         raise ctx.error("case", "must be an array of tables [[case]] with at least one entry")
-    cases = [_parse_case(ctx, raw, cid, where, defaults, specs)
-             for raw, cid, where in _entries(ctx, "case", raw_cases, _CASE_KEYS)]
+    from ehservo.study.robust_case import ROBUST_KEYS, ROBUST_KIND, parse_robust_case
+
+    cases, robust = [], []
+    for raw, cid, where in _entries(ctx, "case", raw_cases, _CASE_KEYS + tuple(k for k in ROBUST_KEYS if k not in _CASE_KEYS)):
+        kind = raw.get("kind", "run")
+        if kind == ROBUST_KIND:
+            robust.append(parse_robust_case(ctx, raw, cid, where, defaults))
+        elif kind == "run":
+            _unknown(ctx, where, raw, _CASE_KEYS)
+            cases.append(_parse_case(ctx, raw, cid, where, defaults, specs))
+        else:
+            raise ctx.error(f"{where}.kind", f"must be 'run' (the default) or '{ROBUST_KIND}' (got {kind!r})")
     tables = _parse_tables(ctx, data.get("table", []), {case.id for case in cases})
     claims = _parse_claims(ctx, _table(ctx, "claims", data.get("claims", {})))
     used = {label for c in cases for label in c.controllers}
     return ScenarioSet(
         source=source, title=title, description=description, tuned=tuned,
         controllers=MappingProxyType({k: v for k, v in specs.items() if k in used}),
-        cases=tuple(cases), tables=tuple(tables), claims=claims, text=text,
+        cases=tuple(cases), tables=tuple(tables), claims=claims, text=text, robust=tuple(robust),
     )
 
 
