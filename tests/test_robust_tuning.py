@@ -132,3 +132,8 @@ def test_tune_cli_start_puts_a_wolf_at_the_given_tuned_point(tmp_path, capsys):
         main(["tune", "--controller", "smc", "--start", str(tmp_path / "a" / "tuned.toml"), "--out",
               str(tmp_path / "c")])
     assert exc.value.code == 2 and "no tuned point of 'smc'" in capsys.readouterr().err
+    local, rec3 = run(tmp_path / "d", "--start", str(tmp_path / "a" / "tuned.toml"), "--start-spread", "0.05")
+    assert local <= first and "--start-spread 0.05" in rec3["tuning"]["command"]
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--controller", "pid", "--start-spread", "0.1", "--out", str(tmp_path / "e")])
+    assert exc.value.code == 2 and "--start-spread: needs --start" in capsys.readouterr().err

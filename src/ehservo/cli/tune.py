@@ -51,6 +51,9 @@ GENERATOR = "ehservo tune"
 @click.option("--start", type=path_option,
               help="GWO: one wolf of the first pack at the tuned point of this tuned.toml (an 'ehservo tune' "
                    "output or the packaged layout, the base gains of --controller), the others uniform.")
+@click.option("--start-spread", type=click.FloatRange(min=0.0, min_open=True),
+              help="With --start: the other wolves normal around the start point with this standard deviation "
+                   "in the unit box [-1, 1] (a local refinement; default: uniform in the box).")
 @click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
 @click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
@@ -77,6 +80,7 @@ def tune(
     robust_stat: str,
     robust_seed: int,
     start: Optional[Path],
+    start_spread: Optional[float],
     workers: Optional[int],
     scheduler: Optional[str],
     quiet: bool,
@@ -108,10 +112,12 @@ def tune(
         raise UserError(f"--noise-seeds: must be distinct integers >= 0 (got {noise_seeds!r})")
     if start is not None and method != "gwo":
         raise UserError(f"--start: only for --method gwo (got {method})")
+    if start_spread is not None and start is None:
+        raise UserError("--start-spread: needs --start")
     extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None}
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
                                      agents, **extra)
-    init = _start_pack(start, controller, problem, agents, seed) if start is not None else None
+    init = _start_pack(start, controller, problem, agents, seed, start_spread) if start is not None else None
     from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
     from ehservo.sim.config import read_params_file
 
@@ -124,7 +130,7 @@ def tune(
                         ("--tv-weight", tv_weight and repr(tv_weight)), ("--gains", gains),
                         ("--scenarios", scenario_set if scenario_set != "paper" else None),
                         ("--noise-seeds", noise_seeds), ("--params", params and str(params)),
-                        ("--start", start and str(start))):
+                        ("--start", start and str(start)), ("--start-spread", start_spread and repr(start_spread))):
         if value:
             words += [flag, value]
     if no_constraints:
@@ -176,8 +182,9 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
     return problem, default_ctrl
 
 
-def _start_pack(path: Path, controller: str, problem, agents: int, seed: int):
-    """The first GWO pack of ``--start``: wolf 0 at the file's tuned point, the others uniform (seeded)."""
+def _start_pack(path: Path, controller: str, problem, agents: int, seed: int, spread: float | None = None):
+    """The first GWO pack of ``--start``: wolf 0 at the file's tuned point, the others uniform (seeded),
+    or normal around it with standard deviation ``spread`` (unit box, clipped to it)."""
     import numpy as np
 
     from ehservo.study.scenarios import load_tuned
@@ -196,8 +203,12 @@ def _start_pack(path: Path, controller: str, problem, agents: int, seed: int):
     if not np.all(np.isfinite(z)) or np.any(np.abs(z) > 1.0 + 1e-12):
         raise UserError(f"--start: the tuned point of {path} is outside the search box")
     gen = np.random.default_rng(np.random.SeedSequence([int(seed), 0x57A27]))
-    pack = -1.0 + 2.0 * gen.random((agents, problem.dim))
-    pack[0] = np.clip(z, -1.0, 1.0)
+    z = np.clip(z, -1.0, 1.0)
+    if spread is None:
+        pack = -1.0 + 2.0 * gen.random((agents, problem.dim))
+    else:
+        pack = np.clip(z + spread * gen.standard_normal((agents, problem.dim)), -1.0, 1.0)
+    pack[0] = z
     return pack
 
 
