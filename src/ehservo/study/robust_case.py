@@ -369,10 +369,13 @@ def robust_claims(outcomes: Sequence[RobustOutcome]) -> list:
             rel = (a / b - 1.0) * 100.0 if b and math.isfinite(b) and math.isfinite(a) else math.nan
             others = ", ".join(f"{w} {rob.stat(w) * 1e3:.4g} vs {nom.stat(w) * 1e3:.4g}"
                                for w in ("mean", "p95", "max") if w != c.stat)
+            trade = ("; lower on the nominal plant too, so this is no trade of nominal for worst-case "
+                     "performance" if rob.nominal_iae < nom.nominal_iae - IAE_RESOLUTION else
+                     "; paid for on the nominal plant" if holds and rob.nominal_iae > nom.nominal_iae else "")
             text = (f"{c.id}: {c.stat} of the IAE over {len(oc.values)} held-out plants (seed {c.seed}): robust-tuned "
                     f"{a * 1e3:.5g} mm s {'<' if holds else 'not <'} nominally tuned {b * 1e3:.5g} mm s "
-                    f"({rel:+.2f} %); {others} mm s; nominal plant {rob.nominal_iae * 1e3:.4g} vs "
-                    f"{nom.nominal_iae * 1e3:.4g} mm s")
+                    f"({rel:+.2f} %); {others} mm s; nominal plant {rob.nominal_iae * 1e3:.5g} vs "
+                    f"{nom.nominal_iae * 1e3:.5g} mm s{trade}")
             values = {"stat": c.stat, "robust_iae_m_s": a, "nominal_iae_m_s": b, "relative_pct": rel,
                       "held_out": int(len(oc.values)), "seed": c.seed}
             name = kind.upper()
