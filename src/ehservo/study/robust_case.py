@@ -125,7 +125,7 @@ def parse_robust_case(ctx, raw: Mapping[str, Any], cid: str, where: str, default
     if space.dim == 0:
         raise ctx.error(f"{where}.vary", "missing; give vary = 'beta_e=±30%,...' or a [case.uncertainty] table")
     if "held_out" not in raw:
-        raise ctx.error(f"{where}.held_out", "missing; the number of held-out plants, e.g. 64")
+        raise ctx.error(f"{where}.held_out", "missing; the number of held-out plants, e.g. 32")
     held_out = int(_number(ctx, f"{where}.held_out", raw["held_out"], integer=True, low=1))  # >= 2
     if "seed" not in raw:
         raise ctx.error(f"{where}.seed", "missing; the seed of the held-out design (not the tuning sample's)")
@@ -271,7 +271,7 @@ def _tuning_seed(entry) -> tuple[int | None, str]:
         seed = int(words[words.index("--robust-seed") + 1])
     if seed is None and "--vary" in words:
         seed = 1  # ehservo tune's default --robust-seed
-    return (None if seed is None else int(seed)), "sobol"
+    return (None if seed is None else int(seed)), str(entry.tuning.get("robust_design", "sobol"))
 
 
 def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome:
@@ -431,6 +431,19 @@ def robust_entries(outcomes: Sequence[RobustOutcome]) -> dict[str, Any]:
             for oc in outcomes for s in oc.sets if s.variant == VARIANT}
 
 
+def _finite(obj: Any) -> Any:
+    """Non-finite floats -> None (strict JSON), recursively; numpy scalars -> Python."""
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, Mapping):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def write_robust_files(outcomes: Sequence[RobustOutcome], root: Path) -> dict[str, dict[str, str]]:
     """``robust/<case>/held_out.csv`` (one row per gain set and plant) and ``summary.json``; their paths."""
     import json
@@ -452,8 +465,7 @@ def write_robust_files(outcomes: Sequence[RobustOutcome], root: Path) -> dict[st
                     w.writerow([s.kind, s.variant, int(oc.sample_index[j]), *[repr(float(v)) for v in oc.values[j]],
                                 repr(float(s.iae[j])), repr(float(s.max_e[j])), repr(float(s.clamp[j])),
                                 int(s.failed[j])])
-        summary = oc.to_dict()
-        text = json.dumps(summary, indent=2, default=float, allow_nan=True).replace("Infinity", "null")
+        text = json.dumps(_finite(oc.to_dict()), indent=2, allow_nan=False)
         (d / "summary.json").write_text(text + "\n", encoding="utf-8")
         rel = d.relative_to(root).as_posix()
         files[c.id] = {"csv": f"{rel}/held_out.csv", "summary": f"{rel}/summary.json"}
