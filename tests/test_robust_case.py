@@ -130,6 +130,8 @@ def test_shipped_robust_gains_keep_their_controllers_constraints():
     from ehservo.model.bench import BenchPlant
     from ehservo.optimize.tuning import make_problem
     from ehservo.optimize.tuning.problem import holdout_scenarios
+    from ehservo.robust.tuning import robust_problem
+    from ehservo.robust.uncertainty import parse_vary
 
     tuned = load_tuned()
     plant = BenchPlant()
@@ -143,8 +145,10 @@ def test_shipped_robust_gains_keep_their_controllers_constraints():
         assert all(c["satisfied"] for c in record["nominal_plant_constraints"])
         problem = make_problem(kind, plant, scenarios=holdout_scenarios())
         ctrl = make_controller(kind, dict(entry.gains))
-        for con in problem.constraints:  # the design constraints, recomputed from the shipped gains
-            if con.stage == "design":
+        robust = robust_problem(problem, parse_vary(VARY, plant.params, plant.bench), record["robust_samples"],
+                                seed=record["robust_seed"], stat=record["robust_stat"])
+        for con in (*problem.constraints, *robust.constraints):  # design constraints, from the shipped gains
+            if con.stage == "design":  # (the SMC's bound over the tuning plants is the strictest)
                 assert con.margin(con.value(ctrl, plant.params)) >= 0.0, con.name
 
 

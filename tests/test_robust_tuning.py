@@ -137,3 +137,22 @@ def test_tune_cli_start_puts_a_wolf_at_the_given_tuned_point(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["tune", "--controller", "pid", "--start-spread", "0.1", "--out", str(tmp_path / "e")])
     assert exc.value.code == 2 and "--start-spread: needs --start" in capsys.readouterr().err
+
+
+def test_robust_smc_switching_bound_covers_every_sampled_plant():
+    """The SMC's defining property over the uncertainty set: its switching bound is the largest
+    matched-disturbance bound of the sampled plants (friction up to 250 N), not the nominal plant's."""
+    from ehservo.model.bench import BenchPlant
+    from ehservo.optimize.tuning.constraints import SwitchingBound, bench_disturbance
+    from ehservo.optimize.tuning.problem import holdout_scenarios
+
+    plant = BenchPlant()
+    base = make_problem("smc", plant, scenarios=holdout_scenarios())
+    prob = robust_problem(base, parse_vary("coulomb_force=50..250N,mt=20..60kg", plant.params, plant.bench), 8,
+                          seed=1, stat="max")
+    (nominal,), (robust,) = base.constraints, prob.constraints
+    assert isinstance(robust, SwitchingBound)
+    want = max(bench_disturbance(p, base.scenarios).total_v for p in prob.sampled)
+    assert robust.min_amplitude == pytest.approx(want, rel=1e-12) and robust.min_amplitude > 2 * nominal.min_amplitude
+    light = robust_problem(base, parse_vary("coulomb_force=50..90N", plant.params, plant.bench), 4, seed=1)
+    assert light.constraints == base.constraints  # never weaker than the nominal bound

@@ -41,7 +41,7 @@ from ehservo.robust.design import sample_design
 from ehservo.robust.executor import set_numba_threads
 from ehservo.robust.uncertainty import UncertaintySpace
 
-__all__ = ["STATISTICS", "RobustTuningProblem", "robust_problem", "sampled_plants", "statistic"]
+__all__ = ["STATISTICS", "RobustTuningProblem", "robust_constraints", "robust_problem", "sampled_plants", "statistic"]
 
 #: selectable statistics over the sampled plants
 STATISTICS: tuple[str, ...] = ("mean", "p95", "max")
@@ -177,10 +177,34 @@ class RobustTuningProblem(TuningProblem):
         return f"{super().describe()}; robust {self.stat} over {len(self.sampled)} sampled plants"
 
 
+def robust_constraints(problem: TuningProblem, plants: Sequence[Plant]) -> tuple:
+    """The problem's constraints, each as strict as the sampled plants require.
+
+    The DSVSC's guaranteed step (the nominal model, the scenarios' steps) and the clamp
+    limit (checked on every plant's runs) are the same; the SMC's switching bound
+    (``SwitchingBound``, the matched disturbance of the plant's friction over the
+    scenarios' motion) is raised to the largest bound of the sampled plants, so that a
+    robust-tuned SMC still dominates the disturbance of every plant it is tuned for
+    (with ``coulomb_force=50..250N`` the bound grows from 0.029 V at the nominal 100 N
+    to about 0.1 V).
+    """
+    from ehservo.optimize.tuning.constraints import SwitchingBound, bench_disturbance
+
+    out = []
+    for con in problem.constraints:
+        if isinstance(con, SwitchingBound):
+            bounds = [d.total_v for d in (bench_disturbance(p, problem.scenarios) for p in plants) if d is not None]
+            if bounds and max(bounds) > con.min_amplitude:
+                con = dataclasses.replace(con, min_amplitude=float(max(bounds)))
+        out.append(con)
+    return tuple(out)
+
+
 def robust_problem(problem: TuningProblem, space: UncertaintySpace, n: int, *, seed: int = 1,
                    stat: str = "mean", method: str = "sobol", executor: Any = None) -> RobustTuningProblem:
     """Wrap ``problem`` into its robust version over ``n`` sampled plants (module docstring)."""
     plants = sampled_plants(problem.plant, space, n, seed=seed, method=method, ts=problem.ts)
     fields = {f.name: getattr(problem, f.name) for f in dataclasses.fields(TuningProblem)}
+    fields["constraints"] = robust_constraints(problem, plants)
     return RobustTuningProblem(**fields, sampled=plants, stat=stat, executor=executor, uncertainty=space.spec(),
                                sample_seed=int(seed), design=method)
