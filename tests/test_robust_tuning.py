@@ -84,3 +84,75 @@ def test_tune_cli_robust_options_need_vary(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["tune", "--controller", "pid", "--workers", "2", "--out", str(tmp_path / "t")])
     assert exc.value.code == 2 and "only for robust tuning" in capsys.readouterr().err
+
+
+def test_robust_cost_applies_the_nominal_constraints_on_every_plant():
+    """The robust problem keeps the controller's constraints: design margins as on the nominal
+    model, run margins the smallest over the plants, and a constraint report (ehservo tune's
+    tuned.toml) like the nominal problem's."""
+    base = make_problem("dsvsc", Linear3Plant(), scenarios=SCENARIOS)
+    assert {c.name for c in base.constraints} == {"guaranteed_step", "clamp_fraction"}
+    prob = robust_problem(base, parse_vary("mt=15..60kg,Ka=±30%", P0), 3, seed=2, stat="max")
+    assert prob.constraints == base.constraints
+    x = base.to_unit(np.array([base.parameters[j].from_unit(0.0) for j in range(base.dim)]))
+    X = base.from_unit(np.array([x, np.clip(x + 0.4, -1, 1)]))
+    ctrls = prob.controllers(X)
+    bd = prob.evaluate(ctrls)
+    parts = prob.per_plant(ctrls)
+    for name in ("guaranteed_step", "clamp_fraction"):
+        want = np.fmin.reduce([p.margins[name] for p in parts])
+        assert np.array_equal(bd.margins[name], want, equal_nan=True)
+    assert np.array_equal(bd.margins["guaranteed_step"], base.evaluate(ctrls).margins["guaranteed_step"],
+                          equal_nan=True)
+    assert np.array_equal(bd.violated, np.logical_or.reduce([p.violated for p in parts]))
+    report = prob.constraint_report(X[0])
+    assert [r["name"] for r in report] == ["guaranteed_step", "clamp_fraction"]
+
+
+def test_tune_cli_start_puts_a_wolf_at_the_given_tuned_point(tmp_path, capsys):
+    """--start: the first pack holds the file's tuned point, so one iteration is at least as good."""
+    import re
+    import tomllib
+
+    from ehservo.cli import main
+
+    def run(out, *extra):
+        with pytest.raises(SystemExit) as exc:
+            main(["tune", "--controller", "pid", "--plant", "linear3", "--agents", "3", "--iterations", "1",
+                  "--duration", "1.5", "--quiet", "--out", str(out), *extra])
+        text, err = capsys.readouterr()
+        assert exc.value.code == 0, err
+        return float(re.search(r"iae cost (\S+) m s", text).group(1)), tomllib.loads((out / "tuned.toml").read_text())
+
+    first, rec = run(tmp_path / "a", "--iterations", "4", "--seed", "3")
+    again, rec2 = run(tmp_path / "b", "--seed", "5", "--start", str(tmp_path / "a" / "tuned.toml"))
+    assert again <= first
+    assert "--start" in rec2["tuning"]["command"]
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--controller", "smc", "--start", str(tmp_path / "a" / "tuned.toml"), "--out",
+              str(tmp_path / "c")])
+    assert exc.value.code == 2 and "no tuned point of 'smc'" in capsys.readouterr().err
+    local, rec3 = run(tmp_path / "d", "--start", str(tmp_path / "a" / "tuned.toml"), "--start-spread", "0.05")
+    assert local <= first and "--start-spread 0.05" in rec3["tuning"]["command"]
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--controller", "pid", "--start-spread", "0.1", "--out", str(tmp_path / "e")])
+    assert exc.value.code == 2 and "--start-spread: needs --start" in capsys.readouterr().err
+
+
+def test_robust_smc_switching_bound_covers_every_sampled_plant():
+    """The SMC's defining property over the uncertainty set: its switching bound is the largest
+    matched-disturbance bound of the sampled plants (friction up to 250 N), not the nominal plant's."""
+    from ehservo.model.bench import BenchPlant
+    from ehservo.optimize.tuning.constraints import SwitchingBound, bench_disturbance
+    from ehservo.optimize.tuning.problem import holdout_scenarios
+
+    plant = BenchPlant()
+    base = make_problem("smc", plant, scenarios=holdout_scenarios())
+    prob = robust_problem(base, parse_vary("coulomb_force=50..250N,mt=20..60kg", plant.params, plant.bench), 8,
+                          seed=1, stat="max")
+    (nominal,), (robust,) = base.constraints, prob.constraints
+    assert isinstance(robust, SwitchingBound)
+    want = max(bench_disturbance(p, base.scenarios).total_v for p in prob.sampled)
+    assert robust.min_amplitude == pytest.approx(want, rel=1e-12) and robust.min_amplitude > 2 * nominal.min_amplitude
+    light = robust_problem(base, parse_vary("coulomb_force=50..90N", plant.params, plant.bench), 4, seed=1)
+    assert light.constraints == base.constraints  # never weaker than the nominal bound
