@@ -447,3 +447,40 @@ def test_sigint_leaves_folder_untouched_or_complete(tmp_path, command):
         assert after == before or complete, (moment, sorted(after))
         assert [p.name for p in tmp_path.iterdir()] == ["out"], f"leftovers after SIGINT at {moment:.2f} s"
     assert interrupted >= 1, "no run was interrupted: the test did not test anything"
+
+
+_FINALISER_INTERRUPT = """
+import signal, sys, time
+from ehservo import cli
+
+signal.signal(signal.SIGINT, cli._on_sigint)
+sys.unraisablehook = cli._unraisable(sys.unraisablehook)
+
+
+class Finalised:
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C while a finaliser runs
+
+
+try:
+    obj = Finalised()
+    del obj  # the handler's exception inside __del__ is unraisable: the hook gets it
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:  # ordinary code: the interrupt must arrive here
+        time.sleep(0.001)
+except cli._Interrupted:
+    print("delivered")
+    sys.exit(0)
+print("lost")
+sys.exit(1)
+"""
+
+
+def test_an_interrupt_inside_a_finaliser_is_delivered_after_it_without_a_traceback():
+    """Ctrl-C that lands in a ``__del__`` reaches the command as the ordinary interrupt (one line,
+    exit 130 in the CLI), not as "Exception ignored ..." with a traceback and a lost interrupt."""
+    proc = subprocess.run([sys.executable, "-c", _FINALISER_INTERRUPT], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.stdout.strip() == "delivered", proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0

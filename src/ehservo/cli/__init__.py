@@ -9,6 +9,7 @@ after their options are parsed and checked.
 
 from __future__ import annotations
 
+import _thread
 import os
 import signal
 import sys
@@ -52,11 +53,20 @@ def _on_sigint(signum, frame) -> None:
 
 def _unraisable(previous):
     """An interrupt raised inside a finaliser (``__del__``) is swallowed by Python with a
-    traceback on stderr: deliver it again, outside the finaliser, instead."""
+    traceback on stderr: deliver it again, outside the finaliser, instead.
+
+    Not from the hook itself: a signal raised there runs the handler at once, still inside
+    the hook, and that exception is swallowed too ("Exception ignored in
+    sys.unraisablehook", with a traceback). A timer thread trips SIGINT again 20 ms
+    later, when the main thread is back in ordinary code; a daemon, so that a process
+    which finishes first is not held up (it then exits normally).
+    """
 
     def hook(unraisable) -> None:
         if isinstance(unraisable.exc_value, _Interrupted):
-            signal.raise_signal(signal.SIGINT)
+            timer = threading.Timer(0.02, _thread.interrupt_main)
+            timer.daemon = True
+            timer.start()
         else:
             previous(unraisable)
 
