@@ -22,6 +22,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -39,7 +40,7 @@ VARY = "beta_e=±30%,mt=20..60kg,Ps=4..6MPa,coulomb_force=50..250N"
 
 def held_out_costs(base, plants, controller, executor) -> np.ndarray:
     """Per-plant cost of one controller on the held-out plants."""
-    judge = RobustTuningProblem(**{k: getattr(base, k) for k in base.__dataclass_fields__},
+    judge = RobustTuningProblem(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base) if f.init},
                                 sampled=plants, stat="mean", executor=executor)
     return np.array([bd.total[0] for bd in judge.per_plant([controller])])
 

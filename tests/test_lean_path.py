@@ -66,3 +66,38 @@ def test_an_unhashable_reference_is_evaluated_every_time():
     b = simulate_batch(plant, ctrl, _ListStep([0.01]), duration=0.5)
     assert a.r[-1] == 0.02 and b.r[-1] == 0.01
     assert np.allclose(b.y, 0.5 * a.y, rtol=0, atol=1e-15)
+
+
+def test_a_workspace_reuses_its_block_and_changes_no_result():
+    """With a workspace, y and u are written into one block per length, grown when a batch is
+    larger; every result equals the one computed with fresh arrays."""
+    import pytest
+
+    plant, ref = Linear3Plant(), Step(final=0.02, at=0.1)
+    ws: dict = {}
+    for kps, duration in (([4.0, 5.0], 1.0), ([3.0, 4.0, 5.0, 6.0], 1.0), ([5.0], 1.0), ([4.0, 6.0], 0.5)):
+        ctrls = [PID(kp=k, ki=1.0) for k in kps]
+        fresh = simulate_batch(plant, ctrls, ref, duration=duration)
+        reused = simulate_batch(plant, ctrls, ref, duration=duration, workspace=ws)
+        assert np.array_equal(fresh.y, reused.y) and np.array_equal(fresh.u, reused.u)
+        again = simulate_batch(plant, ctrls, ref, duration=duration, workspace=ws)
+        assert np.shares_memory(again.y, reused.y)  # the same block: the earlier result is overwritten
+        assert not np.shares_memory(fresh.y, simulate_batch(plant, ctrls, ref, duration=duration).y)
+    assert len(ws) == 2  # one block per length (1001 and 501 samples) in this thread
+    with pytest.raises(ValueError, match="workspace"):
+        simulate_batch(plant, PID(kp=5.0), ref, duration=0.1, workspace=[])
+
+
+def test_a_tuning_problem_keeps_its_workspace_out_of_copies_and_comparisons():
+    import copy as _copy
+
+    from ehservo.optimize.tuning import make_problem
+
+    problem = make_problem("pid", Linear3Plant(), duration=0.5)
+    x = problem.from_unit(np.zeros((3, problem.dim)))
+    first = problem.cost(x)
+    assert problem._workspace  # the evaluation left its block there
+    assert problem.__getstate__()["_workspace"] == {}  # what pickling (e.g. to a Dask worker) sends
+    copy = _copy.copy(problem)
+    assert copy._workspace == {} and copy == problem and problem._workspace
+    assert np.array_equal(copy.cost(x), first) and np.array_equal(problem.cost(x), first)

@@ -40,12 +40,19 @@ def test_robust_cost_is_the_statistic_of_independent_runs(stat):
     assert np.array_equal(prob.cost(X), got)  # common random numbers: deterministic in the gains
 
 
+def _init_fields(problem) -> dict:
+    """The constructor arguments of a problem (its init fields)."""
+    import dataclasses
+
+    return {f.name: getattr(problem, f.name) for f in dataclasses.fields(problem) if f.init}
+
+
 def test_sampled_plants_skip_invalid_draws_and_keep_the_type():
     plants = sampled_plants(Linear3Plant(), parse_vary("mt=normal(25kg, 20kg)", P0), 32, seed=1)
     assert 20 < len(plants) < 32 and all(p.params.mt > 0 for p in plants)
     assert all(type(p) is Linear3Plant for p in plants)
     with pytest.raises(ValueError, match="stat"):
-        RobustTuningProblem(**{**_base().__dict__, "sampled": plants, "stat": "median"})
+        RobustTuningProblem(**{**_init_fields(_base()), "sampled": plants, "stat": "median"})
 
 
 def test_tune_accepts_the_robust_problem():

@@ -125,7 +125,7 @@ class RobustTuningProblem(TuningProblem):
     @property
     def nominal_problem(self) -> TuningProblem:
         """The ordinary problem on the nominal plant."""
-        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(TuningProblem)}
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(TuningProblem) if f.init}
         return TuningProblem(**fields)
 
     def per_plant(self, controllers: Sequence[Controller | None]) -> list[CostBreakdown]:
@@ -204,7 +204,7 @@ def robust_problem(problem: TuningProblem, space: UncertaintySpace, n: int, *, s
                    stat: str = "mean", method: str = "sobol", executor: Any = None) -> RobustTuningProblem:
     """Wrap ``problem`` into its robust version over ``n`` sampled plants (module docstring)."""
     plants = sampled_plants(problem.plant, space, n, seed=seed, method=method, ts=problem.ts)
-    fields = {f.name: getattr(problem, f.name) for f in dataclasses.fields(TuningProblem)}
+    fields = {f.name: getattr(problem, f.name) for f in dataclasses.fields(TuningProblem) if f.init}
     fields["constraints"] = robust_constraints(problem, plants)
     return RobustTuningProblem(**fields, sampled=plants, stat=stat, executor=executor, uncertainty=space.spec(),
                                sample_seed=int(seed), design=method)

@@ -15,6 +15,7 @@ import json
 import math
 import os
 import platform
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -271,13 +272,30 @@ def _prepare(
     )
 
 
-def _execute(prep: _Prepared, n_log: int, log_full: bool) -> dict[str, np.ndarray]:
+#: output blocks a workspace keeps (by thread and length; see simulate_batch's ``workspace``)
+_WORKSPACE_BLOCKS = 8
+
+
+def _output_block(b: int, n: int, workspace: dict | None) -> np.ndarray:
+    """The ``(2, b, n)`` block for y and u: fresh, or the workspace's (grown when too small)."""
+    if workspace is None:
+        return np.empty((2, b, n))
+    key = ("yu", threading.get_ident(), n)
+    block = workspace.get(key)
+    if block is None or block.shape[1] < b:
+        if block is None and len(workspace) >= _WORKSPACE_BLOCKS:
+            workspace.pop(next(iter(workspace)))  # the oldest
+        block = workspace[key] = np.empty((2, b, n))
+    return block[:, :b]
+
+
+def _execute(prep: _Prepared, n_log: int, log_full: bool, workspace: dict | None = None) -> dict[str, np.ndarray]:
     b, n, nx = prep.pp.shape[0], prep.t.size, prep.x0.shape[1]
     full = (b, n) if log_full else (b, 1)
     # y and u share one allocation: glibc then reuses the freed block on the next call
-    # instead of returning two blocks to the kernel and faulting their pages in again
-    # (measured 0.2-1.2 ms of page faults per call for a batch of 30 ten-second runs)
-    yu = np.empty((2, b, n))
+    # more often than two (measured 0.2-1.2 ms of page faults per call for a batch of 30
+    # ten-second runs); a workspace avoids the fresh memory altogether
+    yu = _output_block(b, n, workspace)
     out = {
         "y": yu[0],
         "u": yu[1],
@@ -505,6 +523,7 @@ def simulate_batch(
     rng: int | np.random.Generator | None = 0,
     log: bool = False,
     u_limit: float | None = None,
+    workspace: dict | None = None,
 ) -> BatchResult:
     """Simulate B closed loops in one compiled, multi-core call.
 
@@ -547,11 +566,21 @@ def simulate_batch(
         The actuator limit the loop clamps the command to [V] (default: the
         design model's ``u0``; ``math.inf`` for none, as in the paper's
         simulation study). The controllers' own designs keep ``u0``.
+    workspace : dict, optional
+        A dict the caller owns, for a loop that simulates, evaluates and moves
+        on (tuning, robustness): ``simulate_batch`` keeps the block that holds
+        ``y`` and ``u`` in it and writes the next call of the same length
+        there, instead of faulting a fresh block of memory in every call
+        (2.4 MB per signal for 30 ten-second runs). The result's ``y`` and
+        ``u`` are then views of that block, **overwritten by the next call
+        with the same workspace**. Default: fresh arrays.
 
     Returns
     -------
     BatchResult
     """
+    if workspace is not None and not isinstance(workspace, dict):
+        raise ValueError(f"workspace: must be a dict or None (got {type(workspace).__name__})")
     if not isinstance(plants, Plant):
         plants = list(plants)
     if not isinstance(controllers, Controller):
@@ -577,7 +606,7 @@ def simulate_batch(
     prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
                     estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
                     u_limit=u_limit)
-    out = _execute(prep, len(controllers[0].signal_names), log)
+    out = _execute(prep, len(controllers[0].signal_names), log, workspace)
     return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
                     seed, load, log)
 

@@ -296,6 +296,17 @@ class TuningProblem:
     constraints: tuple[Constraint, ...] = ()
     noise_seeds: tuple[int, ...] = ()
     u_limit: float | None = None
+    #: simulate_batch's output blocks, reused from one evaluation to the next (the batches are
+    #: evaluated at once, then dropped); not compared, not pickled
+    _workspace: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_workspace"] = {}  # buffers, not state: a copy (e.g. on a Dask worker) makes its own
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -438,7 +449,7 @@ class TuningProblem:
                 batch = simulate_batch(
                     self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
                     substeps=self.substeps, estimator=estimator, daq=daq, model=self.model,
-                    rng=int(seed), log=False, u_limit=self.u_limit,
+                    rng=int(seed), log=False, u_limit=self.u_limit, workspace=self._workspace,
                 )
             except _INFEASIBLE_ERRORS:
                 if pool.checked:
@@ -640,14 +651,23 @@ class _Pool:
         self._select()
 
 
+#: rows of a batch whose tracking error is formed at a time (see _batch_terms)
+_ERROR_ROWS = 4
+
+
 def _batch_terms(batch, reference: Reference, index_fn, want_os: bool, want_tv: bool):
     """Error index, overshoot, total variation of a batch's rows, NaN where a run failed; and the failures."""
-    e, u, y = batch.e, batch.u, batch.y
-    if batch.failed.any():  # failed rows are NaN from the failure on
-        keep = ~batch.failed[:, None]
-        e, u, y = np.where(keep, e, 0.0), np.where(keep, u, 0.0), np.where(keep, y, 0.0)
+    u, y, failed = batch.u, batch.y, batch.failed
+    if failed.any():  # failed rows are NaN from the failure on
+        keep = ~failed[:, None]
+        u, y = np.where(keep, u, 0.0), np.where(keep, y, 0.0)
     zeros = np.zeros(y.shape[0])
-    i_v = np.asarray(index_fn(batch.t, e), dtype=float)
+    # the error r - y a few rows at a time (the values of batch.e): a whole batch's error is a
+    # 2.4-MB array faulted in afresh on every call of a tuning run
+    i_v = np.empty(y.shape[0])
+    for lo in range(0, y.shape[0], _ERROR_ROWS):
+        rows = slice(lo, lo + _ERROR_ROWS)
+        i_v[rows] = index_fn(batch.t, batch.r - y[rows])
     os_v = _overshoot(reference, y) if want_os else zeros
     tv_v = np.asarray(_metrics.total_variation(u), dtype=float) if want_tv else zeros
     bad = batch.failed | ~np.isfinite(i_v) | ~np.isfinite(os_v) | ~np.isfinite(tv_v)
