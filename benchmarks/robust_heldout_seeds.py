@@ -17,7 +17,8 @@ import argparse
 import dataclasses
 import json
 
-from ehservo.study.robust_case import robust_claims, run_robust_case
+from ehservo.study.claims import robust_claims
+from ehservo.study.robust_case import run_robust_case
 from ehservo.study.scenarios import load_scenarios, load_tuned
 
 

@@ -6,7 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from ehservo.study.robust_case import (held_out_design, robust_claims, robust_tables, run_robust_case)
+from ehservo.study.claims import robust_claims
+from ehservo.study.robust_case import held_out_design, run_robust_case
+from ehservo.study.tables import robust_tables
 from ehservo.study.scenarios import load_scenarios, load_tuned, parse_scenarios
 
 VARY = "beta_e=±30%,mt=20..60kg,Ps=4..6MPa,coulomb_force=50..250N"

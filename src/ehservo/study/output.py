@@ -375,7 +375,8 @@ def _robust_content(study: Study, root: Path) -> dict[str, Any]:
     """The robust-tuning cases' tables and files (``robust/<case>/``), if the study has any."""
     if not study.robust:
         return {}
-    from ehservo.study.robust_case import robust_tables, write_robust_files
+    from ehservo.study.robust_case import write_robust_files
+    from ehservo.study.tables import robust_tables
 
     return {"robust": robust_tables(study.robust), "robust_files": write_robust_files(study.robust, root)}
 

@@ -17,7 +17,8 @@ The per-plant tracking cost is the tuning cost without its penalty: the IAE summ
 over the case's scenarios (default the tuning's held-out scenarios, a 25 mm step
 and a 25 mm / 0.5 pi rad/s sine), plus max |e| over the sine and the clamp
 fraction. The claim
-of the case (:func:`robust_claims`) compares the ``stat`` (p95 or max) of the
+of the case (``ehservo.study.claims.robust_claims``; its table is
+``ehservo.study.tables.robust_tables``, both beside the others of their kind) compares the ``stat`` (p95 or max) of the
 per-plant IAE of the robust-tuned gains with that of the nominally tuned ones; it
 is computed from the run.
 """
@@ -38,7 +39,7 @@ from ehservo.model.base import Plant
 from ehservo.robust.uncertainty import UncertaintySpace
 
 __all__ = ["ROBUST_KIND", "ROBUST_KEYS", "RobustCase", "GainSetResult", "RobustOutcome", "parse_robust_case",
-           "held_out_design", "run_robust_case", "robust_claims", "robust_tables", "robust_entries", "write_robust_files",
+           "held_out_design", "run_robust_case", "robust_entries", "write_robust_files",
            "STATS"]
 
 #: the ``kind`` of a ``[[case]]`` that is a robust-tuning case
@@ -351,78 +352,6 @@ def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome
 
 
 # --------------------------------------------------------------------------- claims, tables, files
-#: below this difference of two IAE statistics [m s] they count as equal (the claims' IAE resolution)
-IAE_RESOLUTION = 1e-9
-
-
-def robust_claims(outcomes: Sequence[RobustOutcome]) -> list:
-    """One claim per compared kind: robust-tuned ``stat`` of the held-out IAE < the nominally tuned one's."""
-    from ehservo.study.claims import Claim, Comparison, Verdict, _verdict
-
-    out = []
-    for oc in outcomes:
-        c = oc.case
-        for kind in c.controllers:
-            nom, rob = oc.get(kind, "nominal"), oc.get(kind, "robust")
-            a, b = rob.stat(c.stat), nom.stat(c.stat)
-            holds = bool(b - a > IAE_RESOLUTION)
-            rel = (a / b - 1.0) * 100.0 if b and math.isfinite(b) and math.isfinite(a) else math.nan
-            others = ", ".join(f"{w} {rob.stat(w) * 1e3:.4g} vs {nom.stat(w) * 1e3:.4g}"
-                               for w in ("mean", "p95", "max") if w != c.stat)
-            trade = ("; lower on the nominal plant too, so this is no trade of nominal for worst-case "
-                     "performance" if rob.nominal_iae < nom.nominal_iae - IAE_RESOLUTION else
-                     "; paid for on the nominal plant" if holds and rob.nominal_iae > nom.nominal_iae else "")
-            text = (f"{c.id}: {c.stat} of the IAE over {len(oc.values)} held-out plants (seed {c.seed}): robust-tuned "
-                    f"{a * 1e3:.5g} mm s {'<' if holds else 'not <'} nominally tuned {b * 1e3:.5g} mm s "
-                    f"({rel:+.2f} %); {others} mm s; nominal plant {rob.nominal_iae * 1e3:.5g} vs "
-                    f"{nom.nominal_iae * 1e3:.5g} mm s{trade}")
-            values = {"stat": c.stat, "robust_iae_m_s": a, "nominal_iae_m_s": b, "relative_pct": rel,
-                      "held_out": int(len(oc.values)), "seed": c.seed}
-            name = kind.upper()
-            out.append(Claim(
-                id=f"robust_{kind}_{c.id}",
-                statement=f"On held-out plants the robust-tuned {name} has a lower {c.stat} tracking error (IAE) "
-                          f"than the nominally tuned {name}.",
-                source="ehservo (issue 12, robust tuning); not a claim of the paper",
-                method=f"{c.stat} of the per-plant IAE ({' + '.join(s.name for s in c.scenarios)}) over "
-                       f"{len(oc.values)} plants drawn ({c.design}, seed {c.seed}) from {c.vary}, the controller "
-                       f"designed on the nominal model, noise seed {c.noise_seed}; strict, {IAE_RESOLUTION:g} m s "
-                       f"resolution",
-                ours=_verdict([Comparison(text, holds, values)]), paper=Verdict("not checked", ())))
-    return out
-
-
-def robust_tables(outcomes: Sequence[RobustOutcome]) -> list:
-    """One table per robust case: per gain set the nominal-plant IAE, the held-out mean, p95, max and max |e|."""
-    from ehservo.study.tables import TableData
-
-    tables = []
-    for oc in outcomes:
-        c = oc.case
-        rows = []
-        for s in oc.sets:
-            t = s.tuning
-            budget = (f"{t.get('agents')} x {t.get('iterations')}" if t.get("agents") else "-")
-            robust = (f"{t.get('robust_stat', '?')} over {t.get('robust_samples', '?')} plants"
-                      if s.variant == "robust" else "nominal plant")
-            rows.append((s.kind.upper(), f"{s.variant}-tuned", f"{budget}, {robust}",
-                         f"{s.nominal_iae * 1e3:.4f}", f"{s.stat('mean') * 1e3:.4f}", f"{s.stat('p95') * 1e3:.4f}",
-                         f"{s.stat('max') * 1e3:.4f}", f"{np.max(s.max_e) * 1e3:.3f}",
-                         f"{100 * np.max(s.clamp):.2f}", str(int(np.sum(s.failed)))))
-        durations = ", ".join(f"{s.name} {s.duration:g} s" for s in c.scenarios)
-        tables.append(TableData(
-            f"robust-{c.id}", c.title,
-            ("Controller", "Gains", "Tuned (GWO budget, cost)", "Nominal plant IAE [mm s]", "Held-out mean [mm s]",
-             "Held-out p95 [mm s]", "Held-out max [mm s]", "Held-out max |e|, sine [mm]", "Max clamp [%]", "Failed"),
-            tuple(rows),
-            f"{len(oc.values)} held-out plants ({c.design} design, seed {c.seed}; the robust tuning sample used "
-            f"seed {', '.join(f'{k} {v}' for k, v in oc.tuning_seeds.items())}) drawn from {c.vary} around the "
-            f"nominal {c.plant.name}; IAE summed over {durations}, noise seed {c.noise_seed}; every controller "
-            f"designed on the nominal model. Per-plant numbers: robust/{c.id}/held_out.csv. "
-            f"Simulated in {oc.elapsed_s:.2f} s."))
-    return tables
-
-
 def robust_entries(outcomes: Sequence[RobustOutcome]) -> dict[str, Any]:
     """The robust-tuned gains the cases used, as tuned.toml entries (``KIND_robust``), for the report's tuned.toml."""
     from ehservo.study.tuned import TunedEntry

@@ -6,13 +6,15 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
+import numpy as np
+
 from ehservo.analysis.metrics import sine_fit_start
 from ehservo.analysis.vocabulary import METRICS
 from ehservo.study.claims import Claim
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
 
 __all__ = ["TableData", "paper_tables", "effort_table", "regime_table", "metrics_table", "gains_table", "claims_table",
-           "report_notes"]
+           "report_notes", "robust_tables"]
 
 
 @dataclass(frozen=True)
@@ -192,3 +194,32 @@ def report_notes(study: Study) -> list[str]:
                          f"at least {bound:.4g} s (t0 + {bound:.4g} s = {case.reference.at + bound:.4g} s)."
                          + paper)
     return notes
+
+
+def robust_tables(outcomes: Sequence[Any]) -> list:
+    """One table per robust case: per gain set the nominal-plant IAE, the held-out mean, p95, max and max |e|."""
+    tables = []
+    for oc in outcomes:
+        c = oc.case
+        rows = []
+        for s in oc.sets:
+            t = s.tuning
+            budget = (f"{t.get('agents')} x {t.get('iterations')}" if t.get("agents") else "-")
+            robust = (f"{t.get('robust_stat', '?')} over {t.get('robust_samples', '?')} plants"
+                      if s.variant == "robust" else "nominal plant")
+            rows.append((s.kind.upper(), f"{s.variant}-tuned", f"{budget}, {robust}",
+                         f"{s.nominal_iae * 1e3:.4f}", f"{s.stat('mean') * 1e3:.4f}", f"{s.stat('p95') * 1e3:.4f}",
+                         f"{s.stat('max') * 1e3:.4f}", f"{np.max(s.max_e) * 1e3:.3f}",
+                         f"{100 * np.max(s.clamp):.2f}", str(int(np.sum(s.failed)))))
+        durations = ", ".join(f"{s.name} {s.duration:g} s" for s in c.scenarios)
+        tables.append(TableData(
+            f"robust-{c.id}", c.title,
+            ("Controller", "Gains", "Tuned (GWO budget, cost)", "Nominal plant IAE [mm s]", "Held-out mean [mm s]",
+             "Held-out p95 [mm s]", "Held-out max [mm s]", "Held-out max |e|, sine [mm]", "Max clamp [%]", "Failed"),
+            tuple(rows),
+            f"{len(oc.values)} held-out plants ({c.design} design, seed {c.seed}; the robust tuning sample used "
+            f"seed {', '.join(f'{k} {v}' for k, v in oc.tuning_seeds.items())}) drawn from {c.vary} around the "
+            f"nominal {c.plant.name}; IAE summed over {durations}, noise seed {c.noise_seed}; every controller "
+            f"designed on the nominal model. Per-plant numbers: robust/{c.id}/held_out.csv. "
+            f"Simulated in {oc.elapsed_s:.2f} s."))
+    return tables
