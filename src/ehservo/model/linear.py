@@ -196,10 +196,11 @@ def _zoh(plant: LinearPlant, ts: float) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(ad), np.ascontiguousarray(bd[:, 0])
 
 
-@njit(cache=True, inline="always")
-def lti_fixed(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray, n: int) -> None:
-    """``x = Ad x + Bd u`` in place for ``n`` states (layout of ``LinearPlant.pack``); with ``n`` a
-    compile-time constant, as in the loop's linear3/linear5 steps, the loops unroll."""
+@njit(cache=True)
+def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
+    """Advance ``x`` in place by ``x = Ad x + Bd u``, the state size read from ``pp[0]``
+    (layout of ``LinearPlant.pack``; the loop's steps below are these rows written out)."""
+    n = int(pp[0])
     for i in range(n):
         acc = pp[1 + n * n + i] * u
         row = 1 + i * n
@@ -208,12 +209,6 @@ def lti_fixed(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray, n: int) 
         tmp[i] = acc
     for i in range(n):
         x[i] = tmp[i]
-
-
-@njit(cache=True)
-def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
-    """Advance ``x`` in place by ``x = Ad x + Bd u``, the state size read from ``pp[0]``."""
-    lti_fixed(pp, x, u, tmp, int(pp[0]))
 
 
 # The plant kernels of the loop (docs/architecture.md, "Component contract"). The state is a
@@ -238,7 +233,7 @@ def linear5_state(x0):
 def linear3_step(pp, x, u, d, ts, nsub):
     """One period of ``Linear3Plant``: the state tuple ``Ad x + Bd u``.
 
-    Written out (the rows of ``lti_fixed`` with ``n = 3``, the same operations in the same
+    Written out (the rows of ``lti_step`` with ``n = 3``, the same operations in the same
     order, so bitwise equal to ``lti_step``): a tuple stays in registers.
     """
     x0, x1, x2 = x
@@ -251,7 +246,7 @@ def linear3_step(pp, x, u, d, ts, nsub):
 def linear5_step(pp, x, u, d, ts, nsub):
     """One period of ``Linear5Plant``: the state tuple ``Ad x + Bd u``.
 
-    Written out (the rows of ``lti_fixed`` with ``n = 5``, the same operations in the same
+    Written out (the rows of ``lti_step`` with ``n = 5``, the same operations in the same
     order, so bitwise equal to ``lti_step``): a tuple stays in registers.
     """
     x0, x1, x2, x3, x4 = x
