@@ -61,6 +61,7 @@ __all__ = [
     "sine_fit_start",
     "tracking_metrics",
     "effort_metrics",
+    "by_rows",
     "iae",
     "ise",
     "itae",
@@ -297,11 +298,12 @@ def _batch(x: ArrayLike, name: str, *, min_len: int = 1) -> NDArray[np.float64]:
 _ROWS = 4
 
 
-def _by_rows(fn, ee: NDArray) -> NDArray:
+def by_rows(fn, ee: NDArray) -> NDArray:
     """``fn(ee)`` for a row-wise reduction ``fn`` over the last axis, a block of rows at a time.
 
     The values are those of ``fn(ee)``: numpy reduces every row on its own, in the same order
-    (tests/test_metrics.py checks it bit for bit).
+    (tests/test_metrics.py checks it bit for bit). Also used by the tuning cost, which forms
+    each block's tracking error inside ``fn``.
     """
     if ee.ndim < 2 or ee.shape[0] <= _ROWS:
         return fn(ee)
@@ -675,7 +677,7 @@ def iae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """
     tt, ee = _batch_time(t, e, "e")
     with np.errstate(invalid="ignore", over="ignore"):
-        return _scalar_out(_by_rows(lambda b: trapezoid(np.abs(b), tt, axis=-1), ee))
+        return _scalar_out(by_rows(lambda b: trapezoid(np.abs(b), tt, axis=-1), ee))
 
 
 def ise(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
@@ -692,7 +694,7 @@ def ise(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     """
     tt, ee = _batch_time(t, e, "e")
     with np.errstate(invalid="ignore", over="ignore"):
-        return _scalar_out(_by_rows(lambda b: trapezoid(np.square(b), tt, axis=-1), ee))
+        return _scalar_out(by_rows(lambda b: trapezoid(np.square(b), tt, axis=-1), ee))
 
 
 def itae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
@@ -711,7 +713,7 @@ def itae(t: ArrayLike, e: ArrayLike) -> FloatOrArray:
     tt, ee = _batch_time(t, e, "e")
     with np.errstate(invalid="ignore", over="ignore"):
         w = tt - tt[0]
-        return _scalar_out(_by_rows(lambda b: trapezoid(w * np.abs(b), tt, axis=-1), ee))
+        return _scalar_out(by_rows(lambda b: trapezoid(w * np.abs(b), tt, axis=-1), ee))
 
 
 def rmse(e: ArrayLike) -> FloatOrArray:
@@ -805,7 +807,7 @@ def total_variation(u: ArrayLike) -> FloatOrArray:
     """
     uu = _batch(u, "u")
     with np.errstate(invalid="ignore", over="ignore"):
-        tv = _by_rows(lambda b: np.sum(np.abs(np.diff(b, axis=-1)), axis=-1), uu)
+        tv = by_rows(lambda b: np.sum(np.abs(np.diff(b, axis=-1)), axis=-1), uu)
     # subnormal sums (a control decaying below 1e-308 V) are rounding residue: 0
     return _scalar_out(np.where(np.abs(tv) < np.finfo(np.float64).tiny, 0.0, tv))
 

@@ -651,10 +651,6 @@ class _Pool:
         self._select()
 
 
-#: rows of a batch whose tracking error is formed at a time (see _batch_terms)
-_ERROR_ROWS = 4
-
-
 def _batch_terms(batch, reference: Reference, index_fn, want_os: bool, want_tv: bool):
     """Error index, overshoot, total variation of a batch's rows, NaN where a run failed; and the failures."""
     u, y, failed = batch.u, batch.y, batch.failed
@@ -664,10 +660,7 @@ def _batch_terms(batch, reference: Reference, index_fn, want_os: bool, want_tv: 
     zeros = np.zeros(y.shape[0])
     # the error r - y a few rows at a time (the values of batch.e): a whole batch's error is a
     # 2.4-MB array faulted in afresh on every call of a tuning run
-    i_v = np.empty(y.shape[0])
-    for lo in range(0, y.shape[0], _ERROR_ROWS):
-        rows = slice(lo, lo + _ERROR_ROWS)
-        i_v[rows] = index_fn(batch.t, batch.r - y[rows])
+    i_v = np.asarray(_metrics.by_rows(lambda rows: index_fn(batch.t, batch.r - rows), y), dtype=float)
     os_v = _overshoot(reference, y) if want_os else zeros
     tv_v = np.asarray(_metrics.total_variation(u), dtype=float) if want_tv else zeros
     bad = batch.failed | ~np.isfinite(i_v) | ~np.isfinite(os_v) | ~np.isfinite(tv_v)
