@@ -319,18 +319,20 @@ class BenchPlant(Plant):
     def step(self, x: np.ndarray, u: float, ts: float, *, load: float = 0.0,
              substeps: int | None = None) -> np.ndarray:
         """A copy of ``x`` advanced over one period ``ts`` with ``u`` held (the loop's step)."""
-        x = np.array(x, dtype=np.float64)
-        if x.shape != (6,):
-            raise ValueError(f"x: the bench state has 6 entries ({', '.join(self.state_names)}), got shape {x.shape}")
         nsub = self.default_substeps if substeps is None else int(substeps)
-        x[:] = bench_step(self.pack(self.params, ts), tuple(float(v) for v in x), float(u), float(load),
-                          float(ts), nsub)
-        return x
+        return np.array(bench_step(self.pack(self.params, ts), self._state(x), float(u), float(load),
+                                   float(ts), nsub))
 
     def acceleration(self, x: np.ndarray, load: float = 0.0) -> float:
         """Piston acceleration [m/s^2] from the force balance (with the stops)."""
-        state = tuple(float(v) for v in np.asarray(x, dtype=np.float64))
-        return float(bench_mech(self.pack(self.params, 0.0), state, float(load))[2])
+        return float(bench_mech(self.pack(self.params, 0.0), self._state(x), float(load))[2])
+
+    def _state(self, x: np.ndarray) -> tuple[float, ...]:
+        """``x`` as the compiled kernels' state tuple (6 floats)."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (6,):
+            raise ValueError(f"x: the bench state has 6 entries ({', '.join(self.state_names)}), got shape {x.shape}")
+        return tuple(float(v) for v in x)
 
     def replace(self, **bench_changes: Any) -> "BenchPlant":
         """A copy with some ``BenchParameters`` fields changed."""
