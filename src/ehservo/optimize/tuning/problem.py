@@ -305,9 +305,6 @@ class TuningProblem:
         state["_workspace"] = {}  # buffers, not state: a copy (e.g. on a Dask worker) makes its own
         return state
 
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ValueError(
