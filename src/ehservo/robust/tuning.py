@@ -41,7 +41,7 @@ from ehservo.robust.design import sample_design
 from ehservo.robust.executor import set_numba_threads
 from ehservo.robust.uncertainty import UncertaintySpace
 
-__all__ = ["STATISTICS", "RobustTuningProblem", "robust_constraints", "robust_problem", "sampled_plants", "statistic"]
+__all__ = ["STATISTICS", "RobustTuningProblem", "robust_constraints", "robust_problem", "sampled_plants", "statistic", "valid_plants"]
 
 #: selectable statistics over the sampled plants
 STATISTICS: tuple[str, ...] = ("mean", "p95", "max")
@@ -62,17 +62,23 @@ def sampled_plants(base: Plant, space: UncertaintySpace, n: int, *, seed: int,
                    method: str = "sobol", ts: float = 1e-3) -> tuple[Plant, ...]:
     """The valid plants among ``n`` design samples of ``space`` around ``base``."""
     design = sample_design(space, n, seed=seed, method=method)
-    plants = []
-    for row in design.values:
+    plants = tuple(plant for _, plant in valid_plants(base, space, design.values, ts=ts))
+    if not plants:
+        raise ValueError(f"uncertainty: none of the {n} sampled plants has valid parameters")
+    return plants
+
+
+def valid_plants(base: Plant, space: UncertaintySpace, rows, *, ts: float = 1e-3) -> list[tuple[int, Plant]]:
+    """``(row index, plant)`` for each design row whose plant has valid parameters (packs at ``ts``)."""
+    out = []
+    for i, row in enumerate(rows):
         try:
             plant = space.apply(base, row)
             plant.pack(base.params, ts)
         except (ValueError, ArithmeticError):
             continue
-        plants.append(plant)
-    if not plants:
-        raise ValueError(f"uncertainty: none of the {n} sampled plants has valid parameters")
-    return tuple(plants)
+        out.append((i, plant))
+    return out
 
 
 def _nominal_on(problem: TuningProblem, plant: Plant) -> TuningProblem:

@@ -288,6 +288,7 @@ def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome
     from ehservo.analysis.select import reference_kind
     from ehservo.control import make_controller
     from ehservo.optimize.tuning.constraints import clamp_fraction
+    from ehservo.robust.tuning import valid_plants
     from ehservo.sim.simulation import default_daq, default_estimator, simulate_batch
 
     start = time.perf_counter()
@@ -303,15 +304,9 @@ def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome
         entries += [("nominal", nominal), ("robust", robust)]
     design = held_out_design(case)
     nominal_plant = case.plant
-    plants, index = [], []
-    for i, row in enumerate(design.values):
-        try:
-            p = case.space.apply(nominal_plant, row)
-            p.pack(nominal_plant.params, case.ts)
-        except (ValueError, ArithmeticError):
-            continue
-        plants.append(p)
-        index.append(i)
+    valid = valid_plants(nominal_plant, case.space, design.values, ts=case.ts)
+    index = [i for i, _ in valid]
+    plants = [p for _, p in valid]
     if len(plants) < 2:
         raise ValueError(f"case {case.id}: only {len(plants)} of the {case.held_out} held-out plants are valid")
     members = [nominal_plant, *plants]
