@@ -14,8 +14,9 @@ One controller period ``ts`` of the loop (all batch members alike)::
 (plant family, controller) pair into ``_kernels.py``, with the pair's own
 compiled functions in place of the placeholders ``plant_state``, ``plant_step``,
 ``plant_mech`` and ``controller_step`` (``inline="always"``, so the compiler sees
-one flat loop; the plant state is a tuple, kept in registers). A run thus neither executes nor compiles the other components' code; an
-entry point compiles on its first call and is cached on disk
+one flat loop; the plant state is a tuple, kept in registers). A run thus neither
+executes nor compiles the other components' code; an entry point compiles on its
+first call and is cached on disk
 (``docs/architecture.md``). The state source stays a run-time choice, through
 the generated ``_dispatch.py`` chains.
 
