@@ -135,7 +135,7 @@ def _other(output, study, root: Path) -> None:
 def _timeline(scenarios: str | None, out: Path, jobs: int) -> None:
     """One report with ``jobs`` figure workers, timed step by step (the steps overlap the workers)."""
     from ehservo.study import output
-    from ehservo.study.figures import figure_workers
+    from ehservo.study.workers import report_workers
     from ehservo.study.report import reproduce
     from ehservo.study.scenarios import load_scenarios
 
@@ -162,7 +162,7 @@ def _timeline(scenarios: str | None, out: Path, jobs: int) -> None:
     output._Figures._run_here = staticmethod(timed("  of which drawing here", originals[2].__func__))
     try:
         start = time.perf_counter()
-        with figure_workers(jobs) as pool:
+        with report_workers(jobs) as pool:
             marks["workers started"] = time.perf_counter() - start
             reproduce(study_set, out, pool=pool, progress=progress)
         total = time.perf_counter() - start
@@ -180,7 +180,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--scenarios", help="scenario file (default: the paper's study)")
     opts = parser.parse_args()
-    from ehservo.study.figures import default_jobs
+    from ehservo.study.workers import default_jobs
 
     extra = ["--scenarios", opts.scenarios] if opts.scenarios else []
     print(f"{sys.executable} -m ehservo.cli reproduce --quiet --out DIR{' ' + ' '.join(extra) if extra else ''}; "

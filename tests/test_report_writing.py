@@ -2,8 +2,8 @@
 
 * ``csv_text`` (``ehservo.sim.timeseries``) must give byte for byte what
   ``np.savetxt(fmt="%.12g", delimiter=",", comments="")`` writes, for any array;
-* ``ehservo reproduce`` writes the same files with figure workers (``--jobs``) as
-  without, and twice the same;
+* ``ehservo reproduce`` writes the same files with report workers (``--jobs``,
+  figures and CSVs) as without, and twice the same;
 * a failing or dying worker, or a failure in the main process while workers draw,
   ends the command with one line and exit 2, leaves no folder and no process.
 """
@@ -23,7 +23,7 @@ from hypothesis.extra import numpy as hnp
 
 from ehservo.cli import main
 from ehservo.sim.timeseries import csv_text, read_timeseries_csv
-from ehservo.study.figures import FigureWorkers, figure_workers
+from ehservo.study.workers import ReportWorkers, report_workers
 
 #: values %.12g treats specially: signed zeros and infinities, NaN, subnormals, the range ends,
 #: integers (exact and beyond 2**53), the %g switch points (1e-5 / 1e-4, 1e11 / 1e12) and ties
@@ -144,6 +144,52 @@ def test_workers_write_the_same_files(tmp_path, capsys):
     assert multiprocessing.active_children() == []
 
 
+def test_the_workers_alone_write_the_same_files(tmp_path, capsys, monkeypatch):
+    """Every CSV and figure written by a worker (this process takes no task back), as without workers."""
+    import ehservo.study.output as rep
+
+    scen = _scenarios(tmp_path)
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(tmp_path / "serial"),
+                            "--quiet", "--jobs", "0")
+    assert code == 0, err
+    handed = []
+    submit = ReportWorkers.submit
+
+    def counted(self, key, fn, args, **kw):
+        handed.append(key)
+        return submit(self, key, fn, args, **kw)
+
+    monkeypatch.setattr(ReportWorkers, "take", lambda self: None)
+    monkeypatch.setattr(ReportWorkers, "submit", counted)
+    monkeypatch.setattr(rep, "write_timeseries_csv", None)  # this process must not write a CSV
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(tmp_path / "workers"),
+                            "--quiet", "--jobs", "1")
+    assert code == 0, err
+    serial, workers = _files(tmp_path / "serial"), _files(tmp_path / "workers")
+    csvs = sorted(k for k in serial if k.endswith("timeseries.csv"))
+    assert csvs and sorted(k for k in handed if k.endswith(".csv")) == csvs
+    assert workers.keys() == serial.keys()
+    for rel, data in serial.items():
+        assert workers[rel] == data, f"{rel} differs"
+    assert multiprocessing.active_children() == []
+
+
+def test_a_worker_failing_to_write_a_csv_fails_the_command_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import ehservo.study.output as rep
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    import failing_figures
+
+    scen = _scenarios(tmp_path)
+    monkeypatch.setattr(rep, "write_csv", failing_figures.disk_full)
+    monkeypatch.setattr(ReportWorkers, "take", lambda self: None)
+    code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(tmp_path / "rep"),
+                            "--quiet", "--jobs", "1")
+    assert code == 2 and err.startswith("error: runs/") and "disk full" in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.toml"]
+    assert multiprocessing.active_children() == []
+
+
 @pytest.mark.parametrize("jobs", ["1", "2"])
 @pytest.mark.parametrize("drawer, message", [("disk_full", "disk full (simulated)"),
                                              ("worker_dies", "worker process stopped unexpectedly")])
@@ -157,7 +203,7 @@ def test_a_failing_worker_fails_the_command_and_leaves_nothing(tmp_path, capsys,
     scen = _scenarios(tmp_path)
     monkeypatch.setattr(rep, "draw_case", getattr(failing_figures, drawer))
     # this process takes no task from the workers' queue: the workers draw (and fail) every figure
-    monkeypatch.setattr(FigureWorkers, "take", lambda self: None)
+    monkeypatch.setattr(ReportWorkers, "take", lambda self: None)
     out = tmp_path / "rep"
     code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
                             "--jobs", jobs)
@@ -169,11 +215,11 @@ def test_a_failing_worker_fails_the_command_and_leaves_nothing(tmp_path, capsys,
 def test_a_failure_here_while_workers_draw_leaves_nothing(tmp_path, capsys, monkeypatch):
     import ehservo.study.output as rep
 
-    def full(result, path):
-        raise OSError(28, "No space left on device", str(path))
+    def full(study, root, extra):  # the CSVs go to the workers; the inputs are written here
+        raise OSError(28, "No space left on device", str(root / "scenarios.toml"))
 
     scen = _scenarios(tmp_path)
-    monkeypatch.setattr(rep, "write_timeseries_csv", full)
+    monkeypatch.setattr(rep, "_write_inputs", full)
     out = tmp_path / "rep"
     code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(out), "--quiet",
                             "--jobs", "1")
@@ -188,11 +234,11 @@ def test_figure_workers_are_stopped_when_the_block_fails(monkeypatch):
     import failing_figures
 
     with pytest.raises(KeyError):
-        with figure_workers(1) as pool:
+        with report_workers(1) as pool:
             pool.submit("sleeps", failing_figures.sleeps, ())
             raise KeyError("stop")
     assert multiprocessing.active_children() == []
-    with figure_workers(0) as pool:
+    with report_workers(0) as pool:
         assert pool is None
 
 

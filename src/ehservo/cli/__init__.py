@@ -10,6 +10,7 @@ after their options are parsed and checked.
 from __future__ import annotations
 
 import _thread
+import gc
 import os
 import signal
 import sys
@@ -87,6 +88,9 @@ def main(argv: list[str] | None = None) -> None:
         if ours:
             signal.signal(signal.SIGINT, previous)
             sys.unraisablehook = hook
+        if argv is None:  # the console command: the process ends now; its last garbage
+            # collections would walk every object still alive (0.3 s after a reproduce)
+            gc.freeze()
 
 
 def _main(argv: list[str] | None) -> None:

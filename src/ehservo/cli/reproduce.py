@@ -31,7 +31,7 @@ _LINE_EVERY_S = 10.0
 @click.option("--cases", help="Only these case ids, e.g. 'fig8a,fig8b'.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--jobs", type=click.IntRange(min=0), default=None,
-              help="Worker processes drawing the figures while the study runs (0: none) "
+              help="Worker processes drawing the figures and writing the CSVs while the study runs (0: none) "
                    "[default: one per CPU beyond the first, at most 2].")
 def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...], retune: bool,
               cases: Optional[str], quiet: bool, jobs: Optional[int]) -> None:
@@ -45,11 +45,11 @@ def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...]
         if not wanted:
             raise UserError(f"--cases: no case ids in {cases!r}; e.g. 'fig8a,fig8b'")
 
-    from ehservo.study.figures import default_jobs, figure_workers
+    from ehservo.study import workers as _workers
 
     started = time.perf_counter()
     # the workers start now, loading matplotlib while this process loads the simulation
-    with figure_workers(default_jobs() if jobs is None else jobs) as pool:
+    with _workers.report_workers(_workers.default_jobs() if jobs is None else jobs) as pool:
         _reproduce(scenarios, out, tuned_files, retune, cases, wanted, quiet, pool, started)
 
 

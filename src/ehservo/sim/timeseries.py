@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["column_units", "csv_text", "header", "write_timeseries_csv", "read_timeseries_csv", "split_header"]
+__all__ = ["column_units", "csv_text", "header", "timeseries_table", "write_timeseries_csv", "write_table_csv", "read_timeseries_csv", "split_header"]
 
 #: columns every run has, and the shared optional ones
 _COMMON = {"t": "s", "r": "m", "y": "m", "u": "V", "e": "m", "clamped": "1", "y_meas": "m",
@@ -86,16 +86,25 @@ def csv_text(data: np.ndarray, header_line: str = "", *, fmt: str = "%.12g", del
     return "".join(parts)
 
 
+def timeseries_table(result: Any) -> tuple[np.ndarray, str]:
+    """``result``'s columns as one ``(N, columns)`` array, and the CSV header line (``name [unit]``)."""
+    return np.column_stack(list(result.columns.values())), ",".join(header(result))
+
+
 def write_timeseries_csv(result: Any, path: str | Path) -> Path:
     """Write ``result``'s columns as CSV with a ``name [unit]`` header (``%.12g``).
 
     The text is what ``np.savetxt(path, data, fmt="%.12g", delimiter=",",
     header=..., comments="")`` writes (:func:`csv_text`), written at once.
     """
+    return write_table_csv(*timeseries_table(result), path)
+
+
+def write_table_csv(data: np.ndarray, header_line: str, path: str | Path) -> Path:
+    """Write ``csv_text(data, header_line)`` to ``path`` (what :func:`write_timeseries_csv` writes)."""
     path = Path(path)
-    data = np.column_stack(list(result.columns.values()))
     with path.open("w", encoding="utf-8") as fh:  # line ends as np.savetxt's text mode
-        fh.write(csv_text(data, ",".join(header(result))))
+        fh.write(csv_text(data, header_line))
     return path
 
 

@@ -5,17 +5,16 @@ take what the figure shows out of the study (plain numbers, strings and arrays:
 :class:`FigureCase`, :class:`FigureRun`, picklable), and :func:`draw_case` /
 :func:`draw_overview` draw it. The drawing needs only numpy and matplotlib, so
 ``ehservo reproduce`` runs it in worker processes that never load the
-simulation (:mod:`ehservo.study.output`); :func:`plot_case` and
+simulation (:mod:`ehservo.study.workers`); :func:`plot_case` and
 :func:`plot_overview` do both steps in this process.
 """
 
 from __future__ import annotations
 
 import math
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
@@ -26,8 +25,7 @@ if TYPE_CHECKING:  # only for the annotations: the drawing functions need neithe
     from ehservo.study.scenarios import Case
 
 __all__ = ["FigureCase", "FigureRun", "case_figure", "overview_figure", "draw_case", "draw_overview",
-           "plot_case", "plot_overview", "FigureWorkers", "WorkerDied", "figure_workers", "default_jobs",
-           "run_task"]
+           "plot_case", "plot_overview", "warm_up"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +83,10 @@ def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = 1200) -> tuple[np.nda
 def _line(ax, t, y, *args, **kwargs):
     ax.plot(*_envelope(t, y), *args, **kwargs)
 
+
+#: PNG encoding of the report's figures: zlib level 3 instead of 6 writes them in about
+#: 8 % less time for 10 % more bytes
+_PNG = {"compress_level": 3}
 
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
 
@@ -226,7 +228,7 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
     nrows = 2 + (len(internal) + 1) // 2
     fig, axes = _canvas(reuse, ("case", nrows), (11, 2.6 * nrows + 0.6), nrows, 2,
                         dict(left=0.085, right=0.985, top=1 - 0.75 / (2.6 * nrows + 0.6), bottom=0.06,
-                             hspace=0.5, wspace=0.25))
+                             hspace=0.4, wspace=0.25))
     t = runs[0].t
     zoom = _zoom_window(case, runs)
     for ax, sel in ((axes[0, 0], slice(None)), (axes[0, 1], zoom)):
@@ -263,12 +265,18 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
         ax.set_ylabel(name)
     for ax in slots[len(internal):]:
         ax.set_visible(False)
-    for ax in axes.flat:
+    # the time panels of a column share their time axis: only the lowest one labels it (the
+    # tick labels are most of a figure's drawing time); the zoom has its own
+    lowest = [max(r for r in range(nrows) if axes[r, c].get_visible()) for c in range(2)]
+    for (r, c), ax in np.ndenumerate(axes):
         ax.grid(True, alpha=0.3)
-        ax.set_xlabel("time [s]", fontsize=8)
+        labelled = r == lowest[c] or (r, c) == (0, 1)
+        ax.tick_params(axis="x", labelbottom=labelled)
+        if labelled:
+            ax.set_xlabel("time [s]", fontsize=8)
     fig.suptitle(case.heading, fontsize=10, y=0.995)
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, pil_kwargs=_PNG)
     return path
 
 
@@ -280,14 +288,19 @@ def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path
     nrows = (n + ncols - 1) // ncols
     fig, axes = _canvas(reuse, ("overview", nrows, ncols), (5.5 * ncols, 2.8 * nrows + 0.5), nrows, ncols,
                         dict(left=0.08, right=0.98, top=1 - 0.7 / (2.8 * nrows + 0.5), bottom=0.07,
-                             hspace=0.55, wspace=0.2))
-    for ax, (case, runs) in zip(axes.flat, panels):
+                             hspace=0.4, wspace=0.2))
+    spans = [(runs[0].t[0], runs[0].t[-1]) for _, runs in panels]
+    for k, (ax, (case, runs)) in enumerate(zip(axes.flat, panels)):
         t = runs[0].t
         _line(ax, t, runs[0].r * 1e3, "k--", lw=1.0, label="reference")
         for i, run in enumerate(runs):
             _line(ax, t, run.y * 1e3, color=_COLORS[i % len(_COLORS)], lw=1.0, label=run.label.upper())
         _title(ax, case.panel)
-        ax.set_xlabel("time [s]", fontsize=8)
+        # the panel below shows the same time span: it labels the time axis for both
+        labelled = k + ncols >= n or spans[k + ncols] != spans[k]
+        ax.tick_params(axis="x", labelbottom=labelled)
+        if labelled:
+            ax.set_xlabel("time [s]", fontsize=8)
         ax.set_ylabel("position [mm]", fontsize=8)
         ax.grid(True, alpha=0.3)
     axes.flat[0].legend(loc="best", fontsize=7)
@@ -295,7 +308,7 @@ def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path
         ax.set_visible(False)
     fig.suptitle(title, fontsize=10, y=0.995)
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, pil_kwargs=_PNG)
     return path
 
 
@@ -309,182 +322,11 @@ def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: 
     return draw_overview(overview_figure(cases, study), path, title, dpi=dpi)
 
 
-# --------------------------------------------------------------------------- worker processes
-def _worker_start() -> None:
-    """Start of a figure worker: leave Ctrl-C to the parent, load matplotlib and its fonts."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (figure_workers)
+def warm_up() -> None:
+    """Load matplotlib and its fonts (a worker process does it before its first figure)."""
     fig = _figure(figsize=(1, 1))
     ax = fig.subplots()
     ax.plot([0.0, 1.0], [0.0, 1.0], label="a")
     ax.set_title("a", fontsize=9)
     ax.legend(fontsize=8)
     fig.canvas.draw()  # the first draw loads the font files
-
-
-def _describe(exc: BaseException) -> str:
-    """One line naming an exception: ``ValueError: message``."""
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-def run_task(task: bytes, reuse: dict | None = None) -> None:
-    """Draw one figure task (``pickle.dumps((function, arguments))``, see :class:`FigureWorkers`)."""
-    import pickle
-
-    fn, args = pickle.loads(task)
-    fn(*args, reuse=reuse)
-
-
-def _serve(todo, done) -> None:
-    """A figure worker: draw the tasks of ``todo`` until ``None``, report each on ``done``.
-
-    The figures of one layout are drawn on one reused canvas (``reuse``, owned
-    by this loop). A failing task is reported as ``(key, "Type: message")`` and
-    the loop goes on; the loop ends by itself if the parent process is gone.
-    """
-    import multiprocessing
-    import queue
-
-    _worker_start()
-    parent = multiprocessing.parent_process()
-    reuse: dict = {}
-    while True:
-        try:
-            item = todo.get(timeout=1.0)
-        except queue.Empty:
-            if parent is not None and not parent.is_alive():
-                return
-            continue
-        if item is None:
-            return
-        key, task = item
-        try:
-            run_task(task, reuse)
-        except Exception as exc:
-            done.put((key, _describe(exc)))
-        else:
-            done.put((key, None))
-
-
-class WorkerDied(RuntimeError):
-    """A figure worker process ended while figures were being drawn."""
-
-
-class FigureWorkers:
-    """Worker processes that draw figures from one shared queue (made by :func:`figure_workers`).
-
-    ``submit(key, function, arguments)`` queues ``function(*arguments, reuse=...)``;
-    :meth:`take` hands a task no worker has taken yet to the caller (to draw it
-    itself, :func:`run_task`); :meth:`results` yields ``(key, error)`` as the
-    workers finish, ``error`` being ``None`` or one line.
-    """
-
-    def __init__(self, jobs: int) -> None:
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")  # new interpreters: no numba threads, no simulation
-        self._todo = ctx.Queue()
-        self._done = ctx.Queue()
-        self._procs = [ctx.Process(target=_serve, args=(self._todo, self._done), daemon=True,
-                                   name=f"ehservo-figures-{i + 1}") for i in range(jobs)]
-        for proc in self._procs:
-            proc.start()
-
-    def submit(self, key: str, fn, args: tuple) -> None:
-        """Queue ``fn(*args, reuse=...)`` under ``key`` (pickled here: an unpicklable task fails here)."""
-        import pickle
-
-        self._todo.put((key, pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)))
-
-    def take(self) -> tuple[str, bytes] | None:
-        """A queued task no worker has taken (``(key, task)``), or ``None``."""
-        import queue
-
-        try:
-            item = self._todo.get(timeout=0.05)
-        except queue.Empty:
-            return None
-        if item is None:  # pragma: no cover - the sentinels are only queued by close()
-            self._todo.put(None)
-            return None
-        return item
-
-    def results(self, keys) -> Iterator[tuple[str, str | None]]:
-        """``(key, error)`` of each of ``keys`` as it is done; :class:`WorkerDied` if a worker ended."""
-        import queue
-
-        pending = set(keys)
-        while pending:
-            try:
-                key, error = self._done.get(timeout=0.2)
-            except queue.Empty:
-                dead = [p for p in self._procs if not p.is_alive()]
-                if dead:
-                    raise WorkerDied(f"a figure worker process stopped unexpectedly (exit status "
-                                     f"{dead[0].exitcode}; killed, or out of memory?)") from None
-                continue
-            pending.discard(key)
-            yield key, error
-
-    def close(self) -> None:
-        """Let the workers finish their queue and end; wait for them."""
-        for _ in self._procs:
-            self._todo.put(None)
-        for proc in self._procs:
-            proc.join()
-        self._release()
-
-    def terminate(self) -> None:
-        """Stop the workers now (their tasks are dropped) and wait for them."""
-        for proc in self._procs:
-            proc.terminate()
-        for proc in self._procs:
-            proc.join()
-        self._todo.cancel_join_thread()  # queued tasks nobody will read
-        self._release()
-
-    def _release(self) -> None:
-        for q in (self._todo, self._done):
-            q.close()
-        self._done.cancel_join_thread()
-
-
-def default_jobs() -> int:
-    """Figure worker processes to use: one per CPU beyond the first, at most two.
-
-    The drawing process itself draws too when it has nothing else to do
-    (:mod:`ehservo.study.output`), so one CPU means no worker at all.
-    """
-    import os
-
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        cpus = os.cpu_count() or 1
-    return max(0, min(2, cpus - 1))
-
-
-@contextmanager
-def figure_workers(jobs: int) -> Iterator[FigureWorkers | None]:
-    """``jobs`` worker processes that draw figures (:class:`FigureWorkers`; ``None`` for ``jobs`` = 0).
-
-    The workers are started at once (``spawn``: new interpreters that load only
-    numpy, matplotlib and this module, never the simulation or numba's
-    threads), so their start-up overlaps whatever the caller does next. On
-    leaving the block normally they finish their queue and end; on an
-    exception (Ctrl-C included) they are terminated and joined before the
-    exception goes on, so no worker outlives the block or writes into a folder
-    being removed.
-    """
-    if jobs <= 0:
-        yield None
-        return
-    workers = FigureWorkers(jobs)
-    try:
-        yield workers
-    except BaseException:
-        workers.terminate()
-        raise
-    workers.close()

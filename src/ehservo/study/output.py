@@ -25,15 +25,15 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from ehservo.core import atomic
-from ehservo.sim.timeseries import write_timeseries_csv
+from ehservo.sim.timeseries import timeseries_table, write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
-from ehservo.study.figures import (FigureWorkers, WorkerDied, case_figure, draw_case, draw_overview, figure_workers,
-                                   overview_figure, run_task)
+from ehservo.study.figures import case_figure, draw_case, draw_overview, overview_figure
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
 from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table, regime_table,
                                   paper_tables, report_notes)
+from ehservo.study.workers import ReportWorkers, WorkerDied, report_workers, run_task, write_csv
 
 __all__ = ["MARKER", "FigureError", "check_output_dir", "write_report"]
 
@@ -70,12 +70,18 @@ def _dump(obj: Any) -> str:
     return json.dumps(_json_safe(obj), indent=2, allow_nan=False) + "\n"
 
 
-def _write_runs(study: Study, root: Path) -> dict[tuple[str, str], dict[str, str]]:
+def _run_dir(root: Path, run) -> Path:
+    return root / "runs" / run.case.id / run.label
+
+
+def _write_runs(study: Study, root: Path, figs: "_Figures") -> dict[tuple[str, str], dict[str, str]]:
+    """Each run's folder: ``timeseries.csv`` (unless handed to the workers already), ``metrics.json``, ``run.json``."""
     files = {}
     for r in study.runs:
-        d = root / "runs" / r.case.id / r.label
+        d = _run_dir(root, r)
         d.mkdir(parents=True, exist_ok=True)
-        write_timeseries_csv(r.result, d / "timeseries.csv")
+        if f"{d.relative_to(root).as_posix()}/timeseries.csv" not in figs.submitted:
+            write_timeseries_csv(r.result, d / "timeseries.csv")
         (d / "metrics.json").write_text(_dump(dict(r.metrics)), encoding="utf-8")
         config = dict(r.result.config)
         config["case"] = r.case.id
@@ -90,21 +96,24 @@ def _write_runs(study: Study, root: Path) -> dict[tuple[str, str], dict[str, str
 
 
 class FigureError(ValueError):
-    """A figure could not be drawn (one line: the figure and the cause)."""
+    """A figure or a run's CSV could not be written by a worker (one line: the file and the cause)."""
 
 
 class _Figures:
-    """The report's figures, drawn by worker processes (or in this process) while the rest is written.
+    """The report's figures and CSVs, written by worker processes (or in this process) while the rest is.
 
-    A case's figure is handed to the workers as soon as the last of its runs is
-    simulated (:meth:`add_run`, the ``on_run`` of ``run_study``), the overviews
-    once the study is complete (:meth:`submit_rest`). :meth:`wait` draws here
-    the figures no worker has taken yet (this process has finished its own
-    work by then), then waits for the others; any failure becomes one
-    :class:`FigureError` (an ``OSError`` here is passed on as it is).
+    With workers (:mod:`ehservo.study.workers`), a run's ``timeseries.csv`` is
+    handed to them as soon as the run is simulated, a case's figure as soon as
+    the last of its runs is (:meth:`add_run`, the ``on_run`` of ``run_study``),
+    the overviews once the study is complete (:meth:`submit_rest`). :meth:`wait`
+    runs here the tasks no worker has taken yet (this process has finished its
+    own work by then), then waits for the others; any failure becomes one
+    :class:`FigureError` (an ``OSError`` here is passed on as it is). Without
+    workers the figures are drawn in :meth:`wait` and the CSVs written by
+    ``_write_runs``.
     """
 
-    def __init__(self, root: Path, workers: FigureWorkers | None = None) -> None:
+    def __init__(self, root: Path, workers: ReportWorkers | None = None) -> None:
         self.root = root
         self.workers = workers
         (root / "figures").mkdir()
@@ -113,8 +122,18 @@ class _Figures:
         self._jobs: dict[str, tuple | None] = {}
         self._reuse: dict = {}  # this process's canvases (ehservo.study.figures._canvas)
 
+    @property
+    def submitted(self) -> set[str]:
+        """The files (relative to the root) handed to the workers or queued here."""
+        return set(self._jobs)
+
     def add_run(self, run) -> None:
-        """Record a simulated run; submit its case's figure when the case is complete."""
+        """Record a simulated run and hand its CSV to the workers; submit its case's figure when complete."""
+        if self.workers is not None:
+            d = _run_dir(self.root, run)
+            d.mkdir(parents=True, exist_ok=True)
+            self._submit(f"{d.relative_to(self.root).as_posix()}/timeseries.csv", write_csv,
+                         (*timeseries_table(run.result), d / "timeseries.csv"), filler=True)
         runs = self._runs.setdefault(run.case.id, [])
         runs.append(run)
         if len(runs) == len(run.case.controllers):
@@ -127,12 +146,12 @@ class _Figures:
             self._submit(rel, draw_case, (*case_figure(case, runs), self.root / rel))
         return rel
 
-    def _submit(self, rel: str, fn, args: tuple) -> None:
+    def _submit(self, rel: str, fn, args: tuple, *, filler: bool = False) -> None:
         if self.workers is None:
             self._jobs[rel] = (fn, args)
             return
         try:
-            self.workers.submit(rel, fn, args)
+            self.workers.submit(rel, fn, args, filler=filler)
         except Exception as exc:  # e.g. a task that cannot be pickled
             raise FigureError(f"{rel}: {_cause(exc)}") from exc
         self._jobs[rel] = None
@@ -173,7 +192,8 @@ class _Figures:
                         raise FigureError(f"{rel}: {error}")
             except WorkerDied as exc:
                 raise FigureError(f"figures: {exc}") from None
-        case_figures = [rel for rel in self._jobs if not rel.startswith("figures/overview-")]
+        case_figures = [rel for rel in self._jobs
+                        if rel.startswith("figures/") and not rel.startswith("figures/overview-")]
         if progress is not None:
             for i, rel in enumerate(case_figures):
                 progress(i + 1, len(case_figures), f"figure {Path(rel).stem}")
@@ -354,7 +374,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     """
     figs = figs if figs is not None else _Figures(root)
     figures, overviews = figs.submit_rest(study)
-    files = _write_runs(study, root)
+    files = _write_runs(study, root, figs)
     content = _Content(
         created=_dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         claims=check_claims(study), tables=paper_tables(study), effort=effort_table(study),
@@ -383,7 +403,7 @@ def _robust_content(study: Study, root: Path) -> dict[str, Any]:
 
 def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | None = None,
                  progress: Callable[[int, int, str], None] | None = None, jobs: int = 0,
-                 pool: FigureWorkers | None = None) -> dict[str, Any]:
+                 pool: ReportWorkers | None = None) -> dict[str, Any]:
     """Write the report folder atomically; return the ``report.json`` content.
 
     The report is built in a temporary folder next to ``out`` and moved into
@@ -402,8 +422,8 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
         ``progress(done, total, what)`` after each case figure.
     jobs : int
         Worker processes drawing the figures (0: all in this process); ignored with ``pool``.
-    pool : FigureWorkers, optional
-        Workers to draw the figures, from :func:`ehservo.study.figures.figure_workers`.
+    pool : ReportWorkers, optional
+        Workers to draw the figures, from :func:`ehservo.study.workers.report_workers`.
         Figures no worker has taken when the rest is written are drawn in this process.
     """
     with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp, \
@@ -412,16 +432,16 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
     return report
 
 
-def _workers(pool: FigureWorkers | None, jobs: int):
+def _workers(pool: ReportWorkers | None, jobs: int):
     """``pool`` itself (its owner stops it), else a new pool of ``jobs`` workers."""
     from contextlib import nullcontext
 
-    return nullcontext(pool) if pool is not None else figure_workers(jobs)
+    return nullcontext(pool) if pool is not None else report_workers(jobs)
 
 
 def build_report(study_run: Callable[..., Study], out: str | Path, *, extra: Mapping[str, Path] | None = None,
                  progress: Callable[[int, int, str], None] | None = None, jobs: int = 0,
-                 pool: FigureWorkers | None = None) -> tuple[Study, dict[str, Any]]:
+                 pool: ReportWorkers | None = None) -> tuple[Study, dict[str, Any]]:
     """Run the study and write its report, drawing each case's figure as soon as its runs are done.
 
     ``study_run(on_run=...)`` runs the study (``ehservo.study.run.run_study``

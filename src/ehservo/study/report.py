@@ -23,7 +23,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from ehservo.study.figures import FigureWorkers
+from ehservo.study.workers import ReportWorkers
 from ehservo.study.output import build_report, check_output_dir
 from ehservo.study.run import Study, run_study
 from ehservo.study.scenarios import ScenarioSet, TunedEntry
@@ -34,13 +34,13 @@ __all__ = ["reproduce"]
 def reproduce(scenarios: ScenarioSet, out: str | Path, *, tuned: Mapping[str, TunedEntry] | None = None,
               tuned_source: str = "", progress: Callable[[int, int, str], None] | None = None,
               command: str = "ehservo reproduce", extra: Mapping[str, Path] | None = None,
-              jobs: int = 0, pool: FigureWorkers | None = None) -> tuple[Study, dict[str, Any]]:
+              jobs: int = 0, pool: ReportWorkers | None = None) -> tuple[Study, dict[str, Any]]:
     """Run a scenario set and write its report into ``out`` (see :func:`write_report`).
 
     The output folder is checked before anything is simulated, so a refused
     ``out`` costs nothing. Returns the study and the ``report.json`` content.
     With ``jobs`` worker processes (or a ``pool`` of them,
-    :func:`ehservo.study.figures.figure_workers`) each case's figure is drawn
+    :func:`ehservo.study.workers.report_workers`) each case's figure is drawn
     while the following cases are simulated; the files are the same.
 
     Examples
