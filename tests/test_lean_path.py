@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 from ehservo.control import PID, SMC
 from ehservo.model.linear import Linear3Plant, Linear5Plant
@@ -33,12 +34,17 @@ def test_repeated_calls_are_identical_and_follow_every_input():
     assert np.array_equal(fresh.y, a.y[0])
 
 
-def test_results_do_not_share_memory_with_the_cache():
+def test_results_cannot_change_the_cache():
+    """t and r are the cached arrays, read-only: a write is refused, a copy is the caller's."""
     plant, ctrl, ref = Linear3Plant(), SMC(), Sine(amplitude=0.02, omega=2.0)
-    first = simulate_batch(plant, ctrl, ref, duration=0.5)
+    first = simulate_batch(plant, ctrl, ref, duration=0.5, log=True)
     expected_r = first.r.copy()
-    first.t[:] = -1.0
-    first.r[:] = 99.0
+    for arr in (first.t, first.r, first[0].t, first[0].r):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[:] = -1.0
+    mine = first.t.copy()
+    mine[:] = -1.0  # the caller's own array
+    first.y[:] = 5.0  # y and u are the result's own
     again = simulate_batch(plant, ctrl, ref, duration=0.5)
     assert np.array_equal(again.r, expected_r)
     assert again.t[0] == 0.0 and again.t[-1] == 0.5

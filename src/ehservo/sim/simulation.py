@@ -120,6 +120,7 @@ class _Prepared:
     t: np.ndarray
     ts: float
     ref: np.ndarray
+    r: np.ndarray  # ref[:, 0], contiguous (read-only when cached)
     dist: np.ndarray
     noise: np.ndarray
     nsub: int
@@ -141,7 +142,9 @@ class _Prepared:
 # what a result exposes is a copy.
 @functools.lru_cache(maxsize=64)
 def _grid(duration: float, ts: float) -> np.ndarray:
-    return time_grid(duration, ts)
+    t = time_grid(duration, ts)
+    t.flags.writeable = False  # results share it (never passed to the compiled loop)
+    return t
 
 
 @functools.lru_cache(maxsize=64)
@@ -156,6 +159,14 @@ def _reference_table(reference, duration: float, ts: float) -> np.ndarray:
     if ref.shape != (t.size, 4) or not np.all(np.isfinite(ref)):
         raise ValueError("reference: evaluate(t) must give finite values of shape (N, 4)")
     return ref
+
+
+@functools.lru_cache(maxsize=128)
+def _reference_column(reference, duration: float, ts: float) -> np.ndarray:
+    """The reference position r(t), contiguous and read-only: results share it."""
+    r = np.ascontiguousarray(_reference_table(reference, duration, ts)[:, 0])
+    r.flags.writeable = False
+    return r
 
 
 @functools.lru_cache(maxsize=4096)
@@ -189,10 +200,35 @@ def _memo(fn, *key):
 def _stack(rows: Sequence[np.ndarray], what: str) -> np.ndarray:
     if len(rows) == 1:  # one member: a (1, n) view, no copy (the loop only reads it)
         return np.asarray(rows[0], dtype=np.float64).reshape(1, -1)
+    first = rows[0]
+    if all(r is first for r in rows):  # one object broadcast over the batch
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(first, dtype=np.float64), (len(rows), len(first))))
     lengths = {len(r) for r in rows}
     if len(lengths) != 1:
         raise ValueError(f"{what}: batch members pack to different lengths {sorted(lengths)}")
-    return np.ascontiguousarray(np.vstack([np.asarray(r, dtype=np.float64) for r in rows]))
+    return np.array(rows, dtype=np.float64)
+
+
+def _each(fn, keys: Sequence[tuple]) -> list[np.ndarray]:
+    """``fn(*key)`` of every member's key, once per distinct objects (the same row object for them).
+
+    A batch often repeats one plant or model object; its row is looked up once
+    (by the objects' identity: they are alive for the call) instead of hashed per member.
+    """
+    seen: dict[tuple[int, ...], np.ndarray] = {}
+    rows = []
+    for key in keys:
+        ident = tuple(map(id, key))
+        row = seen.get(ident)
+        if row is None:
+            row = seen[ident] = _memo(fn, *key)
+        rows.append(row)
+    return rows
+
+
+def _rows(fn, keys: Sequence[tuple], what: str) -> np.ndarray:
+    """:func:`_each`, stacked ``(B, n)``."""
+    return _stack(_each(fn, keys), what)
 
 
 def _prepare(
@@ -222,6 +258,10 @@ def _prepare(
     if isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer)) or nsub < 1:
         raise ValueError(f"substeps: must be an integer >= 1 (got {nsub!r})")
     ref = _memo(_reference_table, reference, duration, ts)
+    try:
+        r = _reference_column(reference, duration, ts)
+    except TypeError:  # not hashable: not cached, a fresh column
+        r = np.ascontiguousarray(ref[:, 0])
     if load is None:
         dist = _memo(_zeros, t.size)
     elif hasattr(load, "evaluate"):  # a signals.Reference holding forces
@@ -232,18 +272,22 @@ def _prepare(
         dist = np.full(t.size, float(load))
     noise = _as_rng(rng).standard_normal(t.size) if daq.noise_rms > 0 else _memo(_zeros, t.size)
     if x0 is None:
-        x0s = [_memo(_rest, p) for p in plants]
+        x0s = _each(_rest, [(p,) for p in plants])
     else:
         x0 = np.asarray(x0, dtype=np.float64)
         x0s = [x0] * len(plants) if x0.ndim == 1 else list(x0)
+    checked = set()  # the rows are alive in x0s: their identities are unique
     for p, x in zip(plants, x0s):
+        if (id(p), id(x)) in checked:
+            continue
         if np.shape(x) != (p.n_states,) or not np.all(np.isfinite(x)):
             raise ValueError(f"x0: must be {p.n_states} finite values ({', '.join(p.state_names)})")
+        checked.add((id(p), id(x)))
     b = len(plants)
     if u_limit is not None and not (u_limit > 0):  # math.inf: no actuator limit
         raise ValueError(f"u_limit: must be > 0 V or inf (got {u_limit!r})")
-    cfg = _stack([_memo(_loop_config, p.params.Kf, m.u0 if u_limit is None else u_limit, daq)
-                  for p, m in zip(plants, models)], "loop configuration")
+    cfg = _rows(_loop_config, [(p.params.Kf, m.u0 if u_limit is None else u_limit, daq)
+                               for p, m in zip(plants, models)], "loop configuration")
     try:
         kernels = (KERNELS if kernel_table is None else kernel_table)[(plant0.family, controllers[0].name)]
     except KeyError:
@@ -256,17 +300,17 @@ def _prepare(
         t=t,
         ts=float(ts),
         ref=ref,
+        r=r,
         dist=dist,
         noise=noise,
         nsub=int(nsub),
         kernels=kernels,
-        pp=_stack([_memo(_pack, p, m, ts) for p, m in zip(plants, models)], "plant"),
+        pp=_rows(_pack, [(p, m, ts) for p, m in zip(plants, models)], "plant"),
         x0=_stack(x0s, "x0"),
-        cp=_stack([_memo(_pack, c, m, ts) for c, m in zip(controllers, models)], "controller"),
-        cs0=_stack([_memo(_controller_state, c, m) for c, m in zip(controllers, models)],
-                   "controller state"),
+        cp=_rows(_pack, [(c, m, ts) for c, m in zip(controllers, models)], "controller"),
+        cs0=_rows(_controller_state, [(c, m) for c, m in zip(controllers, models)], "controller state"),
         est_code=ESTIMATOR_CLASSES.index(type(estimator)),
-        ep=_stack([_memo(_pack, estimator, m, ts) for m in models], "estimator"),
+        ep=_rows(_pack, [(estimator, m, ts) for m in models], "estimator"),
         es0=_stack([estimator.initial_state()] * b, "estimator state"),
         cfg=np.ascontiguousarray(cfg),
     )
@@ -334,7 +378,9 @@ class SimulationResult:
     ----------
     t, r, y, u, e : ndarray
         Time [s], reference [m], true position [m], controller output after the
-        actuator limit [V] and tracking error ``r - y`` [m].
+        actuator limit [V] and tracking error ``r - y`` [m]. ``t`` and ``r`` are
+        read-only: every run of that grid and reference shares them (``.copy()``
+        gives one to change).
     signals : dict of str to ndarray
         Every other recorded signal, in CSV column order: controller internals
         (``s``, ``p`` ...), ``clamped`` (1 where the actuator limit engaged),
@@ -410,7 +456,9 @@ class BatchResult:
     Attributes
     ----------
     t : ndarray, shape (N,)
+        Time [s]; read-only (shared by the runs of this grid, see :class:`SimulationResult`).
     r : ndarray, shape (N,)
+        Reference position [m]; read-only, as ``t``.
     y, u : ndarray, shape (B, N)
     e : ndarray, shape (B, N)
         Tracking error ``r - y``, computed on first access.
@@ -473,12 +521,14 @@ def _config(plant, controller, reference, estimator, daq, model, duration, ts, n
 
 def _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts, seed, load,
              log: bool):
-    t = prep.t.copy()  # the prepared arrays are shared by later calls (see _memo)
-    r = prep.ref[:, 0].copy()
+    t, r = prep.t, prep.r  # shared by later calls (see _memo): read-only when cached
     y = out["y"]
     fail = out["fail"]
     failed = fail != _OK
-    fail_time = np.where(failed, t[np.clip(fail, 0, t.size - 1)], np.nan)
+    if failed.any():
+        fail_time = np.where(failed, t[np.clip(fail, 0, t.size - 1)], np.nan)
+    else:
+        fail_time = np.full(fail.shape, np.nan)
     runs: list[SimulationResult] = []
     if log:
         for i, (plant, ctrl, model) in enumerate(zip(plants, controllers, models)):
