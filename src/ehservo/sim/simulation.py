@@ -28,6 +28,7 @@ from ehservo.core.budget import check_run_size
 from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
+from ehservo.sim.blocks import OUTPUTS
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import ESTIMATOR_CLASSES, Estimator, make_estimator
 from ehservo.sim.loop import LOOP_LAYOUT, OK as _OK
@@ -321,9 +322,9 @@ _WORKSPACE_BLOCKS = 8
 
 
 def _output_block(b: int, n: int, workspace: dict | None) -> np.ndarray:
-    """The ``(2, b, n)`` block for y and u: fresh, or the workspace's (grown when too small)."""
+    """The ``(2, b, n)`` block for y and u: the workspace's (grown when too small), or from the pool."""
     if workspace is None:
-        return np.empty((2, b, n))
+        return OUTPUTS.take((2, b, n))
     key = ("yu", threading.get_ident(), n)
     block = workspace.get(key)
     if block is None or block.shape[1] < b:
@@ -336,9 +337,8 @@ def _output_block(b: int, n: int, workspace: dict | None) -> np.ndarray:
 def _execute(prep: _Prepared, n_log: int, log_full: bool, workspace: dict | None = None) -> dict[str, np.ndarray]:
     b, n, nx = prep.pp.shape[0], prep.t.size, prep.x0.shape[1]
     full = (b, n) if log_full else (b, 1)
-    # y and u share one allocation: glibc then reuses the freed block on the next call
-    # more often than two (measured 0.2-1.2 ms of page faults per call for a batch of 30
-    # ten-second runs); a workspace avoids the fresh memory altogether
+    # y and u share one block, reused once its results are gone (ehservo.sim.blocks: fresh
+    # memory costs 1.3-2 ms of page faults for a batch of 30 ten-second runs), or the workspace's
     yu = _output_block(b, n, workspace)
     out = {
         "y": yu[0],
