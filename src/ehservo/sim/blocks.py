@@ -8,7 +8,9 @@ large block is alive at the time, which is the usual case in a program that
 keeps one result while it computes the next. :class:`BlockPool` keeps the
 blocks it handed out and gives one again only when nothing else refers to it:
 no result, no view of it (a NumPy view refers to the block that owns the
-memory), no other thread. The loop writes every element of the block
+memory), no other thread. "Nothing else" is read from ``sys.getrefcount``,
+compared with that of a block the pool never hands out, counted by the same
+expression: no assumption on how the interpreter counts. The loop writes every element of the block
 (``NaN`` after a failure), so a reused block gives the same result as a new one.
 
 The pool holds at most ``max_bytes`` (64 MB for the simulator's); larger blocks
@@ -24,11 +26,6 @@ import threading
 import numpy as np
 
 __all__ = ["BlockPool", "OUTPUTS"]
-
-#: references to a block that nobody else holds, as ``sys.getrefcount`` counts them inside
-#: ``BlockPool.take``: the pool's list, the loop variable and getrefcount's own argument
-_FREE = 3
-
 
 class BlockPool:
     """Float64 blocks handed out for writing and reused once nothing refers to them.
@@ -55,16 +52,24 @@ class BlockPool:
         if not max_bytes >= 0:
             raise ValueError(f"max_bytes: must be >= 0 (got {max_bytes!r})")
         self.max_bytes = int(max_bytes)
-        self._blocks: list[np.ndarray] = []
+        # the first entry is a block never handed out: its reference count, taken by the same
+        # code as the others', is that of a free block (whatever the interpreter counts)
+        self._blocks: list[np.ndarray] = [np.empty(0)]
         self._lock = threading.Lock()
+
+    def _free(self) -> list[bool]:
+        """For each kept block after the first: whether nothing outside the pool refers to it."""
+        refs = [sys.getrefcount(block) for block in self._blocks]  # one expression for all
+        return [r <= refs[0] for r in refs[1:]]
 
     def take(self, shape: tuple[int, ...]) -> np.ndarray:
         """An uninitialised C-contiguous float64 array of ``shape``: a free kept one, or a new one."""
         shape = tuple(int(n) for n in shape)
         with self._lock:
-            for block in self._blocks:
-                if block.shape == shape and sys.getrefcount(block) <= _FREE:
-                    return block
+            free = self._free()  # before any other reference to the blocks is made here
+            for i, ok in enumerate(free, start=1):
+                if ok and self._blocks[i].shape == shape:
+                    return self._blocks[i]
             block = np.empty(shape)
             self._keep(block)
             return block
@@ -72,16 +77,15 @@ class BlockPool:
     def _keep(self, block: np.ndarray) -> None:
         if block.nbytes > self.max_bytes:
             return
-        total = sum(b.nbytes for b in self._blocks) + block.nbytes
+        total = self.nbytes + block.nbytes
         if total > self.max_bytes:  # drop free blocks, oldest first, to make room
-            kept = []
-            for old in self._blocks:
-                if total > self.max_bytes and sys.getrefcount(old) <= _FREE:
-                    total -= old.nbytes
-                else:
-                    kept.append(old)
-                del old
-            self._blocks = kept
+            free = self._free()
+            drop = set()
+            for i, ok in enumerate(free, start=1):
+                if ok and total > self.max_bytes:
+                    total -= self._blocks[i].nbytes
+                    drop.add(i)
+            self._blocks = [b for i, b in enumerate(self._blocks) if i not in drop]
         if total <= self.max_bytes:
             self._blocks.append(block)
 
