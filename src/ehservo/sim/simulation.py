@@ -229,6 +229,8 @@ def _each(fn, keys: Sequence[tuple]) -> list[np.ndarray]:
 
 def _rows(fn, keys: Sequence[tuple], what: str) -> np.ndarray:
     """:func:`_each`, stacked ``(B, n)``."""
+    if len(keys) == 1:  # a single run: nothing to share
+        return _stack([_memo(fn, *keys[0])], what)
     return _stack(_each(fn, keys), what)
 
 
@@ -334,22 +336,27 @@ def _output_block(b: int, n: int, workspace: dict | None) -> np.ndarray:
     return block[:, :b]
 
 
+def _logged(full: tuple[int, int], nx: int, n_log: int) -> dict[str, np.ndarray]:
+    """The arrays of every other recorded signal, ``full = (B, N)``."""
+    return {"y_meas": np.zeros(full), "clamped": np.zeros(full), "x": np.zeros(full + (nx,)),
+            "xh": np.zeros(full + (3,)), "log": np.zeros(full + (n_log,))}
+
+
+@functools.lru_cache(maxsize=64)
+def _unlogged(b: int, nx: int, n_log: int) -> dict[str, np.ndarray]:
+    """Placeholders of the recorded signals for ``log=False``: the loop never writes them then,
+    so calls (and threads) share one set per shape."""
+    return _logged((b, 1), nx, n_log)
+
+
 def _execute(prep: _Prepared, n_log: int, log_full: bool, workspace: dict | None = None) -> dict[str, np.ndarray]:
     b, n, nx = prep.pp.shape[0], prep.t.size, prep.x0.shape[1]
     full = (b, n) if log_full else (b, 1)
     # y and u share one block, reused once its results are gone (ehservo.sim.blocks: fresh
     # memory costs 1.3-2 ms of page faults for a batch of 30 ten-second runs), or the workspace's
     yu = _output_block(b, n, workspace)
-    out = {
-        "y": yu[0],
-        "u": yu[1],
-        "y_meas": np.zeros(full),
-        "clamped": np.zeros(full),
-        "x": np.zeros(full + (nx,)),
-        "xh": np.zeros(full + (3,)),
-        "log": np.zeros(full + (n_log,)),
-        "fail": np.full(b, _OK, dtype=np.int64),
-    }
+    logged = _logged(full, nx, n_log) if log_full else _unlogged(b, nx, n_log)
+    out = {"y": yu[0], "u": yu[1], **logged, "fail": np.full(b, _OK, dtype=np.int64)}
     common = (prep.ref, prep.dist, prep.noise, prep.ts, prep.nsub, log_full)
     run_one, run_batch = prep.kernels
     if b == 1:  # a single run: no thread-pool start-up
