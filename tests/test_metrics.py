@@ -653,3 +653,31 @@ def test_batch_indices_are_the_single_run_values_bit_for_bit(rows, n, seed, fn, 
     ref = np.array([call(row) for row in e.reshape(-1, n)]).reshape(e.shape[:-1])
     assert got.shape == e.shape[:-1]
     assert np.array_equal(got, ref)
+
+
+@settings(max_examples=60, deadline=None)
+@given(rows=st.integers(1, 13), n=st.integers(2, 300), seed=st.integers(0, 2**16),
+       kind=st.sampled_from(["iae", "itae"]))
+def test_tracking_index_is_the_trapezoid_of_the_error_bit_for_bit(rows, n, seed, kind):
+    """The tuning cost's fused IAE / ITAE equals scipy's trapezoid of |r - y| (times t - t0), row by row."""
+    from scipy.integrate import trapezoid
+
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, n))
+    r = rng.normal(0.0, 0.02, n)
+    y = r + rng.normal(0.0, 1e-3, (rows, n)) * rng.choice([1.0, 1e-9, 1e6], (rows, 1))
+    got = M.tracking_index(kind, t, r, y)
+    weight = (t - t[0]) if kind == "itae" else 1.0
+    want = np.array([trapezoid(weight * np.abs(r - row), t) for row in y])
+    assert got.shape == (rows,) and np.array_equal(got, want)
+    assert np.array_equal(got, np.atleast_1d(getattr(M, kind)(t, r - y)))
+
+
+def test_tracking_index_checks_its_arguments():
+    t = np.linspace(0.0, 1.0, 5)
+    with pytest.raises(ValueError, match="kind"):
+        M.tracking_index("ise", t, t, np.zeros((1, 5)))
+    with pytest.raises(ValueError, match="shapes"):
+        M.tracking_index("iae", t, t, np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="t"):
+        M.tracking_index("iae", t[::-1], t, np.zeros((1, 5)))

@@ -47,6 +47,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import trapezoid
 from scipy.signal import periodogram
@@ -62,6 +63,7 @@ __all__ = [
     "tracking_metrics",
     "effort_metrics",
     "by_rows",
+    "tracking_index",
     "iae",
     "ise",
     "itae",
@@ -310,6 +312,68 @@ def by_rows(fn, ee: NDArray) -> NDArray:
     out = np.empty(ee.shape[:-1])
     for i in range(0, ee.shape[0], _ROWS):
         out[i:i + _ROWS] = fn(ee[i:i + _ROWS])
+    return out
+
+
+@njit(cache=True)
+def _trapezoid_terms(weighted, d, w, r, y, lo, out):
+    """The trapezoid's terms ``d * (v[1:] + v[:-1]) / 2.0`` of ``v = |r - y|`` (or ``w |r - y|``)
+    for rows ``lo, lo + 1 ...`` of ``y``, into ``out``: the same operations as :func:`iae` and
+    :func:`itae` apply to each element, in one pass and without temporaries."""
+    m, n1 = out.shape
+    for j in range(m):
+        row = y[lo + j]
+        v0 = abs(r[0] - row[0])
+        if weighted:
+            v0 = w[0] * v0
+        for i in range(n1):
+            v1 = abs(r[i + 1] - row[i + 1])
+            if weighted:
+                v1 = w[i + 1] * v1
+            out[j, i] = d[i] * (v1 + v0) / 2.0
+            v0 = v1
+
+
+def tracking_index(kind: str, t: ArrayLike, r: ArrayLike, y: ArrayLike) -> NDArray:
+    """``iae(t, r - y)`` or ``itae(t, r - y)`` of every row of ``y``, bit for bit, faster.
+
+    The tuning cost's hot spot (a GWO run evaluates it thousands of times on
+    30-row batches): the trapezoid's elementwise terms are formed by one
+    compiled pass per block of rows (no ``r - y``, ``|.|`` and sum temporaries),
+    and each row is summed by numpy's own reduction, as ``scipy.integrate.trapezoid``
+    sums them, so the values are those of :func:`iae` / :func:`itae`
+    (``tests/test_metrics.py`` checks it bit for bit).
+
+    Parameters
+    ----------
+    kind : {"iae", "itae"}
+    t : array_like, shape (N,)
+        Common sample times, strictly increasing.
+    r : array_like, shape (N,)
+        Reference.
+    y : array_like, shape (B, N)
+        Outputs, finite (failed runs replaced beforehand).
+
+    Returns
+    -------
+    ndarray, shape (B,)
+    """
+    if kind not in ("iae", "itae"):
+        raise ValueError(f"kind: must be 'iae' or 'itae' (got {kind!r})")
+    tt = _time("t", t)
+    rr = np.ascontiguousarray(r, dtype=np.float64)
+    yy = np.ascontiguousarray(y, dtype=np.float64)
+    if yy.ndim != 2 or yy.shape[1] != tt.size or rr.shape != tt.shape:
+        raise ValueError(f"r, y: must have shapes (N,) and (B, N) with N = len(t) = {tt.size} "
+                         f"(got {rr.shape} and {yy.shape})")
+    d = np.diff(tt)
+    w = tt - tt[0]
+    out = np.empty(yy.shape[0])
+    terms = np.empty((min(_ROWS, yy.shape[0]), tt.size - 1))
+    for lo in range(0, yy.shape[0], _ROWS):
+        block = terms[:min(_ROWS, yy.shape[0] - lo)]
+        _trapezoid_terms(kind == "itae", d, w, rr, yy, lo, block)
+        out[lo:lo + block.shape[0]] = block.sum(axis=-1)
     return out
 
 

@@ -505,7 +505,6 @@ class TuningProblem:
             margins[con.name] = np.full(n, np.nan)
         sim_time = 0.0
         n_runs = 0
-        index_fn = _metrics.iae if self.index == "iae" else _metrics.itae
         want_os = all_terms or self.overshoot_weight > 0.0
         want_tv = all_terms or self.tv_weight > 0.0
         estimator = self.estimator if self.estimator is not None else default_estimator(self.plant)
@@ -522,7 +521,7 @@ class TuningProblem:
                 sim_time += elapsed
                 n_runs += len(pool.valid)
                 idx = pool.idx
-                i_v, os_v, tv_v, bad = _batch_terms(batch, scen.reference, index_fn, want_os, want_tv)
+                i_v, os_v, tv_v, bad = _batch_terms(batch, scen.reference, self.index, want_os, want_tv)
                 mask = np.full(n, np.nan)
                 mask[idx] = 1.0
                 idx_s *= mask
@@ -648,16 +647,16 @@ class _Pool:
         self._select()
 
 
-def _batch_terms(batch, reference: Reference, index_fn, want_os: bool, want_tv: bool):
+def _batch_terms(batch, reference: Reference, index: str, want_os: bool, want_tv: bool):
     """Error index, overshoot, total variation of a batch's rows, NaN where a run failed; and the failures."""
     u, y, failed = batch.u, batch.y, batch.failed
     if failed.any():  # failed rows are NaN from the failure on
         keep = ~failed[:, None]
         u, y = np.where(keep, u, 0.0), np.where(keep, y, 0.0)
     zeros = np.zeros(y.shape[0])
-    # the error r - y a few rows at a time (the values of batch.e): a whole batch's error is a
-    # 2.4-MB array faulted in afresh on every call of a tuning run
-    i_v = np.asarray(_metrics.by_rows(lambda rows: index_fn(batch.t, batch.r - rows), y), dtype=float)
+    # iae / itae of r - y without forming r - y (a 2.4-MB array for 30 ten-second runs): the
+    # values of _metrics.iae(batch.t, batch.e), bit for bit
+    i_v = _metrics.tracking_index(index, batch.t, batch.r, y)
     os_v = _overshoot(reference, y) if want_os else zeros
     tv_v = np.asarray(_metrics.total_variation(u), dtype=float) if want_tv else zeros
     bad = batch.failed | ~np.isfinite(i_v) | ~np.isfinite(os_v) | ~np.isfinite(tv_v)
