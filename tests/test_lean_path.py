@@ -107,3 +107,25 @@ def test_a_tuning_problem_keeps_its_workspace_out_of_copies_and_comparisons():
     copy = _copy.copy(problem)
     assert copy._workspace == {} and copy == problem and problem._workspace
     assert np.array_equal(copy.cost(x), first) and np.array_equal(problem.cost(x), first)
+
+
+def test_single_runs_share_their_preparation_only_when_it_cannot_change_the_result():
+    """A single run's prepared arrays are reused for the same inputs; noise from a seed is
+    reproducible, from a generator or fresh entropy it is drawn anew."""
+    from ehservo.model.bench import BenchPlant
+
+    plant, ref = BenchPlant(), Step(final=0.02, at=0.05)
+    kw = dict(duration=0.3)
+    a = simulate_batch(plant, PID(kp=5.0), ref, rng=3, **kw)
+    b = simulate_batch(plant, PID(kp=5.0), ref, rng=3, **kw)
+    c = simulate_batch(plant, PID(kp=5.0), ref, rng=4, **kw)
+    g = simulate_batch(plant, PID(kp=5.0), ref, rng=np.random.default_rng(3), **kw)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.y, g.y)  # the same noise sequence
+    assert not np.array_equal(a.y, c.y)  # another seed, other noise
+    fresh = [simulate_batch(plant, PID(kp=5.0), ref, rng=None, **kw).y for _ in range(2)]
+    assert not np.array_equal(fresh[0], fresh[1])  # fresh entropy every call, never cached
+    gen = np.random.default_rng(5)
+    first, second = (simulate_batch(plant, PID(kp=5.0), ref, rng=gen, **kw).y for _ in range(2))
+    assert not np.array_equal(first, second)  # a generator moves on between calls
+    other_gain = simulate_batch(plant, PID(kp=6.0), ref, rng=3, **kw)
+    assert not np.array_equal(other_gain.y, a.y)

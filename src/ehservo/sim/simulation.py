@@ -227,6 +227,28 @@ def _each(fn, keys: Sequence[tuple]) -> list[np.ndarray]:
     return rows
 
 
+@functools.lru_cache(maxsize=128)
+def _prepared_one(plant, controller, reference, duration, ts, substeps, estimator, daq, model, u_limit, rng):
+    return _prepare([plant], [controller], reference, duration=duration, ts=ts, substeps=substeps,
+                    estimator=estimator, daq=daq, models=[model], load=None, x0=None, rng=rng,
+                    u_limit=u_limit)
+
+
+def _prepared_run(plant, controller, reference, duration, ts, substeps, estimator, daq, model, u_limit,
+                  rng) -> _Prepared | None:
+    """A single run's prepared arrays, shared by the calls with the same inputs; ``None`` when
+    they cannot be shared (an unhashable input, or sensor noise from a generator or fresh entropy)."""
+    if daq.noise_rms == 0.0:
+        rng = None  # no noise is drawn: the seed does not matter
+    elif isinstance(rng, bool) or not isinstance(rng, int):
+        return None
+    try:
+        return _prepared_one(plant, controller, reference, duration, ts, substeps, estimator, daq, model,
+                             u_limit, rng)
+    except TypeError:  # unhashable
+        return None
+
+
 def _rows(fn, keys: Sequence[tuple], what: str) -> np.ndarray:
     """:func:`_each`, stacked ``(B, n)``."""
     if len(keys) == 1:  # a single run: nothing to share
@@ -660,9 +682,14 @@ def simulate_batch(
     estimator = default_estimator(plants[0]) if estimator is None else estimator
     daq = default_daq(plants[0]) if daq is None else daq
     seed = rng if isinstance(rng, (int, type(None))) else "generator"
-    prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
-                    estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
-                    u_limit=u_limit)
+    prep = None
+    if b == 1 and load is None and x0 is None:
+        prep = _prepared_run(plants[0], controllers[0], reference, duration, ts, substeps, estimator, daq,
+                             models[0], u_limit, rng)
+    if prep is None:
+        prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
+                        estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
+                        u_limit=u_limit)
     out = _execute(prep, len(controllers[0].signal_names), log, workspace)
     return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
                     seed, load, log)
