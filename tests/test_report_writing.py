@@ -161,6 +161,8 @@ def test_the_workers_alone_write_the_same_files(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(ReportWorkers, "take", lambda self: None)
     monkeypatch.setattr(ReportWorkers, "submit", counted)
+    idle = ReportWorkers.idle
+    monkeypatch.setattr(ReportWorkers, "idle", lambda self: idle(self) + 100)  # always a worker waiting
     monkeypatch.setattr(rep, "write_timeseries_csv", None)  # this process must not write a CSV
     code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(tmp_path / "workers"),
                             "--quiet", "--jobs", "1")
@@ -183,6 +185,8 @@ def test_a_worker_failing_to_write_a_csv_fails_the_command_and_leaves_nothing(tm
     scen = _scenarios(tmp_path)
     monkeypatch.setattr(rep, "write_csv", failing_figures.disk_full)
     monkeypatch.setattr(ReportWorkers, "take", lambda self: None)
+    idle = ReportWorkers.idle
+    monkeypatch.setattr(ReportWorkers, "idle", lambda self: idle(self) + 100)  # the CSVs go to the worker
     code, _, err = _run_cli(capsys, "reproduce", "--scenarios", str(scen), "--out", str(tmp_path / "rep"),
                             "--quiet", "--jobs", "1")
     assert code == 2 and err.startswith("error: runs/") and "disk full" in err and err.count("\n") == 1, err
@@ -267,3 +271,27 @@ def test_a_reused_canvas_draws_the_same_png_as_a_new_figure(tmp_path):
         fn(*data, reused, *extra, reuse=reuse)
         assert reused.read_bytes() == fresh.read_bytes(), f"{name} (drawing {n + 1})"
     assert len(reuse) == 3  # two case layouts and the overview's
+
+
+def test_an_idle_worker_says_so_once_per_idle_spell(tmp_path):
+    """A worker announces that it found the queue empty once until its next task; results skip it."""
+    import time
+
+    from ehservo.study.workers import write_csv
+
+    def wait_idle(pool) -> int:
+        seen, deadline = 0, time.monotonic() + 120
+        while not seen and time.monotonic() < deadline:
+            seen = pool.idle()
+            time.sleep(0.02)
+        return seen
+
+    with report_workers(1) as pool:
+        assert wait_idle(pool) == 1
+        time.sleep(0.3)
+        assert pool.idle() == 0  # still the same idle spell
+        pool.submit("a.csv", write_csv, (np.eye(2), "x,y", tmp_path / "a.csv"))
+        assert wait_idle(pool) == 1  # idle again after the task (its result is kept for results())
+        assert list(pool.results({"a.csv"})) == [("a.csv", None)]
+    assert (tmp_path / "a.csv").read_text() == "x,y\n1,0\n0,1\n"
+    assert multiprocessing.active_children() == []

@@ -20,6 +20,7 @@ import datetime as _dt
 import json
 import math
 import shutil
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -75,13 +76,13 @@ def _run_dir(root: Path, run) -> Path:
 
 
 def _write_runs(study: Study, root: Path, figs: "_Figures") -> dict[tuple[str, str], dict[str, str]]:
-    """Each run's folder: ``timeseries.csv`` (unless handed to the workers already), ``metrics.json``, ``run.json``."""
+    """Each run's folder: ``timeseries.csv`` (here or by an idle worker, :meth:`_Figures.write_csvs`),
+    ``metrics.json``, ``run.json``."""
     files = {}
+    figs.write_csvs(study.runs)
     for r in study.runs:
         d = _run_dir(root, r)
         d.mkdir(parents=True, exist_ok=True)
-        if f"{d.relative_to(root).as_posix()}/timeseries.csv" not in figs.submitted:
-            write_timeseries_csv(r.result, d / "timeseries.csv")
         (d / "metrics.json").write_text(_dump(dict(r.metrics)), encoding="utf-8")
         config = dict(r.result.config)
         config["case"] = r.case.id
@@ -102,15 +103,16 @@ class FigureError(ValueError):
 class _Figures:
     """The report's figures and CSVs, written by worker processes (or in this process) while the rest is.
 
-    With workers (:mod:`ehservo.study.workers`), a run's ``timeseries.csv`` is
-    handed to them as soon as the run is simulated, a case's figure as soon as
-    the last of its runs is (:meth:`add_run`, the ``on_run`` of ``run_study``),
-    the overviews once the study is complete (:meth:`submit_rest`). :meth:`wait`
-    runs here the tasks no worker has taken yet (this process has finished its
-    own work by then), then waits for the others; any failure becomes one
-    :class:`FigureError` (an ``OSError`` here is passed on as it is). Without
-    workers the figures are drawn in :meth:`wait` and the CSVs written by
-    ``_write_runs``.
+    With workers (:mod:`ehservo.study.workers`), a case's figure is handed to
+    them as soon as the last of its runs is simulated (:meth:`add_run`, the
+    ``on_run`` of ``run_study``), the overviews once the study is complete
+    (:meth:`submit_rest`). A run's ``timeseries.csv`` goes to a worker only
+    when the worker has said it is idle (the data then cross a pipe); the rest
+    are written here by :meth:`write_csvs`, which goes on handing the first
+    pending ones to idle workers while it writes the last. :meth:`wait` draws
+    here the figures no worker has taken yet, then waits for the others; any
+    failure becomes one :class:`FigureError` (an ``OSError`` here is passed on
+    as it is). Without workers everything is written here.
     """
 
     def __init__(self, root: Path, workers: ReportWorkers | None = None) -> None:
@@ -121,24 +123,44 @@ class _Figures:
         #: figure file (relative to root) -> the task (function, arguments) if it is drawn here, else None
         self._jobs: dict[str, tuple | None] = {}
         self._reuse: dict = {}  # this process's canvases (ehservo.study.figures._canvas)
+        self._csv: deque = deque()  # runs whose CSV is still to be written (here or by an idle worker)
+        self._idle = 0  # workers that said they are idle and have not been given a task since
 
-    @property
-    def submitted(self) -> set[str]:
-        """The files (relative to the root) handed to the workers or queued here."""
-        return set(self._jobs)
+    def _csv_rel(self, run) -> str:
+        return f"{_run_dir(self.root, run).relative_to(self.root).as_posix()}/timeseries.csv"
 
     def add_run(self, run) -> None:
-        """Record a simulated run and hand its CSV to the workers; submit its case's figure when complete."""
-        if self.workers is not None:
-            d = _run_dir(self.root, run)
-            d.mkdir(parents=True, exist_ok=True)
-            self._submit(f"{d.relative_to(self.root).as_posix()}/timeseries.csv", write_csv,
-                         (*timeseries_table(run.result), d / "timeseries.csv"), filler=True)
+        """Record a simulated run (its CSV to an idle worker, if any); submit its case's figure when complete."""
         runs = self._runs.setdefault(run.case.id, [])
         runs.append(run)
+        if self.workers is not None:
+            self._csv.append(run)
         if len(runs) == len(run.case.controllers):
             by_label = {r.label: r for r in runs}
             self._case(run.case, [by_label[label] for label in run.case.controllers if label in by_label])
+        self._feed()
+
+    def _feed(self) -> None:
+        """Hand pending CSVs, first first, to the workers that said they are idle."""
+        if self.workers is None:
+            return
+        self._idle += self.workers.idle()
+        while self._idle > 0 and self._csv:
+            run = self._csv.popleft()
+            d = _run_dir(self.root, run)
+            d.mkdir(parents=True, exist_ok=True)
+            self._submit(self._csv_rel(run), write_csv, (*timeseries_table(run.result), d / "timeseries.csv"))
+
+    def write_csvs(self, runs) -> None:
+        """Write every run's CSV not handed to a worker yet, last first, feeding idle workers between files."""
+        self._csv = deque(r for r in runs if self._csv_rel(r) not in self._jobs)
+        while self._csv:
+            self._feed()
+            if self._csv:
+                run = self._csv.pop()
+                d = _run_dir(self.root, run)
+                d.mkdir(parents=True, exist_ok=True)
+                write_timeseries_csv(run.result, d / "timeseries.csv")
 
     def _case(self, case, runs) -> str:
         rel = f"figures/{case.id}.png"
@@ -146,15 +168,16 @@ class _Figures:
             self._submit(rel, draw_case, (*case_figure(case, runs), self.root / rel))
         return rel
 
-    def _submit(self, rel: str, fn, args: tuple, *, filler: bool = False) -> None:
+    def _submit(self, rel: str, fn, args: tuple) -> None:
         if self.workers is None:
             self._jobs[rel] = (fn, args)
             return
         try:
-            self.workers.submit(rel, fn, args, filler=filler)
+            self.workers.submit(rel, fn, args)
         except Exception as exc:  # e.g. a task that cannot be pickled
             raise FigureError(f"{rel}: {_cause(exc)}") from exc
         self._jobs[rel] = None
+        self._idle = max(0, self._idle - 1)  # a worker that was idle has this one now
 
     def submit_rest(self, study: Study) -> tuple[dict[str, str], dict[str, str]]:
         """Submit the figures not submitted yet; the figure files of the cases and of the overviews."""

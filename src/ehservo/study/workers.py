@@ -13,11 +13,10 @@ A task is ``(function, arguments)``, pickled in this process (an unpicklable
 task fails at :meth:`ReportWorkers.submit`) and run as
 ``function(*arguments, reuse=dict)``: ``reuse`` is a dict the running process
 owns across its tasks (the figures keep their canvases there,
-:func:`ehservo.study.figures.draw_case`). There are two queues: the figures,
-which the workers take first, and the *filler* tasks (the CSVs), which a
-worker takes when no figure is waiting and which :meth:`ReportWorkers.take`
-hands back first: the caller then finishes the report without loading
-matplotlib when the workers have the figures in hand.
+:func:`ehservo.study.figures.draw_case`). A worker that finds the queue empty
+says so once (:meth:`ReportWorkers.idle` counts it): the caller then hands it
+work it would otherwise do itself (the CSVs), which costs a copy of the data
+through a pipe, so only when a worker would wait anyway.
 """
 
 from __future__ import annotations
@@ -67,40 +66,37 @@ def run_task(task: bytes, reuse: dict | None = None) -> None:
     fn(*args, reuse=reuse)
 
 
-def _next(todo, filler):
-    """The next task: from ``todo`` if one is waiting, else from ``filler``; ``False`` if none came."""
-    import queue
-
-    try:
-        return todo.get_nowait()
-    except queue.Empty:
-        pass
-    for q in (filler, todo):
-        try:
-            return q.get(timeout=0.05)
-        except queue.Empty:
-            pass
-    return False
+#: what a worker puts on the ``done`` queue when it finds no task waiting
+IDLE = (None, None)
 
 
-def _serve(todo, filler, done) -> None:
-    """A worker: run the tasks of ``todo`` (first) and ``filler`` until ``None``, report each on ``done``.
+def _serve(todo, done) -> None:
+    """A worker: run the tasks of ``todo`` until ``None``, report each on ``done``.
 
     The figures of one layout are drawn on one reused canvas (``reuse``, owned
     by this loop). A failing task is reported as ``(key, "Type: message")`` and
-    the loop goes on; the loop ends by itself if the parent process is gone.
+    the loop goes on. Finding the queue empty, the worker puts :data:`IDLE` on
+    ``done`` (once until its next task); the loop ends by itself if the parent
+    process is gone.
     """
     import multiprocessing
+    import queue
 
     _worker_start()
     parent = multiprocessing.parent_process()
     reuse: dict = {}
+    said_idle = False
     while True:
-        item = _next(todo, filler)
-        if item is False:
-            if parent is not None and not parent.is_alive():
+        try:
+            item = todo.get(timeout=1.0) if said_idle else todo.get_nowait()
+        except queue.Empty:
+            if not said_idle:
+                done.put(IDLE)
+                said_idle = True
+            elif parent is not None and not parent.is_alive():
                 return
             continue
+        said_idle = False
         if item is None:
             return
         key, task = item
@@ -119,11 +115,11 @@ class WorkerDied(RuntimeError):
 class ReportWorkers:
     """Worker processes that run report tasks from one shared queue (made by :func:`report_workers`).
 
-    ``submit(key, function, arguments)`` queues ``function(*arguments, reuse=...)``
-    (``filler=True``: on the filler queue, see the module's docstring);
+    ``submit(key, function, arguments)`` queues ``function(*arguments, reuse=...)``;
     :meth:`take` hands a task no worker has taken yet to the caller (to run it
-    itself, :func:`run_task`); :meth:`results` yields ``(key, error)`` as the
-    workers finish, ``error`` being ``None`` or one line.
+    itself, :func:`run_task`); :meth:`idle` counts the workers that have said
+    they found the queue empty since the last call; :meth:`results` yields
+    ``(key, error)`` as the workers finish, ``error`` being ``None`` or one line.
     """
 
     def __init__(self, jobs: int) -> None:
@@ -131,40 +127,57 @@ class ReportWorkers:
 
         ctx = multiprocessing.get_context("spawn")  # new interpreters: no numba threads, no simulation
         self._todo = ctx.Queue()
-        self._filler = ctx.Queue()
         self._done = ctx.Queue()
-        self._procs = [ctx.Process(target=_serve, args=(self._todo, self._filler, self._done), daemon=True,
+        self._finished: list[tuple[str, str | None]] = []  # results read by idle(), for results()
+        self._procs = [ctx.Process(target=_serve, args=(self._todo, self._done), daemon=True,
                                    name=f"ehservo-report-{i + 1}") for i in range(jobs)]
         for proc in self._procs:
             proc.start()
 
-    def submit(self, key: str, fn, args: tuple, *, filler: bool = False) -> None:
+    def submit(self, key: str, fn, args: tuple) -> None:
         """Queue ``fn(*args, reuse=...)`` under ``key`` (pickled here: an unpicklable task fails here)."""
         import pickle
 
-        task = (key, pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL))
-        (self._filler if filler else self._todo).put(task)
+        self._todo.put((key, pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)))
 
     def take(self) -> tuple[str, bytes] | None:
-        """A queued task no worker has taken (``(key, task)``; filler tasks first), or ``None``."""
+        """A queued task no worker has taken (``(key, task)``), or ``None``."""
         import queue
 
-        for q in (self._filler, self._todo):
+        try:
+            item = self._todo.get(timeout=0.05)
+        except queue.Empty:
+            return None
+        if item is None:  # pragma: no cover - the sentinels are only queued by close()
+            self._todo.put(None)
+            return None
+        return item
+
+    def idle(self) -> int:
+        """How many times a worker has found the queue empty since the last call (does not wait)."""
+        import queue
+
+        count = 0
+        while True:
             try:
-                item = q.get(timeout=0.05)
+                item = self._done.get_nowait()
             except queue.Empty:
-                continue
-            if item is None:  # pragma: no cover - the sentinels are only queued by close()
-                q.put(None)
-                return None
-            return item
-        return None
+                return count
+            if item == IDLE:
+                count += 1
+            else:
+                self._finished.append(item)
 
     def results(self, keys) -> Iterator[tuple[str, str | None]]:
         """``(key, error)`` of each of ``keys`` as it is done; :class:`WorkerDied` if a worker ended."""
         import queue
 
         pending = set(keys)
+        for key, error in self._finished:
+            if key in pending:
+                pending.discard(key)
+                yield key, error
+        self._finished.clear()
         while pending:
             try:
                 key, error = self._done.get(timeout=0.2)
@@ -173,6 +186,8 @@ class ReportWorkers:
                 if dead:
                     raise WorkerDied(f"a report worker process stopped unexpectedly (exit status "
                                      f"{dead[0].exitcode}; killed, or out of memory?)") from None
+                continue
+            if (key, error) == IDLE:
                 continue
             pending.discard(key)
             yield key, error
@@ -192,11 +207,10 @@ class ReportWorkers:
         for proc in self._procs:
             proc.join()
         self._todo.cancel_join_thread()  # queued tasks nobody will read
-        self._filler.cancel_join_thread()
         self._release()
 
     def _release(self) -> None:
-        for q in (self._todo, self._filler, self._done):
+        for q in (self._todo, self._done):
             q.close()
         self._done.cancel_join_thread()
 
