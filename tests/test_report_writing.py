@@ -232,7 +232,7 @@ def test_a_failure_here_while_workers_draw_leaves_nothing(tmp_path, capsys, monk
     assert multiprocessing.active_children() == []
 
 
-def test_figure_workers_are_stopped_when_the_block_fails(monkeypatch):
+def test_report_workers_are_stopped_when_the_block_fails(monkeypatch):
     """A task still running when the block fails does not keep the block (or a process) waiting."""
     monkeypatch.syspath_prepend(str(Path(__file__).parent))
     import failing_figures
