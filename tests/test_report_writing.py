@@ -262,7 +262,11 @@ def test_a_reused_canvas_draws_the_same_png_as_a_new_figure(tmp_path):
         tasks.append((case.id, draw_case, data))
     tasks.append(("overview", draw_overview, (overview_figure(study.scenarios.cases, study),)))
     order = [0, 2, 1, 3, 0, 2, 1, 3]  # step, pid-only (2 rows), sine, overview, and again
+    from ehservo.study.figures import warm_up
+
     reuse: dict = {}
+    warm_up(reuse)  # a worker's canvases made before any figure (case: 3 rows; overviews of 8, 6)
+    assert set(reuse) == {("case", 3), ("overview", 4, 2), ("overview", 3, 2)}
     for n, i in enumerate(order):
         name, fn, data = tasks[i]
         extra = ("title",) if fn is draw_overview else ()
@@ -270,7 +274,7 @@ def test_a_reused_canvas_draws_the_same_png_as_a_new_figure(tmp_path):
         fn(*data, fresh, *extra)
         fn(*data, reused, *extra, reuse=reuse)
         assert reused.read_bytes() == fresh.read_bytes(), f"{name} (drawing {n + 1})"
-    assert len(reuse) == 3  # two case layouts and the overview's
+    assert len(reuse) == 5  # the three made ahead, the pid-only case's (2 rows), this overview's (2 x 2)
 
 
 def test_an_idle_worker_says_so_once_per_idle_spell(tmp_path):

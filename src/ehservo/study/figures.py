@@ -215,6 +215,22 @@ def _canvas(reuse: dict | None, key: tuple, figsize: tuple[float, float], nrows:
     return fig, axes
 
 
+def _case_layout(nrows: int) -> tuple:
+    """The canvas of a case figure with ``nrows`` rows: (key, figsize, nrows, ncols, margins)."""
+    height = 2.6 * nrows + 0.6
+    return (("case", nrows), (11, height), nrows, 2,
+            dict(left=0.085, right=0.985, top=1 - 0.75 / height, bottom=0.06, hspace=0.4, wspace=0.25))
+
+
+def _overview_layout(n: int) -> tuple:
+    """The canvas of an overview of ``n`` cases: (key, figsize, nrows, ncols, margins)."""
+    ncols = 2 if n > 1 else 1
+    nrows = (n + ncols - 1) // ncols
+    height = 2.8 * nrows + 0.5
+    return (("overview", nrows, ncols), (5.5 * ncols, height), nrows, ncols,
+            dict(left=0.08, right=0.98, top=1 - 0.7 / height, bottom=0.07, hspace=0.4, wspace=0.2))
+
+
 def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, dpi: int = 90,
               reuse: dict | None = None) -> Path:
     """The paper's layout for one case: responses, zoom, error, control, s and p.
@@ -226,9 +242,7 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
     """
     internal = [(i, run) for i, run in enumerate(runs) if run.internal is not None]
     nrows = 2 + (len(internal) + 1) // 2
-    fig, axes = _canvas(reuse, ("case", nrows), (11, 2.6 * nrows + 0.6), nrows, 2,
-                        dict(left=0.085, right=0.985, top=1 - 0.75 / (2.6 * nrows + 0.6), bottom=0.06,
-                             hspace=0.4, wspace=0.25))
+    fig, axes = _canvas(reuse, *_case_layout(nrows))
     t = runs[0].t
     zoom = _zoom_window(case, runs)
     for ax, sel in ((axes[0, 0], slice(None)), (axes[0, 1], zoom)):
@@ -284,11 +298,8 @@ def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path
                   dpi: int = 80, reuse: dict | None = None) -> Path:
     """The responses of several cases side by side (the paper's Fig. 8 / Fig. 10 grid)."""
     n = len(panels)
-    ncols = 2 if n > 1 else 1
-    nrows = (n + ncols - 1) // ncols
-    fig, axes = _canvas(reuse, ("overview", nrows, ncols), (5.5 * ncols, 2.8 * nrows + 0.5), nrows, ncols,
-                        dict(left=0.08, right=0.98, top=1 - 0.7 / (2.8 * nrows + 0.5), bottom=0.07,
-                             hspace=0.4, wspace=0.2))
+    ncols = _overview_layout(n)[3]
+    fig, axes = _canvas(reuse, *_overview_layout(n))
     spans = [(runs[0].t[0], runs[0].t[-1]) for _, runs in panels]
     for k, (ax, (case, runs)) in enumerate(zip(axes.flat, panels)):
         t = runs[0].t
@@ -322,11 +333,21 @@ def plot_overview(cases: Sequence[Case], study: Study, path: str | Path, title: 
     return draw_overview(overview_figure(cases, study), path, title, dpi=dpi)
 
 
-def warm_up() -> None:
-    """Load matplotlib and its fonts (a worker process does it before its first figure)."""
+def warm_up(reuse: dict | None = None) -> None:
+    """Load matplotlib and its fonts (a worker process does it before its first figure).
+
+    With ``reuse`` (see :func:`_canvas`), also make the canvases of the usual
+    layouts there: a case figure of two compared controllers (three rows) and
+    the packaged study's overviews (8 and 6 cases). Making a canvas is about a
+    third of a figure's time; a worker does it while it waits for its first
+    task. Other layouts are made on first use.
+    """
     fig = _figure(figsize=(1, 1))
     ax = fig.subplots()
     ax.plot([0.0, 1.0], [0.0, 1.0], label="a")
     ax.set_title("a", fontsize=9)
     ax.legend(fontsize=8)
     fig.canvas.draw()  # the first draw loads the font files
+    if reuse is not None:
+        for layout in (_case_layout(3), _overview_layout(8), _overview_layout(6)):
+            _canvas(reuse, *layout)

@@ -38,15 +38,16 @@ def write_csv(data, header_line: str, path: str | Path, *, reuse: dict | None = 
     return write_table_csv(data, header_line, path)
 
 
-def _worker_start() -> None:
-    """Start of a worker: leave Ctrl-C to the parent, load matplotlib and its fonts."""
+def _worker_start(reuse: dict) -> None:
+    """Start of a worker: leave Ctrl-C to the parent, load matplotlib and its fonts, make the
+    usual canvases in ``reuse`` (:func:`ehservo.study.figures.warm_up`)."""
     import gc
     import signal
 
     from ehservo.study.figures import warm_up
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (report_workers)
-    warm_up()
+    warm_up(reuse)
     # matplotlib's objects live as long as the worker: keep the garbage collector's passes
     # (and the interpreter's at exit, which the parent waits for) off them
     gc.freeze()
@@ -82,9 +83,9 @@ def _serve(todo, done) -> None:
     import multiprocessing
     import queue
 
-    _worker_start()
-    parent = multiprocessing.parent_process()
     reuse: dict = {}
+    _worker_start(reuse)
+    parent = multiprocessing.parent_process()
     said_idle = False
     while True:
         try:
