@@ -140,7 +140,8 @@ class _Prepared:
 # A tuning run simulates one plant, reference and period thousands of times: the time grid,
 # the evaluated reference and the packed arrays are computed once per distinct input (the
 # components are frozen dataclasses, hence hashable keys). The compiled loop only reads them;
-# what a result exposes is a copy.
+# a result's t and r are the cached arrays themselves, read-only (the others stay internal).
+# A single run's whole preparation is shared the same way (_prepared_run).
 @functools.lru_cache(maxsize=64)
 def _grid(duration: float, ts: float) -> np.ndarray:
     t = time_grid(duration, ts)
