@@ -316,13 +316,13 @@ def by_rows(fn, ee: NDArray) -> NDArray:
 
 
 @njit(cache=True)
-def _trapezoid_terms(weighted, d, w, r, y, lo, out):
+def _trapezoid_terms(weighted, d, w, r, y, out):
     """The trapezoid's terms ``d * (v[1:] + v[:-1]) / 2.0`` of ``v = |r - y|`` (or ``w |r - y|``)
-    for rows ``lo, lo + 1 ...`` of ``y``, into ``out``: the same operations as :func:`iae` and
-    :func:`itae` apply to each element, in one pass and without temporaries."""
+    for the rows of ``y``, into ``out``: the same operations as :func:`iae` and :func:`itae`
+    apply to each element, in one pass and without temporaries."""
     m, n1 = out.shape
     for j in range(m):
-        row = y[lo + j]
+        row = y[j]
         v0 = abs(r[0] - row[0])
         if weighted:
             v0 = w[0] * v0
@@ -368,13 +368,14 @@ def tracking_index(kind: str, t: ArrayLike, r: ArrayLike, y: ArrayLike) -> NDArr
                          f"(got {rr.shape} and {yy.shape})")
     d = np.diff(tt)
     w = tt - tt[0]
-    out = np.empty(yy.shape[0])
-    terms = np.empty((min(_ROWS, yy.shape[0]), tt.size - 1))
-    for lo in range(0, yy.shape[0], _ROWS):
-        block = terms[:min(_ROWS, yy.shape[0] - lo)]
-        _trapezoid_terms(kind == "itae", d, w, rr, yy, lo, block)
-        out[lo:lo + block.shape[0]] = block.sum(axis=-1)
-    return out
+    terms = np.empty((min(_ROWS, yy.shape[0]), tt.size - 1))  # one buffer for every block
+
+    def block(rows: NDArray) -> NDArray:
+        out = terms[:rows.shape[0]]
+        _trapezoid_terms(kind == "itae", d, w, rr, rows, out)
+        return out.sum(axis=-1)
+
+    return np.asarray(by_rows(block, yy), dtype=float)
 
 
 def _scalar_out(x: NDArray | np.floating) -> FloatOrArray:

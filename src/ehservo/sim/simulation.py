@@ -141,7 +141,7 @@ class _Prepared:
 # the evaluated reference and the packed arrays are computed once per distinct input (the
 # components are frozen dataclasses, hence hashable keys). The compiled loop only reads them;
 # a result's t and r are the cached arrays themselves, read-only (the others stay internal).
-# A single run's whole preparation is shared the same way (_prepared_run).
+# A single run's whole preparation is shared the same way (_prepared_one).
 @functools.lru_cache(maxsize=64)
 def _grid(duration: float, ts: float) -> np.ndarray:
     t = time_grid(duration, ts)
@@ -235,19 +235,12 @@ def _prepared_one(plant, controller, reference, duration, ts, substeps, estimato
                     u_limit=u_limit)
 
 
-def _prepared_run(plant, controller, reference, duration, ts, substeps, estimator, daq, model, u_limit,
-                  rng) -> _Prepared | None:
-    """A single run's prepared arrays, shared by the calls with the same inputs; ``None`` when
-    they cannot be shared (an unhashable input, or sensor noise from a generator or fresh entropy)."""
+def _shared_seed(daq: Daq, rng):
+    """The key a single run's noise is shared by: ``None`` without noise, the seed if it is an
+    int; ``False`` when the noise must be drawn anew (a generator, or fresh entropy)."""
     if daq.noise_rms == 0.0:
-        rng = None  # no noise is drawn: the seed does not matter
-    elif isinstance(rng, bool) or not isinstance(rng, int):
-        return None
-    try:
-        return _prepared_one(plant, controller, reference, duration, ts, substeps, estimator, daq, model,
-                             u_limit, rng)
-    except TypeError:  # unhashable
-        return None
+        return None  # no noise is drawn: the seed does not matter
+    return rng if isinstance(rng, int) and not isinstance(rng, bool) else False
 
 
 def _rows(fn, keys: Sequence[tuple], what: str) -> np.ndarray:
@@ -683,11 +676,12 @@ def simulate_batch(
     estimator = default_estimator(plants[0]) if estimator is None else estimator
     daq = default_daq(plants[0]) if daq is None else daq
     seed = rng if isinstance(rng, (int, type(None))) else "generator"
-    prep = None
-    if b == 1 and load is None and x0 is None:
-        prep = _prepared_run(plants[0], controllers[0], reference, duration, ts, substeps, estimator, daq,
-                             models[0], u_limit, rng)
-    if prep is None:
+    seed_key = _shared_seed(daq, rng)
+    if b == 1 and load is None and x0 is None and seed_key is not False:
+        # a single run's preparation, shared by the calls with the same inputs (see _memo)
+        prep = _memo(_prepared_one, plants[0], controllers[0], reference, duration, ts, substeps, estimator,
+                     daq, models[0], u_limit, seed_key)
+    else:
         prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
                         estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
                         u_limit=u_limit)

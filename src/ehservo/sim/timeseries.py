@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["column_units", "csv_text", "header", "timeseries_table", "write_timeseries_csv", "write_table_csv", "read_timeseries_csv", "split_header"]
+__all__ = ["column_units", "csv_text", "header", "timeseries_table", "write_timeseries_csv", "write_table_csv",
+           "read_timeseries_csv", "split_header"]
 
 #: columns every run has, and the shared optional ones
 _COMMON = {"t": "s", "r": "m", "y": "m", "u": "V", "e": "m", "clamped": "1", "y_meas": "m",

@@ -298,8 +298,9 @@ def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path
                   dpi: int = 80, reuse: dict | None = None) -> Path:
     """The responses of several cases side by side (the paper's Fig. 8 / Fig. 10 grid)."""
     n = len(panels)
-    ncols = _overview_layout(n)[3]
-    fig, axes = _canvas(reuse, *_overview_layout(n))
+    layout = _overview_layout(n)
+    ncols = layout[3]
+    fig, axes = _canvas(reuse, *layout)
     spans = [(runs[0].t[0], runs[0].t[-1]) for _, runs in panels]
     for k, (ax, (case, runs)) in enumerate(zip(axes.flat, panels)):
         t = runs[0].t

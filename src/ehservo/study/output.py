@@ -34,7 +34,7 @@ from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
 from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table, regime_table,
                                   paper_tables, report_notes)
-from ehservo.study.workers import ReportWorkers, WorkerDied, report_workers, run_task, write_csv
+from ehservo.study.workers import ReportWorkers, WorkerDied, describe, report_workers, run_task, write_csv
 
 __all__ = ["MARKER", "FigureError", "check_output_dir", "write_report"]
 
@@ -129,6 +129,12 @@ class _Figures:
     def _csv_rel(self, run) -> str:
         return f"{_run_dir(self.root, run).relative_to(self.root).as_posix()}/timeseries.csv"
 
+    def _csv_path(self, run) -> Path:
+        """Where the run's ``timeseries.csv`` goes (its folder made)."""
+        d = _run_dir(self.root, run)
+        d.mkdir(parents=True, exist_ok=True)
+        return d / "timeseries.csv"
+
     def add_run(self, run) -> None:
         """Record a simulated run (its CSV to an idle worker, if any); submit its case's figure when complete."""
         runs = self._runs.setdefault(run.case.id, [])
@@ -147,9 +153,7 @@ class _Figures:
         self._idle += self.workers.idle()
         while self._idle > 0 and self._csv:
             run = self._csv.popleft()
-            d = _run_dir(self.root, run)
-            d.mkdir(parents=True, exist_ok=True)
-            self._submit(self._csv_rel(run), write_csv, (*timeseries_table(run.result), d / "timeseries.csv"))
+            self._submit(self._csv_rel(run), write_csv, (*timeseries_table(run.result), self._csv_path(run)))
 
     def write_csvs(self, runs) -> None:
         """Write every run's CSV not handed to a worker yet, last first, feeding idle workers between files."""
@@ -158,9 +162,7 @@ class _Figures:
             self._feed()
             if self._csv:
                 run = self._csv.pop()
-                d = _run_dir(self.root, run)
-                d.mkdir(parents=True, exist_ok=True)
-                write_timeseries_csv(run.result, d / "timeseries.csv")
+                write_timeseries_csv(run.result, self._csv_path(run))
 
     def _case(self, case, runs) -> str:
         rel = f"figures/{case.id}.png"
@@ -232,11 +234,8 @@ class _Figures:
 
 
 def _cause(exc: BaseException) -> str:
-    """One line naming an exception: ``ValueError: message``."""
-    text = " ".join(str(exc).split())
-    if isinstance(exc, FigureError):
-        return text
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+    """One line naming an exception: ``ValueError: message`` (a FigureError's own message as it is)."""
+    return " ".join(str(exc).split()) if isinstance(exc, FigureError) else describe(exc)
 
 
 def _write_inputs(study: Study, root: Path, extra: Mapping[str, Path] | None) -> None:
@@ -444,10 +443,11 @@ def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | N
     progress : callable, optional
         ``progress(done, total, what)`` after each case figure.
     jobs : int
-        Worker processes drawing the figures (0: all in this process); ignored with ``pool``.
+        Worker processes drawing the figures and writing CSVs when idle (0: all in this
+        process); ignored with ``pool``.
     pool : ReportWorkers, optional
-        Workers to draw the figures, from :func:`ehservo.study.workers.report_workers`.
-        Figures no worker has taken when the rest is written are drawn in this process.
+        Workers, from :func:`ehservo.study.workers.report_workers`. Figures no worker
+        has taken when the rest is written are drawn in this process.
     """
     with atomic.atomic_output(out, generator=GENERATOR, marker=MARKER) as tmp, \
             _workers(pool, jobs) as workers:

@@ -4,10 +4,10 @@
 cores in the batches), drawing figures and formatting time series as text.
 The last two need only numpy and matplotlib, so they run in ``spawn``-ed
 worker processes (:func:`report_workers`) that never load the simulation or
-numba's threads. :mod:`ehservo.study.output` hands them a case's figure and
-each run's ``timeseries.csv`` as soon as the runs are simulated, and at the
-end takes back whatever no worker has started (:meth:`ReportWorkers.take`),
-so neither the workers nor this process sit idle while the other works.
+numba's threads. :mod:`ehservo.study.output` hands them a case's figure as
+soon as its runs are simulated, and at the end takes back whatever no worker
+has started (:meth:`ReportWorkers.take`), so neither the workers nor this
+process sit idle while the other works.
 
 A task is ``(function, arguments)``, pickled in this process (an unpicklable
 task fails at :meth:`ReportWorkers.submit`) and run as
@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["ReportWorkers", "WorkerDied", "report_workers", "default_jobs", "run_task", "write_csv"]
+__all__ = ["ReportWorkers", "WorkerDied", "report_workers", "default_jobs", "run_task", "write_csv", "describe"]
 
 
 def write_csv(data, header_line: str, path: str | Path, *, reuse: dict | None = None) -> Path:
@@ -53,7 +53,7 @@ def _worker_start(reuse: dict) -> None:
     gc.freeze()
 
 
-def _describe(exc: BaseException) -> str:
+def describe(exc: BaseException) -> str:
     """One line naming an exception: ``ValueError: message``."""
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
@@ -104,7 +104,7 @@ def _serve(todo, done) -> None:
         try:
             run_task(task, reuse)
         except Exception as exc:
-            done.put((key, _describe(exc)))
+            done.put((key, describe(exc)))
         else:
             done.put((key, None))
 
