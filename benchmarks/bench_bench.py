@@ -56,11 +56,11 @@ def solve_ivp_run(plant: BenchPlant, x0: np.ndarray, t: np.ndarray, u_applied: n
                   rtol: float | None) -> tuple[np.ndarray, int]:
     """Integrate period by period with the command held; returns positions and RHS calls."""
     pp = plant.pack(plant.params, 0.0)
-    dx = np.empty(6)
+    dx = np.empty(7)
     x = x0.copy()
     pos = [x[0]]
     nfev = 0
-    kw = {} if rtol is None else {"rtol": rtol, "atol": np.array([1e-12, 1e-10, 1e-3, 1e-3, 1e-10, 1e-8])}
+    kw = {} if rtol is None else {"rtol": rtol, "atol": np.array([1e-12, 1e-10, 1e-3, 1e-3, 1e-10, 1e-8, 1e-3])}
     for k in range(t.size - 1):
         u = float(u_applied[k])
 

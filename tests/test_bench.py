@@ -32,7 +32,7 @@ NAMES = BenchPlant.state_names
 
 
 def states(res):
-    """The plant states of a run as an (N, 6) array."""
+    """The plant states of a run as an (N, 7) array."""
     return np.column_stack([res.signals[n] for n in NAMES])
 
 
@@ -44,7 +44,7 @@ def reference_rhs(plant: BenchPlant, x, u, load):
     (V0, rest pressure, Kor), which are recomputed here from their formulas.
     """
     p, b = plant.params, plant.bench
-    pos, vel, p1, p2, xv, dxv = (float(v) for v in x)
+    pos, vel, p1, p2, xv, dxv = (float(v) for v in x[:6])  # x[6]: P_supply, Ps without droop
     dpt = b.transition_pressure
 
     def ssqrt(dp):
@@ -93,7 +93,7 @@ def reference_rhs(plant: BenchPlant, x, u, load):
     stroke = p.stroke if b.end_stops else math.inf
     if (pos >= stroke and vel >= 0 and acc > 0) or (pos <= -stroke and vel <= 0 and acc < 0):
         acc = 0.0
-    return np.array([vel, acc, dp1, dp2, dxv_out, ddxv])
+    return np.array([vel, acc, dp1, dp2, dxv_out, ddxv, 0.0])
 
 
 @settings(max_examples=200, deadline=None)
@@ -105,18 +105,18 @@ def reference_rhs(plant: BenchPlant, x, u, load):
 )
 def test_compiled_rhs_equals_reference_equations(flags, pos, vel, p1, p2, xv, dxv, u, load):
     plant = BenchPlant(P, BenchParameters(**dict(zip(BENCH_FLAGS, flags))))
-    x = np.array([pos, vel, p1, p2, xv, dxv])
+    x = np.array([pos, vel, p1, p2, xv, dxv, P.Ps])
     got = plant.derivatives(x, u, load)
     want = reference_rhs(plant, x, u, load)
     # absolute floors far below each term's size (pressure rates reach 1e10 Pa/s)
-    tol = 1e-9 * np.abs(want) + np.array([1e-12, 1e-9, 1e-2, 1e-2, 1e-12, 1e-6])
+    tol = 1e-9 * np.abs(want) + np.array([1e-12, 1e-9, 1e-2, 1e-2, 1e-12, 1e-6, 0.0])
     assert np.all(np.abs(got - want) <= tol), (got, want)
 
 
 def test_stops_and_bounds_hold_the_state_in_the_reference_rhs():
     """At a stop with an outward force the acceleration is 0; pressures at a bound do not leave it."""
     plant = BenchPlant()
-    x = np.array([P.stroke, 0.0, P.Ps, 0.0, 0.0, 0.0])  # pushed outwards at the upper stop
+    x = np.array([P.stroke, 0.0, P.Ps, 0.0, 0.0, 0.0, P.Ps])  # pushed outwards at the upper stop
     dx = plant.derivatives(x, 10.0)
     assert dx[1] == 0.0 and dx[2] <= 0.0 and dx[3] >= 0.0
     assert plant.acceleration(x) == 0.0
@@ -171,7 +171,7 @@ def test_rest_state_is_an_equilibrium_and_matches_the_leakage_balance():
 # --------------------------------------------------------------------------- linearisation
 def numeric_jacobian(plant: BenchPlant, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Central differences of the compiled RHS in x and in u (scaled steps per state)."""
-    scale = np.array([1e-6, 1e-5, 1e2, 1e2, 1e-6, 1e-3])
+    scale = np.array([1e-6, 1e-5, 1e2, 1e2, 1e-6, 1e-3, 1e2])
     n = x0.size
     jac = np.zeros((n, n))
     for j in range(n):
@@ -223,9 +223,9 @@ def test_linearisation_with_dead_volume_is_the_paper_model_with_vt_plus_dead_vol
     and Linear5Plant(Vt + 2 V_dead) (the omega_h / xi_h form of docs/equations.md §2) within 1 %."""
     plant = BenchPlant(P, BenchParameters.linear(orifice=True, leakage=True))
     jac, b = numeric_jacobian(plant, plant.initial_state())
-    c = np.zeros((1, 6))
+    c = np.zeros((1, 7))
     c[0, 0] = 1.0
-    bench_sys = control.ss(jac, b.reshape(6, 1), c, 0.0)
+    bench_sys = control.ss(jac, b.reshape(7, 1), c, 0.0)
     vt = P.Vt + 2 * plant.bench.dead_volume
     w = np.logspace(0, 4, 80)
     got = bench_sys.frequency_response(w).frdata.ravel()
@@ -352,10 +352,10 @@ def integrate_with_solve_ivp(plant, x0, u_seq, t, load=0.0):
     events = [event(0, p.stroke + tiny, 1), event(0, -p.stroke - tiny, -1),
               event(4, b.spool_max + tiny, 1), event(4, -b.spool_max - tiny, -1),
               event(2, p.Ps + 1e-6, 1), event(2, -1e-6, -1), event(3, p.Ps + 1e-6, 1), event(3, -1e-6, -1)]
-    atol = np.array([1e-12, 1e-10, 1e-3, 1e-3, 1e-10, 1e-8])
+    atol = np.array([1e-12, 1e-10, 1e-3, 1e-3, 1e-10, 1e-8, 1e-3])
     x = np.array(x0, dtype=float)
     out = [x.copy()]
-    dx = np.empty(6)
+    dx = np.empty(7)
     n_events = 0
     for k in range(t.size - 1):
         u = float(u_seq[k])

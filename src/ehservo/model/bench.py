@@ -100,13 +100,17 @@ BENCH_LAYOUT = Layout(
     "Ps", "beta_e", "Ap", "V0", "inv_mt", "Bp", "Kc", "Cip", "Cep", "K_orifice", "Q_rated", "dp_t",
     "omega_sv", "xi_sv", "g_cmd", "amp_limit", "xv_max", "Fc", "Fs", "inv_vs", "inv_vt", "stroke",
     "f_valve", "f_spool", "f_orifice", "f_leak", "f_friction", "f_stops", "f_plim", "lambda_max",
+    # the hardware effects of issue 20 (appended: the indices above are those of benchmarks/cref)
+    "V02", "lap", "f_lap", "friction_ratio", "air_ratio", "inv_n", "p_atm", "log_p_atm", "f_air",
+    "supply_gain", "inv_tau", "f_supply",
 )
 (_PS, _BETA, _AP, _V0, _MT, _BP, _KC, _CIP, _CEP, _KOR, _QR, _DPT, _WSV, _XISV, _GCMD, _AMP, _XVMAX,
  _FC, _FS, _VS, _VT, _STROKE, _F_VALVE, _F_SPOOL, _F_ORIFICE, _F_LEAK, _F_FRICTION, _F_STOPS, _F_PLIM,
- _LMAX) = BENCH_LAYOUT.constants()
+ _LMAX, _V02, _LAP, _F_LAP, _FRATIO, _AIR, _INV_N, _PATM, _LOG_PATM, _F_AIR, _SGAIN, _INV_TAU,
+ _F_SUPPLY) = BENCH_LAYOUT.constants()
 
-if BENCH_LAYOUT.size != 30:  # pragma: no cover - a guard for whoever extends the layout
-    raise RuntimeError("bench._unpack reads the 30 fields of BENCH_LAYOUT: extend it with the layout")
+if BENCH_LAYOUT.size != 42:  # pragma: no cover - a guard for whoever extends the layout
+    raise RuntimeError("bench._unpack reads the 42 fields of BENCH_LAYOUT: extend it with the layout")
 
 #: RK4's stability limit on the negative real axis, h |lambda| (2.785...)
 RK4_LIMIT = 2.78
@@ -144,8 +148,9 @@ class BenchPlant(Plant):
     mech_kernel: ClassVar[str] = "bench_mech"
     default_estimator_name: ClassVar[str] = "observer"
     default_daq_name: ClassVar[str] = "bench"
-    state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "P1", "P2", "spool_pos", "spool_vel")
-    state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "Pa", "Pa", "1", "1/s")
+    state_names: ClassVar[tuple[str, ...]] = ("x_pos", "x_vel", "P1", "P2", "spool_pos", "spool_vel",
+                                              "P_supply")
+    state_units: ClassVar[tuple[str, ...]] = ("m", "m/s", "Pa", "Pa", "1", "1/s", "Pa")
     default_substeps: ClassVar[int] = 10
 
     def __post_init__(self) -> None:
@@ -157,8 +162,13 @@ class BenchPlant(Plant):
     # ------------------------------------------------------------ derived values
     @property
     def V0(self) -> float:
-        """Chamber volume at mid-stroke ``Vt/2 + V_dead`` [m^3]."""
+        """Chamber 1 volume at mid-stroke ``Vt/2 + V_dead`` [m^3]."""
         return 0.5 * self.params.Vt + self.bench.dead_volume
+
+    @property
+    def V02(self) -> float:
+        """Chamber 2 volume at mid-stroke ``Vt/2 + dead_volume_ratio V_dead`` [m^3]."""
+        return 0.5 * self.params.Vt + self.bench.dead_volume * self.bench.dead_volume_ratio
 
     @property
     def leakage_coefficients(self) -> tuple[float, float]:
@@ -168,18 +178,70 @@ class BenchPlant(Plant):
         f = self.bench.external_leakage_fraction
         return (1.0 - f) * self.params.Ctp, 2.0 * f * self.params.Ctp
 
-    @property
-    def rest_pressure(self) -> float:
-        """Chamber pressure P0 at rest with the spool centred [Pa].
-
-        Each chamber balances the land leakage ``Kc (Ps - 2 P)`` against the
-        external leakage ``Cep P``: ``P0 = Kc Ps / (2 Kc + Cep)``.
-        """
+    def _land_pressure(self, ps: float) -> float:
+        """Rest pressure of a chamber behind closed edges: ``Kc ps / (2 Kc + Cep)``."""
         kc = self.params.Kc
         cep = self.leakage_coefficients[1]
         if 2.0 * kc + cep == 0.0:
-            return 0.5 * self.params.Ps
-        return kc * self.params.Ps / (2.0 * kc + cep)
+            return 0.5 * ps
+        return kc * ps / (2.0 * kc + cep)
+
+    def _rest_chamber_pressure(self, ps: float) -> float:
+        """Rest pressure of both chambers with the spool centred and supply pressure ``ps``."""
+        e = self.bench.spool_lap
+        if e >= 0.0 or not self.bench.orifice or ps <= 0.0:  # centre edges closed (or linear flow: no net flow)
+            return self._land_pressure(ps)
+        from scipy.optimize import brentq
+
+        kor, kc, cep = self.orifice_coefficient, self.params.Kc, self.leakage_coefficients[1]
+
+        def balance(pr: float) -> float:  # underlap: P and T edges both open by -e
+            return kor * -e * (self._ssqrt(ps - pr) - self._ssqrt(pr)) + kc * (ps - 2.0 * pr) - cep * pr
+
+        return float(brentq(balance, 0.0, ps, xtol=1e-9, rtol=4 * np.finfo(float).eps))
+
+    def _rest_supply_flow(self, pr: float, ps: float) -> float:
+        """Flow through the two P edges at rest, spool centred (0 unless underlapped)."""
+        e = self.bench.spool_lap
+        if e >= 0.0:
+            return 0.0
+        if self.bench.orifice:
+            return 2.0 * self.orifice_coefficient * -e * self._ssqrt(ps - pr)
+        return 2.0 * self.params.Ksv * self.bench.rated_current * -e
+
+    @property
+    def rest_state(self) -> tuple[float, float]:
+        """``(P0, Ps0)``: chamber and supply pressures [Pa] at rest, spool centred.
+
+        Closed centre (``spool_lap >= 0``): each chamber balances the land
+        leakage ``Kc (Ps - 2 P)`` against the external leakage ``Cep P``:
+        ``P0 = Kc Ps / (2 Kc + Cep)``, no flow through the edges, ``Ps0 = Ps``.
+        Underlap with orifices: ``Kor (-e) (ssqrt(Ps0 - P0) - ssqrt(P0)) + Kc (Ps0 - 2 P0)
+        - Cep P0 = 0`` (brentq), and with a supply droop ``Ps0 = Ps - drop Q_s / Q_rated``,
+        ``Q_s = 2 Kor (-e) ssqrt(Ps0 - P0)`` (nested brentq).
+        """
+        ps = self.params.Ps
+        bp = self.bench
+        if bp.supply_drop == 0.0 or bp.spool_lap >= 0.0:
+            return self._rest_chamber_pressure(ps), ps
+        from scipy.optimize import brentq
+
+        gain = bp.supply_drop / (self.params.Ksv * bp.rated_current)
+
+        def droop(psup: float) -> float:
+            return psup - ps + gain * self._rest_supply_flow(self._rest_chamber_pressure(psup), psup)
+
+        psup = float(brentq(droop, 0.0, ps, xtol=1e-9, rtol=4 * np.finfo(float).eps))
+        return self._rest_chamber_pressure(psup), psup
+
+    @property
+    def rest_pressure(self) -> float:
+        """Chamber pressure P0 at rest with the spool centred [Pa] (see ``rest_state``).
+
+        With a closed centre (default): ``P0 = Kc Ps / (2 Kc + Cep)``, each chamber
+        balancing the land leakage ``Kc (Ps - 2 P)`` against the external leakage ``Cep P``.
+        """
+        return self.rest_state[0]
 
     def _ssqrt(self, dp: float) -> float:
         dpt = self.bench.transition_pressure
@@ -189,12 +251,54 @@ class BenchPlant(Plant):
     def orifice_coefficient(self) -> float:
         """``Kor`` [m^3/s per unit spool opening per sqrt(Pa)].
 
-        Chosen so that the load flow gain at the rest pressures equals
-        ``Ksv * rated_current`` per unit opening, i.e. ``Ksv`` per ampere.
+        Chosen so that the load flow gain of the critical-centre valve at its
+        rest pressures (``Kc Ps / (2 Kc + Cep)``) equals ``Ksv * rated_current``
+        per unit opening, i.e. ``Ksv`` per ampere. A lap does not change it: it
+        is the metering coefficient of an edge per unit opening (the port
+        width), and a lapped edge opens ``xv - e`` instead of ``xv``.
         """
-        p0 = self.rest_pressure
+        p0 = self._land_pressure(self.params.Ps)
         q_rated = self.params.Ksv * self.bench.rated_current
         return 2.0 * q_rated / (self._ssqrt(self.params.Ps - p0) + self._ssqrt(p0))
+
+    def bulk_modulus(self, pressure: float | np.ndarray) -> float | np.ndarray:
+        """Effective bulk modulus [Pa] at gauge pressure ``pressure`` [Pa].
+
+        ``beta_e`` of Table 1 (the pure liquid) without entrained air; with an
+        air volume fraction ``f`` at atmospheric pressure ``pa``, polytropic index
+        ``n`` and ``p = pressure + pa`` (absolute)::
+
+            beta = beta_e (1 + R) / (1 + R beta_e / (n p)),
+            R = a (pa / p)^(1/n) exp((p - pa) / beta_e),   a = f / (1 - f)
+
+        ``R`` is the gas-to-liquid volume ratio at ``p`` (liquid of constant bulk
+        modulus, gas polytropic), and ``beta = -V dp/dV`` of their sum: the
+        isothermal-liquid-with-entrained-air law of Simscape Fluids (Isothermal
+        Liquid Properties block); Gholizadeh, Burton & Schoenau, Fluid bulk
+        modulus: a literature survey, Int. J. Fluid Power 12(3), 2011, 5-38.
+        """
+        bp = self.bench
+        beta = self.params.beta_e
+        if bp.air_fraction == 0.0:
+            return np.full_like(np.asarray(pressure, dtype=float), beta)[()]
+        pa = bp.atmospheric_pressure
+        n = bp.polytropic_index
+        p = np.maximum(np.asarray(pressure, dtype=float) + pa, 1e-3 * pa)
+        r = bp.air_fraction / (1.0 - bp.air_fraction) * (pa / p) ** (1.0 / n) * np.exp((p - pa) / beta)
+        return (beta * (1.0 + r) / (1.0 + r * beta / (n * p)))[()]
+
+    @property
+    def bulk_modulus_max(self) -> float:
+        """Largest effective bulk modulus over chamber pressures in [0, Ps] [Pa] (<= beta_e)."""
+        if self.bench.air_fraction == 0.0:
+            return self.params.beta_e
+        grid = np.linspace(0.0, self.params.Ps, 257)
+        return float(min(self.params.beta_e, np.max(self.bulk_modulus(grid))))
+
+    def _max_edge_opening(self) -> float:
+        """Largest total opening of the two edges of one chamber (spool at its stop)."""
+        e, xm = self.bench.spool_lap, self.bench.spool_max
+        return xm if e >= 0.0 else max(xm - e, -2.0 * e)
 
     def stiffness(self, substeps: int | None = None, ts: float = 1e-3) -> dict[str, float]:
         """Worst-case eigenvalue magnitudes [1/s] of the fast effects and ``h * lambda``.
@@ -209,23 +313,44 @@ class BenchPlant(Plant):
         Returns
         -------
         dict
-            ``orifice``: ``beta_e / V_dead * Kor * spool_max / sqrt(dp_t)``, a
-            fully open valve with a pressure drop near zero and the chamber at
-            its dead volume (the piston pressed against a stop);
-            ``friction``: ``Fs / (mt v_t)``; ``valve``: ``omega_sv``;
-            ``hydraulic``: the hydraulic natural frequency at a stroke end,
-            ``sqrt(beta_e Ap^2 / mt (1/V_dead + 1/(Vt + V_dead)))``; and
-            ``h_lambda_max`` for ``h = ts / substeps``.
+            ``orifice``: ``beta_max / V_dead,min * Kor * x_open / sqrt(dp_t)``, a
+            fully open valve with a pressure drop near zero and the smaller
+            chamber at its dead volume (the piston pressed against a stop);
+            ``x_open`` is ``spool_max`` (``spool_max - e`` or ``-2 e`` with an
+            underlap e < 0); ``beta_max`` is the largest effective bulk modulus
+            on [0, Ps] (``beta_e`` without air, lower with it);
+            ``friction``: ``Fs max(1, friction_asymmetry) / (mt v_t)``;
+            ``valve``: the faster spool eigenvalue, ``omega_sv`` for
+            ``xi_sv <= 1``, ``omega_sv (xi_sv + sqrt(xi_sv^2 - 1))`` above;
+            ``hydraulic``: the hydraulic natural frequency at the worse stroke
+            end, ``sqrt(beta_max Ap^2 / mt (1/V_d1 + 1/(Vt + V_d2)))`` (or 1 <-> 2);
+            ``supply``: ``(1 + drop / Q_rated * 2 Kor x_open / sqrt(dp_t)) / tau``
+            with a supply droop (the lag and the supply edges' flow), else 0;
+            and ``h_lambda_max`` for ``h = ts / substeps``.
         """
         p, bp = self.params, self.bench
         h = ts / (self.default_substeps if substeps is None else substeps)
-        vd = bp.dead_volume
+        vd1 = bp.dead_volume
+        vd2 = bp.dead_volume * bp.dead_volume_ratio
+        vd = min(vd1, vd2)
+        beta = self.bulk_modulus_max
+        xopen = self._max_edge_opening()
+        fs = bp.static_force * max(1.0, bp.friction_asymmetry)
+        xi = p.xi_sv
+        valve = p.omega_sv if xi <= 1.0 else p.omega_sv * (xi + math.sqrt(xi * xi - 1.0))
+        supply = 0.0
+        if bp.supply_drop > 0.0:
+            edges = (2.0 * self.orifice_coefficient * xopen / math.sqrt(bp.transition_pressure)
+                     if bp.orifice else 0.0)
+            supply = (1.0 + bp.supply_drop / (p.Ksv * bp.rated_current) * edges) / bp.supply_time_constant
         out = {
-            "orifice": (p.beta_e / vd * self.orifice_coefficient * bp.spool_max
+            "orifice": (beta / vd * self.orifice_coefficient * xopen
                         / math.sqrt(bp.transition_pressure)) if bp.orifice else 0.0,
-            "friction": bp.static_force / (p.mt * bp.smoothing_velocity) if bp.friction else 0.0,
-            "valve": p.omega_sv if bp.valve_dynamics else 0.0,
-            "hydraulic": math.sqrt(p.beta_e * p.Ap**2 / p.mt * (1.0 / vd + 1.0 / (p.Vt + vd))),
+            "friction": fs / (p.mt * bp.smoothing_velocity) if bp.friction else 0.0,
+            "valve": valve if bp.valve_dynamics else 0.0,
+            "hydraulic": math.sqrt(beta * p.Ap**2 / p.mt * max(1.0 / vd1 + 1.0 / (p.Vt + vd2),
+                                                                1.0 / vd2 + 1.0 / (p.Vt + vd1))),
+            "supply": supply,
         }
         out["h_lambda_max"] = h * max(out.values())
         return out
@@ -234,10 +359,22 @@ class BenchPlant(Plant):
         """Table 1 parameters of the linear model this bench linearises to at mid-stroke.
 
         ``Vt`` becomes ``2 V0 = Vt + 2 V_dead`` (the chamber stiffness sees the
-        dead volume) and ``Ctp`` becomes ``Cip + Cep/2`` (0 with leakage off).
+        dead volume; with unequal dead volumes ``4 V01 V02 / (V01 + V02)``, the
+        same hydraulic stiffness ``beta Ap^2 (1/V01 + 1/V02)``), ``beta_e`` the
+        effective bulk modulus at the rest pressure (entrained air) and ``Ctp``
+        becomes ``Cip + Cep/2`` (0 with leakage off). The lap (dead band or
+        doubled gain near the centre) and the supply droop have no linear
+        counterpart: the linear model is the one of the valve beyond the lap.
         """
         cip, cep = self.leakage_coefficients
-        return self.params.replace(Vt=2.0 * self.V0, Ctp=cip + 0.5 * cep)
+        if self.bench.dead_volume_ratio == 1.0:
+            vt = 2.0 * self.V0
+        else:
+            vt = 4.0 * self.V0 * self.V02 / (self.V0 + self.V02)
+        changes = {"Vt": vt, "Ctp": cip + 0.5 * cep}
+        if self.bench.air_fraction > 0.0:
+            changes["beta_e"] = float(self.bulk_modulus(self.rest_pressure))
+        return self.params.replace(**changes)
 
     def linear_equivalent(self) -> LinearPlant:
         """``Linear5Plant`` (or ``Linear3Plant`` without valve dynamics) of the linearisation."""
@@ -250,8 +387,8 @@ class BenchPlant(Plant):
         position = check_finite("position", position)
         if abs(position) > self.params.stroke:
             raise ValueError(f"position: must be within +/-stroke = {self.params.stroke} m (got {position!r})")
-        p0 = self.rest_pressure
-        return np.array([position, 0.0, p0, p0, 0.0, 0.0])
+        p0, ps0 = self.rest_state
+        return np.array([position, 0.0, p0, p0, 0.0, 0.0, ps0])
 
     # The default state source, ``default_estimator_name = "observer"``: ``Observer()``, the
     # Kalman filter on the nominal third-order model.
@@ -303,6 +440,18 @@ class BenchPlant(Plant):
         pp[_F_STOPS] = float(bp.end_stops)
         pp[_F_PLIM] = float(bp.pressure_limits)
         pp[_LMAX] = self.stiffness(1, 1.0)["h_lambda_max"]  # h = 1 s: the largest lambda
+        pp[_V02] = self.V02
+        pp[_LAP] = bp.spool_lap
+        pp[_F_LAP] = float(bp.spool_lap != 0.0)
+        pp[_FRATIO] = bp.friction_asymmetry
+        pp[_AIR] = bp.air_fraction / (1.0 - bp.air_fraction)
+        pp[_INV_N] = 1.0 / bp.polytropic_index
+        pp[_PATM] = bp.atmospheric_pressure
+        pp[_LOG_PATM] = math.log(bp.atmospheric_pressure)
+        pp[_F_AIR] = float(bp.air_fraction > 0.0)
+        pp[_SGAIN] = bp.supply_drop / (p.Ksv * bp.rated_current)
+        pp[_INV_TAU] = 1.0 / bp.supply_time_constant
+        pp[_F_SUPPLY] = float(bp.supply_drop > 0.0)
         return dict(zip(BENCH_LAYOUT.names, pp))
 
     def derivatives(self, x: np.ndarray, u: float, load: float = 0.0) -> np.ndarray:
@@ -312,7 +461,7 @@ class BenchPlant(Plant):
         external integrators and for linearisation.
         """
         x = np.ascontiguousarray(x, dtype=np.float64)
-        dx = np.empty(6)
+        dx = np.empty(7)
         bench_rhs(self.pack(self.params, 0.0), x, float(u), float(load), dx)
         return dx
 
@@ -328,10 +477,10 @@ class BenchPlant(Plant):
         return float(bench_mech(self.pack(self.params, 0.0), self._state(x), float(load))[2])
 
     def _state(self, x: np.ndarray) -> tuple[float, ...]:
-        """``x`` as the compiled kernels' state tuple (6 floats)."""
+        """``x`` as the compiled kernels' state tuple (7 floats)."""
         x = np.asarray(x, dtype=np.float64)
-        if x.shape != (6,):
-            raise ValueError(f"x: the bench state has 6 entries ({', '.join(self.state_names)}), got shape {x.shape}")
+        if x.shape != (7,):
+            raise ValueError(f"x: the bench state has 7 entries ({', '.join(self.state_names)}), got shape {x.shape}")
         return tuple(float(v) for v in x)
 
     def replace(self, **bench_changes: Any) -> "BenchPlant":
@@ -364,7 +513,8 @@ def _unpack(pp):
     40 evaluations per period reloads about 30 parameters, because the rare
     split sub-step calls a separately compiled function that could write to it.
     """
-    return (pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], pp[8], pp[9], pp[10], pp[11], pp[12], pp[13], pp[14], pp[15], pp[16], pp[17], pp[18], pp[19], pp[20], pp[21], pp[22], pp[23], pp[24], pp[25], pp[26], pp[27], pp[28], pp[29])
+    return (pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], pp[8], pp[9], pp[10], pp[11], pp[12], pp[13], pp[14], pp[15], pp[16], pp[17], pp[18], pp[19], pp[20], pp[21], pp[22], pp[23], pp[24], pp[25], pp[26], pp[27], pp[28], pp[29],
+            pp[30], pp[31], pp[32], pp[33], pp[34], pp[35], pp[36], pp[37], pp[38], pp[39], pp[40], pp[41])
 
 
 @njit(cache=True, inline="always")
@@ -373,10 +523,30 @@ def _ssqrt(dp, dpt):
     return dp / math.sqrt(math.sqrt(dp * dp + dpt * dpt))
 
 
+@njit(cache=True)
+def _air_bulk_modulus(q, p):
+    """Effective bulk modulus [Pa] of oil with entrained air at gauge pressure ``p``.
+
+    ``beta = beta_e (1 + R) / (1 + R beta_e / (n p_abs))`` with the gas-to-liquid
+    volume ratio ``R = a (pa / p_abs)^(1/n) exp((p_abs - pa) / beta_e)`` and
+    ``a = air_fraction / (1 - air_fraction)`` (``BenchPlant.bulk_modulus``,
+    docs/bench.md). ``p_abs`` is floored at ``1e-3 pa`` (pressure limits off).
+    """
+    beta = q[_BETA]
+    pa = q[_PATM]
+    pabs = p + pa
+    if pabs < 1e-3 * pa:
+        pabs = 1e-3 * pa
+    r = q[_AIR] * math.exp((q[_LOG_PATM] - math.log(pabs)) * q[_INV_N] + (pabs - pa) / beta)
+    return beta * (1.0 + r) / (1.0 + r * beta * q[_INV_N] / pabs)
+
+
 @njit(cache=True, inline="always")
-def _derivs(q, x, v, p1, p2, xv, dxv, xcmd, load):
+def _derivs(q, x, v, p1, p2, xv, dxv, psup, xcmd, load):
     """Right-hand side on scalars; ``xcmd`` is the (amplifier-limited) spool command."""
-    ps = q[_PS]
+    # supply pressure at the P edges: the droop state, or the ideal Ps
+    plim = q[_PS]
+    ps = psup if q[_F_SUPPLY] != 0.0 else plim
     # ---- spool (paper Eq. 3 with the spool as state), inelastic stops
     xvmax = q[_XVMAX]
     if q[_F_VALVE] != 0.0:
@@ -397,18 +567,49 @@ def _derivs(q, x, v, p1, p2, xv, dxv, xcmd, load):
     elif xo < -xvmax:
         xo = -xvmax
     # ---- valve flows into the chambers (docs/equations.md §8.2: four orifices, signed roots)
-    if q[_F_ORIFICE] != 0.0:
+    if q[_F_LAP] != 0.0:  # lapped edges: x_PA = x_BT = max(0, xv - e), x_AT = x_PB = max(0, -xv - e)
+        lap = q[_LAP]
+        xa = xo - lap
+        if xa < 0.0:
+            xa = 0.0
+        xb = -xo - lap
+        if xb < 0.0:
+            xb = 0.0
+        if q[_F_ORIFICE] != 0.0:
+            kor = q[_KOR]
+            dpt = q[_DPT]
+            qpa = kor * xa * _ssqrt(ps - p1, dpt)
+            qpb = kor * xb * _ssqrt(ps - p2, dpt)
+            q1 = qpa - kor * xb * _ssqrt(p1, dpt)
+            q2 = qpb - kor * xa * _ssqrt(p2, dpt)
+            qs = qpa + qpb
+        else:
+            qr = q[_QR]
+            q1 = qr * (xa - xb)
+            q2 = -q1
+            qs = qr * (xa + xb)
+    elif q[_F_ORIFICE] != 0.0:
         kor = q[_KOR]
         dpt = q[_DPT]
         if xo >= 0.0:
             q1 = kor * xo * _ssqrt(ps - p1, dpt)
             q2 = -kor * xo * _ssqrt(p2, dpt)
+            qs = q1
         else:
             q1 = kor * xo * _ssqrt(p1, dpt)
             q2 = -kor * xo * _ssqrt(ps - p2, dpt)
+            qs = q2
     else:
         q1 = q[_QR] * xo
         q2 = -q1
+        qs = abs(q1)
+    # ---- supply pressure: first-order lag to the static droop Ps - drop Q_s / Q_rated
+    if q[_F_SUPPLY] != 0.0:
+        dps = (plim - q[_SGAIN] * qs - psup) * q[_INV_TAU]
+        if q[_F_PLIM] != 0.0 and ((psup >= plim and dps > 0.0) or (psup <= 0.0 and dps < 0.0)):
+            dps = 0.0
+    else:
+        dps = 0.0
     kc = q[_KC]
     q1 += kc * (ps - 2.0 * p1)  # land leakage: dQL/dPL = -Kc (Table 1)
     q2 += kc * (ps - 2.0 * p2)
@@ -416,20 +617,24 @@ def _derivs(q, x, v, p1, p2, xv, dxv, xcmd, load):
         qi = q[_CIP] * (p1 - p2)
         q1 -= qi + q[_CEP] * p1
         q2 += qi - q[_CEP] * p2
-    # ---- chambers (docs/equations.md §8.3: P' = beta_e / V (Q_in - Ap x' - leakage))
+    # ---- chambers (docs/equations.md §8.3: P' = beta / V (Q_in - Ap x' - leakage))
     ap = q[_AP]
     v1 = q[_V0] + ap * x
-    v2 = q[_V0] - ap * x
+    v2 = q[_V02] - ap * x
     if v1 <= 0.0 or v2 <= 0.0:  # a chamber collapsed (end stops off): no solution
         nan = math.nan
-        return nan, nan, nan, nan, nan, nan
-    g = q[_BETA] / (v1 * v2)  # one division for beta/V1 = g V2 and beta/V2 = g V1
-    dp1 = g * v2 * (q1 - ap * v)
-    dp2 = g * v1 * (q2 + ap * v)
+        return nan, nan, nan, nan, nan, nan, nan
+    if q[_F_AIR] != 0.0:  # entrained air: bulk modulus of each chamber's pressure
+        dp1 = _air_bulk_modulus(q, p1) / v1 * (q1 - ap * v)
+        dp2 = _air_bulk_modulus(q, p2) / v2 * (q2 + ap * v)
+    else:
+        g = q[_BETA] / (v1 * v2)  # one division for beta/V1 = g V2 and beta/V2 = g V1
+        dp1 = g * v2 * (q1 - ap * v)
+        dp2 = g * v1 * (q2 + ap * v)
     if q[_F_PLIM] != 0.0:
-        if (p1 >= ps and dp1 > 0.0) or (p1 <= 0.0 and dp1 < 0.0):
+        if (p1 >= plim and dp1 > 0.0) or (p1 <= 0.0 and dp1 < 0.0):
             dp1 = 0.0
-        if (p2 >= ps and dp2 > 0.0) or (p2 <= 0.0 and dp2 < 0.0):
+        if (p2 >= plim and dp2 > 0.0) or (p2 <= 0.0 and dp2 < 0.0):
             dp2 = 0.0
     # ---- force balance (paper Eq. 4 with friction and load)
     force = ap * (p1 - p2) - q[_BP] * v - load
@@ -443,14 +648,17 @@ def _derivs(q, x, v, p1, p2, xv, dxv, xcmd, load):
         th = (1.0 - e) / (1.0 + e)
         if z < 0.0:
             th = -th
-        force -= (fc + (q[_FS] - fc) * math.exp(-r * r)) * th
+        ff = (fc + (q[_FS] - fc) * math.exp(-r * r)) * th
+        if v < 0.0:  # retraction: Coulomb and break-away forces times the ratio (1: bitwise as before)
+            ff *= q[_FRATIO]
+        force -= ff
     acc = force * q[_MT]  # packed as 1/mt
     stroke = q[_STROKE]
     if x >= stroke and v >= 0.0 and acc > 0.0:
         acc = 0.0
     elif x <= -stroke and v <= 0.0 and acc < 0.0:
         acc = 0.0
-    return v, acc, dp1, dp2, d_xv, ddxv
+    return v, acc, dp1, dp2, d_xv, ddxv, dps
 
 
 @njit(cache=True)
@@ -470,8 +678,8 @@ def bench_rhs(pp, x, u, load, dx):
     """``dx = f(x, u, load)`` on arrays (the right-hand side RK4 integrates)."""
     q = _unpack(pp)
     xc = _spool_command(q, u)
-    d = _derivs(q, x[0], x[1], x[2], x[3], x[4], x[5], xc, load)
-    for i in range(6):
+    d = _derivs(q, x[0], x[1], x[2], x[3], x[4], x[5], x[6], xc, load)
+    for i in range(7):
         dx[i] = d[i]
     if pp[_F_VALVE] == 0.0:
         dx[4] = 0.0
@@ -481,42 +689,43 @@ def bench_rhs(pp, x, u, load, dx):
 @njit(cache=True, inline="always")
 def bench_state(x0):
     """The loop's state tuple from an initial-state array (a tuple stays in registers)."""
-    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5])
+    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6])
 
 
 @njit(cache=True)
 def bench_mech(pp, x, load):
     """Position, velocity and acceleration (force balance) of the bench state tuple."""
-    d = _derivs(_unpack(pp), x[0], x[1], x[2], x[3], x[4], x[5], 0.0, load)
+    d = _derivs(_unpack(pp), x[0], x[1], x[2], x[3], x[4], x[5], x[6], 0.0, load)
     return (x[0], x[1], d[1])
 
 
 @njit(cache=True, inline="always")
-def _rk4(q, x0, x1, x2, x3, x4, x5, xc, load, h):
+def _rk4(q, x0, x1, x2, x3, x4, x5, x6, xc, load, h):
     """One classic Runge-Kutta step of length ``h`` on the scalar state."""
-    a0, a1, a2, a3, a4, a5 = _derivs(q, x0, x1, x2, x3, x4, x5, xc, load)
+    a0, a1, a2, a3, a4, a5, a6 = _derivs(q, x0, x1, x2, x3, x4, x5, x6, xc, load)
     hh = 0.5 * h
-    b0, b1, b2, b3, b4, b5 = _derivs(q, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
-                                     x4 + hh * a4, x5 + hh * a5, xc, load)
-    c0, c1, c2, c3, c4, c5 = _derivs(q, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
-                                     x4 + hh * b4, x5 + hh * b5, xc, load)
-    d0, d1, d2, d3, d4, d5 = _derivs(q, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
-                                     x4 + h * c4, x5 + h * c5, xc, load)
+    b0, b1, b2, b3, b4, b5, b6 = _derivs(q, x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
+                                         x4 + hh * a4, x5 + hh * a5, x6 + hh * a6, xc, load)
+    c0, c1, c2, c3, c4, c5, c6 = _derivs(q, x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
+                                         x4 + hh * b4, x5 + hh * b5, x6 + hh * b6, xc, load)
+    d0, d1, d2, d3, d4, d5, d6 = _derivs(q, x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+                                         x4 + h * c4, x5 + h * c5, x6 + h * c6, xc, load)
     s = h / 6.0
     return (x0 + s * (a0 + 2.0 * (b0 + c0) + d0), x1 + s * (a1 + 2.0 * (b1 + c1) + d1),
             x2 + s * (a2 + 2.0 * (b2 + c2) + d2), x3 + s * (a3 + 2.0 * (b3 + c3) + d3),
-            x4 + s * (a4 + 2.0 * (b4 + c4) + d4), x5 + s * (a5 + 2.0 * (b5 + c5) + d5))
+            x4 + s * (a4 + 2.0 * (b4 + c4) + d4), x5 + s * (a5 + 2.0 * (b5 + c5) + d5),
+            x6 + s * (a6 + 2.0 * (b6 + c6) + d6))
 
 
 @njit(cache=True)
-def _rk4_call(q, x0, x1, x2, x3, x4, x5, xc, load, h):
+def _rk4_call(q, x0, x1, x2, x3, x4, x5, x6, xc, load, h):
     """``_rk4`` as a separately compiled function, for the rare split sub-steps at a contact
     (one more inlined copy of the four right-hand sides would cost about 8 s of compilation)."""
-    return _rk4(q, x0, x1, x2, x3, x4, x5, xc, load, h)
+    return _rk4(q, x0, x1, x2, x3, x4, x5, x6, xc, load, h)
 
 
 @njit(cache=True, inline="always")
-def _project(q, x0, x1, x2, x3, x4, x5):
+def _project(q, x0, x1, x2, x3, x4, x5, x6):
     """Projection onto the constraints: inelastic stops, pressures in [0, Ps].
 
     Comparisons rather than min/max, so that a NaN stays a NaN.
@@ -549,7 +758,11 @@ def _project(q, x0, x1, x2, x3, x4, x5):
             x3 = 0.0
         elif x3 > ps:
             x3 = ps
-    return x0, x1, x2, x3, x4, x5
+        if x6 < 0.0:  # the supply pressure (constant Ps without droop)
+            x6 = 0.0
+        elif x6 > ps:
+            x6 = ps
+    return x0, x1, x2, x3, x4, x5, x6
 
 
 @njit(cache=True, inline="always")
@@ -577,33 +790,34 @@ def bench_step(pp, x, u, load, ts, nsub):
     h = ts / nsub
     if h * q[_LMAX] > RK4_LIMIT:  # RK4 would be unstable: fail loudly (see stiffness)
         nan = math.nan
-        return (nan, nan, nan, nan, nan, nan)
-    x0, x1, x2, x3, x4, x5 = x
+        return (nan, nan, nan, nan, nan, nan, nan)
+    x0, x1, x2, x3, x4, x5, x6 = x
     if q[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
         x4 = xc
         x5 = 0.0
     stroke = q[_STROKE]
     xvmax = q[_XVMAX]
     for _ in range(nsub):
-        n0, n1, n2, n3, n4, n5 = _rk4(q, x0, x1, x2, x3, x4, x5, xc, load, h)
+        n0, n1, n2, n3, n4, n5, n6 = _rk4(q, x0, x1, x2, x3, x4, x5, x6, xc, load, h)
         tp = _crossing(x0, n0, stroke)
         tv = _crossing(x4, n4, xvmax)
         theta = min(tp, tv)
         if theta <= 1.0:  # contact inside the sub-step: split it there (rare: not inlined)
-            m0, m1, m2, m3, m4, m5 = _rk4_call(q, x0, x1, x2, x3, x4, x5, xc, load, theta * h)
-            m0, m1, m2, m3, m4, m5 = _project(q, m0, m1, m2, m3, m4, m5)
+            m0, m1, m2, m3, m4, m5, m6 = _rk4_call(q, x0, x1, x2, x3, x4, x5, x6, xc, load, theta * h)
+            m0, m1, m2, m3, m4, m5, m6 = _project(q, m0, m1, m2, m3, m4, m5, m6)
             if tp == theta:  # the impact: at the stop, outward velocity lost
                 m0 = stroke if n0 > 0.0 else -stroke
                 m1 = 0.0
             if tv == theta:
                 m4 = xvmax if n4 > 0.0 else -xvmax
                 m5 = 0.0
-            n0, n1, n2, n3, n4, n5 = _rk4_call(q, m0, m1, m2, m3, m4, m5, xc, load, (1.0 - theta) * h)
-        x0, x1, x2, x3, x4, x5 = _project(q, n0, n1, n2, n3, n4, n5)
+            n0, n1, n2, n3, n4, n5, n6 = _rk4_call(q, m0, m1, m2, m3, m4, m5, m6, xc, load,
+                                                   (1.0 - theta) * h)
+        x0, x1, x2, x3, x4, x5, x6 = _project(q, n0, n1, n2, n3, n4, n5, n6)
     # Flush values that are physically zero: a state decaying towards 0 (the spool
     # under a held zero command: rate xi_sv omega_sv = 314 1/s) reaches subnormal
     # numbers within seconds, and subnormal arithmetic is 10-100x slower.
-    return (_flush(x0), _flush(x1), _flush(x2), _flush(x3), _flush(x4), _flush(x5))
+    return (_flush(x0), _flush(x1), _flush(x2), _flush(x3), _flush(x4), _flush(x5), _flush(x6))
 
 
 @njit(cache=True, inline="always")

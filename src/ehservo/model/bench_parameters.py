@@ -2,7 +2,11 @@
 
 ``BenchParameters`` holds the effects of ``BenchPlant`` (``model/bench.py``; the
 equations are in its docstring and ``docs/equations.md`` §8) and their values;
-every effect can be switched off by its flag (``BENCH_FLAGS``).
+every effect can be switched off by its flag (``BENCH_FLAGS``). The effects of
+real hardware added for identification (issue 20: spool lap, direction-dependent
+friction, entrained air, unequal dead volumes, supply droop) have no flag: each
+is off at its neutral value (``NEUTRAL_EFFECTS``), which leaves the bench
+bitwise unchanged.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import numpy as np
 
 from ehservo.core.checks import check_finite, check_nonnegative, check_positive, dataclass_from_dict
 
-__all__ = ["BenchParameters", "BENCH_FLAGS"]
+__all__ = ["BenchParameters", "BENCH_FLAGS", "NEUTRAL_EFFECTS"]
 
 #: the switchable effects, in the order of ``BenchParameters``
 BENCH_FLAGS: tuple[str, ...] = (
@@ -27,6 +31,15 @@ BENCH_FLAGS: tuple[str, ...] = (
     "end_stops",
     "pressure_limits",
 )
+
+#: the hardware effects without a flag and the value of each that switches it off
+NEUTRAL_EFFECTS: dict[str, float] = {
+    "spool_lap": 0.0,
+    "friction_asymmetry": 1.0,
+    "air_fraction": 0.0,
+    "dead_volume_ratio": 1.0,
+    "supply_drop": 0.0,
+}
 
 
 @dataclass(frozen=True)
@@ -88,6 +101,36 @@ class BenchParameters:
         Velocity v_t of the tanh that smooths sgn(v) in the friction [m/s];
         default 1e-3 m/s (assumption: keeps the friction slope Fs/v_t =
         1.3e5 N s/m integrable by RK4 at 0.1 ms sub-steps).
+    spool_lap : float
+        Signed lap e of the four metering edges as a fraction of the rated
+        opening, in (-1, 1): > 0 overlap (closed centre, dead band |xv| < e),
+        < 0 underlap (all four edges open by -e at the centre), 0 critical
+        centre (default; Merritt 1967, ch. 5). Edge openings
+        ``x_PA = x_BT = max(0, xv - e)``, ``x_AT = x_PB = max(0, -xv - e)``.
+    friction_asymmetry : float
+        Ratio > 0 of the retraction (v < 0) to the extension (v > 0) Coulomb
+        and break-away forces; ``coulomb_force`` and ``static_force`` are the
+        extension values. Default 1 (symmetric).
+    air_fraction : float
+        Entrained (undissolved) air volume fraction of the oil at atmospheric
+        pressure, in [0, 0.5); the bulk modulus becomes pressure dependent
+        (docs/bench.md). Default 0: ``beta_e`` of Table 1 at every pressure.
+    polytropic_index : float
+        Polytropic index n of the entrained air, in [1, 1.4] (1 isothermal,
+        1.4 adiabatic); used only with ``air_fraction > 0``. Default 1.
+    atmospheric_pressure : float
+        Absolute pressure of tank / gauge zero [Pa]; used only with
+        ``air_fraction > 0``. Default 101325 Pa.
+    dead_volume_ratio : float
+        Dead volume of chamber 2 over that of chamber 1 (``dead_volume``), > 0.
+        Default 1 (equal dead volumes).
+    supply_drop : float
+        Static supply-pressure drop at the rated flow ``Ksv rated_current`` [Pa],
+        >= 0: ``Ps_static = Ps - supply_drop Q_s / Q_rated`` with ``Q_s`` the
+        flow through the two supply (P) edges. Default 0 (ideal supply).
+    supply_time_constant : float
+        Time constant of the first-order lag of the supply pressure [s], > 0;
+        used only with ``supply_drop > 0``. Default 0.01 s (assumption).
 
     Examples
     --------
@@ -116,6 +159,14 @@ class BenchParameters:
     static_force: float = 130.0
     stribeck_velocity: float = 0.01
     smoothing_velocity: float = 1.0e-3
+    spool_lap: float = 0.0
+    friction_asymmetry: float = 1.0
+    air_fraction: float = 0.0
+    polytropic_index: float = 1.0
+    atmospheric_pressure: float = 101325.0
+    dead_volume_ratio: float = 1.0
+    supply_drop: float = 0.0
+    supply_time_constant: float = 0.01
 
     def __post_init__(self) -> None:
         for name in BENCH_FLAGS:
@@ -132,6 +183,17 @@ class BenchParameters:
         if not 0.0 <= f <= 1.0:
             raise ValueError(f"external_leakage_fraction: must be in [0, 1] (got {f!r})")
         object.__setattr__(self, "external_leakage_fraction", f)
+        for name in ("friction_asymmetry", "atmospheric_pressure", "dead_volume_ratio",
+                     "supply_time_constant"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        object.__setattr__(self, "supply_drop", check_nonnegative("supply_drop", self.supply_drop))
+        for name, inside, rule in (("spool_lap", lambda v: -1.0 < v < 1.0, "in (-1, 1)"),
+                                   ("air_fraction", lambda v: 0.0 <= v < 0.5, "in [0, 0.5)"),
+                                   ("polytropic_index", lambda v: 1.0 <= v <= 1.4, "in [1, 1.4]")):
+            value = check_finite(name, getattr(self, name))
+            if not inside(value):
+                raise ValueError(f"{name}: must be {rule} (got {value!r})")
+            object.__setattr__(self, name, value)
         if self.static_force < self.coulomb_force:
             raise ValueError(
                 f"static_force: must be >= coulomb_force ({self.coulomb_force!r}) "
