@@ -13,8 +13,10 @@ States (SI; CSV column names in brackets)::
     P1, P2 [P1, P2] chamber pressures [Pa] (tank = 0, supply = Ps)
     xv    [spool_pos] spool position, normalised: 1 = the opening of the rated current
     xv'   [spool_vel] spool velocity [1/s]
+    Ps'   [P_supply] supply pressure at the valve [Pa] (= Ps without supply droop)
 
-Equations (every effect can be switched off by a flag of ``BenchParameters``)::
+Equations (every effect can be switched off by a flag of ``BenchParameters``; the
+hardware effects of issue 20 below them are off at their default values)::
 
     amplifier     xv_cmd = clip(Ka u / i_rated, -1, 1)                  (docs/equations.md §8.1; paper Eq. 2)
     spool         xv'' = w_sv^2 (xv_cmd - xv) - 2 xi_sv w_sv xv'       (paper Eq. 3)
@@ -32,6 +34,21 @@ Equations (every effect can be switched off by a flag of ``BenchParameters``)::
     force         mt x'' = Ap (P1 - P2) - Bp x' - F_f(x') - F_L             (paper Eq. 4)
                   F_f(v) = (Fc + (Fs - Fc) exp(-(v / v_s)^2)) tanh(v / v_t)
     end stops     |x| <= stroke (inelastic stop)
+
+Hardware effects (``docs/bench.md``, "Effects of real hardware", for sources and ranges)::
+
+    spool lap e   x_PA = x_BT = max(0, xv - e),  x_AT = x_PB = max(0, -xv - e)     (Merritt 1967, ch. 5)
+                  Q1 = Kor (x_PA ssqrt(Ps' - P1) - x_AT ssqrt(P1)),  Q2 = Kor (x_PB ssqrt(Ps' - P2) - x_BT ssqrt(P2))
+                  orifices off: Q1 = -Q2 = Ksv i_rated (x_PA - x_AT);  Kor as for e = 0
+    friction      F_f(v < 0) = friction_asymmetry * F_f(v) of the formula above
+    air           P1' = beta(P1) / V1 (...),  beta(P) = beta_e (1 + R) / (1 + R beta_e / (n p)),
+                  p = P + pa,  R = f / (1 - f) (pa / p)^(1/n) exp((p - pa) / beta_e)  (bulk_modulus)
+    dead volumes  V2 = Vt / 2 + dead_volume_ratio V_dead - Ap x
+    supply droop  tau Ps'' = Ps - supply_drop Q_s / (Ksv i_rated) - Ps',  Q_s = flow of the P edges;
+                  Ps' replaces Ps in the P-edge flows and the land leakage (relief stays at Ps)
+
+Each is computed only when active (a branch on its packed flag), so that at the
+defaults the arithmetic, and every result, is bitwise that of the bench before them.
 
 With the nonlinear effects off (``BenchParameters.linear()``), at mid-stroke
 and for small signals, the bench linearises exactly to the paper's Eq. (5)
@@ -59,7 +76,7 @@ Examples
 --------
 >>> plant = BenchPlant()
 >>> plant.state_names
-('x_pos', 'x_vel', 'P1', 'P2', 'spool_pos', 'spool_vel')
+('x_pos', 'x_vel', 'P1', 'P2', 'spool_pos', 'spool_vel', 'P_supply')
 >>> lin = plant.linear_equivalent()
 >>> lin.name, round(lin.params.omega_h, 1)
 ('linear5', 683.1)
@@ -273,9 +290,11 @@ class BenchPlant(Plant):
 
         ``R`` is the gas-to-liquid volume ratio at ``p`` (liquid of constant bulk
         modulus, gas polytropic), and ``beta = -V dp/dV`` of their sum: the
-        isothermal-liquid-with-entrained-air law of Simscape Fluids (Isothermal
-        Liquid Properties block); Gholizadeh, Burton & Schoenau, Fluid bulk
-        modulus: a literature survey, Int. J. Fluid Power 12(3), 2011, 5-38.
+        liquid-with-entrained-gas law of Simscape Fluids (MathWorks, Hydraulic
+        Fluid / Constant Volume Hydraulic Chamber blocks), there without the
+        liquid's own compression in ``R`` (the ``exp`` factor, 0.7 % at 5 MPa);
+        review: Gholizadeh, Burton & Schoenau, Fluid bulk modulus: a literature
+        survey, Int. J. Fluid Power 12(3), 2011.
         """
         bp = self.bench
         beta = self.params.beta_e
@@ -383,7 +402,7 @@ class BenchPlant(Plant):
 
     # ------------------------------------------------------------ plant interface
     def initial_state(self, position: float = 0.0) -> np.ndarray:
-        """At rest at ``position`` [m]: pressures ``rest_pressure``, spool centred."""
+        """At rest at ``position`` [m]: pressures ``rest_state`` (P1 = P2 = P0, P_supply), spool centred."""
         position = check_finite("position", position)
         if abs(position) > self.params.stroke:
             raise ValueError(f"position: must be within +/-stroke = {self.params.stroke} m (got {position!r})")
