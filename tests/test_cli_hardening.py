@@ -82,8 +82,8 @@ TABLE = [
      "error: duration 1e+06 s at ts 0.001 s is 1,000,000,001 samples: about"),
     (["reproduce", "--scenarios", lambda t: _scenario_file(t, 'duration = "3s"', 'duration = "100000s"')], 2,
      "error: duration 100000 s at ts 0.001 s is 100,000,001 samples: about"),
-    (["tune", "--controller", "smc", "--agents", "100000000"], 2,
-     "error: duration 10 s at ts 0.001 s is 10,001 samples x 100000000 runs: about"),
+    (["tune", "--controller", "smc", "--agents", "10000", "--duration", "1e4"], 2,
+     "error: duration 10000 s at ts 0.001 s is 10,000,001 samples x 10000 runs: about"),
     # tracebacks before
     (["simulate", "--config", lambda t: _run_json(t, seed="zero")], 2, "error: {run}: seed: must be null or an integer"),
     (["simulate", "--config", lambda t: _run_json(t, seed=-1)], 2, "error: {run}: seed: must be null or an integer"),

@@ -2,7 +2,9 @@
 
 Every user error (unknown plant, unit-less length, bad parameter file, a run
 too large for memory ...) is printed as one line ``error: ...`` on stderr with
-exit status 2; Ctrl-C prints ``error: interrupted`` with status 130. Only
+exit status 2; Ctrl-C prints ``error: interrupted`` with status 130, SIGTERM
+``error: terminated`` with status 143 (128 + 15), both after the command's
+partial output and worker processes are removed. Only
 click loads at import: the numerical libraries load inside the commands,
 after their options are parsed and checked.
 """
@@ -48,8 +50,12 @@ class _Interrupted(BaseException):
     empty line plus ``Abort``; this passes through it to the one line ``error: interrupted``."""
 
 
+class _Terminated(_Interrupted):
+    """SIGTERM (``kill``, a job scheduler, a container stop): unwinds as Ctrl-C does."""
+
+
 def _on_sigint(signum, frame) -> None:
-    raise _Interrupted
+    raise _Terminated if signum == signal.SIGTERM else _Interrupted
 
 
 def _unraisable(previous):
@@ -65,7 +71,8 @@ def _unraisable(previous):
 
     def hook(unraisable) -> None:
         if isinstance(unraisable.exc_value, _Interrupted):
-            timer = threading.Timer(0.02, _thread.interrupt_main)
+            signum = signal.SIGTERM if isinstance(unraisable.exc_value, _Terminated) else signal.SIGINT
+            timer = threading.Timer(0.02, _thread.interrupt_main, args=(signum,))
             timer.daemon = True
             timer.start()
         else:
@@ -78,16 +85,22 @@ def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app, turning user errors into one line and exit 2."""
     previous = signal.getsignal(signal.SIGINT)
     ours = previous is signal.default_int_handler and threading.current_thread() is threading.main_thread()
+    previous_term = signal.getsignal(signal.SIGTERM)
+    term = previous_term in (signal.SIG_DFL, None) and threading.current_thread() is threading.main_thread()
     hook = sys.unraisablehook
     if ours:
         signal.signal(signal.SIGINT, _on_sigint)
         sys.unraisablehook = _unraisable(hook)
+    if term:
+        signal.signal(signal.SIGTERM, _on_sigint)
     try:
         _main(argv)
     finally:
         if ours:
             signal.signal(signal.SIGINT, previous)
             sys.unraisablehook = hook
+        if term:
+            signal.signal(signal.SIGTERM, previous_term)
         if argv is None:  # the console command: the process ends now; its last garbage
             # collections would walk every object still alive (0.3 s after a reproduce)
             gc.freeze()
@@ -98,6 +111,9 @@ def _main(argv: list[str] | None) -> None:
         code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
+    except _Terminated:
+        click.echo("error: terminated", err=True)
+        sys.exit(143)
     except (_Interrupted, click.exceptions.Abort, KeyboardInterrupt):
         click.echo("error: interrupted", err=True)
         sys.exit(130)

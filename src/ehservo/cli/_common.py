@@ -18,7 +18,8 @@ import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
            "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
-           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller"]
+           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "count_range",
+           "processes_range"]
 
 
 class UserError(Exception):
@@ -43,6 +44,21 @@ out_option = click.STRING
 PLANT_NAMES = ("bench", "linear3", "linear5")
 CONTROLLER_NAMES = ("dsvsc", "ismc", "pid", "smc", "stsmc", "tsmc")
 ESTIMATOR_NAMES = ("fd", "full", "levant", "observer")
+
+
+def count_range(name: str, min: int = 1) -> click.IntRange:
+    """An integer option from ``min`` to the limit of the count ``name`` (``ehservo.core.budget.COUNT_LIMITS``):
+    a larger value is refused with the number and the limit before anything starts."""
+    from ehservo.core.budget import COUNT_LIMITS
+
+    return click.IntRange(min=min, max=COUNT_LIMITS[name])
+
+
+def processes_range(min: int = 1) -> click.IntRange:
+    """A count of local worker processes, at most ``ehservo.core.budget.process_limit()`` (4 per CPU)."""
+    from ehservo.core.budget import process_limit
+
+    return click.IntRange(min=min, max=process_limit())
 
 
 def option_value(parse, option: str, text: str):

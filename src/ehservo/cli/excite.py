@@ -8,7 +8,10 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
+from ehservo.cli._common import UserError, app, count_range, option_value, path_option
+
+#: the generator in the first line of the file written (``ehservo.core.atomic.file_mark``)
+GENERATOR = "ehservo excite"
 
 
 def _band(text: str) -> tuple[float, float]:
@@ -31,16 +34,20 @@ def _band(text: str) -> tuple[float, float]:
 @click.option("--band", required=True, help="Frequency band, e.g. '0.5..20Hz'.")
 @click.option("--duration", required=True, help="Length, e.g. '8s'.")
 @click.option("--ts", default="1ms", show_default=True, help="Sampling period.")
-@click.option("--sines", type=click.IntRange(min=1), default=5, show_default=True, help="Sines of a multisine (fewer lines, more power in each).")
+@click.option("--sines", type=count_range("sines"), default=5, show_default=True, help="Sines of a multisine (fewer lines, more power in each).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="PRBS seed.")
 @click.option("--params", type=path_option, help="TOML with [plant] (its stroke and u0 bound the amplitude).")
-@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("cmd.csv"),
-              show_default=True, help="Output CSV: t [s],r [m] (reference) or t [s],u [V] (command).")
+@click.option("--out", type=click.STRING, default="cmd.csv", show_default=True,
+              help="Output CSV: t [s],r [m] (reference) or t [s],u [V] (command), below a first line "
+                   "'# written by ehservo excite ...'; replaces only a file excite wrote.")
 def excite(kind: str, amp: str, band: str, duration: str, ts: str, sines: int, seed: int,
-           params: Optional[Path], out: Path) -> None:
+           params: Optional[Path], out: str) -> None:
     """Write an excitation sequence; a length amplitude gives a reference for
     'simulate --reference file:OUT', a voltage one an open-loop command."""
+    from ehservo.core.atomic import atomic_file, check_output_file, file_mark
     from ehservo.core.units import parse_quantity, parse_time_option
+
+    check_output_file(out, generator=GENERATOR)
     from ehservo.identify.excite import design
     from ehservo.model.parameters import SystemParameters
     from ehservo.sim.config import read_params_file
@@ -60,11 +67,9 @@ def excite(kind: str, amp: str, band: str, duration: str, ts: str, sines: int, s
                      column=column, limit=limit, rng=seed)
     except ValueError as exc:
         raise UserError(f"excite: {exc}") from None
-    if out.exists() and out.is_dir():
-        raise UserError(f"--out: {out} is a folder")
-    partial = out.with_name(out.name + ".partial")
-    sig.to_csv(partial)
-    partial.replace(out)
+    with atomic_file(out, generator=GENERATOR) as tmp:
+        sig.to_csv(tmp, comment=f"{file_mark(GENERATOR)}: {kind} {f_band[0]:g}..{f_band[1]:g} Hz, "
+                                f"peak {amplitude:g} {'m' if column == 'r' else 'V'}, {dur:g} s at {period:g} s")
     unit = "m" if column == "r" else "V"
     click.echo(f"{kind} {f_band[0]:g}..{f_band[1]:g} Hz, peak {amplitude:g} {unit}, {dur:g} s at {period:g} s: "
                f"wrote {out} (columns t, {column})")

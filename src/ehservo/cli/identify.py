@@ -9,7 +9,7 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, option_value, path_option
+from ehservo.cli._common import UserError, app, count_range, option_value, path_option
 
 GENERATOR = "ehservo identify"
 
@@ -47,10 +47,10 @@ def _controller(name, gains, file_ctrl, params):
               help="TOML [plant]: the nominal model the controller and estimator were designed on (default: --params).")
 @click.option("--estimator", help="The controller's state source: full, fd, observer, levant (default: the plant's).")
 @click.option("--no-pressures", is_flag=True, help="Leave logged P1, P2 out of the residual.")
-@click.option("--agents", type=click.IntRange(min=2), default=20, show_default=True, help="GWO wolves (global start).")
-@click.option("--iterations", type=click.IntRange(min=0), default=15, show_default=True,
+@click.option("--agents", type=count_range("agents", 2), default=20, show_default=True, help="GWO wolves (global start).")
+@click.option("--iterations", type=count_range("iterations", 0), default=15, show_default=True,
               help="GWO iterations (0: no Grey Wolf search; the start values and Sobol starts remain).")
-@click.option("--max-evals", type=click.IntRange(min=1), default=60, show_default=True,
+@click.option("--max-evals", type=count_range("max_evals"), default=60, show_default=True,
               help="Largest number of least-squares evaluations (each one batch of free+1 simulations).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="GWO seed.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")

@@ -9,7 +9,7 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, compiling_notice, out_option, path_option
+from ehservo.cli._common import UserError, app, compiling_notice, out_option, path_option, processes_range
 
 GENERATOR = "ehservo reproduce"
 #: the report's marker, ``ehservo.study.output.MARKER`` (here so the folder is checked before
@@ -30,7 +30,7 @@ _LINE_EVERY_S = 10.0
 @click.option("--retune", is_flag=True, help="Rerun the recorded 'ehservo tune' commands first (slow).")
 @click.option("--cases", help="Only these case ids, e.g. 'fig8a,fig8b'.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
-@click.option("--jobs", type=click.IntRange(min=0), default=None,
+@click.option("--jobs", type=processes_range(0), default=None,
               help="Worker processes drawing the figures and writing the CSVs while the study runs (0: none) "
                    "[default: one per CPU beyond the first, at most 2].")
 def reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...], retune: bool,

@@ -12,6 +12,7 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
+    count_range, processes_range,
     CONTROLLER_NAMES, UserError, app, check_name, option_value, out_option, path_option, resolve_controller,
 )
 
@@ -81,6 +82,20 @@ def _command_line(ctx: click.Context) -> str:
     return shlex.join(words)
 
 
+def _check_before_start(spec, plant_obj, ctrl, rank_metric: str) -> None:
+    """Size of one task's batch and the rank metric, before any cluster starts."""
+    from ehservo.core.budget import check_run_size
+    from ehservo.robust.study import metric_names
+
+    check_run_size(spec.duration, spec.ts, batch=min(spec.chunk_size, spec.samples), states=plant_obj.n_states,
+                   signals=len(ctrl.signal_names), log=False)
+    check_run_size(spec.duration, spec.ts, states=plant_obj.n_states, signals=len(ctrl.signal_names))  # a worst
+    # case replayed by 'simulate --config' logs every signal: refused here as simulate would refuse it
+    names = metric_names(spec)
+    if rank_metric not in names:
+        raise UserError(f"--rank-metric: {rank_metric!r} is not a metric of this study; known: {', '.join(names)}")
+
+
 @app.command()
 @click.option("--plant", default="linear3", show_default=True, help="Plant model: linear3, linear5, bench.")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
@@ -90,25 +105,25 @@ def _command_line(ctx: click.Context) -> str:
               help="'step:final=20mm,at=1s' or 'sine:amp=20mm,omega=0.4pi'.")
 @click.option("--vary", help="Uncertain parameters, e.g. 'beta_e=±30%,mt=20..60kg,Ps=4..6MPa,"
                              "coulomb_force=50..250N,Bp=normal(400N s/m, 10%)'.")
-@click.option("--samples", type=click.IntRange(min=1), default=1000, show_default=True, help="Sample size.")
+@click.option("--samples", type=count_range("samples"), default=1000, show_default=True, help="Sample size.")
 @click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True, help="Seed of the design.")
 @click.option("--design", type=click.Choice(["sobol", "lhs"]), default="sobol", show_default=True,
               help="Quasi-random design: scrambled Sobol' or Latin hypercube.")
-@click.option("--noise-seeds", type=click.IntRange(min=1), default=1, show_default=True,
+@click.option("--noise-seeds", type=count_range("samples"), default=1, show_default=True,
               help="Distinct sensor-noise seeds spread over the samples (1: common noise).")
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own).")
-@click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
+@click.option("--substeps", type=count_range("substeps"), help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s'.")
 @click.option("--params", type=path_option,
               help="TOML: [plant] nominal parameters, [bench], [controller], [estimator], [daq], [uncertainty].")
-@click.option("--chunk-size", type=click.IntRange(min=1), default=250, show_default=True,
+@click.option("--chunk-size", type=count_range("chunk_size"), default=250, show_default=True,
               help="Runs per Dask task.")
-@click.option("--workers", type=click.IntRange(min=1), help="Worker processes of the local cluster (default: cores).")
+@click.option("--workers", type=processes_range(1), help="Worker processes of the local cluster (default: cores).")
 @click.option("--scheduler", help="Run on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--rank-metric", default="iae", show_default=True, help="Metric whose largest values are the worst cases.")
-@click.option("--worst", type=click.IntRange(min=0), default=5, show_default=True,
+@click.option("--worst", type=count_range("worst", 0), default=5, show_default=True,
               help="Worst cases written as replayable run.json.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=out_option, default="ehservo-robustness", show_default=True,
@@ -165,6 +180,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
         chunk_size=chunk_size,
     )
     ctrl.pack(spec.nominal, spec.ts)  # an infeasible design fails here, before any cluster starts
+    _check_before_start(spec, plant_obj, ctrl, rank_metric)
 
     bar = progress_bar(quiet, f"{ctrl.name}/{plant}")
     with DaskExecutor(workers=workers, scheduler=scheduler, warm_with=[(plant_obj, ctrl)]) as ex:
@@ -178,7 +194,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
                 task = bar.add_task("runs", total=samples, rate="-")
                 result = run_study(spec, ex, progress=lambda done, _n: bar.update(
                     task, completed=done, rate=f"{done / max(time.perf_counter() - t0, 1e-9):.0f}"))
-    if rank_metric not in result.metric_names:
+    if rank_metric not in result.metric_names:  # pragma: no cover - checked before the start
         raise UserError(f"--rank-metric: {rank_metric!r} is not a metric of this study; "
                         f"known: {', '.join(result.metric_names)}")
     summary = write_study(result, out, rank_metric=rank_metric, worst=worst, command=command)

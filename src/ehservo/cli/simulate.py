@@ -9,6 +9,7 @@ from typing import Any, Optional
 import click
 
 from ehservo.cli._common import (
+    count_range,
     CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text,
     option_value, out_option, path_option, resolve_controller, working,
 )
@@ -28,7 +29,7 @@ _LONG_RUN_SAMPLES = 500_000
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own; observer on the bench).")
-@click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
+@click.option("--substeps", type=count_range("substeps"), help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench].")

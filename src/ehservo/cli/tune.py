@@ -9,6 +9,7 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
+    count_range, processes_range,
     CONTROLLER_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text, option_value,
     out_option, path_option,
 )
@@ -19,9 +20,9 @@ GENERATOR = "ehservo tune"
 @app.command()
 @click.option("--controller", required=True, help="Controller to tune: smc, dsvsc, pid, stsmc, ismc, tsmc.")
 @click.option("--plant", default="linear3", show_default=True, help="Plant simulated: linear3, linear5, bench.")
-@click.option("--agents", type=click.IntRange(min=1), default=30, show_default=True,
+@click.option("--agents", type=count_range("agents"), default=30, show_default=True,
               help="Population size (wolves).")
-@click.option("--iterations", type=click.IntRange(min=1), default=100, show_default=True,
+@click.option("--iterations", type=count_range("iterations"), default=100, show_default=True,
               help="Iterations; the budget is agents x iterations candidates.")
 @click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True, help="Optimizer seed.")
 @click.option("--method", type=click.Choice(["gwo", "de", "random"]), default="gwo", show_default=True,
@@ -42,7 +43,7 @@ GENERATOR = "ehservo tune"
 @click.option("--no-constraints", is_flag=True, help="Drop the controller's constraints (docs/tuning.md).")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
 @click.option("--vary", help="Robust tuning over sampled plants, e.g. 'beta_e=±30%,mt=20..60kg' (docs/robustness.md).")
-@click.option("--robust-samples", type=click.IntRange(min=1), default=32, show_default=True,
+@click.option("--robust-samples", type=count_range("robust_samples"), default=32, show_default=True,
               help="Sampled plants of the robust cost (with --vary).")
 @click.option("--robust-stat", type=click.Choice(["mean", "p95", "max"]), default="mean", show_default=True,
               help="Statistic of the cost over the sampled plants (with --vary).")
@@ -54,7 +55,7 @@ GENERATOR = "ehservo tune"
 @click.option("--start-spread", type=click.FloatRange(min=0.0, min_open=True),
               help="With --start: the other wolves normal around the start point with this standard deviation "
                    "in the unit box [-1, 1] (a local refinement; default: uniform in the box).")
-@click.option("--workers", type=click.IntRange(min=1), help="Local Dask workers of robust tuning (default: cores).")
+@click.option("--workers", type=processes_range(1), help="Local Dask workers of robust tuning (default: cores).")
 @click.option("--scheduler", help="Robust tuning on an existing Dask cluster: tcp://HOST:PORT.")
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=out_option, default="ehservo-tune", show_default=True,

@@ -17,6 +17,12 @@ the memory exceeds the limit:
 The estimate is an upper bound of the right order, not an accounting: it
 exists to turn a ``MemoryError`` after minutes of swapping into an immediate
 one-line refusal.
+
+Counts that multiply work or processes (sub-steps, agents, iterations,
+samples, workers, jobs ...) have fixed limits, :data:`COUNT_LIMITS` and
+:func:`process_limit` (4 worker processes per CPU); every command checks its
+options against them before anything starts (:func:`check_count`), with the
+number and the limit in the message.
 """
 
 from __future__ import annotations
@@ -29,7 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["RunSize", "RunTooLarge", "estimate_run_size", "check_run_size", "check_csv_size",
-           "memory_limit", "format_bytes"]
+           "memory_limit", "format_bytes", "COUNT_LIMITS", "count_limit", "check_count", "check_processes",
+           "process_limit", "cpu_count"]
 
 _FLOAT = 8  # bytes per float64
 _CSV_VALUE = 16  # bytes per CSV value: "%.12g" text, about 14 characters, plus the separator
@@ -217,3 +224,68 @@ def check_csv_size(size: RunSize, folder: str | Path, *, runs: int = 1, option: 
     if need > free:
         raise RunTooLarge(f"{option}: the time series would take about {format_bytes(need)} of CSV, "
                           f"more than the {format_bytes(free)} free in {probe}")
+
+
+# --------------------------------------------------------------------------- counts
+#: The largest value of each option that multiplies work or processes, checked before anything
+#: starts (the CLI's ``click.IntRange(max=...)``; the library checks ``substeps`` itself). Each is
+#: far above any useful value: a run of 10 s at 1 ms with 10,000 sub-steps is 10^8 RK4 steps, a
+#: tuning of 10,000 agents x 100,000 iterations 10^9 candidates.
+COUNT_LIMITS: dict[str, int] = {
+    "substeps": 10_000,       # RK4 sub-steps per controller period
+    "agents": 10_000,         # a GWO pack (tune, identify)
+    "iterations": 100_000,    # GWO iterations (tune, identify)
+    "max_evals": 100_000,     # least-squares evaluations (identify)
+    "samples": 1_000_000,     # Monte Carlo samples (robustness); the table holds every one
+    "robust_samples": 100_000,  # sampled plants per robust cost (tune --vary)
+    "noise_seeds": 10_000,    # sensor-noise seeds (tune: every run once per seed)
+    "chunk_size": 100_000,    # runs per Dask task (one batch in a worker's memory)
+    "worst": 1_000,           # worst cases written as run.json
+    "sines": 10_000,          # lines of a multisine (excite)
+}
+
+#: worker processes per CPU at most (Dask workers, report workers); each loads numpy and the
+#: simulation (about 150-250 MB)
+PROCESSES_PER_CPU = 4
+
+
+def count_limit(name: str) -> int:
+    """The limit of the count ``name`` (:data:`COUNT_LIMITS`)."""
+    return COUNT_LIMITS[name]
+
+
+def cpu_count() -> int:
+    """CPUs this process may use (its affinity mask on Linux)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def process_limit() -> int:
+    """The most local worker processes a command starts: :data:`PROCESSES_PER_CPU` per CPU, at least 4."""
+    return max(4, PROCESSES_PER_CPU * cpu_count())
+
+
+def check_count(option: str, value: int, limit: int, what: str = "") -> int:
+    """Refuse ``value`` above ``limit`` with both numbers (:class:`RunTooLarge`); return ``value``.
+
+    Examples
+    --------
+    >>> check_count("--workers", 1000, 8, "worker processes (4 per CPU)")
+    Traceback (most recent call last):
+    ...
+    ehservo.core.budget.RunTooLarge: --workers: 1,000 worker processes (4 per CPU) is above the limit of 8
+    """
+    if value > limit:
+        noun = f" {what}" if what else ""
+        raise RunTooLarge(f"{option}: {value:,}{noun} is above the limit of {limit:,}")
+    return value
+
+
+def check_processes(option: str, value: int | None) -> int | None:
+    """Refuse more local worker processes than :func:`process_limit`; return ``value``."""
+    if value is None:
+        return None
+    return check_count(option, value, process_limit(),
+                       f"worker processes ({PROCESSES_PER_CPU} per CPU on {cpu_count()} CPUs)")

@@ -29,10 +29,11 @@ def where(path: str | Path, *parts: str) -> str:
 
 
 def read_text(path: str | Path) -> str:
-    """The UTF-8 text of ``path``; ``ValueError`` ``"<path>: cannot read: ..."`` otherwise."""
+    """The UTF-8 text of ``path`` (a byte-order mark dropped); ``ValueError`` ``"<path>: cannot read: ..."``
+    otherwise."""
     path = Path(path)
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8-sig")
     except OSError as exc:
         raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:

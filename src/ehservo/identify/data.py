@@ -24,12 +24,13 @@ file, the column and the row (rows count the data lines, the header is row 0).
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ehservo.core.csvfile import read_rows
 
 __all__ = [
     "DataError", "Dataset", "read_dataset", "dataset_from_arrays", "dataset_from_result", "write_dataset",
@@ -145,8 +146,7 @@ def read_dataset(path: str | Path, *, stroke: float = 0.1, u0: float = 10.0,
     """
     source = str(path)
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = list(csv.reader(handle))
+        rows = read_rows(path)  # a BOM and leading '#' lines are skipped
     except OSError as exc:
         raise _fail(source, None, None, f"cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:

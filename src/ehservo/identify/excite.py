@@ -44,11 +44,18 @@ class Excitation:
     band: tuple[float, float]
     column: str
 
-    def to_csv(self, path) -> None:
-        """Write ``t [s],r [m]`` (a reference) or ``t [s],u [V]`` (a command)."""
+    def to_csv(self, path, *, comment: str | None = None) -> None:
+        """Write ``t [s],r [m]`` (a reference) or ``t [s],u [V]`` (a command).
+
+        ``comment``: a first line (``# ...``, e.g. the mark of ``ehservo.core.atomic.file_mark``)
+        written above the header; ehservo's CSV readers skip it.
+        """
         unit = "m" if self.column == "r" else "V"
+        header = f"t [s],{self.column} [{unit}]"
+        if comment is not None:
+            header = comment + "\n" + header
         np.savetxt(path, np.column_stack([self.t, self.values]), delimiter=",",
-                   header=f"t [s],{self.column} [{unit}]", comments="", fmt="%.12g")
+                   header=header, comments="", fmt="%.12g")
 
 
 def _fade(t: np.ndarray, duration: float) -> np.ndarray:

@@ -18,7 +18,14 @@ RBD-FAST (``SALib.analyze.rbd_fast``: the sample is sorted along each
 parameter in turn and the output's spectrum at the first ``M = 10``
 harmonics gives the share of variance explained by that parameter alone;
 Tarantola et al. 2006, Plischke 2010), which works on any space-filling sample
-and costs nothing beyond the runs. It needs at least ``2 M + 1 = 21`` samples.
+and costs nothing beyond the runs. SALib's bias correction divides by
+``1 - 2 M / n`` for the whole sample and for its bootstrap halves of
+``n // 2`` values (``ZeroDivisionError`` at ``n // 2 = 2 M``, e.g. 40 or 41
+samples with ``M = 10``), so ``M`` is lowered to the largest value with
+``2 M < n // 2`` (:func:`rbd_harmonics`; recorded per metric in ``M_used``) and a
+metric with fewer than 10 usable values (``M < 2``) is skipped with the reason.
+A failure of the analysis itself skips that metric with the reason; the
+study's files are written in any case.
 It is computed for each key metric over the successful samples and, when some
 samples failed, for the failure indicator (0/1) over all samples: which
 parameter drives the failures.
@@ -106,15 +113,38 @@ def sensitivity(result: StudyResult, metrics: list[str] | None = None) -> dict[s
     targets = [(m, result.columns[m]) for m in (metrics or key_metrics(result))]
     if 0 < failed.sum() < len(failed):
         targets.append(("failed", failed.astype(float)))
+    out["M_used"] = {}
     for name, y in targets:
         keep = np.isfinite(y) if name == "failed" else np.isfinite(y) & ~failed
-        if keep.sum() <= 2 * _RBD_M or np.ptp(y[keep]) == 0:
-            out["skipped"][name] = f"needs > {2 * _RBD_M} finite, non-constant values (has {int(keep.sum())})"
+        n = int(keep.sum())
+        m = rbd_harmonics(n)
+        if m < 2:
+            out["skipped"][name] = f"needs >= 10 finite values (has {n})"
             continue
-        with np.errstate(invalid="ignore", divide="ignore"):  # a resample of zero variance gives NaN
-            res = rbd_fast.analyze(problem, X[keep], y[keep], M=_RBD_M, num_resamples=20, seed=1)
+        if np.ptp(y[keep]) == 0:
+            out["skipped"][name] = f"constant over the {n} samples"
+            continue
+        try:
+            with np.errstate(invalid="ignore", divide="ignore"):  # a resample of zero variance gives NaN
+                res = rbd_fast.analyze(problem, X[keep], y[keep], M=m, num_resamples=20, seed=1)
+        except Exception as exc:  # noqa: BLE001 - the study is kept, the index is not
+            out["skipped"][name] = f"RBD-FAST failed: {type(exc).__name__}: {' '.join(str(exc).split())}"
+            continue
         out["indices"][name] = {p: float(s) for p, s in zip(space.names, res["S1"])}
+        out["M_used"][name] = m
     return out
+
+
+def rbd_harmonics(n: int, m: int = _RBD_M) -> int:
+    """Harmonics ``M`` for RBD-FAST on ``n`` values: at most ``m``, with ``2 M < n // 2``
+    (SALib's bias correction of the bootstrap halves divides by ``1 - 2 M / (n // 2)``).
+
+    Examples
+    --------
+    >>> rbd_harmonics(1000), rbd_harmonics(41), rbd_harmonics(40), rbd_harmonics(39), rbd_harmonics(11)
+    (10, 9, 9, 9, 2)
+    """
+    return max(0, min(m, (n // 2 - 1) // 2))
 
 
 def _most_influential(result: StudyResult, sens: Mapping[str, Any], metric: str) -> str:
@@ -240,7 +270,14 @@ def write_study(result: StudyResult, out: str | Path, *, rank_metric: str = "iae
 
     out = Path(out)
     summary = summarize(result, rank_metric=rank_metric, worst=worst)
-    sens = sensitivity(result)
+    try:
+        sens = sensitivity(result)
+    except Exception as exc:  # noqa: BLE001 - never lose the study's runs to its analysis
+        from ehservo.core.warn import warn
+
+        reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        warn(f"sensitivity: not computed ({reason}); the study's other files are written")
+        sens = {"method": "rbd_fast", "note": f"not computed: {reason}"}
     summary["sensitivity"] = sens
     summary["command"] = command
     with atomic_output(out, generator=GENERATOR) as tmp:

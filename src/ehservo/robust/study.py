@@ -49,7 +49,7 @@ from ehservo.sim.estimators import Estimator
 from ehservo.sim.simulation import SimulationResult, default_daq, default_estimator, simulate_batch
 
 __all__ = ["StudySpec", "ChunkJob", "ChunkResult", "StudyResult", "run_chunk", "run_study",
-           "make_jobs", "sample_plant", "BASE_COLUMNS"]
+           "make_jobs", "sample_plant", "metric_names", "BASE_COLUMNS"]
 
 #: columns before the parameters and the metrics
 BASE_COLUMNS = ("sample", "noise_seed")
@@ -170,6 +170,14 @@ def _metric_row(spec: StudySpec, t, r, y, u) -> dict[str, float]:
     u0 = spec.nominal.u0
     out["clamp_fraction"] = float(np.mean(np.abs(u) >= u0 * (1.0 - 1e-12)))
     return out
+
+
+def metric_names(spec: StudySpec) -> tuple[str, ...]:
+    """The metric columns a study of ``spec`` will have, known before any run (for checking
+    ``--rank-metric``): those of a short synthetic record of the same reference."""
+    t = np.linspace(0.0, spec.duration, 201)
+    r = spec.reference.evaluate(t)[:, 0] if hasattr(spec.reference, "evaluate") else np.zeros_like(t)
+    return tuple(_metric_row(spec, t, r, r, np.zeros_like(t)))
 
 
 def _simulate(spec: StudySpec, plants: list[Plant], seed: int):

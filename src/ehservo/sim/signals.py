@@ -468,13 +468,14 @@ class SampledReference(Reference):
 
         Header cells may carry their unit (``t [s],r [m]``, as ehservo writes them).
         """
-        import csv
+        from ehservo.core.csvfile import read_rows
 
         try:
-            with open(path, newline="", encoding="utf-8") as handle:
-                rows = list(csv.reader(handle))
+            rows = read_rows(path)
         except OSError as exc:
             raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: cannot read: not a text (UTF-8) CSV file") from None
         from ehservo.sim.timeseries import split_header
 
         try:

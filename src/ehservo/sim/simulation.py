@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from ehservo.control.base import Controller
-from ehservo.core.budget import check_run_size
+from ehservo.core.budget import COUNT_LIMITS, check_count, check_run_size
 from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
@@ -276,6 +276,7 @@ def _prepare(
     nsub = plant0.default_substeps if substeps is None else substeps
     if isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer)) or nsub < 1:
         raise ValueError(f"substeps: must be an integer >= 1 (got {nsub!r})")
+    check_count("substeps", int(nsub), COUNT_LIMITS["substeps"], "RK4 sub-steps per period")
     ref = _memo(_reference_table, reference, duration, ts)
     try:
         r = _reference_column(reference, duration, ts)

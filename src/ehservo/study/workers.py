@@ -46,7 +46,10 @@ def _worker_start(reuse: dict) -> None:
 
     from ehservo.study.figures import warm_up
 
+    from ehservo.core.lifeline import die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (report_workers)
+    die_with_parent()  # and if it is killed outright, the workers end with it (core/lifeline.py)
     warm_up(reuse)
     # matplotlib's objects live as long as the worker: keep the garbage collector's passes
     # (and the interpreter's at exit, which the parent waits for) off them
