@@ -62,6 +62,9 @@ def excite(kind: str, amp: str, band: str, duration: str, ts: str, sines: int, s
     f_band = option_value(_band, "--band", band)
     dur = option_value(parse_time_option, "--duration", duration)
     period = option_value(parse_time_option, "--ts", ts)
+    from ehservo.core.budget import check_run_size
+
+    check_run_size(dur, period, states=0, signals=0, log=False)  # before the sequence is built
     try:
         sig = design(kind, amplitude=amplitude, band=f_band, duration=dur, ts=period, n_sines=sines,
                      column=column, limit=limit, rng=seed)

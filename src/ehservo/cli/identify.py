@@ -91,7 +91,9 @@ def identify(data_path: Path, validate_path: Optional[Path], plant: str, free: s
     experiment = Experiment(plant=plant_obj, controller=ctrl, estimator=est, daq=file.get("daq"), model=model)
     p = plant_obj.params
     limits = {"stroke": p.stroke, "u0": p.u0, "supply_pressure": p.Ps}
-    data = read_dataset(data_path, **limits)
+    from ehservo.identify.data import require_information
+
+    data = require_information(read_dataset(data_path, **limits))  # no information: refused before the fit
     val_data = read_dataset(validate_path, **limits) if validate_path is not None else None
     if ctrl is not None:
         for d in filter(None, (data, val_data)):

@@ -91,6 +91,10 @@ def _check_before_start(spec, plant_obj, ctrl, rank_metric: str) -> None:
                    signals=len(ctrl.signal_names), log=False)
     check_run_size(spec.duration, spec.ts, states=plant_obj.n_states, signals=len(ctrl.signal_names))  # a worst
     # case replayed by 'simulate --config' logs every signal: refused here as simulate would refuse it
+    from ehservo.sim.signals import aliasing_error
+
+    if (alias := aliasing_error(spec.reference, spec.ts)) is not None:
+        raise UserError(f"--reference: {alias}")
     names = metric_names(spec)
     if rank_metric not in names:
         raise UserError(f"--rank-metric: {rank_metric!r} is not a metric of this study; known: {', '.join(names)}")

@@ -77,6 +77,10 @@ def simulate(
 
     spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
                                               estimator, substeps, seed, load, params, config)
+    from ehservo.sim.signals import aliasing_error
+
+    if (alias := aliasing_error(spec.reference, spec.ts)) is not None:
+        raise UserError(f"--reference: {alias}")
     from ehservo.sim.plotting import short_reference
 
     result = _run(spec, Path(out), source=f" (--params {params})" if params else
@@ -106,6 +110,9 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
 
     base = read_run_json(config) if config is not None else None
     file = read_params_file(params) if params is not None else {}
+    if file.get("uncertainty") is not None:
+        warn(f"--params: {params} [uncertainty] is ignored by simulate (robustness and tune --vary read it); "
+             f"running the nominal plant")
 
     tuned_on = file.get("plant")
     plant_name = plant or tuned_on or (base.plant.name if base else "linear3")

@@ -105,12 +105,18 @@ def tune(
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else 10.0
 
+    if noise_seeds is not None and not noise_seeds.strip():
+        raise UserError("--noise-seeds: empty; give seeds such as '11,12,13' or leave the option out (seed 0)")
     try:
         seeds = tuple(int(w) for w in noise_seeds.split(",")) if noise_seeds else ()
     except ValueError:
         raise UserError(f"--noise-seeds: must be integers separated by commas (got {noise_seeds!r})") from None
     if any(x < 0 for x in seeds) or len(set(seeds)) != len(seeds):
         raise UserError(f"--noise-seeds: must be distinct integers >= 0 (got {noise_seeds!r})")
+    from ehservo.core.budget import COUNT_LIMITS, check_count
+
+    check_count("--noise-seeds", len(seeds), COUNT_LIMITS["noise_seeds"], "seeds")
+    _robust_options_need_vary(click.get_current_context(), vary, params)
     if start is not None and method != "gwo":
         raise UserError(f"--start: only for --method gwo (got {method})")
     if start_spread is not None and start is None:
@@ -146,6 +152,22 @@ def tune(
     _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost)
 
 
+def _robust_options_need_vary(ctx: click.Context, vary: Optional[str], params: Optional[Path]) -> None:
+    """``--robust-samples/--robust-stat/--robust-seed`` given without anything to vary: an error, not ignored."""
+    from click.core import ParameterSource
+
+    given = [f"--{name.replace('_', '-')}" for name in ("robust_samples", "robust_stat", "robust_seed")
+             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+    if not given or vary:
+        return
+    if params is not None:
+        from ehservo.sim.config import read_params_file
+
+        if read_params_file(params).get("uncertainty"):
+            return
+    raise UserError(f"{'/'.join(given)}: only for robust tuning; give --vary (or an [uncertainty] table in --params)")
+
+
 def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents, *,
              scenario_set="paper", noise_seeds=(), constraints=None):
     """The tuning problem and the default controller, every input checked before the search."""
@@ -164,12 +186,17 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
     from ehservo.optimize.tuning.problem import SCENARIO_SETS
 
     scen = SCENARIO_SETS[scenario_set](dur) if scenario_set != "paper" else None
-    problem = make_problem(
-        controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
-        tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"),
-        daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"),
-        scenarios=scen, noise_seeds=noise_seeds, constraints=constraints,
-    )
+    try:
+        problem = make_problem(
+            controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
+            tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"),
+            daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"),
+            scenarios=scen, noise_seeds=noise_seeds, constraints=constraints,
+        )
+    except ValueError as exc:  # the library's "fixed" gains are this command's --gains
+        if str(exc).startswith("fixed: "):
+            raise UserError(f"--gains: {str(exc)[len('fixed: '):]}") from None
+        raise
     default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
     for scen in problem.scenarios:
         at = getattr(scen.reference, "at", None)

@@ -41,6 +41,8 @@ def dataclass_from_dict(cls, data: Mapping[str, Any], source: str, *, noun: str 
     """``cls(**data)`` for a dataclass; unknown names and invalid values raise
     ``ValueError`` prefixed with ``source`` (a file and table, or a dict key)."""
     known = {f.name for f in fields(cls)}
+    if not isinstance(data, Mapping):  # e.g. "daq": "garbage" (its letters are not unknown keys)
+        raise ValueError(f"{source}: must be a table of {', '.join(sorted(known))} (got {data!r})")
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(f"{source}: unknown {noun} {', '.join(unknown)}; known: {', '.join(sorted(known))}")

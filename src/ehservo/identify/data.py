@@ -34,7 +34,7 @@ from ehservo.core.csvfile import read_rows
 
 __all__ = [
     "DataError", "Dataset", "read_dataset", "dataset_from_arrays", "dataset_from_result", "write_dataset",
-    "require_samples", "noise_floor", "REQUIRED", "OPTIONAL",
+    "require_samples", "require_information", "noise_floor", "REQUIRED", "OPTIONAL",
 ]
 
 REQUIRED: tuple[str, ...] = ("t", "u", "y")
@@ -114,6 +114,30 @@ class Dataset:
              **{k: v[keep] for k, v in self.channels.items()}},
             source=f"{self.source}[{start:g}..{stop:g} s]",
         )
+
+
+def require_information(data: "Dataset") -> "Dataset":
+    """Refuse a record that holds no information about the plant, before any fit.
+
+    A constant measured position (``y``), or a constant command ``u`` with no
+    varying reference ``r``, leaves every parameter unidentifiable: an
+    output-error fit would end anywhere in its box with meaningless, tight
+    intervals. Returns ``data``.
+
+    Raises
+    ------
+    DataError
+        Naming the file and the column.
+    """
+    if not np.ptp(data.y) > 0.0:
+        raise _fail(data.source, data.y_column, None,
+                    f"constant ({data.y[0]:g} m over {data.n} samples): the record holds no information about "
+                    f"the plant; excite it (ehservo excite) and record again")
+    if not np.ptp(data.u) > 0.0 and (data.r is None or not np.ptp(data.r) > 0.0):
+        raise _fail(data.source, "u", None,
+                    f"constant ({data.u[0]:g} V over {data.n} samples) and no varying reference r: the plant was "
+                    f"not excited; nothing can be identified")
+    return data
 
 
 def _fail(source: str, column: str | None, row: int | None, problem: str) -> DataError:

@@ -39,14 +39,25 @@ from typing import Any, Callable, Iterator, Sequence
 
 __all__ = ["DaskExecutor", "ExecutorInfo", "warm_up", "set_numba_threads", "check_address"]
 
-_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
+_SCHEMES = ("tcp://", "tls://", "ucx://", "ws://", "wss://")
 
 
 def check_address(address: str) -> str:
-    """A scheduler address ``tcp://HOST:PORT`` (or another Dask scheme); ``ValueError`` otherwise."""
-    if not isinstance(address, str) or not address.startswith(_SCHEMES) \
-            or not address.split("://", 1)[1]:
-        raise ValueError(f"scheduler: must be an address such as tcp://127.0.0.1:8786 (got {address!r})")
+    """A scheduler address ``tcp://HOST:PORT`` (or tls, ucx, ws, wss); ``ValueError`` otherwise.
+
+    ``inproc://`` is refused: it names a scheduler inside another process's memory, which a
+    command cannot reach.
+    """
+    example = "tcp://127.0.0.1:8786"
+    if not isinstance(address, str) or not address.startswith(_SCHEMES):
+        if isinstance(address, str) and address.startswith("inproc://"):
+            raise ValueError(f"scheduler: {address} is a scheduler inside another process; give a network "
+                             f"address such as {example}")
+        raise ValueError(f"scheduler: must be an address such as {example} (got {address!r})")
+    host, sep, port = address.split("://", 1)[1].rpartition(":")
+    if not (sep and host and port.isdigit() and 0 < int(port) < 65536):
+        raise ValueError(f"scheduler: must be SCHEME://HOST:PORT with a port 1-65535, such as {example} "
+                         f"(got {address!r})")
     return address
 
 

@@ -135,7 +135,7 @@ IMPLAUSIBLE_RATIO = 1e3
 
 
 def implausible_parameters(params: SystemParameters, *, source: str = "plant") -> list[str]:
-    """Messages for parameters more than ``IMPLAUSIBLE_RATIO`` times off Table 1's value.
+    """Messages for parameters ``IMPLAUSIBLE_RATIO`` times or more off Table 1's value.
 
     Examples
     --------
@@ -153,7 +153,8 @@ def implausible_parameters(params: SystemParameters, *, source: str = "plant") -
         if value == 0 or ref == 0:
             continue
         ratio = abs(value / ref)
-        if ratio > IMPLAUSIBLE_RATIO or ratio < 1.0 / IMPLAUSIBLE_RATIO:
+        edge = 1.0 - 1e-9  # "1000 times off" includes exactly 1000 (mm typed as m: stroke = 100)
+        if ratio >= IMPLAUSIBLE_RATIO * edge or ratio <= 1.0 / (IMPLAUSIBLE_RATIO * edge):
             out.append(f"{source}: {name} = {value:g} {unit} is {ratio:.3g} times Table 1 ({ref:g} {unit}): "
                        f"check its unit")
     return out
@@ -192,6 +193,8 @@ def build_plant(name: str, params: SystemParameters | None, bench=None, *, sourc
 def _from_kind_table(table: Mapping[str, Any], source: str, registry: Mapping[str, Any], make,
                      settings: str):
     """Build ``make(kind, table[settings])`` from a ``{kind, <settings>}`` table, errors naming ``source``."""
+    if not isinstance(table, Mapping):
+        raise ValueError(f"{source}: must be a table with kind and {settings} (got {table!r})")
     unknown = sorted(set(table) - {"kind", settings})
     if unknown:
         raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: kind, {settings}")

@@ -60,6 +60,7 @@ from scipy.special import gammainc, gammaln, xlogy
 from ehservo.core.units import format_quantity, parse_quantity
 
 __all__ = [
+    "aliasing_error",
     "REFERENCE_KINDS",
     "Reference",
     "Sine",
@@ -531,6 +532,33 @@ class SampledReference(Reference):
 _CLASSES: Mapping[str, type[Reference]] = MappingProxyType(
     {"step": Step, "sine": Sine, "smoothstep": SmoothedStep}
 )
+
+
+def aliasing_error(reference: Any, ts: float) -> str | None:
+    """Why ``reference`` cannot be sampled at period ``ts``, or ``None``.
+
+    A sine at or above the Nyquist frequency ``1 / (2 ts)`` is an error, not a
+    warning: the controller would see another, aliased signal (at exactly the
+    Nyquist frequency, or any multiple of the sampling frequency, an all-zero
+    reference), so no result of the run would mean what was asked for.
+
+    Examples
+    --------
+    >>> import math
+    >>> aliasing_error(Sine(amplitude=0.005, omega=2 * math.pi * 2000.0), 1e-3)
+    'the sine of 2000 Hz lies at or above the Nyquist frequency 500 Hz of ts = 0.001 s: it would be sampled \
+as a different (aliased) signal; lower omega or shorten ts'
+    >>> print(aliasing_error(Sine(amplitude=0.005, omega=2 * math.pi * 20.0), 1e-3))
+    None
+    """
+    if getattr(reference, "kind", "") != "sine":
+        return None
+    f = abs(float(reference.omega)) / (2.0 * math.pi)
+    nyquist = 0.5 / float(ts)
+    if f >= nyquist * (1.0 - 1e-12):
+        return (f"the sine of {f:.4g} Hz lies at or above the Nyquist frequency {nyquist:.4g} Hz of ts = {ts:g} s: "
+                f"it would be sampled as a different (aliased) signal; lower omega or shorten ts")
+    return None
 
 
 def parse_reference(spec: str, *, quantity: str = "length") -> Reference:

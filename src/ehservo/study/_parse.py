@@ -226,6 +226,14 @@ def _u_limit(ctx: _Ctx, key: str, value: Any) -> float:
     return volts
 
 
+def _seed(ctx: _Ctx, key: str, value: Any) -> int:
+    """A sensor-noise seed: an integer >= 0 (as ``simulate --seed`` and a run.json require)."""
+    seed = int(_number(ctx, key, value, integer=True))
+    if seed < 0:
+        raise ctx.error(key, f"must be an integer >= 0 (got {seed})")
+    return seed
+
+
 def _seeds(ctx: _Ctx, key: str, value: Any) -> tuple[int, ...]:
     """A list of distinct sensor-noise seeds (integers >= 0)."""
     if not isinstance(value, list) or not value:

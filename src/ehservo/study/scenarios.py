@@ -75,9 +75,9 @@ from ehservo.model.base import Plant
 from ehservo.model.registry import PLANTS
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator
-from ehservo.sim.signals import Reference, parse_reference
+from ehservo.sim.signals import Reference, aliasing_error, parse_reference
 from ehservo.study._parse import (TABLE_KEYS, _Ctx, _daq, _entries, _estimator, _gains, _identifier, _labels,
-                                  _number, _paper_values, _plant, _seeds, _string, _table, _time, _u_limit,
+                                  _number, _paper_values, _plant, _seed, _seeds, _string, _table, _time, _u_limit,
                                   _unknown)
 from ehservo.study.tuned import TunedEntry, load_tuned, packaged_tuned_path, write_tuned
 
@@ -427,7 +427,7 @@ def _parse_defaults(ctx: _Ctx, defaults: Mapping[str, Any]) -> dict[str, Any]:
                         if "controllers" in defaults else ("smc", "dsvsc")),
         "duration": _time(ctx, "defaults.duration", defaults["duration"]) if "duration" in defaults else 10.0,
         "ts": _time(ctx, "defaults.ts", defaults["ts"]) if "ts" in defaults else 1e-3,
-        "seed": int(_number(ctx, "defaults.seed", defaults["seed"], integer=True)) if "seed" in defaults else 0,
+        "seed": _seed(ctx, "defaults.seed", defaults["seed"]) if "seed" in defaults else 0,
         "band": _number(ctx, "defaults.band", defaults["band"], low=0.0, high=1.0) if "band" in defaults else 0.05,
         "u_limit": _u_limit(ctx, "defaults.u_limit", defaults["u_limit"]) if "u_limit" in defaults else None,
         "seeds": _seeds(ctx, "defaults.seeds", defaults["seeds"]) if "seeds" in defaults else None,
@@ -503,6 +503,8 @@ def _parse_case(ctx: _Ctx, raw: Mapping[str, Any], cid: str, where: str, default
     steps = duration / ts
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 2:
         raise ctx.error(f"{where}.ts", f"{ts!r} s does not divide the duration {duration!r} s into whole periods")
+    if (alias := aliasing_error(reference, ts)) is not None:
+        raise ctx.error(f"{where}.reference", alias)
     if reference.kind != "sine" and not reference.at < duration:
         raise ctx.error(f"{where}.reference", f"the step at {reference.at!r} s is not inside the run of "
                                               f"{duration!r} s")
@@ -517,7 +519,7 @@ def _parse_case(ctx: _Ctx, raw: Mapping[str, Any], cid: str, where: str, default
     estimator = (_estimator(ctx, f"{where}.estimator", pick("estimator"))
                  if pick("estimator") is not None else None)
     daq = _daq(ctx, f"{where}.daq", pick("daq"), plant) if pick("daq") is not None else None
-    seed = int(_number(ctx, f"{where}.seed", raw["seed"], integer=True)) if "seed" in raw else defaults["seed"]
+    seed = _seed(ctx, f"{where}.seed", raw["seed"]) if "seed" in raw else defaults["seed"]
     seeds = _seeds(ctx, f"{where}.seeds", raw["seeds"]) if "seeds" in raw else defaults["seeds"]
     if seeds is not None and "seed" in raw and seeds[0] != seed:
         raise ctx.error(f"{where}.seeds", f"the first seed is the recorded run's: must be seed = {seed}")

@@ -42,14 +42,15 @@ def _worker_start(reuse: dict) -> None:
     """Start of a worker: leave Ctrl-C to the parent, load matplotlib and its fonts, make the
     usual canvases in ``reuse`` (:func:`ehservo.study.figures.warm_up`)."""
     import gc
+    import multiprocessing
     import signal
-
-    from ehservo.study.figures import warm_up
 
     from ehservo.core.lifeline import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (report_workers)
-    die_with_parent()  # and if it is killed outright, the workers end with it (core/lifeline.py)
+    parent = multiprocessing.parent_process()  # if it is killed outright, the workers end with it
+    die_with_parent(parent.pid if parent is not None else None)  # (core/lifeline.py)
+    from ehservo.study.figures import warm_up
     warm_up(reuse)
     # matplotlib's objects live as long as the worker: keep the garbage collector's passes
     # (and the interpreter's at exit, which the parent waits for) off them

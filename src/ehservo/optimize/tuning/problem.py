@@ -713,6 +713,9 @@ def make_problem(controller: str, plant: Plant | None = None, *, duration: float
     plant = plant if plant is not None else Linear3Plant()
     fixed = dict(fixed or {})
     tuned = space.tuned(fixed, class_defaults(cls))
+    if not tuned:
+        raise ValueError(f"fixed: {', '.join(sorted(fixed))} fix every tuned gain of {controller} "
+                         f"({', '.join(space.names)}); nothing is left to tune")
     scen = tuple(scenarios) if scenarios is not None else paper_scenarios(duration)
     if options.get("constraints") is None:
         options["constraints"] = default_constraints(controller, plant, scen)

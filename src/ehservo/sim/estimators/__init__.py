@@ -63,4 +63,12 @@ def make_estimator(name: str, options: Mapping[str, Any] | None = None) -> Estim
         raise ValueError(
             f"estimator: unknown estimator {name!r}; known: {', '.join(sorted(ESTIMATORS))}"
         ) from None
-    return cls(**dict(options or {}))
+    options = dict(options or {})
+    from dataclasses import fields, is_dataclass
+
+    known = [f.name for f in fields(cls) if f.init] if is_dataclass(cls) else None
+    unknown = sorted(set(options) - set(known)) if known is not None else []
+    if unknown:
+        raise ValueError(f"estimator {name}: unknown option(s) {', '.join(map(repr, unknown))}; "
+                         f"known: {', '.join(known) or 'none'}")
+    return cls(**options)
