@@ -476,3 +476,95 @@ def test_sigterm_at_random_moments_leaves_no_folder_no_process_no_partial(tmp_pa
     assert done.returncode == 0, done.stderr
     assert [p.name for p in work.iterdir()] == ["out"]
     assert (out / (MARKER if command != "reproduce" else ".ehservo-report")).is_file()
+
+
+# ---------------------------------------------------------------- deliverable 4: units in parameter files
+def test_units_in_parameter_files_give_the_same_plant_as_si_numbers(tmp_path):
+    from ehservo.sim.config import read_params_file
+
+    with_units = _write(tmp_path / "u.toml", '[plant]\nmt = "30kg"\nPs = "5MPa"\nbeta_e = "0.7 GPa"\nstroke = "100mm"\n'
+                                              'Ap = "0.001 m^2"\n[bench]\ncoulomb_force = "0.2kN"\n'
+                                              'static_force = "260N"\nstribeck_velocity = 0.01\n')
+    si = _write(tmp_path / "si.toml", "[plant]\nmt = 30.0\nPs = 5e6\nbeta_e = 7e8\nstroke = 0.1\nAp = 0.001\n"
+                                      "[bench]\ncoulomb_force = 200.0\nstatic_force = 260.0\nstribeck_velocity = 0.01\n")
+    a, b = read_params_file(with_units), read_params_file(si)
+    assert a["params"] == b["params"] and a["bench"] == b["bench"]
+    assert (a["params"].mt, a["params"].Ps, a["bench"].coulomb_force) == (30.0, 5e6, 200.0)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('mt = "30"', "mt: '30' has no unit; write e.g. 25kg (or a bare number, in kg)"),
+    ('mt = "30MPa"', "mt: unknown mass unit 'MPa'"),
+    ('Ap = "1mm^2"', "Ap: write '1mm^2' as a number in m^2 (SI)"),
+    ('xi_sv = "0.7 V"', "xi_sv: write '0.7 V' as a number in no unit (SI)"),
+])
+def test_a_unit_that_does_not_fit_the_field_is_refused(tmp_path, text, message):
+    path = _write(tmp_path / "p.toml", f"[plant]\n{text}\n")
+    code, _, err = cli("simulate", "--params", str(path), "--out", str(tmp_path / "o"))
+    assert code == 2 and err.startswith(f"error: {path} [plant]: {message}"), err
+
+
+@pytest.mark.parametrize("plant", ["linear3", "bench"])
+def test_params_template_lists_every_field_and_parses_back_to_the_defaults(tmp_path, plant):
+    import dataclasses
+    import tomllib
+
+    from ehservo.model.bench import BenchPlant
+    from ehservo.model.parameters import SystemParameters
+    from ehservo.sim.config import read_params_file
+
+    code, out, err = cli("params", *(["--plant", plant] if plant != "linear3" else []))
+    assert code == 0 and err == "", err
+    path = _write(tmp_path / "t.toml", out)
+    data = tomllib.loads(out)
+    assert set(data["plant"]) == {f.name for f in dataclasses.fields(SystemParameters)}
+    back = read_params_file(path)
+    assert back["params"] == SystemParameters()
+    lines = out.splitlines()
+    for name in data["plant"]:  # every field has its comment line: meaning [unit], valid range
+        above = lines[lines.index(next(ln for ln in lines if ln.startswith(f"{name} = "))) - 1]
+        assert above.startswith("# ") and "valid" in above and "[" in above, above
+    if plant == "bench":
+        assert set(data["bench"]) == {f.name for f in dataclasses.fields(type(BenchPlant().bench))}
+        assert back["bench"] == BenchPlant().bench
+    else:
+        assert "bench" not in data
+
+
+def test_units_of_the_field_table_agree_with_the_robustness_units():
+    from ehservo.model.fields import BENCH_UNITS, PLANT_UNITS
+    from ehservo.robust.uncertainty import FIELD_UNITS
+
+    assert {**PLANT_UNITS, **BENCH_UNITS} == {name: unit for name, (_, unit) in FIELD_UNITS.items()}
+
+
+# ---------------------------------------------------------------- deliverable 6: to_pandas
+def test_results_to_pandas_hold_the_same_numbers():
+    from ehservo.control import PID
+    from ehservo.model.linear import Linear3Plant
+    from ehservo.sim.signals import Step
+    from ehservo.sim.simulation import simulate, simulate_batch
+
+    res = simulate(Linear3Plant(), PID(kp=4.0), Step(0.02, at=0.1), duration=0.5)
+    frame = res.to_pandas()
+    assert list(frame.columns) == list(res.columns)
+    assert np.array_equal(frame["y"].to_numpy(), res.y) and np.array_equal(frame["t"].to_numpy(), res.t)
+    assert frame.attrs["units"]["y"] == "m" and frame.attrs["units"]["u"] == "V"
+    batch = simulate_batch(Linear3Plant(), [PID(kp=k) for k in (2.0, 5.0)], Step(0.02, at=0.1), duration=0.5)
+    long = batch.to_pandas()
+    n = batch.t.size
+    assert len(long) == 2 * n and long["run"].tolist() == [0] * n + [1] * n
+    assert np.array_equal(long.loc[long["run"] == 1, "y"].to_numpy(), batch.y[1])
+    assert np.allclose(long["e"].to_numpy(), long["r"].to_numpy() - long["y"].to_numpy())
+    study = _study(12)
+    table = study.to_pandas()
+    assert len(table) == 12 and np.array_equal(table["mt"].to_numpy(), study.design.values[:, 0])
+    assert np.array_equal(table["iae"].to_numpy(), study.columns["iae"], equal_nan=True)
+
+
+def test_to_pandas_without_pandas_names_the_extra(monkeypatch):
+    from ehservo.core.frames import require_pandas
+
+    monkeypatch.setitem(sys.modules, "pandas", None)  # import pandas now raises ImportError
+    with pytest.raises(ImportError, match=r"SimulationResult.to_pandas\(\) needs pandas.*pip install 'ehservo\[pandas\]'"):
+        require_pandas("SimulationResult")

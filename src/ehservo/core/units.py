@@ -50,10 +50,13 @@ from typing import Mapping
 
 __all__ = [
     "KINDS",
+    "SI_UNIT_KINDS",
     "accepted_units",
     "format_quantity",
+    "parse_field_value",
     "parse_quantity",
     "parse_time_option",
+    "with_units",
 ]
 
 
@@ -405,3 +408,68 @@ def _decimal(number_text: str, *, text: str, name: str) -> Decimal:
         return Decimal(number_text)
     except InvalidOperation:  # pragma: no cover - the regex admits only valid numbers
         raise ValueError(f"{name}: {text!r} is not a number") from None
+
+
+# --------------------------------------------------------------------------- values of named fields
+#: SI unit of a field -> the quantity kind whose units it accepts (``parse_quantity``); a field
+#: with another SI unit (``m^2``, ``m^3/(s Pa)`` ...) is written as a bare number or in exactly
+#: that unit (``"0.001 m^2"``)
+SI_UNIT_KINDS: Mapping[str, str] = MappingProxyType({
+    "Pa": "pressure", "kg": "mass", "m": "length", "N": "force", "V": "voltage",
+    "rad/s": "angular_frequency", "s": "time", "rad": "angle",
+})
+
+_SPLIT_VALUE = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(.*?)\s*$")
+
+
+def parse_field_value(value: object, si_unit: str, *, name: str = "value") -> object:
+    """A field value from a parameter file or option: a number is SI as it stands, text carries a unit.
+
+    One rule for the command line and the files: ``mt = 30`` and ``mt = "30kg"``
+    are the same 30 kg, ``Ps = "5MPa"`` is 5e6 Pa; text without a unit, or with
+    a unit of another kind, is refused. Values that are neither numbers nor
+    text (``true``) are returned unchanged for the field's own check.
+
+    Examples
+    --------
+    >>> parse_field_value("30kg", "kg", name="mt"), parse_field_value("5MPa", "Pa", name="Ps")
+    (30.0, 5000000.0)
+    >>> parse_field_value(25, "kg"), parse_field_value("0.001 m^2", "m^2", name="Ap")
+    (25, 0.001)
+    >>> parse_field_value("30", "kg", name="mt")
+    Traceback (most recent call last):
+    ...
+    ValueError: mt: '30' has no unit; write e.g. 25kg (or a bare number, in kg)
+    """
+    if not isinstance(value, str):
+        return value
+    kind = SI_UNIT_KINDS.get(si_unit)
+    match = _SPLIT_VALUE.fullmatch(value)
+    if kind is not None:
+        if match is not None and not match.group(2):
+            raise ValueError(f"{name}: {value!r} has no unit; write e.g. {_EXAMPLES.get(kind, si_unit)} "
+                             f"(or a bare number, in {si_unit})")
+        return parse_quantity(value, kind, name=name)
+    if match is None or match.group(2).replace(" ", "") != si_unit.replace(" ", ""):
+        unit = si_unit if si_unit != "1" else "no unit"
+        raise ValueError(f"{name}: write {value!r} as a number in {unit} (SI)"
+                         + (f", e.g. \"{match.group(1)} {si_unit}\"" if match is not None and si_unit != "1" else ""))
+    return parse_quantity(match.group(1), "dimensionless", name=name)
+
+
+def with_units(data: Mapping[str, object], units: Mapping[str, str], source: str) -> dict[str, object]:
+    """``data`` with every text value of a field in ``units`` parsed by :func:`parse_field_value`.
+
+    Errors start with ``source`` (a file and table). Keys not in ``units`` are
+    left alone (the caller refuses unknown keys).
+    """
+    if not isinstance(data, Mapping):
+        return data  # type: ignore[return-value]  # the caller's own check names the problem
+    out = dict(data)
+    for key, value in data.items():
+        if isinstance(value, str) and key in units:
+            try:
+                out[key] = parse_field_value(value, units[key], name=key)
+            except ValueError as exc:
+                raise ValueError(f"{source}: {exc}") from None
+    return out

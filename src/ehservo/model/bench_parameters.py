@@ -153,5 +153,8 @@ class BenchParameters:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "bench") -> "BenchParameters":
-        """Build from a mapping; unknown keys raise ``ValueError`` naming them."""
-        return dataclass_from_dict(cls, data, source)
+        """Build from a mapping; unknown keys raise ``ValueError`` naming them; text values carry units."""
+        from ehservo.core.units import with_units
+        from ehservo.model.fields import BENCH_UNITS
+
+        return dataclass_from_dict(cls, with_units(data, BENCH_UNITS, source), source)

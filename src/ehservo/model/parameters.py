@@ -174,9 +174,13 @@ class SystemParameters:
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "parameters") -> "SystemParameters":
         """Build from a mapping; unknown keys raise ``ValueError`` naming them.
 
-        Missing keys keep their Table 1 defaults.
+        Missing keys keep their Table 1 defaults. A number is SI; a text value
+        carries its unit (``"30kg"``, ``"5MPa"``: ``ehservo.core.units.with_units``).
         """
-        return dataclass_from_dict(cls, data, source, noun="parameter(s)")
+        from ehservo.core.units import with_units
+
+        units = {name: doc[0] for name, doc in PARAMETER_DOC.items()}
+        return dataclass_from_dict(cls, with_units(data, units, source), source, noun="parameter(s)")
 
     def replace(self, **changes: float) -> "SystemParameters":
         """A copy with some fields changed (validated again)."""

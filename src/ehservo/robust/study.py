@@ -302,6 +302,12 @@ class StudyResult:
         """Samples per second of wall time."""
         return self.spec.samples / self.wall_time if self.wall_time > 0 else float("nan")
 
+    def to_pandas(self):
+        """The table (``samples.parquet``'s columns) as a ``pandas.DataFrame``; needs the ``pandas`` extra."""
+        from ehservo.core.frames import require_pandas
+
+        return require_pandas("StudyResult").DataFrame({k: np.asarray(v) for k, v in self.columns.items()})
+
     def to_arrow(self):
         """The table as a ``pyarrow.Table``."""
         import pyarrow as pa

@@ -432,6 +432,17 @@ class SimulationResult:
         """All columns of ``to_csv`` in order."""
         return {"t": self.t, "r": self.r, "y": self.y, "u": self.u, "e": self.e, **self.signals}
 
+    def to_pandas(self):
+        """The time series as a ``pandas.DataFrame``, one column per CSV column (SI; ``attrs["units"]``
+        maps each column to its unit, as the CSV header states it). Needs the ``pandas`` extra."""
+        from ehservo.core.frames import require_pandas
+        from ehservo.sim.timeseries import header, split_header
+
+        pd = require_pandas("SimulationResult")
+        frame = pd.DataFrame({k: np.asarray(v) for k, v in self.columns.items()})
+        frame.attrs["units"] = dict(split_header(cell) for cell in header(self))
+        return frame
+
     def to_csv(self, path: str | Path) -> Path:
         """Write the time series (SI units, header ``t [s],r [m],y [m],u [V],e [m],...``;
         ``ehservo.sim.timeseries``)."""
@@ -507,6 +518,17 @@ class BatchResult:
 
     def __len__(self) -> int:
         return self.y.shape[0]
+
+    def to_pandas(self):
+        """The batch as a long ``pandas.DataFrame``: columns ``run, t, r, y, u, e, failed``, one row per run
+        and sample (run-major). Needs the ``pandas`` extra."""
+        from ehservo.core.frames import require_pandas
+
+        pd = require_pandas("BatchResult")
+        b, n = self.y.shape
+        return pd.DataFrame({"run": np.repeat(np.arange(b), n), "t": np.tile(self.t, b),
+                             "r": np.tile(self.r, b), "y": self.y.ravel(), "u": self.u.ravel(),
+                             "e": self.e.ravel(), "failed": np.repeat(self.failed, n)})
 
     def __getitem__(self, i: int) -> SimulationResult:
         """The i-th run with all its signals (only when logged)."""
