@@ -568,3 +568,69 @@ def test_to_pandas_without_pandas_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pandas", None)  # import pandas now raises ImportError
     with pytest.raises(ImportError, match=r"SimulationResult.to_pandas\(\) needs pandas.*pip install 'ehservo\[pandas\]'"):
         require_pandas("SimulationResult")
+
+
+# ---------------------------------------------------------------- hypothesis over the six commands
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+#: command -> (required arguments, optional valid options, invalid options); a callable is given the
+#: test's folder. Each example adds some valid options and at least one invalid one (last: click
+#: keeps the last value of an option), so every example must be refused in one line, before work.
+_FUZZ = {
+    "simulate": ([], {"--plant": ["linear3", "bench"], "--controller": ["pid", "smc"], "--duration": ["1", "0.5s"],
+                      "--ts": ["1ms", "2ms"], "--seed": ["3"], "--reference": ["step:final=10mm,at=0.2s"]},
+                 {"--duration": ["-1", "1e9", "ten", "nan"], "--ts": ["0", "1e-12"], "--substeps": ["0", "100000000"],
+                  "--reference": ["sine:amp=5mm,omega=2000Hz", ""], "--out": [""], "--gains": ["kp=5,,ki=1"],
+                  "--plant": ["linear9"], "--seed": ["-1"]}),
+    "tune": (["--controller", "pid"], {"--agents": ["2"], "--iterations": ["1"], "--duration": ["2"], "--seed": ["1"],
+                                       "--method": ["gwo", "random"]},
+             {"--agents": ["0", "100000000"], "--iterations": ["0"], "--duration": ["0.5"],
+              "--noise-seeds": ["", "1,1", "a"], "--robust-stat": ["p95"], "--workers": ["1000"],
+              "--out": ["/proc/x/y", ""], "--controller": ["lqr"]}),
+    "identify": (["--plant", "linear3", "--free", "mt", "--controller", "pid", "--gains", "kp=4",
+                  "--data", lambda t: _record(t / "ok.csv", u=None, y=None)],
+                 {"--agents": ["2"], "--iterations": ["1"], "--max-evals": ["2"], "--seed": ["2"]},
+                 {"--data": [lambda t: _record(t / "zero.csv", u=0.0, y=0.0), lambda t: t / "missing.csv"],
+                  "--agents": ["1", "100000000"], "--max-evals": ["0"], "--plant": ["linear9"]}),
+    "robustness": (["--vary", "mt=20..60kg"], {"--samples": ["20"], "--duration": ["1"], "--workers": ["1"],
+                                               "--seed": ["2"], "--design": ["lhs"]},
+                   {"--samples": ["0", "1000000000"], "--workers": ["1000"], "--rank-metric": ["bogus"],
+                    "--scheduler": ["inproc://x"], "--duration": ["1e5"], "--out": [""],
+                    "--reference": ["sine:amp=5mm,omega=2000Hz"]}),
+    "reproduce": (["--quiet"], {"--scenarios": [str(SMALL)]},
+                  {"--jobs": ["1000"], "--cases": [","], "--out": [""],
+                   "--scenarios": [lambda t: _write(t / "neg.toml", SMALL.read_text().replace(
+                       "[[case]]\n", "[[case]]\nseed = -1\n", 1))]}),
+    "excite": (["--kind", "chirp", "--amp", "5mm", "--band", "0.5..5Hz", "--duration", "2s"],
+               {"--kind": ["chirp", "multisine", "prbs"], "--seed": ["3"], "--ts": ["1ms"]},
+               {"--sines": ["100000", "0"], "--band": ["0.001..0.002Hz", "5..1Hz"], "--duration": ["1e9s"],
+                "--amp": ["5", "500mm"], "--out": ["", lambda t: _write(t / "afile", "x") / "cmd.csv"]}),
+}
+
+
+@st.composite
+def _command_line(draw):
+    command = draw(st.sampled_from(sorted(_FUZZ)))
+    base, valid, invalid = _FUZZ[command]
+    words = [command, *base]
+    for option in draw(st.lists(st.sampled_from(sorted(valid)), max_size=3, unique=True)):
+        words += [option, draw(st.sampled_from(valid[option]))]
+    for option in draw(st.lists(st.sampled_from(sorted(invalid)), min_size=1, max_size=2, unique=True)):
+        words += [option, draw(st.sampled_from(invalid[option]))]
+    return words
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.function_scoped_fixture])
+@given(_command_line())
+def test_every_command_refuses_bad_options_in_one_line_before_any_work(tmp_path_factory, words):
+    tmp = tmp_path_factory.mktemp("fuzz")
+    args = [str(w(tmp)) if callable(w) else w for w in words]
+    if "--out" not in args:
+        args += ["--out", str(tmp / ("out.csv" if args[0] == "excite" else "out"))]
+    before = sorted(p.name for p in tmp.iterdir())
+    code, _, err = cli(*args)
+    assert "Traceback" not in err, (args, err)
+    assert code == 2 and len(err.splitlines()) == 1 and err.startswith("error: "), (args, err)
+    assert sorted(p.name for p in tmp.iterdir()) == before, args  # nothing written, nothing started
