@@ -103,6 +103,8 @@ TABLE = [
     (["robustness", *_VARY, "--rank-metric", "bogus"], 2,
      "error: --rank-metric: 'bogus' is not a metric of this study; known: rise_time_s"),
     (["tune", "--controller", "smc", "--out", "/proc/x/y"], 2, "error: --out: /proc/x/y: cannot create anything in /proc"),
+    (["tune", "--controller", "smc", "--out", "/proc/y"], 2, "error: --out: /proc/y: cannot create anything in /proc"),
+    (["excite", *_EXCITE[1:], "--out", "/proc/c.csv"], 2, "error: --out: /proc/c.csv: cannot create anything in /proc"),
     # item 8: output paths
     (["simulate", "--out", lambda t: _write(t / "afile", "x") / "sub"], 2,
      "error: --out: {tmp}/afile/sub: {tmp}/afile is a file, not a folder"),
@@ -444,6 +446,7 @@ def test_sigterm_at_random_moments_leaves_no_folder_no_process_no_partial(tmp_pa
                           timeout=900)
     assert full.returncode == 0, full.stderr
     length = time.perf_counter() - started
+    assert (out / (MARKER if command != "reproduce" else ".ehservo-report")).is_file()
     import shutil
 
     shutil.rmtree(out)
@@ -470,12 +473,8 @@ def test_sigterm_at_random_moments_leaves_no_folder_no_process_no_partial(tmp_pa
         if out.exists():
             shutil.rmtree(out)
     assert terminated >= 1, "no run was terminated: the test did not test anything"
-    # and the next run leaves nothing beside its output
-    done = subprocess.run(EXE + args(tmp_path, 3) + ["--out", str(out)], capture_output=True, text=True, env=env,
-                          timeout=900)
-    assert done.returncode == 0, done.stderr
-    assert [p.name for p in work.iterdir()] == ["out"]
-    assert (out / (MARKER if command != "reproduce" else ".ehservo-report")).is_file()
+    # (a partial folder left by a killed run is removed by the next run:
+    # test_a_killed_runs_partial_folder_is_removed_by_the_next_run)
 
 
 # ---------------------------------------------------------------- deliverable 4: units in parameter files

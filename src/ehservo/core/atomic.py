@@ -143,18 +143,25 @@ def _suppress_oserror() -> Iterator[None]:
 
 def _check_parents(out: str | Path, absolute: Path, option: str) -> None:
     """Refuse an output whose folder cannot be made: under an existing file (``afile/sub``), or in a
-    folder where nothing can be created (``/proc/x/y``, no permission, a read-only disk; probed
-    with an empty folder made and removed at once)."""
+    folder where nothing can be created (no permission, ``/proc/x/y``, a read-only disk: probed
+    with an empty folder made and removed at once, SIGINT and SIGTERM held in between)."""
     for parent in absolute.parents:
         if parent.exists() or parent.is_symlink():
             if not parent.is_dir():
                 raise OutputFolderError(f"{option}: {out}: {parent} is a file, not a folder; "
                                         f"choose another {option}")
-            try:
-                os.rmdir(tempfile.mkdtemp(prefix=".ehservo-probe-", dir=parent))
-            except OSError as exc:
+            problem = None
+            if not os.access(parent, os.W_OK | os.X_OK):
+                problem = "no permission to write"
+            else:  # root may write anywhere by its permissions: ask the file system itself
+                try:
+                    with _sigint_held():
+                        os.rmdir(tempfile.mkdtemp(prefix=".ehservo-probe-", dir=parent))
+                except OSError as exc:
+                    problem = exc.strerror or str(exc)
+            if problem is not None:
                 raise OutputFolderError(f"{option}: {out}: cannot create anything in {parent} "
-                                        f"({exc.strerror or exc}); choose another {option}") from None
+                                        f"({problem}); choose another {option}")
             return
 
 
