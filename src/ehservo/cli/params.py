@@ -28,9 +28,9 @@ def template(plant: str = "linear3") -> str:
         lines.append(f"# {doc.meaning} [{doc.unit}], valid {doc.valid}")
         lines.append(f"{name} = {_toml_value(getattr(defaults, name))}")
     if plant == "bench":
-        from ehservo.model.bench import BenchPlant
+        from ehservo.model.bench_parameters import BenchParameters
 
-        bench = BenchPlant().bench
+        bench = BenchParameters()  # the bench's defaults (BenchPlant().bench), without loading numba
         lines += ["", "[bench]  # the virtual bench's effects beyond the linear model (docs/bench.md)"]
         for name, doc in BENCH_FIELDS.items():
             unit = "" if doc.unit == "bool" else f" [{doc.unit}]"
