@@ -349,17 +349,21 @@ def test_stale_partials_of_dead_processes_are_removed_and_live_ones_kept(tmp_pat
 def test_a_killed_runs_partial_folder_is_removed_by_the_next_run(tmp_path):
     """SIGKILL (nothing in the process runs) leaves the partial folder; the next run removes it."""
     out = tmp_path / "out"
-    proc = subprocess.Popen(EXE + ["excite", "--kind", "prbs", "--amp", "2V", "--band", "0.5..20Hz",
-                                   "--duration", "3000s", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while not list(tmp_path.glob(".out.partial-*")) and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.05)
+    writer = textwrap.dedent(f"""
+        import time
+        from ehservo.core.atomic import atomic_output
+        with atomic_output({str(out)!r}, generator="ehservo simulate") as tmp:
+            (tmp / "timeseries.csv").write_text("t [s]\\n0\\n")
+            print("writing", flush=True)
+            time.sleep(600)  # a run writing its files, killed here
+        """)
+    proc = subprocess.Popen([sys.executable, "-c", writer], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
     proc.kill()
     proc.wait()
     left = list(tmp_path.glob(".out.partial-*"))
-    assert left, "the run ended before its partial file appeared: the test tested nothing"
-    code, _, err = cli(*_EXCITE, "--out", str(out))
+    assert [p.name.split("-")[1] for p in left] == [str(proc.pid)]  # its owner's PID in the name
+    code, _, err = cli("simulate", "--duration", "0.5", "--out", str(out))
     assert code == 0, err
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
