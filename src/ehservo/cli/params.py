@@ -30,12 +30,18 @@ def template(plant: str = "linear3") -> str:
     if plant == "bench":
         from ehservo.model.bench_parameters import BenchParameters
 
+        import dataclasses
+
         bench = BenchParameters()  # the bench's defaults (BenchPlant().bench), without loading numba
         lines += ["", "[bench]  # the virtual bench's effects beyond the linear model (docs/bench.md)"]
-        for name, doc in BENCH_FIELDS.items():
-            unit = "" if doc.unit == "bool" else f" [{doc.unit}]"
-            lines.append(f"# {doc.meaning}{unit}, valid {doc.valid}")
-            lines.append(f"{name} = {_toml_value(getattr(bench, name))}")
+        for field in dataclasses.fields(BenchParameters):  # every field, described or not
+            doc = BENCH_FIELDS.get(field.name)
+            if doc is None:
+                lines.append(f"# {field.name.replace('_', ' ')}: see docs/bench.md (a bare number, SI)")
+            else:
+                unit = "" if doc.unit == "bool" else f" [{doc.unit}]"
+                lines.append(f"# {doc.meaning}{unit}, valid {doc.valid}")
+            lines.append(f"{field.name} = {_toml_value(getattr(bench, field.name))}")
     return "\n".join(lines) + "\n"
 
 
