@@ -151,7 +151,7 @@ TABLE = [
     (["excite", "--kind", "multisine", "--amp", "5mm", "--band", "0.5..20Hz", "--duration", "8s", "--sines", "1000"],
      2, "error: excite: sines: 1000 sines do not fit in 0.5..20 Hz over 8 s: at most 157 lines"),
     (["excite", "--kind", "chirp", "--amp", "5mm", "--band", "0.001..0.002Hz", "--duration", "1s"], 2,
-     "error: excite: band: the lowest frequency 0.001 Hz needs at least 1000 s for one period"),
+     "error: excite: band: 0.001..0.002 Hz lies below the resolution 1/duration = 1 Hz of a 1 s record"),
     # item 8: messages that leak internals or mislead
     (["simulate", "--duration", "1.5", "--params", lambda t: _write(t / "bom.toml", "[plant]\nmt = 30.0\n",
                                                                      encoding="utf-8-sig")], 0, ""),

@@ -106,9 +106,10 @@ def design(kind: str, *, amplitude: float, band: tuple[float, float], duration: 
     n = round(duration / ts)
     if n < 10 or abs(n * ts - duration) > 1e-9 * duration:
         raise ValueError(f"duration: must be a whole number (>= 10) of periods ts = {ts:g} s")
-    if f_low * duration < 1.0:  # not one period of the lowest frequency: the band is not in the record
-        raise ValueError(f"band: the lowest frequency {f_low:g} Hz needs at least {1.0 / f_low:g} s for one period; "
-                         f"the record is {duration:g} s (raise the band or lengthen the duration)")
+    if f_high * duration < 1.0:  # not one period of even the highest frequency: the band is not in the record
+        raise ValueError(f"band: {f_low:g}..{f_high:g} Hz lies below the resolution 1/duration = {1.0 / duration:g} Hz "
+                         f"of a {duration:g} s record (one period of {f_high:g} Hz takes {1.0 / f_high:g} s); "
+                         f"raise the band or lengthen the duration")
     if kind == "multisine":
         lines = int(math.floor((f_high - f_low) * duration + 1e-9)) + 1  # 1/duration apart: resolvable
         if n_sines > lines:
