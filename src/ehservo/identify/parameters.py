@@ -19,6 +19,9 @@ _BENCH_UNITS: dict[str, str] = {
     "rated_current": "A", "spool_max": "1", "dead_volume": "m^3", "transition_pressure": "Pa",
     "external_leakage_fraction": "1", "coulomb_force": "N", "static_force": "N",
     "stribeck_velocity": "m/s", "smoothing_velocity": "m/s",
+    # hardware effects (issue 20)
+    "spool_lap": "1", "friction_asymmetry": "1", "air_fraction": "1", "polytropic_index": "1",
+    "atmospheric_pressure": "Pa", "dead_volume_ratio": "1", "supply_drop": "Pa", "supply_time_constant": "s",
 }
 #: SI unit of every parameter that can be free
 UNITS: dict[str, str] = {**{k: v[0] for k, v in PARAMETER_DOC.items()}, **_BENCH_UNITS}
