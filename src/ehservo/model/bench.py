@@ -668,7 +668,9 @@ def _derivs(q, x, v, p1, p2, xv, dxv, psup, xcmd, load):
         if z < 0.0:
             th = -th
         ff = (fc + (q[_FS] - fc) * math.exp(-r * r)) * th
-        if v < 0.0:  # retraction: Coulomb and break-away forces times the ratio (1: bitwise as before)
+        # retraction: Coulomb and break-away forces times the ratio; the ratio is tested
+        # first so that the default (1) skips the sign test of v (mispredicted near rest)
+        if q[_FRATIO] != 1.0 and v < 0.0:
             ff *= q[_FRATIO]
         force -= ff
     acc = force * q[_MT]  # packed as 1/mt
