@@ -42,13 +42,23 @@ BENCH_FIELDS: dict[str, FieldDoc] = {
     "pressure_limits": FieldDoc("bool", "chamber pressures kept in [0, Ps]", "true or false"),
     "rated_current": FieldDoc("A", "rated valve current", "> 0"),
     "spool_max": FieldDoc("1", "spool travel at the stops, a multiple of the rated opening", "> 0"),
-    "dead_volume": FieldDoc("m^3", "dead volume of each chamber", "> 0"),
+    "dead_volume": FieldDoc("m^3", "dead volume of chamber 1 (chamber 2: times dead_volume_ratio)", "> 0"),
     "transition_pressure": FieldDoc("Pa", "pressure drop below which the orifice flow is laminar", "> 0"),
     "external_leakage_fraction": FieldDoc("1", "share of Ctp that is external leakage", "0 .. 1"),
     "coulomb_force": FieldDoc("N", "Coulomb friction Fc", ">= 0"),
     "static_force": FieldDoc("N", "break-away friction Fs", ">= coulomb_force"),
     "stribeck_velocity": FieldDoc("m/s", "Stribeck velocity", "> 0"),
     "smoothing_velocity": FieldDoc("m/s", "velocity of the tanh smoothing sgn(v) in the friction", "> 0"),
+    "spool_lap": FieldDoc("1", "signed lap of the metering edges, fraction of the rated opening "
+                               "(> 0 overlap / dead band, < 0 underlap)", "-1 < x < 1"),
+    "friction_asymmetry": FieldDoc("1", "retraction / extension ratio of Coulomb and break-away force", "> 0"),
+    "air_fraction": FieldDoc("1", "entrained air volume fraction at atmospheric pressure", "0 <= x < 0.5"),
+    "polytropic_index": FieldDoc("1", "polytropic index of the entrained air (1 isothermal, 1.4 adiabatic)",
+                                 "1 .. 1.4"),
+    "atmospheric_pressure": FieldDoc("Pa", "absolute pressure of tank / gauge zero (air law)", "> 0"),
+    "dead_volume_ratio": FieldDoc("1", "dead volume of chamber 2 over that of chamber 1", "> 0"),
+    "supply_drop": FieldDoc("Pa", "static supply-pressure drop at the rated flow", ">= 0"),
+    "supply_time_constant": FieldDoc("s", "time constant of the supply-pressure lag", "> 0"),
 }
 
 #: field -> SI unit, for ``ehservo.core.units.with_units``
