@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.stats import norm, qmc
+from scipy.stats import norm, qmc, truncnorm
 
 from ehservo.control import DSVSC, PID, SMC
 from ehservo.core.units import parse_quantity
@@ -21,7 +21,7 @@ from ehservo.core.atomic import MARKER
 from ehservo.robust.report import sensitivity, worst_samples, write_study
 from ehservo.robust.study import StudyResult, StudySpec, make_jobs, run_chunk, sample_plant
 from ehservo.robust.uncertainty import (
-    BENCH_UNITS, UncertaintySpace, parse_vary, uncertainty_table,
+    BENCH_UNITS, Factor, UncertaintySpace, parse_vary, uncertainty_table,
 )
 from ehservo.sim.config import read_params_file, read_run_json
 from ehservo.sim.signals import Step
@@ -57,7 +57,9 @@ def test_vary_forms_give_the_stated_distributions():
     # the inverse CDFs, checked against scipy.stats
     u = np.array([0.1, 0.5, 0.9])
     assert np.allclose(f["mt"].ppf(u), [24.0, 40.0, 56.0])
-    assert np.allclose(f["Bp"].ppf(u), norm.ppf(u, 400.0, 40.0))
+    # a normal is truncated at mean +/- 3 sigma: scipy's truncated normal
+    assert np.allclose(f["Bp"].ppf(u), truncnorm.ppf(u, -3.0, 3.0, loc=400.0, scale=40.0))
+    assert np.allclose(f["Bp"].ppf(np.array([0.0, 1.0])), [280.0, 520.0], rtol=1e-9)
 
 
 @pytest.mark.parametrize("text, fragment", [
@@ -123,8 +125,9 @@ def test_static_force_follows_coulomb_force():
     plant = space.apply(BenchPlant(), [200.0])
     assert plant.bench.coulomb_force == 200.0
     assert plant.bench.static_force == pytest.approx(200.0 * B0.static_force / B0.coulomb_force)
-    both = parse_vary("coulomb_force=50..250N,static_force=100..300N", P0, B0)
-    with pytest.raises(ValueError, match="static_force"):
+    both = parse_vary("coulomb_force=50..150N,static_force=150..300N", P0, B0)
+    assert both.apply(BenchPlant(), [100.0, 200.0]).bench.static_force == 200.0
+    with pytest.raises(ValueError, match="static_force"):  # a value outside the checked box
         both.apply(BenchPlant(), [200.0, 150.0])
 
 
@@ -179,10 +182,14 @@ def test_controller_is_designed_on_the_nominal_model():
 
 def test_failed_samples_keep_their_parameters_and_reason():
     # beta_e above ~1.1 GPa makes the bench's RK4 sub-step unstable (h lambda > 2.78);
-    # a normal mass can be drawn negative (invalid parameters)
+    # a normal mass can be drawn negative (invalid parameters: parse_vary refuses such a
+    # space, check_support; a space built from Factor objects is not checked, and the
+    # worker still reports such draws row by row)
     plant = BenchPlant()
+    space = UncertaintySpace((parse_vary("beta_e=0.5..2GPa", plant.params).factors[0],
+                              Factor("mt", "plant", "normal", 25.0, 20.0)))
     spec = StudySpec(plant=plant, controller=PID(kp=5.0), reference=Step(0.02, at=0.1),
-                     space=parse_vary("beta_e=0.5..2GPa,mt=normal(25kg, 20kg)", plant.params, plant.bench),
+                     space=space,
                      samples=24, duration=0.3, chunk_size=24)
     design = sample_design(spec.space, 24, seed=1)
     res = run_chunk(make_jobs(spec, design)[0])

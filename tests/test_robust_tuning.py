@@ -48,7 +48,11 @@ def _init_fields(problem) -> dict:
 
 
 def test_sampled_plants_skip_invalid_draws_and_keep_the_type():
-    plants = sampled_plants(Linear3Plant(), parse_vary("mt=normal(25kg, 20kg)", P0), 32, seed=1)
+    # a space that parse_vary would refuse (check_support): built from its factor
+    from ehservo.robust.uncertainty import Factor, UncertaintySpace
+
+    space = UncertaintySpace((Factor("mt", "plant", "normal", 25.0, 20.0),))
+    plants = sampled_plants(Linear3Plant(), space, 32, seed=1)
     assert 20 < len(plants) < 32 and all(p.params.mt > 0 for p in plants)
     assert all(type(p) is Linear3Plant for p in plants)
     with pytest.raises(ValueError, match="stat"):

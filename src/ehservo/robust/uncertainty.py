@@ -11,6 +11,14 @@ per parameter, comma separated::
     Bp=normal(400N s/m, 10%)    normal, sigma 10 % of the mean
     Kc=normal(20%)              normal around the nominal value, sigma 20 % of it
 
+A normal is truncated at ``NORMAL_TRUNCATION`` = 3 standard deviations (its inverse CDF
+maps the unit interval onto mean +/- 3 sigma), so every distribution has a bounded
+support. Every value of that support must be a valid parameter: the endpoints (and, for
+several factors, the corners of the box they span) are checked at parse time by
+constructing ``SystemParameters`` / ``BenchParameters`` with them, so the rules stay
+those classes' own (``check_support``). ``mt=-5..10kg`` is refused with one message
+naming the parameter and the rule, instead of becoming failed samples.
+
 "nominal" is the value of the base plant (Table 1, or ``--params``). Values
 carry their unit as everywhere in ehservo (``core/units.py``): pressures in
 Pa/kPa/MPa/GPa/bar, masses in kg/g, lengths, forces, voltages, angular
@@ -61,7 +69,13 @@ __all__ = [
     "uncertainty_table",
     "BENCH_UNITS",
     "FIELD_UNITS",
+    "NORMAL_TRUNCATION",
+    "check_support",
+    "read_uncertainty_file",
 ]
+
+#: a normal factor is truncated at mean +/- this many standard deviations
+NORMAL_TRUNCATION = 3.0
 
 #: SI unit of every variable ``BenchParameters`` field
 BENCH_UNITS: dict[str, str] = {
@@ -132,20 +146,28 @@ class Factor:
             raise ValueError(f"{self.name}: sigma must be > 0 (got {self.b!r})")
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
-        """Values at the unit-interval points ``u`` (the inverse CDF)."""
+        """Values at the unit-interval points ``u`` (the inverse CDF).
+
+        A normal is truncated at ``mean +/- NORMAL_TRUNCATION sigma``: ``u`` is mapped
+        onto ``[Phi(-3), Phi(3)]`` before the normal's inverse CDF (the inverse CDF of
+        the truncated normal, ``scipy.stats.truncnorm``).
+        """
         u = np.asarray(u, dtype=float)
         if self.dist == "uniform":
             return self.a + u * (self.b - self.a)
         from scipy.stats import norm
 
-        return norm.ppf(np.clip(u, 1e-12, 1.0 - 1e-12), loc=self.a, scale=self.b)
+        lo, hi = norm.cdf(-NORMAL_TRUNCATION), norm.cdf(NORMAL_TRUNCATION)
+        values = norm.ppf(lo + np.clip(u, 0.0, 1.0) * (hi - lo), loc=self.a, scale=self.b)
+        return np.clip(values, *self.bounds)  # rounding at the ends stays inside the support
 
     @property
     def bounds(self) -> tuple[float, float]:
-        """Range for sensitivity analysis: the bounds, or mean +/- 3 sigma."""
+        """The support: the range, or mean +/- ``NORMAL_TRUNCATION`` sigma (also the range of
+        sensitivity analysis)."""
         if self.dist == "uniform":
             return (self.a, self.b)
-        return (self.a - 3.0 * self.b, self.a + 3.0 * self.b)
+        return (self.a - NORMAL_TRUNCATION * self.b, self.a + NORMAL_TRUNCATION * self.b)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form (SI)."""
@@ -192,23 +214,40 @@ class UncertaintySpace:
 
     def apply(self, plant: Plant, values: Sequence[float]) -> Plant:
         """``plant`` with the parameters set to ``values``; ``ValueError`` if invalid."""
+        if any(f.target == "bench" for f in self.factors) and not isinstance(plant, BenchPlant):
+            names = ", ".join(f.name for f in self.factors if f.target == "bench")
+            raise ValueError(f"{names}: bench parameters need the bench plant")
+        params, bench = self.changed(plant.params, getattr(plant, "bench", None), values)
+        changes: dict[str, Any] = {}
+        if params is not plant.params:
+            changes["params"] = params
+        if bench is not getattr(plant, "bench", None):
+            changes["bench"] = bench
+        return dataclasses.replace(plant, **changes) if changes else plant
+
+    def changed(self, params: SystemParameters, bench: BenchParameters | None,
+                values: Sequence[float]) -> tuple[SystemParameters, BenchParameters | None]:
+        """The parameter objects with the factors set to ``values`` (the same objects when
+        nothing of theirs varies); ``ValueError`` from their own validation if invalid.
+
+        When ``coulomb_force`` varies and ``static_force`` does not, the static force
+        follows at the nominal ratio (module docstring).
+        """
         plant_changes: dict[str, float] = {}
         bench_changes: dict[str, float] = {}
         for f, v in zip(self.factors, values):
             (plant_changes if f.target == "plant" else bench_changes)[f.name] = float(v)
-        changes: dict[str, Any] = {}
         if plant_changes:
-            changes["params"] = plant.params.replace(**plant_changes)
+            params = params.replace(**plant_changes)
         if bench_changes:
-            if not isinstance(plant, BenchPlant):
+            if bench is None:
                 raise ValueError(f"{', '.join(bench_changes)}: bench parameters need the bench plant")
-            base = plant.bench
             if "coulomb_force" in bench_changes and "static_force" not in bench_changes \
-                    and base.coulomb_force > 0:
-                ratio = base.static_force / base.coulomb_force
+                    and bench.coulomb_force > 0:
+                ratio = bench.static_force / bench.coulomb_force
                 bench_changes["static_force"] = bench_changes["coulomb_force"] * ratio
-            changes["bench"] = dataclasses.replace(base, **bench_changes)
-        return dataclasses.replace(plant, **changes) if changes else plant
+            bench = dataclasses.replace(bench, **bench_changes)
+        return params, bench
 
     def to_dict(self) -> list[dict[str, Any]]:
         """JSON form (SI)."""
@@ -317,7 +356,76 @@ def _space(items: Mapping[str, str], params: SystemParameters, bench: BenchParam
             factors.append(parse_factor(name, text, nominal))
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from None
-    return UncertaintySpace(tuple(factors))
+    space = UncertaintySpace(tuple(factors))
+    check_support(space, params, bench, source=source)
+    return space
+
+
+#: up to this many factors every corner of their box is checked (2**12 constructions, ~20 ms)
+_MAX_CORNER_FACTORS = 12
+
+
+def _si(name: str, value: float) -> str:
+    unit = FIELD_UNITS[name][1]
+    return f"{value:.6g}" + ("" if unit == "1" else f" {unit}")
+
+
+def check_support(space: UncertaintySpace, params: SystemParameters, bench: BenchParameters | None = None,
+                  *, source: str = "--vary") -> None:
+    """Refuse a space whose support holds invalid parameter values (``ValueError``, one line).
+
+    Each factor's support endpoints (``Factor.bounds``) are set, the others at their
+    nominal values, by constructing the parameter objects (``UncertaintySpace.changed``):
+    the rules are ``SystemParameters`` / ``BenchParameters``' own validation. The
+    message names the item, the endpoint and the rule broken. Then, for up to
+    ``_MAX_CORNER_FACTORS`` factors, every corner of the box the supports span is
+    checked the same way (rules that couple two fields, e.g. ``static_force >=
+    coulomb_force``). The rules of these classes are intervals in each field, so a
+    valid box is valid inside.
+    """
+    for f in space.factors:
+        one = UncertaintySpace((f,))
+        for end in f.bounds:
+            try:
+                one.changed(params, bench, [end])
+            except ValueError as exc:
+                what = "support (mean ± 3 sigma)" if f.dist == "normal" else "range"
+                raise ValueError(
+                    f"{source}: {f.text or f.name}: its {what} {_si(f.name, f.bounds[0])}..{_si(f.name, f.bounds[1])} "
+                    f"reaches {_si(f.name, end)}, an invalid value ({exc})") from None
+    if 1 < space.dim <= _MAX_CORNER_FACTORS:
+        import itertools
+
+        for corner in itertools.product(*(f.bounds for f in space.factors)):
+            try:
+                space.changed(params, bench, corner)
+            except ValueError as exc:
+                at = ", ".join(f"{f.name}={_si(f.name, v)}" for f, v in zip(space.factors, corner))
+                raise ValueError(f"{source}: the combination {at} is invalid ({exc}); "
+                                 f"narrow the ranges") from None
+
+
+def read_uncertainty_file(path) -> dict[str, Any]:
+    """The raw ``[uncertainty]`` table of a TOML file holding only that table
+    (``ehservo robustness --uncertainty FILE``, ``ehservo tune --vary @FILE``).
+
+    Raises ``ValueError`` naming the file when it cannot be read, has no
+    ``[uncertainty]`` table or holds other tables (a plant is given with
+    ``--params``, not here: its values would otherwise be silently ignored).
+    """
+    from pathlib import Path
+
+    from ehservo.core.toml import read_toml
+
+    path = Path(path)
+    data = read_toml(path)
+    if "uncertainty" not in data or not isinstance(data["uncertainty"], Mapping):
+        raise ValueError(f"{path}: has no [uncertainty] table")
+    others = sorted(set(data) - {"uncertainty"})
+    if others:
+        raise ValueError(f"{path}: holds [{'], ['.join(others)}] besides [uncertainty]; only the [uncertainty] "
+                         f"table is read here (give a plant with --params)")
+    return dict(data["uncertainty"])
 
 
 def parse_vary(text: str, params: SystemParameters, bench: BenchParameters | None = None,
