@@ -18,7 +18,8 @@ import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
            "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
-           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller"]
+           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "DEADBAND_HELP",
+           "INTEGRAL_HELP", "parse_deadband_option", "parse_integral_option", "resolve_actuator"]
 
 
 class UserError(Exception):
@@ -163,3 +164,120 @@ def working(message: str, *, show: bool) -> Iterator[None]:
 
     with Console(stderr=True).status(message):
         yield
+
+
+# --------------------------------------------------------------------------- actuator-path stage
+#: help texts of the two options (simulate, tune, robustness)
+DEADBAND_HELP = ("Dead-band inverse in the actuator path (extension beyond the paper; docs/architecture.md): "
+                 "the spool lap it compensates, a fraction of the rated opening ('0.01', '1%'), or 'auto' "
+                 "(the bench's spool_lap); optional ',band=20mV' (default 10 % of the dead band); 'off'.")
+INTEGRAL_HELP = ("Integral action in the actuator path (extension beyond the paper), for any controller: "
+                 "'ki=5' [1/s], optional ',limit=2V' (clamp of the integral term; default u0); 'off'.")
+
+
+def _items(option: str, text: str) -> list[str]:
+    items = [item.strip() for item in gains_text(option, text).split(",")]
+    return items
+
+
+def parse_deadband_option(text: str) -> tuple[str | float, float | None] | None:
+    """``--deadband-inverse``: ``None`` for 'off', else ``(lap, band)`` with ``lap`` a fraction
+    or ``"auto"`` and ``band`` [V] or ``None``. Checked before numpy loads (one-line errors)."""
+    from ehservo.core.units import parse_quantity
+
+    option = "--deadband-inverse"
+    first, *rest = _items(option, text)
+    if first == "off" and not rest:
+        return None
+    if first == "auto":
+        lap: str | float = "auto"
+    else:
+        try:
+            lap = float(first[:-1]) / 100.0 if first.endswith("%") else float(first)
+        except ValueError:
+            raise UserError(f"{option}: {first!r} is not a lap; write a fraction of the rated opening "
+                            f"('0.01' or '1%'), 'auto' or 'off'") from None
+        if not (0.0 < lap < 1.0):
+            raise UserError(f"{option}: the lap must lie in (0, 1) of the rated opening (an overlap; got {first})")
+    band = None
+    for item in rest:
+        key, sep, value = item.partition("=")
+        if key.strip() != "band" or not sep:
+            raise UserError(f"{option}: unknown item {item!r}; known: band=VOLTAGE (e.g. band=20mV)")
+        band = option_value(lambda v: parse_quantity(v, "voltage", name="band"), option, value.strip())
+        if not band > 0:
+            raise UserError(f"{option}: band must be > 0 V (got {value.strip()})")
+    return lap, band
+
+
+def parse_integral_option(text: str) -> tuple[float, float | None] | None:
+    """``--integral``: ``None`` for 'off', else ``(ki [1/s], limit [V] or None)``."""
+    from ehservo.core.units import parse_quantity
+
+    option = "--integral"
+    items = _items(option, text)
+    if items == ["off"]:
+        return None
+    values: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if key not in ("ki", "limit") or not sep:
+            raise UserError(f"{option}: unknown item {item!r}; write 'ki=5' or 'ki=5,limit=2V'")
+        if key in values:
+            raise UserError(f"{option}: {key} given twice")
+        values[key] = value.strip()
+    if "ki" not in values:
+        raise UserError(f"{option}: needs ki=... [1/s] (e.g. 'ki=5')")
+    try:
+        ki = float(values["ki"])
+    except ValueError:
+        raise UserError(f"{option}: ki must be a number [1/s] (got {values['ki']!r})") from None
+    if not (ki > 0 and ki < float("inf")):
+        raise UserError(f"{option}: ki must be > 0 and finite [1/s] (got {values['ki']})")
+    limit = None
+    if "limit" in values:
+        limit = option_value(lambda v: parse_quantity(v, "voltage", name="limit"), option, values["limit"])
+        if not limit > 0:
+            raise UserError(f"{option}: limit must be > 0 V (got {values['limit']})")
+    return ki, limit
+
+
+def resolve_actuator(deadband, integral, plant, base=None, *, deadband_given: bool = False,
+                     integral_given: bool = False):
+    """The ``Actuator`` of a run: ``base`` (a run.json's or a parameter file's, or None) with the
+    parts the options give replaced (``deadband`` / ``integral`` as parsed by the two functions
+    above; ``*_given``: the option was typed, so ``None`` means 'off'). ``None`` when off."""
+    from ehservo.sim.actuator import Actuator, lap_voltage
+
+    stage = base if base is not None else Actuator()
+    changes: dict = {}
+    if deadband_given:
+        if deadband is None:
+            changes.update(deadband=0.0, band=None)
+        else:
+            lap, band = deadband
+            if lap == "auto":
+                bench = getattr(plant, "bench", None)
+                lap = getattr(bench, "spool_lap", None)
+                if lap is None:
+                    raise UserError(f"--deadband-inverse: auto takes the bench's spool_lap; the {plant.name} plant "
+                                    f"has none (give the lap, e.g. 0.01)")
+                if not lap > 0:
+                    raise UserError(f"--deadband-inverse: auto: the plant's spool_lap is {lap:g} (no overlap, no "
+                                    f"dead band to invert); give a lap or leave the option out")
+            bench = getattr(plant, "bench", None)
+            rated = bench.rated_current if bench is not None else plant.params.Ka * plant.params.u0
+            changes.update(deadband=lap_voltage(lap, rated, plant.params.Ka), band=band)
+    if integral_given:
+        if integral is None:
+            changes.update(ki=0.0, integral_limit=None)
+        else:
+            changes.update(ki=integral[0], integral_limit=integral[1])
+    import dataclasses
+
+    try:
+        stage = dataclasses.replace(stage, **changes)
+    except ValueError as exc:
+        raise UserError(f"--deadband-inverse/--integral: {exc}") from None
+    return None if stage.is_off else stage

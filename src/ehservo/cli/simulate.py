@@ -9,8 +9,9 @@ from typing import Any, Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text,
-    option_value, out_option, path_option, resolve_controller, working,
+    CONTROLLER_NAMES, DEADBAND_HELP, ESTIMATOR_NAMES, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_name,
+    compiling_notice, gains_text, option_value, out_option, parse_deadband_option, parse_integral_option,
+    path_option, resolve_actuator, resolve_controller, working,
 )
 
 GENERATOR = "ehservo simulate"
@@ -31,7 +32,10 @@ _LONG_RUN_SAMPLES = 500_000
 @click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
-@click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench].")
+@click.option("--deadband-inverse", "deadband", help=DEADBAND_HELP)
+@click.option("--integral", help=INTEGRAL_HELP)
+@click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], "
+                                                 "[bench], [simulation] substeps, [actuator].")
 @click.option("--config", type=path_option, help="Repeat a run from its run.json (other options override it).")
 @click.option("--out", type=out_option, default="ehservo-run", show_default=True,
               help="Output folder (replaces only a previous 'ehservo simulate' output).")
@@ -47,6 +51,8 @@ def simulate(
     substeps: Optional[int],
     seed: Optional[int],
     load: Optional[str],
+    deadband: Optional[str],
+    integral: Optional[str],
     params: Optional[Path],
     config: Optional[Path],
     out: str,
@@ -66,6 +72,8 @@ def simulate(
         check_name("--estimator", estimator, ESTIMATOR_NAMES, "estimator")
     if gains is not None:
         gains_text("--gains", gains)
+    stage_options = (parse_deadband_option(deadband) if deadband is not None else None, deadband is not None,
+                     parse_integral_option(integral) if integral is not None else None, integral is not None)
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else None
     period = option_value(lambda s: parse_time_option(s, name="--ts"), "--ts", ts) if ts is not None else None
@@ -75,7 +83,7 @@ def simulate(
         check_run_size(dur or 10.0, period or 1e-3, states=6, signals=4)
 
     spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
-                                              estimator, substeps, seed, load, params, config)
+                                              estimator, substeps, seed, load, params, config, stage_options)
     from ehservo.sim.plotting import short_reference
 
     result = _run(spec, Path(out), source=f" (--params {params})" if params else
@@ -94,8 +102,13 @@ def simulate(
 
 
 def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, substeps, seed, load,
-                params, config):
-    """The ``RunSpec`` from the options, a ``--params`` file and a ``--config`` run.json."""
+                params, config, stage_options=(None, False, None, False)):
+    """The ``RunSpec`` from the options, a ``--params`` file and a ``--config`` run.json.
+
+    Precedence, highest first: the options, the ``--params`` file, the ``--config`` run.
+    ``stage_options``: ``(deadband, given, integral, given)`` as parsed by
+    ``parse_deadband_option`` / ``parse_integral_option``.
+    """
     from ehservo.core.warn import warn
     from ehservo.model.bench import BenchPlant
     from ehservo.sim.config import RunSpec, build_plant, daq_for, read_params_file, read_run_json
@@ -138,18 +151,25 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     force = option_value(parse_load, "--load", load) if load is not None else (base.load if base else None)
     if force is not None and not isinstance(plant_obj, BenchPlant):
         raise UserError(f"--load: the {plant_name} plant has no load input (only the bench models F_L)")
+    file_substeps = file.get("substeps")
+    deadband, deadband_given, integral, integral_given = stage_options
+    stage = resolve_actuator(deadband, integral, plant_obj,
+                             file.get("actuator") or (base.actuator if base else None),
+                             deadband_given=deadband_given, integral_given=integral_given)
     spec = RunSpec(
         plant=plant_obj,
         controller=ctrl_obj,
         reference=ref,
         duration=dur if dur is not None else (base.duration if base else 10.0),
         ts=period if period is not None else (base.ts if base else 1e-3),
-        substeps=substeps if substeps is not None else (base.substeps if base else None),
+        substeps=substeps if substeps is not None else (
+            file_substeps if file_substeps is not None else (base.substeps if base else None)),
         estimator=est,
         daq=daq,
         model=base.model if base else None,
         seed=seed if seed is not None else (base.seed if base else 0),
         load=force,
+        actuator=stage,
     )
     return spec, ctrl_name, plant_name
 

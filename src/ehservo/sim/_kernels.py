@@ -25,7 +25,7 @@ from ehservo.control.tsmc import tsmc_step
 from ehservo.model.bench import bench_mech, bench_state, bench_step
 from ehservo.model.linear import linear3_state, linear3_step, linear5_state, linear5_step, linear_mech
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
-from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _KF, _NOISE, _ULIM, quantize
+from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _I_LIMIT, _KF, _KI, _LAP_BAND, _NOISE, _ULIM, _U_LAP, deadband_inverse, quantize
 
 
 @njit(cache=True)
@@ -39,6 +39,11 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -68,6 +73,10 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -75,6 +84,14 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -128,6 +145,11 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -157,6 +179,10 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -164,6 +190,14 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -217,6 +251,11 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -246,6 +285,10 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -253,6 +296,14 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -306,6 +357,11 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -335,6 +391,10 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -342,6 +402,14 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -395,6 +463,11 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -424,6 +497,10 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -431,6 +508,14 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -484,6 +569,11 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -513,6 +603,10 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -520,6 +614,14 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -573,6 +675,11 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -602,6 +709,10 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -609,6 +720,14 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -662,6 +781,11 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -691,6 +815,10 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -698,6 +826,14 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -751,6 +887,11 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -780,6 +921,10 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -787,6 +932,14 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -840,6 +993,11 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -869,6 +1027,10 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -876,6 +1038,14 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -929,6 +1099,11 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -958,6 +1133,10 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -965,6 +1144,14 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1018,6 +1205,11 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1047,6 +1239,10 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1054,6 +1250,14 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1107,6 +1311,11 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1136,6 +1345,10 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1143,6 +1356,14 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1196,6 +1417,11 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1225,6 +1451,10 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1232,6 +1462,14 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1285,6 +1523,11 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1314,6 +1557,10 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1321,6 +1568,14 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1374,6 +1629,11 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1403,6 +1663,10 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1410,6 +1674,14 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1463,6 +1735,11 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1492,6 +1769,10 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1499,6 +1780,14 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1552,6 +1841,11 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1581,6 +1875,10 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1588,6 +1886,14 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1641,6 +1947,11 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1670,6 +1981,10 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1677,6 +1992,14 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1730,6 +2053,11 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1759,6 +2087,10 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1766,6 +2098,14 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]
@@ -1819,6 +2159,11 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = bench_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1848,6 +2193,10 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -1855,6 +2204,14 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]

@@ -18,6 +18,12 @@ Parameter files (``--params FILE.toml``) hold any of these tables (and
     kind = "full"
     [daq]                   # optional: ehservo.sim.daq.Daq fields; the ones not
     delay_samples = 1       # given keep the plant's own DAQ (daq_for)
+    [simulation]            # optional: integrator sub-steps per controller period
+    substeps = 20           # (nonlinear plants; default the plant's own)
+    [actuator]              # optional: the actuator-path stage (ehservo.sim.actuator),
+    deadband = 0.1          # dead-band inverse [V], its band [V], integral gain ki [1/s]
+    ki = 5.0                # and clamp integral_limit [V]; off when absent
+    [uncertainty]           # optional: read by `ehservo robustness` and `ehservo tune`
 
 ``[tuning]`` (written by ``ehservo tune``) is not read back except its
 ``plant``, the plant the gains were tuned on (``read_params_file(...)["plant"]``).
@@ -34,6 +40,7 @@ from typing import Any, Mapping
 from ehservo.sim.simulation import default_daq, default_estimator
 from ehservo.control import CONTROLLERS, Controller, make_controller
 from ehservo.core.toml import read_toml
+from ehservo.sim.actuator import Actuator
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import ESTIMATORS, Estimator, make_estimator
 from ehservo.model.parameters import SystemParameters
@@ -44,11 +51,14 @@ from ehservo.sim.signals import Reference, reference_from_dict
 __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_plant", "implausible_parameters"]
 
 # [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant;
-# [uncertainty]: read by `ehservo robustness` and `ehservo tune --vary`, passed on raw
-_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty"}
+# [uncertainty]: read by `ehservo robustness` and `ehservo tune --vary`, passed on raw;
+# [simulation]: the integrator sub-steps; [actuator]: ehservo.sim.actuator.Actuator
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty", "simulation",
+                 "actuator"}
+_SIMULATION_KEYS = {"substeps"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
-    "u0_v", "daq", "load_n", "seed", "versions",
+    "u0_v", "daq", "load_n", "seed", "versions", "actuator",
 }
 #: keys a report adds to each run's run.json (``ehservo reproduce``): accepted, not needed to replay
 _REPORT_KEYS = {"case", "label", "failed", "fail_time_s"}
@@ -69,6 +79,7 @@ class RunSpec:
     model: SystemParameters | None = None
     seed: int | None = 0
     load: Reference | float | None = None  # F_L(t) [N], for the bench
+    actuator: Actuator | None = None  # None: no actuator-path stage (ehservo.sim.actuator)
 
     def run(self):
         """Simulate; returns a ``SimulationResult``."""
@@ -77,7 +88,7 @@ class RunSpec:
         return simulate(
             self.plant, self.controller, self.reference, duration=self.duration, ts=self.ts,
             substeps=self.substeps, estimator=self.estimator, daq=self.daq, model=self.model,
-            rng=self.seed, load=self.load,
+            rng=self.seed, load=self.load, actuator=self.actuator,
         )
 
     def replace(self, **changes: Any) -> "RunSpec":
@@ -86,13 +97,16 @@ class RunSpec:
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant", "uncertainty"}``.
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant",
+    "uncertainty", "substeps", "actuator"}``.
 
     Absent tables give ``None`` entries. ``daq`` is the mapping of the
     ``[daq]`` fields given (validated; :func:`daq_for` completes it from the
     plant's own DAQ); ``plant`` is ``[tuning] plant``, the plant a
     ``tuned.toml`` was tuned on; ``uncertainty`` the raw ``[uncertainty]``
-    table (read by ``ehservo robustness``). Raises ``ValueError`` naming the file and the
+    table (read by ``ehservo robustness`` and ``ehservo tune``); ``substeps`` is
+    ``[simulation] substeps``, the integrator sub-steps per period; ``actuator``
+    the ``Actuator`` of an ``[actuator]`` table. Raises ``ValueError`` naming the file and the
     key on unknown tables, keys or invalid values.
     """
     path = Path(path)
@@ -103,7 +117,8 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
             f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
         )
     out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
-                           "bench": None, "plant": None, "uncertainty": data.get("uncertainty")}
+                           "bench": None, "plant": None, "uncertainty": data.get("uncertainty"),
+                           "substeps": None, "actuator": None}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
@@ -126,6 +141,18 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         from ehservo.model.bench import BenchParameters
 
         out["bench"] = BenchParameters.from_dict(data["bench"], source=f"{path} [bench]")
+    if "simulation" in data:
+        sim = data["simulation"]
+        unknown = sorted(set(sim) - _SIMULATION_KEYS)
+        if unknown:
+            raise ValueError(f"{path} [simulation]: unknown key(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(sorted(_SIMULATION_KEYS))}")
+        n = sim.get("substeps")
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ValueError(f"{path} [simulation]: substeps: must be an integer >= 1 (got {n!r})")
+        out["substeps"] = n
+    if "actuator" in data:
+        out["actuator"] = Actuator.from_dict(data["actuator"], source=f"{path} [actuator]")
     return out
 
 
@@ -222,7 +249,7 @@ def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
     return _config(spec.plant, spec.controller, spec.reference,
                    spec.estimator or default_estimator(spec.plant), spec.daq or default_daq(spec.plant),
                    spec.model or spec.plant.params, spec.duration, spec.ts, spec.substeps,
-                   spec.seed, spec.load)
+                   spec.seed, spec.load, spec.actuator)
 
 
 def _number(path: Path, data: Mapping[str, Any], key: str, default: float) -> float:
@@ -298,11 +325,16 @@ def read_run_json(path: str | Path) -> RunSpec:
     seed = data.get("seed", 0)
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"{path}: seed: must be null or an integer >= 0 (got {seed!r})")
+    actuator = data.get("actuator")
+    if actuator is not None:
+        if not isinstance(actuator, dict):
+            raise ValueError(f"{path}: actuator: must be an object")
+        actuator = Actuator.from_dict(actuator, source=f"{path} actuator")
     return RunSpec(
         plant=plant, controller=controller, reference=reference,
         duration=_number(path, data, "duration_s", 10.0), ts=_number(path, data, "ts_s", 1e-3),
         substeps=_optional_int(path, data, "substeps", 1), estimator=estimator, daq=daq, model=model,
-        seed=seed, load=load,
+        seed=seed, load=load, actuator=actuator,
     )
 
 

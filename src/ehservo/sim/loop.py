@@ -5,6 +5,8 @@ One controller period ``ts`` of the loop (all batch members alike)::
     measure   y_meas = Q_adc(Kf x_pos + noise)                (ehservo.sim.daq)
     estimate  xh = [y, y', y'']   (true state, or an estimator fed y_meas)
     control   u = controller(Kf [r, r', r'', r'''], xh)       (ehservo.control)
+    stage     u = inverse(u + z), z the integral of Kf r - y_meas  (ehservo.sim.actuator;
+              off by default, and then skipped)
     limit     u = Q_dac(clip(u, -u_limit, u_limit)), flag ``clamped``
     delay     the plant receives the command of ``delay_samples`` periods ago
     integrate the plant over [t_k, t_k + ts] with that command held (ZOH):
@@ -33,14 +35,18 @@ from numba import njit
 
 from ehservo.core.layout import Layout
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
+from ehservo.sim.actuator import deadband_inverse
 
 __all__ = ["LOOP_LAYOUT", "OK", "TEMPLATE_NAMES", "loop", "quantize"]
 
-#: the loop's configuration array ``cfg``: the feedback scale Kf [V/m], the actuator limit [V]
-#: and the fields of ``ehservo.sim.daq.Daq`` by name
+#: the loop's configuration array ``cfg``: the feedback scale Kf [V/m], the actuator limit [V],
+#: the fields of ``ehservo.sim.daq.Daq`` by name and the actuator-path stage
+#: (``ehservo.sim.actuator.Actuator.packed``: dead band and its smoothing band [V], integral
+#: gain [1/s] and clamp [V])
 LOOP_LAYOUT = Layout("Kf", "u_limit", "delay_samples", "noise_rms", "adc_bits", "adc_range",
-                     "dac_bits", "dac_range")
-_KF, _ULIM, _DELAY, _NOISE, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE = LOOP_LAYOUT.constants()
+                     "dac_bits", "dac_range", "u_lap", "lap_band", "ki", "i_limit")
+(_KF, _ULIM, _DELAY, _NOISE, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE,
+ _U_LAP, _LAP_BAND, _KI, _I_LIMIT) = LOOP_LAYOUT.constants()
 
 #: the fail index of a run that stayed finite
 OK = -1
@@ -89,6 +95,11 @@ def loop(
     adc_range = cfg[_ADC_RANGE]
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
 
     x = plant_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -118,6 +129,10 @@ def loop(
         if not math.isfinite(uc):
             fail = k
             break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
         clamped = 0.0
         if uc > u0:
             uc = u0
@@ -125,6 +140,14 @@ def loop(
         elif uc < -u0:
             uc = -u0
             clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
         uc = quantize(uc, dac_bits, dac_range)
         if delay > 0:
             ua = queue[head]

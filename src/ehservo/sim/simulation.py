@@ -29,6 +29,7 @@ from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
 from ehservo.sim.blocks import OUTPUTS
+from ehservo.sim.actuator import Actuator
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import ESTIMATOR_CLASSES, Estimator, make_estimator
 from ehservo.sim.loop import LOOP_LAYOUT, OK as _OK
@@ -176,9 +177,13 @@ def _pack(component, model: SystemParameters, ts: float) -> np.ndarray:
     return np.ascontiguousarray(component.pack(model, ts), dtype=np.float64)
 
 
+#: the stage of a run without one (``ehservo.sim.actuator``)
+_OFF = Actuator()
+
+
 @functools.lru_cache(maxsize=256)
-def _loop_config(kf: float, u_limit: float, daq: Daq) -> np.ndarray:
-    return LOOP_LAYOUT.pack({"Kf": kf, "u_limit": u_limit, **daq.packed()})
+def _loop_config(kf: float, u_limit: float, daq: Daq, actuator: Actuator) -> np.ndarray:
+    return LOOP_LAYOUT.pack({"Kf": kf, "u_limit": u_limit, **daq.packed(), **actuator.packed(u_limit)})
 
 
 @functools.lru_cache(maxsize=256)
@@ -229,10 +234,11 @@ def _each(fn, keys: Sequence[tuple]) -> list[np.ndarray]:
 
 
 @functools.lru_cache(maxsize=128)
-def _prepared_one(plant, controller, reference, duration, ts, substeps, estimator, daq, model, u_limit, rng):
+def _prepared_one(plant, controller, reference, duration, ts, substeps, estimator, daq, model, u_limit, rng,
+                  actuator=None):
     return _prepare([plant], [controller], reference, duration=duration, ts=ts, substeps=substeps,
                     estimator=estimator, daq=daq, models=[model], load=None, x0=None, rng=rng,
-                    u_limit=u_limit)
+                    u_limit=u_limit, actuator=actuator)
 
 
 def _shared_seed(daq: Daq, rng):
@@ -266,6 +272,7 @@ def _prepare(
     rng,
     u_limit: float | None = None,
     kernel_table: dict | None = None,
+    actuator: Actuator | None = None,
 ) -> _Prepared:
     if len({type(p) for p in plants}) != 1:
         raise ValueError("plant: all batch members must be the same plant type")
@@ -305,7 +312,8 @@ def _prepare(
     b = len(plants)
     if u_limit is not None and not (u_limit > 0):  # math.inf: no actuator limit
         raise ValueError(f"u_limit: must be > 0 V or inf (got {u_limit!r})")
-    cfg = _rows(_loop_config, [(p.params.Kf, m.u0 if u_limit is None else u_limit, daq)
+    stage = _OFF if actuator is None else actuator
+    cfg = _rows(_loop_config, [(p.params.Kf, m.u0 if u_limit is None else u_limit, daq, stage)
                                for p, m in zip(plants, models)], "loop configuration")
     try:
         kernels = (KERNELS if kernel_table is None else kernel_table)[(plant0.family, controllers[0].name)]
@@ -524,8 +532,9 @@ def _load_to_json(load):
     return f"python callable {load!r}"
 
 
-def _config(plant, controller, reference, estimator, daq, model, duration, ts, nsub, seed, load):
-    return {
+def _config(plant, controller, reference, estimator, daq, model, duration, ts, nsub, seed, load,
+            actuator=None):
+    out = {
         "plant": plant.to_dict(),
         "controller": controller.to_dict(),
         "model": None if model == plant.params else model.to_dict(),
@@ -540,10 +549,13 @@ def _config(plant, controller, reference, estimator, daq, model, duration, ts, n
         "seed": seed,
         "versions": versions(),
     }
+    if actuator is not None and not actuator.is_off:  # written only when on: the paper's runs are unchanged
+        out["actuator"] = actuator.to_dict()
+    return out
 
 
 def _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts, seed, load,
-             log: bool):
+             log: bool, actuator=None):
     t, r = prep.t, prep.r  # shared by later calls (see _memo): read-only when cached
     y = out["y"]
     fail = out["fail"]
@@ -572,7 +584,7 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
                 SimulationResult(
                     t=t, r=r, y=y[i], u=out["u"][i], e=r - y[i], signals=signals,
                     config=_config(plant, ctrl, reference, estimator, daq, model, duration, ts,
-                                   prep.nsub, seed, load),
+                                   prep.nsub, seed, load, actuator),
                     reference=reference,
                 )
             )
@@ -597,6 +609,7 @@ def simulate_batch(
     log: bool = False,
     u_limit: float | None = None,
     workspace: dict | None = None,
+    actuator: Actuator | None = None,
 ) -> BatchResult:
     """Simulate B closed loops in one compiled, multi-core call.
 
@@ -647,6 +660,10 @@ def simulate_batch(
         (2.4 MB per signal for 30 ten-second runs). The result's ``y`` and
         ``u`` are then views of that block, **overwritten by the next call
         with the same workspace**. Default: fresh arrays.
+    actuator : Actuator, optional
+        The actuator-path stage between controller and limit: dead-band inverse and
+        integral action (``ehservo.sim.actuator``; extensions beyond the paper).
+        Default: off.
 
     Returns
     -------
@@ -680,14 +697,14 @@ def simulate_batch(
     if b == 1 and load is None and x0 is None and seed_key is not False:
         # a single run's preparation, shared by the calls with the same inputs (see _memo)
         prep = _memo(_prepared_one, plants[0], controllers[0], reference, duration, ts, substeps, estimator,
-                     daq, models[0], u_limit, seed_key)
+                     daq, models[0], u_limit, seed_key, actuator)
     else:
         prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
                         estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
-                        u_limit=u_limit)
+                        u_limit=u_limit, actuator=actuator)
     out = _execute(prep, len(controllers[0].signal_names), log, workspace)
     return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
-                    seed, load, log)
+                    seed, load, log, actuator)
 
 
 def simulate(
@@ -705,6 +722,7 @@ def simulate(
     x0: np.ndarray | None = None,
     rng: int | np.random.Generator | None = 0,
     u_limit: float | None = None,
+    actuator: Actuator | None = None,
 ) -> SimulationResult:
     """Simulate one closed loop and record every signal.
 
@@ -726,7 +744,7 @@ def simulate(
     """
     batch = simulate_batch(plant, controller, reference, duration=duration, ts=ts, substeps=substeps,
                            estimator=estimator, daq=daq, model=model, load=load, x0=x0, rng=rng,
-                           log=True, u_limit=u_limit)
+                           log=True, u_limit=u_limit, actuator=actuator)
     if batch.failed[0]:
         raise SimulationError(
             f"simulation: the state became non-finite at t = {batch.fail_time[0]:.6g} s "
