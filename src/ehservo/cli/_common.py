@@ -281,3 +281,20 @@ def resolve_actuator(deadband, integral, plant, base=None, *, deadband_given: bo
     except ValueError as exc:
         raise UserError(f"--deadband-inverse/--integral: {exc}") from None
     return None if stage.is_off else stage
+
+
+def plant_from_file(plant: str | None, params: Path | None, file: dict | None = None) -> str:
+    """The plant of a command: ``--plant``, else the one a ``--params`` file was tuned on
+    (``[tuning] plant``), else ``bench`` when the file has a ``[bench]`` table (e.g. an
+    ``identified.toml``), else ``linear3``. ``file``: the file as read, if it was."""
+    if plant is not None:
+        return plant
+    if params is None:
+        return "linear3"
+    if file is None:
+        from ehservo.sim.config import read_params_file
+
+        file = option_value(read_params_file, "--params", params)
+    if file.get("plant"):
+        return file["plant"]
+    return "bench" if file.get("bench") is not None else "linear3"

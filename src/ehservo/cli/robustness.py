@@ -12,26 +12,33 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, UserError, app, check_name, option_value, out_option, path_option, resolve_controller,
+    CONTROLLER_NAMES, DEADBAND_HELP, INTEGRAL_HELP, UserError, app, check_name, option_value, out_option,
+    parse_deadband_option, parse_integral_option, path_option, resolve_actuator, resolve_controller,
 )
 
 
-def uncertainty_space(vary: Optional[str], file: dict, params_file: Optional[Path], plant):
-    """The uncertainty of ``--params``' [uncertainty] table, overridden by ``--vary``."""
-    from ehservo.robust.uncertainty import parse_vary, uncertainty_table
+def uncertainty_space(vary: Optional[str], file: dict, params_file: Optional[Path], plant,
+                      uncertainty_file: Optional[Path] = None):
+    """The uncertainty of a command: ``--params``' [uncertainty] table, replaced per parameter by
+    ``--uncertainty FILE`` (or ``--vary @FILE``), replaced by the items of ``--vary``
+    (``ehservo.robust.uncertainty.combined_space``)."""
+    from ehservo.robust.uncertainty import combined_space
 
-    bench = getattr(plant, "bench", None)
-    space = uncertainty_table(file.get("uncertainty"), plant.params, bench,
-                              source=f"--params: {params_file} [uncertainty]")
-    if vary:
-        space = space.merged(parse_vary(vary, plant.params, bench))
-    return space
+    try:
+        return combined_space(plant.params, getattr(plant, "bench", None), table=file.get("uncertainty"),
+                              table_source=f"--params: {params_file} [uncertainty]",
+                              file=uncertainty_file, vary=vary)
+    except ValueError as exc:
+        message = str(exc)
+        if uncertainty_file is not None and message.startswith(str(uncertainty_file)):
+            message = f"--uncertainty: {message}"
+        raise UserError(message) from None
 
 
 @contextlib.contextmanager
 def robust_tuning_problem(problem, *, vary: Optional[str], file: dict, params_file: Optional[Path],
                           samples: int, stat: str, seed: int, workers: Optional[int],
-                          scheduler: Optional[str]):
+                          scheduler: Optional[str], uncertainty_file: Optional[Path] = None):
     """For ``ehservo tune --vary``: yield the robust version of ``problem`` on a Dask executor.
 
     Without ``--vary`` (and no [uncertainty] table) yields ``problem`` unchanged
@@ -40,7 +47,7 @@ def robust_tuning_problem(problem, *, vary: Optional[str], file: dict, params_fi
     from ehservo.robust.executor import DaskExecutor, check_address
     from ehservo.robust.tuning import robust_problem
 
-    space = uncertainty_space(vary, file, params_file, problem.plant)
+    space = uncertainty_space(vary, file, params_file, problem.plant, uncertainty_file)
     if space.dim == 0:
         if workers is not None or scheduler is not None:
             raise UserError("--workers/--scheduler: only for robust tuning (give --vary)")
@@ -82,7 +89,8 @@ def _command_line(ctx: click.Context) -> str:
 
 
 @app.command()
-@click.option("--plant", default="linear3", show_default=True, help="Plant model: linear3, linear5, bench.")
+@click.option("--plant", help="Plant model: linear3, linear5, bench (default: the one --params was tuned on, bench "
+                             "when --params has a [bench] table, else linear3).")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
 @click.option("--tuned", is_flag=True, help="Start from the GWO-tuned gains shipped with ehservo (smc, dsvsc).")
@@ -101,8 +109,14 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own).")
 @click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s'.")
+@click.option("--uncertainty", "uncertainty_file", type=path_option,
+              help="TOML holding an [uncertainty] table (e.g. identify's uncertainty.toml; same as --vary @FILE): "
+                   "replaces --params' [uncertainty] per parameter; --vary items replace both.")
+@click.option("--deadband-inverse", "deadband", help=DEADBAND_HELP)
+@click.option("--integral", help=INTEGRAL_HELP)
 @click.option("--params", type=path_option,
-              help="TOML: [plant] nominal parameters, [bench], [controller], [estimator], [daq], [uncertainty].")
+              help="TOML: [plant] nominal parameters, [bench], [controller], [estimator], [daq], [uncertainty], "
+                   "[simulation] substeps, [actuator].")
 @click.option("--chunk-size", type=click.IntRange(min=1), default=250, show_default=True,
               help="Runs per Dask task.")
 @click.option("--workers", type=click.IntRange(min=1), help="Worker processes of the local cluster (default: cores).")
@@ -113,10 +127,11 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=out_option, default="ehservo-robustness", show_default=True,
               help="Output folder (replaces only a previous 'ehservo robustness' output).")
-def robustness(plant: str, controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
+def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
                vary: Optional[str], samples: int, seed: int, design: str, noise_seeds: int,
                duration: Optional[str], ts: Optional[str], estimator: Optional[str], substeps: Optional[int],
-               load: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
+               load: Optional[str], uncertainty_file: Optional[Path], deadband: Optional[str],
+               integral: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
                scheduler: Optional[str], rank_metric: str, worst: int, quiet: bool, out: str) -> None:
     """Monte Carlo robustness study: the controller, designed on the nominal model, on sampled plants.
 
@@ -134,7 +149,9 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
     from ehservo.sim.signals import parse_load, parse_reference
 
     command = _command_line(click.get_current_context())
-    if plant not in PLANTS:
+    from ehservo.cli._common import plant_from_file
+
+    if plant is not None and plant not in PLANTS:
         raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
     if scheduler is not None:
         option_value(check_address, "--scheduler", scheduler)
@@ -143,7 +160,10 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
     check_output_dir(out, generator=GENERATOR)
     if controller is not None:
         check_name("--controller", controller, CONTROLLER_NAMES, "controller")
+    dead = parse_deadband_option(deadband) if deadband is not None else None
+    integ = parse_integral_option(integral) if integral is not None else None
     file = read_params_file(params) if params is not None else {}
+    plant = plant_from_file(plant, params, file)
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     file_ctrl = file.get("controller")
     try:
@@ -151,18 +171,21 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
                                   tuned=tuned, gains=gains, source=str(params))
     except (TypeError, ValueError) as exc:
         raise UserError(f"--gains: {exc}") from None
-    space = uncertainty_space(vary, file, params, plant_obj)
+    space = uncertainty_space(vary, file, params, plant_obj, uncertainty_file)
+    stage = resolve_actuator(dead, integ, plant_obj, file.get("actuator"), deadband_given=deadband is not None,
+                             integral_given=integral is not None)
     if space.dim == 0 and noise_seeds == 1:
         raise UserError("--vary: nothing varies; give --vary, an [uncertainty] table or --noise-seeds > 1")
     spec = StudySpec(
         plant=plant_obj, controller=ctrl, reference=option_value(parse_reference, "--reference", reference),
         space=space, samples=samples, seed=seed, method=design, noise_seeds=noise_seeds,
         duration=option_value(parse_time_option, "--duration", duration) if duration else 10.0,
-        ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3, substeps=substeps,
+        ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3,
+        substeps=substeps if substeps is not None else file.get("substeps"),
         estimator=(option_value(make_estimator, "--estimator", estimator) if estimator
                    else file.get("estimator")),
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"), load=option_value(parse_load, "--load", load) if load else None,
-        chunk_size=chunk_size,
+        chunk_size=chunk_size, actuator=stage,
     )
     ctrl.pack(spec.nominal, spec.ts)  # an infeasible design fails here, before any cluster starts
 

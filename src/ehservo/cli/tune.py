@@ -9,8 +9,9 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text, option_value,
-    out_option, path_option,
+    CONTROLLER_NAMES, DEADBAND_HELP, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_name, compiling_notice,
+    gains_text, option_value, out_option, parse_deadband_option, parse_integral_option, path_option,
+    resolve_actuator,
 )
 
 GENERATOR = "ehservo tune"
@@ -18,7 +19,8 @@ GENERATOR = "ehservo tune"
 
 @app.command()
 @click.option("--controller", required=True, help="Controller to tune: smc, dsvsc, pid, stsmc, ismc, tsmc.")
-@click.option("--plant", default="linear3", show_default=True, help="Plant simulated: linear3, linear5, bench.")
+@click.option("--plant", help="Plant simulated: linear3, linear5, bench (default: the one --params was tuned on, "
+                             "bench when --params has a [bench] table, else linear3).")
 @click.option("--agents", type=click.IntRange(min=1), default=30, show_default=True,
               help="Population size (wolves).")
 @click.option("--iterations", type=click.IntRange(min=1), default=100, show_default=True,
@@ -40,8 +42,15 @@ GENERATOR = "ehservo tune"
 @click.option("--noise-seeds", help="Sensor-noise seeds, e.g. '11,12,13': every run once per seed, mean "
                                     "cost (default: seed 0).")
 @click.option("--no-constraints", is_flag=True, help="Drop the controller's constraints (docs/tuning.md).")
-@click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [estimator], [daq].")
-@click.option("--vary", help="Robust tuning over sampled plants, e.g. 'beta_e=±30%,mt=20..60kg' (docs/robustness.md).")
+@click.option("--params", type=path_option,
+              help="TOML: [plant] parameters, optional [bench], [estimator], [daq], [simulation] substeps, "
+                   "[actuator], [uncertainty] (all kept in tuned.toml).")
+@click.option("--vary", help="Robust tuning over sampled plants, e.g. 'beta_e=±30%,mt=20..60kg', or '@FILE' "
+                             "(an [uncertainty] table, e.g. identify's uncertainty.toml) (docs/robustness.md).")
+@click.option("--uncertainty", "uncertainty_file", type=path_option,
+              help="TOML holding an [uncertainty] table, the same as --vary @FILE.")
+@click.option("--deadband-inverse", "deadband", help=DEADBAND_HELP)
+@click.option("--integral", help=INTEGRAL_HELP)
 @click.option("--robust-samples", type=click.IntRange(min=1), default=32, show_default=True,
               help="Sampled plants of the robust cost (with --vary).")
 @click.option("--robust-stat", type=click.Choice(["mean", "p95", "max"]), default="mean", show_default=True,
@@ -61,7 +70,7 @@ GENERATOR = "ehservo tune"
               help="Output folder (replaces only a previous 'ehservo tune' output).")
 def tune(
     controller: str,
-    plant: str,
+    plant: Optional[str],
     agents: int,
     iterations: int,
     seed: int,
@@ -76,6 +85,9 @@ def tune(
     no_constraints: bool,
     params: Optional[Path],
     vary: Optional[str],
+    uncertainty_file: Optional[Path],
+    deadband: Optional[str],
+    integral: Optional[str],
     robust_samples: int,
     robust_stat: str,
     robust_seed: int,
@@ -98,7 +110,11 @@ def tune(
     # ---- checks that need no numerical library
     check_output_dir(out, generator=GENERATOR)
     check_name("--controller", controller, CONTROLLER_NAMES, "controller")
-    check_name("--plant", plant, PLANT_NAMES, "plant")
+    if plant is not None:
+        check_name("--plant", plant, PLANT_NAMES, "plant")
+    from ehservo.cli._common import plant_from_file
+
+    plant = plant_from_file(plant, params)
     if gains is not None:
         gains_text("--gains", gains)
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
@@ -114,15 +130,19 @@ def tune(
         raise UserError(f"--start: only for --method gwo (got {method})")
     if start_spread is not None and start is None:
         raise UserError("--start-spread: needs --start")
-    extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None}
+    stage_options = (parse_deadband_option(deadband) if deadband is not None else None, deadband is not None,
+                     parse_integral_option(integral) if integral is not None else None, integral is not None)
+    extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None,
+             "stage_options": stage_options}
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
                                      agents, **extra)
     init = _start_pack(start, controller, problem, agents, seed, start_spread) if start is not None else None
     from ehservo.cli.robustness import robust_tuning_problem  # --vary: the robust cost, on Dask
     from ehservo.sim.config import read_params_file
 
+    file = read_params_file(params) if params is not None else {}
     problem = click.get_current_context().with_resource(robust_tuning_problem(
-        problem, vary=vary, file=read_params_file(params) if params is not None else {}, params_file=params,
+        problem, vary=vary, file=file, params_file=params, uncertainty_file=uncertainty_file,
         samples=robust_samples, stat=robust_stat, seed=robust_seed, workers=workers, scheduler=scheduler))
     words = ["ehservo", "tune", "--controller", controller, "--plant", plant, "--agents", str(agents),
              "--iterations", str(iterations), "--seed", str(seed), "--method", method, "--cost", index]
@@ -130,6 +150,8 @@ def tune(
                         ("--tv-weight", tv_weight and repr(tv_weight)), ("--gains", gains),
                         ("--scenarios", scenario_set if scenario_set != "paper" else None),
                         ("--noise-seeds", noise_seeds), ("--params", params and str(params)),
+                        ("--uncertainty", uncertainty_file and str(uncertainty_file)),
+                        ("--deadband-inverse", deadband), ("--integral", integral),
                         ("--start", start and str(start)), ("--start-spread", start_spread and repr(start_spread))):
         if value:
             words += [flag, value]
@@ -142,11 +164,12 @@ def tune(
 
     result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty(), init=init)
     default_cost = float(problem.evaluate([default_ctrl]).total[0])
-    _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost)
+    _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost,
+                   carry={"uncertainty": file.get("uncertainty")})
 
 
 def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents, *,
-             scenario_set="paper", noise_seeds=(), constraints=None):
+             scenario_set="paper", noise_seeds=(), constraints=None, stage_options=(None, False, None, False)):
     """The tuning problem and the default controller, every input checked before the search."""
     from ehservo.control import parse_gains
     from ehservo.core.budget import check_run_size
@@ -167,7 +190,9 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
         controller, plant_obj, duration=dur, index=index, overshoot_weight=overshoot_weight,
         tv_weight=tv_weight, fixed=fixed, estimator=file.get("estimator"),
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"),
-        scenarios=scen, noise_seeds=noise_seeds, constraints=constraints,
+        scenarios=scen, noise_seeds=noise_seeds, constraints=constraints, substeps=file.get("substeps"),
+        actuator=resolve_actuator(stage_options[0], stage_options[2], plant_obj, file.get("actuator"),
+                                  deadband_given=stage_options[1], integral_given=stage_options[3]),
     )
     default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
     for scen in problem.scenarios:
@@ -236,7 +261,8 @@ def _search(problem, method, agents, iterations, seed, *, show: bool, init=None)
     return result
 
 
-def _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost):
+def _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost,
+                   carry=None):
     """tuned.toml, convergence.csv and .png moved into ``out`` together; the summary on stdout."""
     import shlex
 
@@ -246,7 +272,7 @@ def _write_and_say(result, out, words, method, controller, plant, index, agents,
 
     unit = "m s" if index == "iae" else "m s^2"
     with atomic_output(out, generator=GENERATOR) as tmp:
-        write_tuned_toml(result, tmp / "tuned.toml", command=shlex.join(words))
+        write_tuned_toml(result, tmp / "tuned.toml", command=shlex.join(words), carry=carry)
         write_convergence_csv(result, tmp / "convergence.csv")
         plot_convergence(result, tmp / "convergence.png", title=f"{method}: {controller} on {plant}, {index.upper()}",
                          unit=unit)

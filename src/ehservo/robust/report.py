@@ -87,7 +87,8 @@ def run_config(result: StudyResult, i: int) -> dict[str, Any]:
     run = RunSpec(plant=sample_plant(spec, result.design.values[i]), controller=spec.controller,
                   reference=spec.reference, duration=spec.duration, ts=spec.ts,
                   substeps=spec.substeps_used, estimator=spec.estimator_used, daq=spec.daq_used,
-                  model=spec.nominal, seed=int(result.design.noise_seeds[i]), load=spec.load)
+                  model=spec.nominal, seed=int(result.design.noise_seeds[i]), load=spec.load,
+                  actuator=spec.actuator)
     return spec_to_dict(run)
 
 

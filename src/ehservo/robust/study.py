@@ -44,6 +44,7 @@ from ehservo.model.parameters import SystemParameters
 from ehservo.robust.design import Design, sample_design
 from ehservo.robust.executor import DaskExecutor, ExecutorInfo, set_numba_threads
 from ehservo.robust.uncertainty import UncertaintySpace
+from ehservo.sim.actuator import Actuator
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator
 from ehservo.sim.simulation import SimulationResult, default_daq, default_estimator, simulate_batch
@@ -85,6 +86,8 @@ class StudySpec:
         Nominal design model (default the base plant's parameters).
     chunk_size : int
         Samples per Dask task.
+    actuator : Actuator, optional
+        The actuator-path stage of every run (``ehservo.sim.actuator``; default none).
     """
 
     plant: Plant
@@ -103,6 +106,7 @@ class StudySpec:
     load: Any = None
     model: SystemParameters | None = None
     chunk_size: int = 250
+    actuator: Actuator | None = None
 
     def __post_init__(self) -> None:
         for name in ("samples", "chunk_size"):
@@ -176,7 +180,7 @@ def _simulate(spec: StudySpec, plants: list[Plant], seed: int):
     return simulate_batch(
         plants, spec.controller, spec.reference, duration=spec.duration, ts=spec.ts,
         substeps=spec.substeps, estimator=spec.estimator, daq=spec.daq, model=spec.nominal,
-        load=spec.load, rng=int(seed), log=False,
+        load=spec.load, rng=int(seed), log=False, actuator=spec.actuator,
     )
 
 

@@ -72,6 +72,8 @@ __all__ = [
     "NORMAL_TRUNCATION",
     "check_support",
     "read_uncertainty_file",
+    "split_files",
+    "combined_space",
 ]
 
 #: a normal factor is truncated at mean +/- this many standard deviations
@@ -403,6 +405,54 @@ def check_support(space: UncertaintySpace, params: SystemParameters, bench: Benc
                 at = ", ".join(f"{f.name}={_si(f.name, v)}" for f, v in zip(space.factors, corner))
                 raise ValueError(f"{source}: the combination {at} is invalid ({exc}); "
                                  f"narrow the ranges") from None
+
+
+def split_files(text: str) -> tuple[list[str], str]:
+    """The ``@FILE`` items of a ``--vary`` text and the other items (comma separated again).
+
+    Examples
+    --------
+    >>> split_files("@u.toml,mt=20..60kg,Bp=normal(400N s/m, 10%)")
+    (['u.toml'], 'mt=20..60kg,Bp=normal(400N s/m, 10%)')
+    """
+    files, rest = [], []
+    for item in _split_items(text):
+        if item.startswith("@"):
+            files.append(item[1:].strip())
+        else:
+            rest.append(item)
+    return files, ",".join(rest)
+
+
+def combined_space(params: SystemParameters, bench: BenchParameters | None = None, *,
+                   table: Mapping[str, Any] | None = None, table_source: str = "[uncertainty]",
+                   file: Any = None, vary: str | None = None, vary_source: str = "--vary") -> UncertaintySpace:
+    """The uncertainty of a command from its three sources, lowest precedence first.
+
+    1. ``table``: the ``[uncertainty]`` table of the parameter file (``--params``);
+    2. ``file``: an uncertainty file (``--uncertainty FILE``, or an ``@FILE`` item of
+       ``--vary``: the same thing), a TOML file holding one ``[uncertainty]`` table;
+    3. ``vary``: the ``name=range`` items of ``--vary`` (after its ``@FILE`` item).
+
+    A source replaces the lower ones' factor of the same parameter and adds the others
+    (the more explicit wins); within ``--vary`` a parameter named twice is an error, and
+    so is a second uncertainty file. The merged space's support is checked once more
+    (``check_support``), for the couplings between parameters of different sources.
+    """
+    space = uncertainty_table(table, params, bench, source=table_source)
+    files, items = split_files(vary) if vary else ([], "")
+    if file is not None:
+        files = [str(file)] + files
+    if len(files) > 1:
+        raise ValueError(f"{vary_source}: one uncertainty file only (got {', '.join(files)}: --uncertainty and "
+                         f"--vary @FILE name the same thing)")
+    if files:
+        space = space.merged(uncertainty_table(read_uncertainty_file(files[0]), params, bench,
+                                               source=f"{files[0]} [uncertainty]"))
+    if items:
+        space = space.merged(parse_vary(items, params, bench, source=vary_source))
+    check_support(space, params, bench, source=vary_source if items or files else table_source)
+    return space
 
 
 def read_uncertainty_file(path) -> dict[str, Any]:

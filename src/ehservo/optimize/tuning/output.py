@@ -60,12 +60,17 @@ def _toml_value(value: Any) -> Any:
 
 
 def write_tuned_toml(result: TuningResult, path: str | Path, *, command: str = "",
-                     date: str | None = None) -> Path:
-    """Write a params file ``ehservo simulate --params`` can run.
+                     date: str | None = None, carry: Mapping[str, Any] | None = None) -> Path:
+    """Write a params file ``ehservo simulate --params`` can run: the same plant, path and stage.
 
     Tables: ``[controller]`` (kind, gains), ``[plant]`` when the plant's
-    parameters differ from Table 1, ``[estimator]`` / ``[daq]`` when the problem
-    set them explicitly, and ``[tuning]`` (ignored by the reader): command,
+    parameters differ from Table 1, ``[bench]`` (the bench's ``BenchParameters``)
+    when they differ from the defaults, ``[estimator]`` / ``[daq]`` when the problem
+    set them explicitly, ``[simulation] substeps`` when the problem fixed them,
+    ``[actuator]`` when the runs had an actuator-path stage, the raw tables of
+    ``carry`` (e.g. the ``[uncertainty]`` of the parameter file read, kept so that
+    the file describes everything it was made from), and ``[tuning]`` (ignored by
+    the reader): command,
     method, seed, cost, index, budget, scenarios, noise seeds, date (UTC, ISO
     8601), the search box (``bounds``), the tuned ``point``, the parameters that
     sit on a bound (``on_bound``) and the constraint report (``constraints``:
@@ -88,6 +93,16 @@ def write_tuned_toml(result: TuningResult, path: str | Path, *, command: str = "
         data["estimator"] = {k: _toml_value(v) for k, v in problem.estimator.to_dict().items()}
     if problem.daq is not None:
         data["daq"] = {k: _toml_value(v) for k, v in problem.daq.to_dict().items()}
+    bench = getattr(problem.plant, "bench", None)
+    if bench is not None and bench != type(bench)():
+        data["bench"] = {k: _toml_value(v) for k, v in bench.to_dict().items() if v is not None}
+    if problem.substeps is not None:
+        data["simulation"] = {"substeps": int(problem.substeps)}
+    if problem.actuator is not None and not problem.actuator.is_off:
+        data["actuator"] = {k: _toml_value(v) for k, v in problem.actuator.to_dict().items() if v is not None}
+    for name, table in (carry or {}).items():
+        if table is not None and name not in data:
+            data[name] = dict(table)
     tuning: dict[str, Any] = {
         "command": command,
         "method": result.method,

@@ -63,6 +63,7 @@ from ehservo.core.checks import check_finite
 from ehservo.model.base import Plant
 from ehservo.model.linear import Linear3Plant
 from ehservo.model.parameters import SystemParameters
+from ehservo.sim.actuator import Actuator
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator
 from ehservo.sim.simulation import default_daq, default_estimator
@@ -275,6 +276,9 @@ class TuningProblem:
         is the mean (default: ``noise_seed`` alone).
     u_limit : float, optional
         The loop's actuator clamp [V] (default the design model's ``u0``).
+    actuator : Actuator, optional
+        The actuator-path stage of every run (``ehservo.sim.actuator``: dead-band
+        inverse, integral action; default none).
     """
 
     controller: str
@@ -296,6 +300,7 @@ class TuningProblem:
     constraints: tuple[Constraint, ...] = ()
     noise_seeds: tuple[int, ...] = ()
     u_limit: float | None = None
+    actuator: Actuator | None = None
     #: simulate_batch's output blocks, reused from one evaluation to the next (the batches are
     #: evaluated at once, then dropped); not compared, not pickled
     _workspace: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -447,6 +452,7 @@ class TuningProblem:
                     self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
                     substeps=self.substeps, estimator=estimator, daq=daq, model=self.model,
                     rng=int(seed), log=False, u_limit=self.u_limit, workspace=self._workspace,
+                    actuator=self.actuator,
                 )
             except _INFEASIBLE_ERRORS:
                 if pool.checked:
