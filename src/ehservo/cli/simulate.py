@@ -20,7 +20,8 @@ _LONG_RUN_SAMPLES = 500_000
 
 
 @app.command()
-@click.option("--plant", help="Plant model: linear3 (default), linear5, bench; or the one a --params tuned.toml was tuned on.")
+@click.option("--plant", help="Plant model: linear3 (default), linear5, bench; or the one a --params tuned.toml was "
+                             "tuned on; bench when --params has a [bench] table.")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
 @click.option("--tuned", is_flag=True,
@@ -120,7 +121,8 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     file = read_params_file(params) if params is not None else {}
 
     tuned_on = file.get("plant")
-    plant_name = plant or tuned_on or (base.plant.name if base else "linear3")
+    plant_name = plant or tuned_on or ("bench" if file.get("bench") is not None else None) or (
+        base.plant.name if base else "linear3")  # a [bench] table (identified.toml) means the bench
     if tuned_on is not None and plant is not None and plant != tuned_on:
         warn(f"--params: {params} was tuned on the {tuned_on} plant; running it on {plant}")
     plant_params = file.get("params") or (base.plant.params if base else None)
