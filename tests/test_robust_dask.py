@@ -9,22 +9,25 @@ import pytest
 
 from ehservo.cli import main
 from ehservo.control import SMC
-from ehservo.model.linear import Linear3Plant
-from ehservo.model.parameters import SystemParameters
+from ehservo.model.bench import BenchPlant
 from ehservo.robust.design import sample_design
 from ehservo.robust.executor import DaskExecutor
 from ehservo.robust.study import StudySpec, make_jobs, run_chunk, run_study
 from ehservo.robust.uncertainty import parse_vary
 from ehservo.sim.signals import Step
 
-VARY = "mt=normal(25kg, 20kg),beta_e=±40%"
+# failed rows on purpose: on the bench a bulk modulus above about 1.1 GPa puts the RK4
+# sub-step beyond its stability limit (an invalid draw, e.g. a negative mass, is refused
+# by --vary itself since issue 20)
+VARY = "mt=normal(25kg, 5kg),beta_e=0.5..2GPa"
 SAMPLES = 12
 
 
 @pytest.fixture(scope="module")
 def spec():
-    return StudySpec(plant=Linear3Plant(), controller=SMC(), reference=Step(0.02, at=0.2),
-                     space=parse_vary(VARY, SystemParameters()), samples=SAMPLES, seed=5,
+    plant = BenchPlant()
+    return StudySpec(plant=plant, controller=SMC(), reference=Step(0.02, at=0.2),
+                     space=parse_vary(VARY, plant.params, plant.bench), samples=SAMPLES, seed=5,
                      noise_seeds=3, duration=1.0)
 
 
@@ -60,7 +63,7 @@ def test_same_table_whatever_the_workers_and_chunks(spec, two_workers):
     assert np.array_equal(direct.metrics["iae"], one.columns["iae"], equal_nan=True)
     # the sample has invalid draws (negative mass): counted, kept, with their parameters
     failed = one.columns["failed"]
-    assert failed.any() and np.all(one.columns["mt"][failed] <= 0)
+    assert failed.any() and np.all(one.columns["beta_e"][failed] > 1.0e9)
     assert one.n_failed == int(failed.sum()) and len(one.columns["sample"]) == SAMPLES
     assert len(set(one.columns["noise_seed"].tolist())) == 3
 
@@ -78,7 +81,7 @@ def test_scheduler_path_matches_the_in_process_cluster(tmp_path, capsys, two_wor
         with Client(cluster) as client:
             pids = list(client.run(os.getpid).values())
         with pytest.raises(SystemExit) as exc:
-            main(["robustness", "--plant", "linear3", "--controller", "smc", "--vary", VARY,
+            main(["robustness", "--plant", "bench", "--controller", "smc", "--vary", VARY,
                   "--samples", str(SAMPLES), "--seed", "5", "--noise-seeds", "3", "--duration", "1",
                   "--reference", "step:final=20mm,at=0.2s", "--chunk-size", "4", "--worst", "2",
                   "--quiet", "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "remote")])
