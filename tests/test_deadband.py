@@ -166,3 +166,94 @@ def test_anti_windup_clamp_bounds_the_integral_term():
     p_part = kp * P.Kf * (res.r - res.y)
     assert np.all(res.u - p_part <= limit + 1e-9)
     assert res.u[-1] - p_part[-1] == pytest.approx(limit, rel=1e-6)  # wound up to the clamp, no further
+
+
+# --------------------------------------------------------------------------- an overlapped valve
+LAP = 0.02  # 2 % of the rated opening: u_lap = 0.2 V on Table 1
+
+
+def _lapped(**changes) -> BenchPlant:
+    # friction off: the rest condition is then the dead band's alone (no stiction band)
+    return BenchPlant(P, bench=BenchParameters(spool_lap=LAP, friction=False, **changes))
+
+
+def test_p_control_rests_at_the_dead_band_edge_and_the_inverse_removes_it():
+    """Under P control the valve passes no flow once |kp Kf e| < u_lap: the position creeps to
+    e_ss = u_lap / (kp Kf) (the flow ~ kp Kf e - u_lap, first order). The inverse with the same
+    lap leaves only its residual dead zone, e_ss = band u_lap / (band + u_lap) / (kp Kf)."""
+    kp = 1.0
+    plant = _lapped()
+    u_lap = lap_voltage(LAP, plant.bench.rated_current, P.Ka)
+    run = dict(duration=12.0, estimator=FullState(), daq=Daq())
+    plain = simulate(plant, PID(kp=kp), Step(0.02, at=0.1), **run)
+    e_plain = plain.r[-1] - plain.y[-1]
+    assert e_plain == pytest.approx(u_lap / (kp * P.Kf), rel=0.02)
+    stage = Actuator(deadband=u_lap)
+    inv = simulate(plant, PID(kp=kp), Step(0.02, at=0.1), **run, actuator=stage)
+    band = stage.band_used
+    e_inv = inv.r[-1] - inv.y[-1]
+    assert e_inv == pytest.approx(band * u_lap / (band + u_lap) / (kp * P.Kf), rel=0.05)
+    assert e_inv < 0.1 * e_plain
+
+
+def _steady_error(controller: str, stage, duration: float = 4.0) -> float:
+    """Mean |e| over the last second of a 20 mm step on the 2 %-lapped bench (its own DAQ and
+    observer), with the shipped gains."""
+    from ehservo.control import make_controller
+    from ehservo.study.scenarios import load_tuned
+
+    ctrl = make_controller(controller, load_tuned()[controller].gains)
+    res = simulate(_lapped(), ctrl, Step(0.02, at=0.1), duration=duration, actuator=stage)
+    return float(np.mean(np.abs(res.e[res.t > duration - 1.0])))
+
+
+def test_the_inverse_and_the_integral_remove_most_of_the_dsvscs_dead_band_error():
+    """The stage is generic: the DSVSC's soft law rests inside the dead band (the issue's
+    steady error); the inverse removes most of it, integral action nearly all."""
+    u_lap = lap_voltage(LAP, BenchParameters().rated_current, P.Ka)
+    plain = _steady_error("dsvsc", None)
+    assert plain > 0.3e-3  # the 2 % lap leaves tenths of a millimetre
+    assert _steady_error("dsvsc", Actuator(deadband=u_lap)) < 0.5 * plain
+    assert _steady_error("dsvsc", Actuator(ki=20.0)) < 0.05 * plain
+
+
+def test_the_stage_leaves_the_smc_within_one_sensor_step():
+    """The SMC's switching term already crosses the dead band (its command chatters by more
+    than 2 u_lap), so its error is below one ADC step (2.44 mV / Kf = 49 um) without the stage,
+    and stays there with either part of it."""
+    u_lap = lap_voltage(LAP, BenchParameters().rated_current, P.Ka)
+    step = Daq.bench().adc_range * 2 / 2 ** Daq.bench().adc_bits / P.Kf
+    for stage in (None, Actuator(deadband=u_lap), Actuator(ki=20.0)):
+        assert _steady_error("smc", stage) < step
+
+
+def test_cli_auto_takes_the_benchs_lap_and_run_json_repeats_it(tmp_path, capsys):
+    from ehservo.cli import main
+
+    params = tmp_path / "p.toml"
+    params.write_text(f"[bench]\nspool_lap = {LAP}\n")
+
+    def cli(*args):
+        with pytest.raises(SystemExit) as exc:
+            main(list(args))
+        out, err = capsys.readouterr()
+        return exc.value.code, err
+
+    code, err = cli("simulate", "--params", str(params), "--controller", "pid", "--gains", "kp=2",
+                    "--deadband-inverse", "auto,band=30mV", "--integral", "ki=1,limit=0.5V", "--duration", "1",
+                    "--out", str(tmp_path / "a"))
+    assert code in (0, None), err
+    run = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert run["actuator"] == {"deadband": pytest.approx(LAP * 0.04 / P.Ka), "band": pytest.approx(0.03),
+                               "ki": 1.0, "integral_limit": 0.5}
+    code, err = cli("simulate", "--config", str(tmp_path / "a" / "run.json"), "--out", str(tmp_path / "b"))
+    assert code in (0, None), err
+    a = (tmp_path / "a" / "timeseries.csv").read_text()
+    assert a == (tmp_path / "b" / "timeseries.csv").read_text()
+    code, err = cli("simulate", "--deadband-inverse", "auto", "--plant", "bench", "--out", str(tmp_path / "c"))
+    assert code == 2 and "spool_lap is 0" in err and err.count("\n") == 1
+    code, err = cli("simulate", "--deadband-inverse", "-1%", "--out", str(tmp_path / "c"))
+    assert code == 2 and "(0, 1)" in err
+    code, err = cli("simulate", "--integral", "kp=1", "--out", str(tmp_path / "c"))
+    assert code == 2 and "unknown item" in err
+    assert not (tmp_path / "c").exists()

@@ -90,6 +90,14 @@ BENCH_UNITS: dict[str, str] = {
     "static_force": "N",
     "stribeck_velocity": "m/s",
     "smoothing_velocity": "m/s",
+    "spool_lap": "1",
+    "friction_asymmetry": "1",
+    "air_fraction": "1",
+    "polytropic_index": "1",
+    "atmospheric_pressure": "Pa",
+    "dead_volume_ratio": "1",
+    "supply_drop": "Pa",
+    "supply_time_constant": "s",
 }
 
 #: field name -> (target, SI unit); target "plant" (SystemParameters) or "bench"
