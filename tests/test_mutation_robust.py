@@ -1,0 +1,324 @@
+"""The ``--vary`` grammar's edges and the design's columns, pinned to hand values and scipy.
+
+Every expected value here is typed by hand from the grammar (docs/robustness.md) or comes
+from scipy (``scipy.stats.norm``, ``scipy.stats.qmc``) or numpy's ``SeedSequence`` directly,
+never from ``ehservo.robust`` itself (issue 25: found by mutation testing).
+"""
+
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+import pytest
+from scipy.stats import norm, qmc
+
+from ehservo.model.bench import BenchPlant
+from ehservo.model.bench_parameters import BenchParameters
+from ehservo.model.linear import Linear3Plant
+from ehservo.model.parameters import SystemParameters
+from ehservo.robust.design import DESIGNS, sample_design
+from ehservo.robust.uncertainty import (
+    Factor, UncertaintySpace, parse_factor, parse_vary, uncertainty_table,
+)
+
+P0 = SystemParameters()  # Ps 5 MPa, mt 25 kg, Bp 400 N s/m, xi_sv 0.5, Ksv 5.79e-3
+B0 = BenchParameters()   # coulomb_force 100 N, static_force 130 N
+Z_1E12 = 7.034483825301131  # -norm.ppf(1e-12), the clip of Factor.ppf at u = 0
+
+
+def _err(text, params=P0, bench=B0, **kw):
+    with pytest.raises(ValueError) as exc:
+        parse_vary(text, params, bench, **kw)
+    return str(exc.value)
+
+
+# --------------------------------------------------------------------------- ±N %
+@pytest.mark.parametrize("text", ["mt=±30%", "mt=+-30%", "mt=+/-30%", "mt= ± 30 % "])
+def test_plus_minus_spellings(text):
+    f = parse_vary(text, P0).factors[0]
+    assert (f.dist, f.target, f.a, f.b) == ("uniform", "plant", pytest.approx(17.5), pytest.approx(32.5))
+
+
+def test_plus_minus_100_percent_is_refused_and_99_is_not():
+    msg = _err("mt=±100%")
+    assert msg == "--vary: mt: ±100% reaches zero; use a percentage below 100"
+    f = parse_vary("mt=±99%", P0).factors[0]
+    assert f.a == pytest.approx(0.25) and f.b == pytest.approx(49.75)
+
+
+def test_plus_minus_of_a_negative_nominal_is_ordered():
+    f = parse_factor("Ps", "±10%", -2e6)
+    assert (f.a, f.b) == (pytest.approx(-2.2e6), pytest.approx(-1.8e6))
+    assert f.text == "Ps=±10%"
+
+
+def test_plus_minus_of_a_zero_nominal_is_no_range():
+    with pytest.raises(ValueError) as exc:
+        parse_factor("mt", "±10%", 0.0)
+    assert str(exc.value) == "mt: ±% of a zero nominal value is no range; give a..b"
+
+
+@pytest.mark.parametrize("pct, fragment", [
+    ("0", "mt: the percentage must be > 0 (got 0%)"), ("-5", "mt: the percentage must be > 0 (got -5%)"),
+    ("inf", "mt: the percentage must be > 0 (got inf%)"), ("nan", "mt: the percentage must be > 0 (got nan%)"),
+    ("abc", "mt: 'abc'% is not a number"),
+])
+def test_bad_percentages(pct, fragment):
+    assert _err(f"mt=±{pct}%") == f"--vary: {fragment}"
+
+
+# --------------------------------------------------------------------------- a..b
+def test_zero_width_and_reversed_ranges_are_refused():
+    assert _err("mt=20..20kg") == "--vary: mt: the range a..b needs a < b (got 20.0..20.0)"
+    assert "needs a < b (got 60.0..20.0)" in _err("mt=60kg..20kg")
+
+
+def test_range_units_left_optional_mixed_and_compound():
+    f = {x.name: x for x in parse_vary("mt=20..60kg,Ps=4000kPa..6MPa,xi_sv=0.4..0.6,"
+                                       "Ksv=0.003..0.01m^3/(s A),Ap=0.9e-3m^2..1.1e-3m^2", P0).factors}
+    assert (f["mt"].a, f["mt"].b) == (20.0, 60.0)
+    assert (f["Ps"].a, f["Ps"].b) == (4e6, 6e6)
+    assert (f["xi_sv"].a, f["xi_sv"].b) == (0.4, 0.6)
+    assert (f["Ksv"].a, f["Ksv"].b) == (0.003, 0.01)
+    assert (f["Ap"].a, f["Ap"].b) == (0.9e-3, 1.1e-3)
+
+
+def test_range_errors():
+    assert _err("Ap=1..2mm") == ("--vary: Ap: write the value in m^2 (SI), e.g. 1m^2, or as a percentage "
+                                 "(got '1mm')")
+    assert "Ksv: write the value in m^3/(s A) (SI)" in _err("Ksv=0.003..0.01")  # compound: unit needed
+    assert _err("mt=20kg..abc") == "--vary: mt: 'abc' is not a number with a unit"
+    assert "xi_sv" in _err("xi_sv=0.4..0.6x")
+    assert _err("mt=uniform") == ("--vary: mt: 'uniform' is not a range; write ±N%, A..B with units, "
+                                  "normal(MEAN, SIGMA) or normal(N%)")
+
+
+# --------------------------------------------------------------------------- normal(...)
+def test_normal_mean_and_percent_sigma_with_a_mean_other_than_the_nominal():
+    f = parse_vary("Bp=normal(300N s/m, 10%)", P0).factors[0]  # nominal Bp is 400
+    assert (f.dist, f.a, f.b) == ("normal", 300.0, pytest.approx(30.0))
+    g = parse_vary("Bp=normal(300N s/m, 10 %)", P0).factors[0]
+    assert g.b == pytest.approx(30.0)
+
+
+def test_normal_forms():
+    f = {x.name: x for x in parse_vary("coulomb_force=normal(150N, 30N),mt=normal(20%),"
+                                       "Ps=normal(4MPa, 0.5MPa)", P0, B0).factors}
+    assert (f["coulomb_force"].target, f["coulomb_force"].a, f["coulomb_force"].b) == ("bench", 150.0, 30.0)
+    assert (f["mt"].a, f["mt"].b) == (25.0, pytest.approx(5.0))
+    assert (f["Ps"].a, f["Ps"].b) == (4e6, 5e5)
+    neg = parse_factor("Ps", "normal(20%)", -2e6)  # sigma from |mean|
+    assert (neg.a, neg.b) == (-2e6, pytest.approx(4e5))
+    neg2 = parse_factor("Ps", "normal(-1MPa, 10%)", 5e6)
+    assert (neg2.a, neg2.b) == (-1e6, pytest.approx(1e5))
+
+
+@pytest.mark.parametrize("text", ["mt=normal(25kg)", "mt=normal(1kg, 2kg, 3kg)", "mt=normal()"])
+def test_normal_with_the_wrong_arguments(text):
+    assert _err(text) == (f"--vary: mt: write normal(MEAN, SIGMA), normal(MEAN, N%) or normal(N%) "
+                          f"(got {text[3:]!r})")
+
+
+def test_normal_sigma_zero_is_refused():
+    assert _err("mt=normal(25kg, 0kg)") == "--vary: mt: sigma must be > 0 (got 0.0)"
+
+
+# --------------------------------------------------------------------------- Factor
+def test_factor_checks_and_floats():
+    f = Factor("mt", "plant", "uniform", 1, 2)
+    assert type(f.a) is float and type(f.b) is float and f.text == ""
+    n = Factor("mt", "plant", "normal", 5, 1)  # a mean above its sigma is fine
+    assert (n.a, n.b) == (5.0, 1.0)
+    for kw, msg in [(dict(dist="triangular", a=1, b=2), "mt: distribution must be uniform or normal (got 'triangular')"),
+                    (dict(dist="uniform", a=0, b=math.inf), "mt: bounds must be finite (got inf)"),
+                    (dict(dist="uniform", a=math.nan, b=1), "mt: bounds must be finite (got nan)"),
+                    (dict(dist="normal", a=1, b=0), "mt: sigma must be > 0 (got 0.0)"),
+                    (dict(dist="normal", a=1, b=-1), "mt: sigma must be > 0 (got -1.0)")]:
+        with pytest.raises(ValueError) as exc:
+            Factor("mt", "plant", **kw)
+        assert str(exc.value) == msg
+
+
+def test_uniform_ppf_and_bounds_by_hand():
+    f = Factor("mt", "plant", "uniform", 20.0, 60.0)
+    np.testing.assert_allclose(f.ppf([0.0, 0.25, 1.0]), [20.0, 30.0, 60.0], rtol=0, atol=1e-12)
+    assert f.bounds == (20.0, 60.0)
+
+
+def test_normal_ppf_at_0_half_and_1_and_its_bounds():
+    f = Factor("Bp", "plant", "normal", 300.0, 30.0)
+    got = f.ppf(np.array([0.0, 0.5, 0.975, 1.0]))
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, [300.0 - Z_1E12 * 30.0, 300.0, 300.0 + 1.959963984540054 * 30.0,
+                                     norm.ppf(1.0 - 1e-12, 300.0, 30.0)], rtol=1e-9)
+    np.testing.assert_allclose(f.ppf([0.1, 0.9]), norm.ppf([0.1, 0.9], 300.0, 30.0), rtol=1e-12)
+    assert f.bounds == (210.0, 390.0)
+
+
+def test_factor_to_dict():
+    assert Factor("mt", "plant", "uniform", 20.0, 60.0, "mt=20..60kg").to_dict() == {
+        "name": "mt", "target": "plant", "dist": "uniform", "low": 20.0, "high": 60.0, "unit": "kg",
+        "text": "mt=20..60kg"}
+    assert Factor("coulomb_force", "bench", "normal", 150.0, 30.0).to_dict() == {
+        "name": "coulomb_force", "target": "bench", "dist": "normal", "mean": 150.0, "sigma": 30.0,
+        "unit": "N", "text": ""}
+
+
+# --------------------------------------------------------------------------- names and items
+def test_unknown_and_switch_parameters():
+    msg = _err("nonsense=1..2kg")
+    assert msg.startswith("--vary: nonsense: not a variable parameter; known: Ap, Bp, Ctp, Ka, Kc, Kf, Ksv, Ps, Vt, ")
+    assert "switch" not in msg
+    assert _err("friction=0..1").startswith("--vary: friction: not a variable parameter (a switch, not a number); known: ")
+
+
+@pytest.mark.parametrize("text, item", [("=5", "'=5'"), ("mt=", "'mt='"), ("mt", "'mt'"), ("mt= ", "'mt='")])
+def test_malformed_items(text, item):
+    assert _err(text) == f"--vary: malformed item {item}; write name=range, e.g. mt=20..60kg"
+
+
+def test_items_split_outside_parentheses_and_empty_items_skipped():
+    space = parse_vary(" Bp=normal(300N s/m, 10%) ,, mt=20..60kg, ", P0)
+    assert space.names == ("Bp", "mt") and space.spec() == "Bp=normal(300N s/m, 10%),mt=20..60kg"
+    assert _err(" , ") == "--vary: no parameter given"
+    assert _err("") == "--vary: no parameter given"
+    assert _err("mt=20..60kg, mt=±5%", source="x.toml") == "x.toml: mt given twice"
+
+
+def test_bench_nominal_and_errors_carry_the_source():
+    f = parse_vary("coulomb_force=±10%", P0, B0).factors[0]
+    assert (f.target, f.a, f.b) == ("bench", pytest.approx(90.0), pytest.approx(110.0))
+    assert _err("coulomb_force=±10%", bench=None, source="p.toml") == \
+        "p.toml: coulomb_force: is a bench parameter; it needs --plant bench"
+    assert _err("mt=uniform", source="s").startswith("s: mt: ")
+
+
+def test_uncertainty_table_forms():
+    assert uncertainty_table(None, P0).factors == ()
+    space = uncertainty_table({"mt": "20..60kg"}, P0)
+    assert space.names == ("mt",) and space.factors[0].b == 60.0
+    for table, msg in [("mt", "[uncertainty]: must be a table"),
+                       ({"mt": 3}, "[uncertainty]: mt: must be a string such as \"±30%\" (got 3)"),
+                       ({"nonsense": "1..2"}, "[uncertainty]: nonsense: not a variable parameter")]:
+        with pytest.raises(ValueError) as exc:
+            uncertainty_table(table, P0)
+        assert str(exc.value).startswith(msg)
+
+
+# --------------------------------------------------------------------------- space
+def test_space_ppf_shapes_merge_and_duplicates():
+    a = Factor("mt", "plant", "uniform", 20.0, 60.0, "mt=20..60kg")
+    b = Factor("Ps", "plant", "uniform", 4e6, 6e6, "Ps=4..6MPa")
+    space = UncertaintySpace([a, b])
+    assert isinstance(space.factors, tuple) and space.dim == 2 and space.names == ("mt", "Ps")
+    np.testing.assert_allclose(space.ppf([0.5, 0.25]), [[40.0, 4.5e6]])
+    with pytest.raises(ValueError) as exc:
+        space.ppf(np.zeros((2, 3)))
+    assert str(exc.value) == "unit: needs 2 columns (got 3)"
+    assert UncertaintySpace(()).ppf(np.zeros((5, 0))).shape == (5, 0)
+    with pytest.raises(ValueError, match=r"uncertainty: a parameter is given twice \(\['mt', 'mt'\]\)"):
+        UncertaintySpace((a, a))
+    c = Factor("mt", "plant", "uniform", 1.0, 2.0)
+    d = Factor("Bp", "plant", "uniform", 1.0, 2.0)
+    merged = space.merged(UncertaintySpace((d, c)))
+    assert merged.names == ("mt", "Ps", "Bp") and merged.factors[0] is c
+    assert space.to_dict()[1]["low"] == 4e6 and space.spec() == "mt=20..60kg,Ps=4..6MPa"
+
+
+def test_apply_plant_bench_and_coupling():
+    space = parse_vary("mt=20..60kg,Ps=4..6MPa", P0)
+    plant = space.apply(Linear3Plant(), [30.0, 5.5e6])
+    assert (plant.params.mt, plant.params.Ps) == (30.0, 5.5e6)
+    empty = Linear3Plant()
+    assert UncertaintySpace(()).apply(empty, []) is empty
+    bench_space = parse_vary("coulomb_force=50..250N", P0, B0)
+    with pytest.raises(ValueError) as exc:
+        bench_space.apply(Linear3Plant(), [80.0])
+    assert str(exc.value) == "coulomb_force: bench parameters need the bench plant"
+    moved = bench_space.apply(BenchPlant(), [80.0])
+    assert (moved.bench.coulomb_force, moved.bench.static_force) == (80.0, pytest.approx(104.0))  # 80 * 130/100
+    both = parse_vary("coulomb_force=50..250N,static_force=100..300N", P0, B0).apply(BenchPlant(), [80.0, 200.0])
+    assert (both.bench.coulomb_force, both.bench.static_force) == (80.0, 200.0)
+    no_coulomb = BenchPlant(bench=dataclasses.replace(B0, coulomb_force=0.0, static_force=50.0))
+    kept = bench_space.apply(no_coulomb, [20.0])  # no ratio of a zero Coulomb force: static stays
+    assert (kept.bench.coulomb_force, kept.bench.static_force) == (20.0, 50.0)
+    mixed = parse_vary("mt=20..60kg,coulomb_force=50..250N", P0, B0).apply(BenchPlant(), [30.0, 80.0])
+    assert (mixed.params.mt, mixed.bench.coulomb_force) == (30.0, 80.0)
+
+
+# --------------------------------------------------------------------------- design
+def test_design_columns_are_scipy_sobol_at_seed_0():
+    space = parse_vary("mt=20..60kg,Bp=normal(300N s/m, 10%)", P0)
+    d = sample_design(space, 8, seed=0)
+    ref = qmc.Sobol(2, scramble=True, rng=np.random.default_rng(0)).random(8)
+    np.testing.assert_array_equal(d.unit, ref)
+    np.testing.assert_allclose(d.values[:, 0], 20.0 + 40.0 * ref[:, 0], rtol=1e-14)
+    np.testing.assert_allclose(d.values[:, 1], norm.ppf(ref[:, 1], 300.0, 30.0), rtol=1e-12)
+    assert (d.method, d.seed, len(d), d.space) == ("sobol", 0, 8, space)
+    assert type(d.seed) is int
+    seed0 = np.random.SeedSequence([0, 0x5EED]).generate_state(1).astype(np.int64)[0]
+    assert d.noise_seeds.dtype == np.int64 and np.all(d.noise_seeds == seed0)
+
+
+def test_noise_seed_dimension_is_the_last_sobol_column():
+    space = parse_vary("mt=20..60kg,Ps=4..6MPa", P0)
+    d = sample_design(space, 16, seed=4, noise_seeds=3)
+    ref = qmc.Sobol(3, scramble=True, rng=np.random.default_rng(4)).random(16)
+    np.testing.assert_array_equal(d.unit, ref[:, :2])
+    seeds = np.random.SeedSequence([4, 0x5EED]).generate_state(3).astype(np.int64)
+    pick = np.minimum(np.floor(ref[:, 2] * 3).astype(int), 2)
+    np.testing.assert_array_equal(d.noise_seeds, seeds[pick])
+    assert len(set(d.noise_seeds.tolist())) == 3
+    only_noise = sample_design(UncertaintySpace(()), 5, seed=4, noise_seeds=2)
+    assert only_noise.unit.shape == (5, 0) and only_noise.values.shape == (5, 0)
+    assert set(only_noise.noise_seeds.tolist()) <= set(
+        np.random.SeedSequence([4, 0x5EED]).generate_state(2).astype(np.int64).tolist())
+
+
+def test_a_noise_coordinate_of_exactly_1_picks_the_last_seed(monkeypatch):
+    import ehservo.robust.design as design
+
+    monkeypatch.setattr(design, "_points", lambda d, n, method, seed: np.array([[0.5, 1.0], [0.5, 0.0]]))
+    d = sample_design(parse_vary("mt=20..60kg", P0), 2, seed=1, noise_seeds=4)
+    seeds = np.random.SeedSequence([1, 0x5EED]).generate_state(4).astype(np.int64)
+    np.testing.assert_array_equal(d.noise_seeds, [seeds[3], seeds[0]])
+
+
+def test_design_is_frozen_and_one_sample_is_enough():
+    d = sample_design(parse_vary("mt=20..60kg", P0), 1, seed=0)
+    assert len(d) == 1 and d.values.shape == (1, 1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.seed = 3
+
+
+def test_lhs_is_scipy_latin_hypercube_and_no_balance_warning_escapes():
+    space = parse_vary("mt=20..60kg,Ps=4..6MPa", P0)
+    d = sample_design(space, 10, seed=2, method="lhs")
+    np.testing.assert_array_equal(d.unit, qmc.LatinHypercube(2, rng=np.random.default_rng(2)).random(10))
+    assert d.method == "lhs" and DESIGNS == ("sobol", "lhs")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sample_design(space, 10, seed=2)  # 10 is no power of 2
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(n=0), "n: must be an integer >= 1 (got 0)"), (dict(n=True), "n: must be an integer >= 1 (got True)"),
+    (dict(n=2.0), "n: must be an integer >= 1 (got 2.0)"), (dict(seed=-1), "seed: must be an integer >= 0 (got -1)"),
+    (dict(seed=False), "seed: must be an integer >= 0 (got False)"),
+    (dict(noise_seeds=0), "noise_seeds: must be an integer >= 1 (got 0)"),
+    (dict(method="halton"), "method: must be one of sobol, lhs (got 'halton')"),
+])
+def test_design_arguments_are_checked(kw, msg):
+    args = {"n": 4, "seed": 1, **kw}
+    with pytest.raises(ValueError) as exc:
+        sample_design(parse_vary("mt=20..60kg", P0), args.pop("n"), **args)
+    assert str(exc.value) == msg
+
+
+def test_design_accepts_numpy_integers_and_refuses_nothing_to_vary():
+    d = sample_design(parse_vary("mt=20..60kg", P0), np.int64(4), seed=np.int64(0), noise_seeds=np.int64(1))
+    assert len(d) == 4
+    with pytest.raises(ValueError) as exc:
+        sample_design(UncertaintySpace(()), 4, seed=0)
+    assert str(exc.value) == "uncertainty: nothing varies; give parameters to vary or noise_seeds > 1"
