@@ -283,7 +283,7 @@ def summarise(problem, ls, jac: np.ndarray, *, gwo_result, wall_time: float,
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
-    corr = np.nan_to_num(corr)
+    corr = np.nan_to_num(corr, nan=0.0, posinf=0.0, neginf=0.0)  # a zero (or rounded-negative) variance: 0
     flagged = [(names[i], names[j], float(corr[i, j])) for i in range(k) for j in range(i + 1, k)
                if abs(corr[i, j]) > CORR_FLAG]
     unident, cond = _unidentifiable(jac, names)
