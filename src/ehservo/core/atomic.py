@@ -14,8 +14,11 @@ The rules:
 * when the block ends normally a marker file (:data:`MARKER`, JSON naming the
   generator, the ehservo version and the time) is written into it and the
   folder is moved into place with ``os.replace``: an old ``out`` is first
-  renamed aside, then removed, and SIGINT is held back between the two
-  renames, so ``out`` is never missing or mixed;
+  renamed aside, then removed, and SIGINT is held back from the first
+  rename to that removal, so ``out`` is never missing or mixed and no
+  renamed-aside folder is left behind;
+* a move that fails (not because another run finished first) puts the old
+  ``out`` back and raises its error;
 * ``out`` may be absent, an empty folder, or a folder whose marker says the
   same generator wrote it; anything else (a user's folder, a file, a symlink,
   the current directory or one of its parents, ``''``) is refused with one
@@ -113,7 +116,7 @@ def _swap_into_place(tmp: Path, dest: Path, generator: str, option: str, marker:
     for _ in range(20):  # another run may put its folder in place between our two renames
         check_output_dir(dest, generator=generator, option=option, marker=marker)
         old = None
-        with _sigint_held():
+        with _sigint_held():  # held until the old folder is gone: a Ctrl-C at the end leaves no .old-
             if dest.exists():
                 old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=parent))
                 os.rmdir(old)
@@ -125,15 +128,15 @@ def _swap_into_place(tmp: Path, dest: Path, generator: str, option: str, marker:
                 os.replace(tmp, dest)
             except OSError:
                 if old is not None and not dest.exists():
-                    os.replace(old, dest)  # put the previous output back
-                    old = None
+                    os.replace(old, dest)  # put the previous output back: the move itself failed
+                    raise
                 if dest.exists():  # a concurrent run finished first: try again over its folder
                     if old is not None:
                         shutil.rmtree(old, ignore_errors=True)
                     continue
                 raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
         return
     raise OutputFolderError(f"{option}: {dest} keeps changing under concurrent runs; try again")
 
