@@ -1,0 +1,77 @@
+"""Edges the metrics' tests missed (issue 25): the settling band's edge, nearly uniform grids.
+
+Expected values are hand computations on piecewise-linear responses with exactly
+representable numbers, so ``<=`` against ``<`` and every tolerance is decided by the test.
+"""
+
+import numpy as np
+import pytest
+
+from ehservo.analysis.metrics import chattering_cutoff_hz, effort_metrics, step_metrics
+
+T = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+
+
+def test_a_response_ending_exactly_on_the_upper_band_edge_is_settled():
+    # final 1, step 1, band 0.25: the band is [0.75, 1.25]; y leaves it last at sample 2 (1.5)
+    # and reaches the edge 1.25 at t = 3 (linear between (2, 1.5) and (3, 1.25))
+    m = step_metrics(T, [0.0, 0.5, 1.5, 1.25, 1.25], final_value=1.0, initial_value=0.0, band=0.25)
+    assert m.settling_time_s == 3.0
+
+
+def test_a_response_ending_exactly_on_the_lower_band_edge_is_settled():
+    # last outside sample 1 (0.5); the edge 0.75 is crossed halfway to (2, 1.0): t = 1.5
+    m = step_metrics(T, [0.0, 0.5, 1.0, 0.75, 0.75], final_value=1.0, initial_value=0.0, band=0.25)
+    assert m.settling_time_s == 1.5
+
+
+def test_a_last_sample_just_outside_the_edge_is_not_settled():
+    m = step_metrics(T, [0.0, 0.5, 1.0, 1.0, 1.25 + 2**-50], final_value=1.0, initial_value=0.0, band=0.25)
+    assert m.settling_time_s is None
+
+
+def test_a_response_on_the_edge_from_the_start_settles_at_zero():
+    m = step_metrics(T, [0.75, 1.25, 0.75, 1.25, 1.0], final_value=1.0, initial_value=0.0, band=0.25)
+    assert m.settling_time_s == 0.0
+
+
+def test_settling_of_a_negative_step_on_its_edge():
+    # step -2 (from 1 to -1), band 0.25: half width 0.5, band [-1.5, -0.5]; last outside at t = 1
+    # (-2.0), the edge -1.5 is crossed halfway to (2, -1.0): t = 1.5; the record ends on -0.5
+    m = step_metrics(T, [1.0, -2.0, -1.0, -0.5, -0.5], final_value=-1.0, initial_value=1.0, band=0.25)
+    assert m.settling_time_s == 1.5
+
+
+def _grid(jitter):
+    t = np.arange(1000) * 1e-3
+    t[500] += jitter * 1e-3  # moves two steps by +-jitter * dt, the mean step stays 1 ms
+    return t
+
+
+def test_a_nearly_uniform_grid_is_accepted_within_1e6_of_the_step():
+    u = np.sign(np.sin(2 * np.pi * 200.0 * np.arange(1000) * 1e-3 + 0.3))
+    exact = effort_metrics(np.arange(1000) * 1e-3, u)
+    near = effort_metrics(_grid(0.9e-6), u)
+    assert near.chattering_index == exact.chattering_index
+    assert near.control_total_variation_v == float(np.sum(np.abs(np.diff(u))))
+
+
+@pytest.mark.parametrize("jitter", [1.2e-6, 1e-3, -1.2e-6])
+def test_a_grid_off_by_more_than_1e6_is_refused(jitter):
+    with pytest.raises(ValueError, match="^t must be uniformly sampled for the chattering index$"):
+        effort_metrics(_grid(jitter), np.zeros(1000))
+
+
+def test_a_coarse_uniform_grid_uses_its_mean_step():
+    t = np.arange(10) * 0.5  # dt 0.5 s: f_N = 1 Hz, cutoff 50 Hz -> 0.5 Hz
+    u = np.array([0.0, 1.0] * 5)  # period-2 chattering: all its power at f_N = 1 Hz > 0.5 Hz
+    m = effort_metrics(t, u)
+    assert m.chattering_index == pytest.approx(1.0, abs=1e-12)
+    assert m.control_total_variation_v == 9.0
+
+
+@pytest.mark.parametrize("dt, cutoff, expected", [
+    (1e-3, 50.0, 50.0), (0.01, 50.0, 25.0), (0.01, 49.999, 49.999), (1e-3, 500.0, 250.0), (1e-3, 499.0, 499.0),
+])
+def test_chattering_cutoff_at_and_around_nyquist(dt, cutoff, expected):
+    assert chattering_cutoff_hz(dt, cutoff) == expected
