@@ -65,7 +65,9 @@ _CONTROL = ["tests/test_smc.py", "tests/test_dsvsc.py"]
 TESTS: dict[str, list[str]] = {
     "core/atomic.py": ["tests/test_mutation_atomic.py",
                        "tests/test_cli_hardening.py::test_atomic_output_cleans_up_on_error_and_keeps_the_old_folder",
-                       "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix"],
+                       "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix",
+                       *(f"tests/test_cli_hardening.py::test_bad_input_table[{i}]" for i in (
+                           "23-simulate", "24-simulate", "25-simulate", "26-tune", "27-simulate", "28-reproduce"))],
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
     "robust/uncertainty.py": _ROBUST,

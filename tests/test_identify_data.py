@@ -150,7 +150,7 @@ def test_sampled_reference_is_exact_on_quintics(coeffs, span):
 
 def test_hac_covariance_matches_the_direct_sum():
     """The FFT Newey-West sandwich against the Bartlett-weighted double sum written out."""
-    from ehservo.identify.uncertainty import _bandwidth, hac_covariance
+    from ehservo.identify.uncertainty import hac_covariance
 
     rng = np.random.default_rng(5)
     n, k = 300, 3
@@ -158,7 +158,12 @@ def test_hac_covariance_matches_the_direct_sum():
     e = np.convolve(rng.standard_normal(2 * n + 20), np.ones(8) / 8, mode="same")[: 2 * n]  # coloured
     cov, lag = hac_covariance(jac, e, n)
     g = (jac * e[:, None]).reshape(2, n, k).sum(axis=0)
-    assert lag == _bandwidth(e.reshape(2, n).sum(axis=0)) and lag > 4
+    # the bandwidth rule by direct sums: twice the first lag where the autocorrelation of the summed
+    # residual falls below 0.1, within [4, N/4] (not the FFT of _bandwidth, the function under test)
+    x = e.reshape(2, n).sum(axis=0)
+    x = x - x.mean()
+    r = np.array([x[: n - ell] @ x[ell:] for ell in range(n)]) / (x @ x)
+    assert lag == min(max(2 * int(np.flatnonzero(r < 0.1)[0]), 4), n // 4) and lag > 4
     s = g.T @ g
     for ell in range(1, lag + 1):
         gamma = sum(np.outer(g[t], g[t - ell]) for t in range(ell, n))
