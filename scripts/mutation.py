@@ -11,22 +11,27 @@ The mutants are mutmut's (``mutmut.list_mutations`` / ``mutmut.mutate``, the
 operators of ``mutmut run``: numbers, comparisons, operators, keywords,
 strings, arguments, assignments ...). Each one is written into
 ``src/ehservo/<MODULE>`` alone, the module's tests (``TESTS`` below, plus the
-module's own doctests) are run on it with ``pytest -x``, and the mutant is
-*killed* when they fail or time out (10 x the clean run + 30 s).
+module's own doctests) are run on it, all of them, and the mutant is
+*killed* when one fails (or the run times out: 10 x the clean run + 30 s).
+The failing tests are recorded, so one run gives two kill rates: with every
+mapped test ("after") and with the tests that existed before issue 25
+(``NEW_TESTS`` left out: "before"; a timeout counts for both).
 
 Why not ``mutmut run`` itself: it starts a new interpreter per mutant, and
 importing numpy/scipy/numba/dask costs 10-20 s of wall time per mutant on
 this (shared, 2-core) machine, hours per module. Here one parent process
-imports the heavy third-party packages once and *forks* a child per mutant;
-the child forgets every ``ehservo`` module and runs ``pytest.main``, so
-ehservo (the mutated file included) is imported from disk as in a fresh
-process. No bytecode is written while mutants are on disk, and the original
-file (with its timestamp) is restored at the end whatever happens, also
-after an interrupted run (``<out>/<module>.py.orig``).
+imports the third-party packages and every ehservo module once and *forks*
+a child per mutant; the child drops the mutated module and every ehservo
+module that holds something of it (so they are imported from disk, the
+mutant included) and runs ``pytest.main``. No bytecode is written while
+mutants are on disk, and the original file (with its timestamp) is restored
+at the end whatever happens, also after an interrupted run
+(``<out>/<module>.py.orig``).
 
-Output: ``<out>/<module>.json`` (every mutant: id, line, status, diff; the
-survivors marked equivalent when ``scripts/mutation_equivalent.json`` lists
-them, with the reason) and ``<out>/<module>.txt`` (the survivors' diffs)::
+Output: ``<out>/<module>.json`` (every mutant: id, line, status with all
+tests and before, the first failing tests, diff; survivors marked equivalent
+when ``scripts/mutation_equivalent.json`` lists them, with the reason) and
+``<out>/<module>.txt`` (the survivors' diffs)::
 
     kill rate = killed / (mutants - equivalent)
 
@@ -78,6 +83,9 @@ TESTS: dict[str, list[str]] = {
         "poles.py", "registry.py", "sliding.py", "smc.py", "space.py", "stsmc.py", "tsmc.py")},
 }
 
+#: test files added by issue 25: a mutant only they kill counts as a survivor of the "before" tests
+NEW_TESTS = ("tests/test_mutation_", "tests/test_uncertainty_pinned.py")
+
 #: third-party packages the parent imports once (children inherit them)
 _WARM = ("numpy", "scipy.stats", "scipy.optimize", "scipy.signal", "scipy.linalg", "scipy.integrate",
          "scipy.stats.qmc", "numba", "control", "matplotlib", "click", "rich", "tomli_w", "pyarrow",
@@ -91,9 +99,11 @@ class Mutant:
     id: int
     line_number: int
     line: str
-    status: str  # "killed", "timeout", "survived", "equivalent"
+    status: str  # with every mapped test: "killed", "timeout", "survived" or "equivalent"
+    before: str  # with the tests that existed before issue 25 alone (same values)
     diff: str
     reason: str = ""  # why it is equivalent
+    failed: tuple[str, ...] = ()  # the first failing tests
 
 
 @dataclass(frozen=True)
@@ -107,6 +117,8 @@ class ModuleResult:
     survived: int
     equivalent: int
     kill_rate: float
+    killed_before: int
+    kill_rate_before: float
     clean_run_s: float
     wall_time_s: float
     results: list[Mutant]
@@ -143,34 +155,109 @@ def _warm() -> None:
                 pass
 
 
-def _run_tests(args: list[str], timeout: float) -> tuple[str, float]:
-    """Run pytest on ``args`` in a forked child: ("killed" | "timeout" | "survived", seconds)."""
+class _Failures:
+    """pytest plugin of the child: the node ids that failed, written to ``path`` at session end."""
+
+    def __init__(self, path: str) -> None:
+        self.path, self.failed = path, set()
+
+    def pytest_runtest_logreport(self, report) -> None:
+        if report.failed:
+            self.failed.add(report.nodeid)
+
+    def pytest_collectreport(self, report) -> None:
+        if report.failed:
+            self.failed.add(f"collect:{report.nodeid}")
+
+    def pytest_sessionfinish(self, session, exitstatus) -> None:
+        with open(self.path, "w", encoding="utf-8") as fh:
+            json.dump({"failed": sorted(self.failed), "status": int(exitstatus)}, fh)
+        os._exit(0)  # skip pytest's unconfigure (seconds on a loaded machine): nothing to keep
+
+
+def _dependents(target: str) -> set[str]:
+    """``target`` and every loaded ehservo module holding something of it (to a fixpoint)."""
+    gone = {target}
+    changed = True
+    while changed:
+        changed = False
+        for name, mod in list(sys.modules.items()):
+            if name in gone or not (name == "ehservo" or name.startswith("ehservo.")) or mod is None:
+                continue
+            for value in list(vars(mod).values()):
+                owner = value.__name__ if isinstance(value, type(sys)) else getattr(value, "__module__", None)
+                if owner in gone:
+                    gone.add(name)
+                    changed = True
+                    break
+    return gone | {n for n in sys.modules if n.startswith(target + ".")}
+
+
+def _run_tests(args: list[str], timeout: float, forget: set[str]) -> tuple[str, float, list[str]]:
+    """Run pytest on ``args`` in a forked child: (status, seconds, failed node ids).
+
+    ``forget``: the ehservo modules the child drops so that they are imported from disk.
+    """
+    import tempfile
+
+    fd, report = tempfile.mkstemp(suffix=".json")
+    os.close(fd)
     start = time.perf_counter()
     pid = os.fork()
     if pid == 0:  # child
-        code = 3
         try:
-            for name in [m for m in sys.modules if m == "ehservo" or m.startswith("ehservo.")]:
-                del sys.modules[name]
+            for name in forget:
+                sys.modules.pop(name, None)
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, 1)
             os.dup2(devnull, 2)
             import pytest
 
-            code = int(pytest.main(args))
+            pytest.main(args, plugins=[_Failures(report)])
         finally:
-            os._exit(code)
+            os._exit(3)  # only reached when the session did not finish
     deadline = start + timeout
-    while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            code = os.waitstatus_to_exitcode(status)
-            return ("survived" if code == 0 else "killed"), time.perf_counter() - start
-        if time.perf_counter() > deadline:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-            return "timeout", time.perf_counter() - start
-        time.sleep(0.05)
+    try:
+        while True:
+            done, _ = os.waitpid(pid, os.WNOHANG)
+            if done:
+                with open(report, encoding="utf-8") as fh:
+                    text = fh.read()
+                if not text:
+                    return "killed", time.perf_counter() - start, ["crash"]
+                data = json.loads(text)
+                failed = data["failed"] or ([] if data["status"] in (0, 5) else [f"exit:{data['status']}"])
+                return ("killed" if failed else "survived"), time.perf_counter() - start, failed
+            if time.perf_counter() > deadline:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                return "timeout", time.perf_counter() - start, ["timeout"]
+            time.sleep(0.05)
+    finally:
+        os.unlink(report)
+
+
+def _is_new(nodeid: str) -> bool:
+    return any(nodeid.removeprefix("collect:").startswith(p) for p in NEW_TESTS)
+
+
+def _warm_ehservo() -> None:
+    """Import every ehservo module once in the parent (children drop the mutated one's dependents)."""
+    import importlib
+    import pkgutil
+    import warnings
+
+    import ehservo
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for info in pkgutil.walk_packages(ehservo.__path__, "ehservo."):
+            if info.name.endswith("__main__"):
+                continue  # runs the CLI
+            try:
+                importlib.import_module(info.name)
+            except Exception:  # noqa: BLE001 - a module that cannot load alone is imported by the tests
+                pass
 
 
 def run_module(module: str, out: Path, *, only: list[int] | None = None,
@@ -184,9 +271,9 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None,
     missing = [t for t in TESTS[module] if not (ROOT / t.split("::")[0]).exists()]
     tests = [t for t in TESTS[module] + list(extra_tests or []) if t not in missing]
     if missing:
-        print(f"note: not there (yet), left out: {' '.join(missing)}", file=sys.stderr)
-    args = ["-x", "-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-p", "no:randomly",
-            *tests, str(source.relative_to(ROOT))]
+        print(f"note: not there, left out: {' '.join(missing)}", file=sys.stderr)
+    rel = str(source.relative_to(ROOT))
+    args = ["-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-p", "no:randomly", *tests, rel]
     slug = module.replace("/", "__").removesuffix(".py")
     out.mkdir(parents=True, exist_ok=True)
     backup = out / f"{slug}.py.orig"
@@ -195,24 +282,26 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None,
         print(f"restored {source} from {backup}", file=sys.stderr)
     shutil.copy2(source, backup)
     original = source.read_text(encoding="utf-8")
-    rel = str(source.relative_to(ROOT))
     ids = list_mutations(Context(source=original, mutation_id=ALL, filename=rel, dict_synonyms=[]))
     sys.dont_write_bytecode = True
     os.chdir(ROOT)
     sys.path.insert(0, str(ROOT / "src"))
     os.environ.update(PYTHONPATH=str(ROOT / "src"), EHSERVO_COMPILE_NOTICE="0", PYTHONDONTWRITEBYTECODE="1")
     _warm()
+    _warm_ehservo()
+    forget = _dependents("ehservo." + module.removesuffix(".py").replace("/", "."))
     start = time.perf_counter()
-    status, clean = _run_tests(args, timeout=3600.0)
+    status, clean, failed = _run_tests(args, 3600.0, forget)
     if status != "survived":
-        raise SystemExit(f"error: the tests fail on the unmutated {module}: {' '.join(args)}")
+        raise SystemExit(f"error: the tests fail on the unmutated {module}: {failed[:5]}")
     timeout = 10.0 * clean + 30.0
     results: list[Mutant] = []
     previous = {}
     if only:
         old = out / f"{slug}.json"
         if old.is_file():
-            previous = {m["id"]: Mutant(**m) for m in json.loads(old.read_text())["results"]}
+            previous = {m["id"]: Mutant(**{**m, "failed": tuple(m["failed"])})
+                        for m in json.loads(old.read_text())["results"]}
     try:
         for number, mid in enumerate(ids, start=1):
             if only and number not in only and number in previous:
@@ -224,21 +313,27 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None,
             diff = "".join(difflib.unified_diff(original.splitlines(True), mutated.splitlines(True),
                                                 fromfile=rel, tofile=rel, n=1))
             source.write_text(mutated, encoding="utf-8")
-            got, seconds = _run_tests(args, timeout)
+            got, seconds, failed = _run_tests(args, timeout, forget)
+            before = got if got != "killed" or any(not _is_new(f) for f in failed) else "survived"
             reason = _equivalent_reason(module, diff) if got == "survived" else ""
-            results.append(Mutant(number, mid.line_number + 1, mid.line.strip(),
-                                  "equivalent" if reason else got, diff, reason))
-            print(f"{number}/{len(ids)} line {mid.line_number + 1}: {results[-1].status} ({seconds:.1f} s)",
+            if reason:
+                got = before = "equivalent"
+            results.append(Mutant(number, mid.line_number + 1, mid.line.strip(), got, before, diff, reason,
+                                  tuple(failed[:3])))
+            print(f"{number}/{len(ids)} line {mid.line_number + 1}: {got} (before: {before}) {seconds:.1f} s",
                   file=sys.stderr, flush=True)
     finally:
         shutil.copy2(backup, source)  # content and timestamp: the original .pyc stays valid
         backup.unlink()
     killed = sum(m.status in ("killed", "timeout") for m in results)
+    killed_before = sum(m.before in ("killed", "timeout") for m in results)
     survived = sum(m.status == "survived" for m in results)
     equivalent = sum(m.status == "equivalent" for m in results)
     counted = len(results) - equivalent
     result = ModuleResult(module=module, tests=tests, mutants=len(results), killed=killed, survived=survived,
                           equivalent=equivalent, kill_rate=killed / counted if counted else 1.0,
+                          killed_before=killed_before,
+                          kill_rate_before=killed_before / counted if counted else 1.0,
                           clean_run_s=round(clean, 1), wall_time_s=round(time.perf_counter() - start, 1),
                           results=results)
     (out / f"{slug}.json").write_text(json.dumps(asdict(result), indent=1) + "\n", encoding="utf-8")
@@ -248,7 +343,8 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None,
 
 def _text(r: ModuleResult) -> str:
     lines = [f"{r.module}: {r.killed} killed of {r.mutants} mutants, {r.equivalent} equivalent, "
-             f"{r.survived} survived: kill rate {100 * r.kill_rate:.1f} %", f"tests: {' '.join(r.tests)}", ""]
+             f"{r.survived} survived: kill rate {100 * r.kill_rate:.1f} % (before issue 25's tests: "
+             f"{r.killed_before} killed, {100 * r.kill_rate_before:.1f} %)", f"tests: {' '.join(r.tests)}", ""]
     for m in r.results:
         if m.status in ("survived", "equivalent"):
             tag = f"EQUIVALENT: {m.reason}" if m.reason else "SURVIVED"

@@ -229,7 +229,9 @@ def test_a_failing_move_into_place_restores_the_old_folder(tmp_path, monkeypatch
 
 def test_a_failing_first_move_into_a_new_folder_raises(tmp_path, monkeypatch):
     def failing(src, dst):
-        raise OSError(18, "cross-device link")
+        if os.path.basename(src).startswith(".o.partial-"):
+            raise OSError(18, "cross-device link")
+        return _REAL_REPLACE(src, dst)
 
     monkeypatch.setattr(atomic.os, "replace", failing)
     with pytest.raises(OSError, match="cross-device"):
@@ -350,3 +352,44 @@ def test_two_processes_writing_one_out_never_mix(tmp_path):
     assert len(set(contents.values())) == 1  # one run's files, never a mix
     assert marker_generator(dest) == "t"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+
+
+def test_the_old_folder_vanishing_and_then_a_failing_move_raises_that_failure(tmp_path, monkeypatch):
+    dest = tmp_path / "o"
+    _write_run(dest)
+
+    def vanishing_then_failing(src, dst):
+        if os.path.basename(src) == "o":
+            _REAL_REPLACE(src, tmp_path / "elsewhere")
+            raise FileNotFoundError(2, "No such file or directory", src)
+        if os.path.basename(src).startswith(".o.partial-"):
+            raise PermissionError(13, "Permission denied", dst)
+        return _REAL_REPLACE(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", vanishing_then_failing)
+    with pytest.raises(PermissionError):
+        _write_run(dest, files={"a.txt": "new"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["elsewhere"]
+
+
+def test_an_old_or_partial_folder_that_cannot_be_removed_fails_nothing(tmp_path, monkeypatch):
+    """Removing the renamed-aside folder (or a partial one) is best effort: a failure is ignored."""
+    dest = tmp_path / "o"
+    _write_run(dest)
+    real_rmtree = atomic.shutil.rmtree
+    removed = []
+
+    def stubborn(path, ignore_errors=False, **kw):
+        if not ignore_errors:
+            raise OSError(16, "Device or resource busy", str(path))
+        removed.append(os.path.basename(path))
+        real_rmtree(path, ignore_errors=True)
+
+    monkeypatch.setattr(atomic.shutil, "rmtree", stubborn)
+    _write_run(dest, files={"a.txt": "new"})
+    assert _files(dest) == {"a.txt": "new"} and removed[0].startswith(".o.old-")
+    with pytest.raises(RuntimeError, match="half-way"):
+        with atomic_output(dest, generator="t") as tmp:
+            (tmp / "a.txt").write_text("newer")
+            raise RuntimeError("half-way")
+    assert _files(dest) == {"a.txt": "new"} and removed[-1].startswith(".o.partial-")

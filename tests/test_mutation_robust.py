@@ -322,3 +322,41 @@ def test_design_accepts_numpy_integers_and_refuses_nothing_to_vary():
     with pytest.raises(ValueError) as exc:
         sample_design(UncertaintySpace(()), 4, seed=0)
     assert str(exc.value) == "uncertainty: nothing varies; give parameters to vary or noise_seeds > 1"
+
+
+# --------------------------------------------------------------------------- units of every kind
+def test_values_take_the_units_of_their_kind():
+    f = {x.name: x for x in parse_vary(
+        "u0=9000mV..11V,omega_sv=90Hz..110Hz,stroke=90mm..0.11m,coulomb_force=0.05kN..250N,"
+        "mt=20000g..60kg,beta_e=0.5GPa..9000bar,spool_max=1..1.2", P0, B0).factors}
+    assert (f["u0"].a, f["u0"].b) == (9.0, 11.0)
+    assert (f["omega_sv"].a, f["omega_sv"].b) == (pytest.approx(2 * np.pi * 90), pytest.approx(2 * np.pi * 110))
+    assert (f["stroke"].a, f["stroke"].b) == (pytest.approx(0.09), 0.11)
+    assert (f["coulomb_force"].a, f["coulomb_force"].b) == (50.0, 250.0)
+    assert (f["mt"].a, f["mt"].b) == (20.0, 60.0)
+    assert (f["beta_e"].a, f["beta_e"].b) == (5e8, 9e8)
+    assert (f["spool_max"].target, f["spool_max"].a, f["spool_max"].b) == ("bench", 1.0, 1.2)
+
+
+def test_bench_units_are_those_of_the_bench_parameters():
+    from ehservo.robust.uncertainty import BENCH_UNITS, FIELD_UNITS
+
+    assert BENCH_UNITS == {"rated_current": "A", "spool_max": "1", "dead_volume": "m^3",
+                           "transition_pressure": "Pa", "external_leakage_fraction": "1", "coulomb_force": "N",
+                           "static_force": "N", "stribeck_velocity": "m/s", "smoothing_velocity": "m/s"}
+    assert FIELD_UNITS["Ksv"] == ("plant", "m^3/(s A)") and FIELD_UNITS["dead_volume"] == ("bench", "m^3")
+    f = parse_vary("rated_current=0.03..0.05A,dead_volume=1e-5..3e-5m^3,stribeck_velocity=0.005..0.02m/s,"
+                   "transition_pressure=0.5bar..2bar", P0, B0).factors
+    assert [(x.a, x.b) for x in f] == [(0.03, 0.05), (1e-5, 3e-5), (0.005, 0.02), (5e4, 2e5)]
+
+
+def test_normal_is_case_blind_and_a_percent_mean_is_refused():
+    f = parse_vary("mt=NORMAL(20%)", P0).factors[0]
+    assert (f.dist, f.a, f.b) == ("normal", 25.0, pytest.approx(5.0))
+    assert "mt" in _err("mt=normal(10%, 2kg)")
+
+
+def test_coupling_for_a_small_coulomb_force():
+    base = BenchPlant(bench=dataclasses.replace(B0, coulomb_force=0.5, static_force=0.65))
+    moved = parse_vary("coulomb_force=0.1..2N", P0, base.bench).apply(base, [1.0])
+    assert (moved.bench.coulomb_force, moved.bench.static_force) == (1.0, pytest.approx(1.3))
