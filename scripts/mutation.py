@@ -5,6 +5,7 @@ Usage (from the repository root, with the venv's python)::
     python scripts/mutation.py robust/design.py
     python scripts/mutation.py identify/uncertainty.py --out .mutation
     python scripts/mutation.py core/atomic.py --only 12 40    # re-run two mutants
+    python scripts/mutation.py core/atomic.py --resume        # go on after an interrupted run
     python scripts/mutation.py --list                         # module -> tests
 
 The mutants are mutmut's (``mutmut.list_mutations`` / ``mutmut.mutate``, the
@@ -260,7 +261,7 @@ def _warm_ehservo() -> None:
                 pass
 
 
-def run_module(module: str, out: Path, *, only: list[int] | None = None,
+def run_module(module: str, out: Path, *, only: list[int] | None = None, resume: bool = False,
                extra_tests: list[str] | None = None) -> ModuleResult:
     """Mutate ``src/ehservo/<module>`` mutant by mutant; write ``<out>/<slug>.json`` and ``.txt``."""
     from mutmut import ALL, Context, list_mutations, mutate
@@ -297,14 +298,14 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None,
     timeout = 10.0 * clean + 30.0
     results: list[Mutant] = []
     previous = {}
-    if only:
+    if only or resume:
         old = out / f"{slug}.json"
         if old.is_file():
             previous = {m["id"]: Mutant(**{**m, "failed": tuple(m["failed"])})
                         for m in json.loads(old.read_text())["results"]}
     try:
         for number, mid in enumerate(ids, start=1):
-            if only and number not in only and number in previous:
+            if number in previous and (resume or number not in only):
                 results.append(previous[number])
                 continue
             mutated, count = mutate(Context(source=original, mutation_id=mid, filename=rel, dict_synonyms=[]))
@@ -322,6 +323,8 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None,
                                   tuple(failed[:3])))
             print(f"{number}/{len(ids)} line {mid.line_number + 1}: {got} (before: {before}) {seconds:.1f} s",
                   file=sys.stderr, flush=True)
+            partial = {"module": module, "partial": True, "results": [asdict(m) for m in results]}
+            (out / f"{slug}.json").write_text(json.dumps(partial, indent=1) + "\n", encoding="utf-8")
     finally:
         shutil.copy2(backup, source)  # content and timestamp: the original .pyc stays valid
         backup.unlink()
@@ -357,13 +360,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("module", nargs="?", help="module under src/ehservo, e.g. robust/design.py")
     parser.add_argument("--out", type=Path, default=ROOT / ".mutation", help="folder of the results")
     parser.add_argument("--only", type=int, nargs="+", help="re-run only these mutant ids (others kept)")
+    parser.add_argument("--resume", action="store_true", help="keep the mutants <out> already has, run the rest")
     parser.add_argument("--list", action="store_true", help="print the module -> tests mapping")
     args = parser.parse_args(argv)
     if args.list or not args.module:
         for module, tests in TESTS.items():
             print(f"{module}: {' '.join(tests)}")
         return 0
-    result = run_module(args.module, args.out.resolve(), only=args.only)
+    result = run_module(args.module, args.out.resolve(), only=args.only, resume=args.resume)
     print(_text(result).splitlines()[0])
     print(f"every mutant: {args.out / (args.module.replace('/', '__').removesuffix('.py') + '.json')}")
     return 0

@@ -186,6 +186,11 @@ def test_monte_carlo_errors_take_over_where_larger_and_give_the_correlation(monk
     assert res.flagged_pairs == [("Kf", "mt", pytest.approx(-0.97))]
     assert res.covariance == "max(newey-west, monte-carlo noise)"
     np.testing.assert_array_equal(seen["theta"], ls.x)
+    assert seen["kw"] == {"n_runs": 24}
+    unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0)  # default: 24 runs
+    assert seen["kw"] == {"n_runs": 24}
+    unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=5)
+    assert seen["kw"] == {"n_runs": 5}
     # a correlation of 0.94 is not flagged, and mc_runs = 0 never calls the Monte Carlo
     monkeypatch.setattr(unc, "noise_covariance", lambda *a, **k: np.array([[1.0, 0.94], [0.94, 1.0]]) * 1e-6)
     assert unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=1).flagged_pairs == []
@@ -438,3 +443,25 @@ def test_to_dict_marks_estimates_at_a_bound_and_flagged_pairs():
     inside = dataclasses.replace(res, estimate={"Kf": 10.0 * (1 + 1e-5), "mt": 80.0 * (1 - 1e-5)})
     assert [inside.to_dict()["parameters"][n]["at_bound"] for n in ("Kf", "mt")] == [False, False]
     assert dataclasses.replace(res, data=None).to_dict()["data"] is None
+
+
+def test_bandwidth_does_not_depend_on_the_scale():
+    rng = np.random.default_rng(8)
+    x = np.convolve(rng.standard_normal(420), np.ones(20), "valid")[:400]
+    assert unc._bandwidth(1e-4 * x) == unc._bandwidth(x) == _lag_by_hand(x) > 4
+
+
+def test_fit_result_is_frozen_with_documented_defaults():
+    import dataclasses
+
+    problem, ls = _fit()
+    res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.cost = 0.0
+    required = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    bare = unc.FitResult(**required)
+    assert (bare.std_error_white, bare.hac_lag, bare.std_error_hac, bare.covariance) == ({}, 0, {}, "newey-west")
+    assert (bare.experiment, bare.simulated, bare.data) == (None, {}, None)
+    text = repr(res)
+    assert "estimate=" in text and "experiment=" not in text and "simulated=" not in text and "data=" not in text

@@ -272,7 +272,7 @@ def summarise(problem, ls, jac: np.ndarray, *, gwo_result, wall_time: float,
     s2 = float(res @ res) / dof
     cov_white = s2 * np.linalg.pinv(jac.T @ jac)
     cov, lag = hac_covariance(jac, res, problem.data.n)
-    cov_mc = noise_covariance(problem, theta, jac, res) if mc_runs > 0 else None
+    cov_mc = noise_covariance(problem, theta, jac, res, n_runs=mc_runs) if mc_runs > 0 else None
     se_theta = np.sqrt(np.maximum(np.diag(cov), 0.0))
     se_hac = se_theta.copy()
     if cov_mc is not None:
