@@ -355,6 +355,30 @@ def _text(r: ModuleResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+def summary(out: Path) -> str:
+    """A markdown table of every module's run in ``out`` and the survivors (docs/testing.md)."""
+    rows = ["| module | mutants | killed before | killed after | equivalent | survived | kill rate before | after |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    notes = []
+    for path in sorted(out.glob("*.json")):
+        d = json.loads(path.read_text(encoding="utf-8"))
+        res = d["results"]
+        eq = sum(m["status"] == "equivalent" for m in res)
+        kb = sum(m.get("before", m["status"]) in ("killed", "timeout") for m in res)
+        ka = sum(m["status"] in ("killed", "timeout") for m in res)
+        sv = sum(m["status"] == "survived" for m in res)
+        n = len(res) - eq
+        part = " (partial)" if d.get("partial") else ""
+        rows.append(f"| `{d['module']}`{part} | {len(res)} | {kb} | {ka} | {eq} | {sv} | "
+                    f"{100 * kb / n:.1f} % | {100 * ka / n:.1f} % |")
+        for m in res:
+            if m["status"] in ("survived", "equivalent"):
+                old, new = _changed(m["diff"])
+                tag = f"equivalent: {m['reason']}" if m.get("reason") else "survived"
+                notes.append(f"* `{d['module']}` #{m['id']} line {m['line_number']}: `{old}` -> `{new}` ({tag})")
+    return "\n".join(rows + [""] + notes) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("module", nargs="?", help="module under src/ehservo, e.g. robust/design.py")
@@ -362,7 +386,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", type=int, nargs="+", help="re-run only these mutant ids (others kept)")
     parser.add_argument("--resume", action="store_true", help="keep the mutants <out> already has, run the rest")
     parser.add_argument("--list", action="store_true", help="print the module -> tests mapping")
+    parser.add_argument("--summary", action="store_true", help="print a markdown table of the runs in --out")
     args = parser.parse_args(argv)
+    if args.summary:
+        print(summary(args.out), end="")
+        return 0
     if args.list or not args.module:
         for module, tests in TESTS.items():
             print(f"{module}: {' '.join(tests)}")
