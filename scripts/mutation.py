@@ -71,9 +71,7 @@ _CONTROL = ["tests/test_smc.py", "tests/test_dsvsc.py"]
 TESTS: dict[str, list[str]] = {
     "core/atomic.py": ["tests/test_mutation_atomic.py",
                        "tests/test_cli_hardening.py::test_atomic_output_cleans_up_on_error_and_keeps_the_old_folder",
-                       "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix",
-                       *(f"tests/test_cli_hardening.py::test_bad_input_table[{i}]" for i in (
-                           "23-simulate", "24-simulate", "25-simulate", "26-tune", "27-simulate", "28-reproduce"))],
+                       "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix"],
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
     "robust/uncertainty.py": _ROBUST,
@@ -262,7 +260,7 @@ def _warm_ehservo() -> None:
 
 
 def run_module(module: str, out: Path, *, only: list[int] | None = None, resume: bool = False,
-               extra_tests: list[str] | None = None) -> ModuleResult:
+               shuffle: int | None = None, extra_tests: list[str] | None = None) -> ModuleResult:
     """Mutate ``src/ehservo/<module>`` mutant by mutant; write ``<out>/<slug>.json`` and ``.txt``."""
     from mutmut import ALL, Context, list_mutations, mutate
 
@@ -304,7 +302,12 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
             previous = {m["id"]: Mutant(**{**m, "failed": tuple(m["failed"])})
                         for m in json.loads(old.read_text())["results"]}
     try:
-        for number, mid in enumerate(ids, start=1):
+        order = list(enumerate(ids, start=1))
+        if shuffle is not None:  # a partial run is then a uniform sample of the mutants
+            import random
+
+            random.Random(shuffle).shuffle(order)
+        for number, mid in order:
             if number in previous and (resume or number not in only):
                 results.append(previous[number])
                 continue
@@ -328,6 +331,7 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
     finally:
         shutil.copy2(backup, source)  # content and timestamp: the original .pyc stays valid
         backup.unlink()
+    results.sort(key=lambda m: m.id)
     killed = sum(m.status in ("killed", "timeout") for m in results)
     killed_before = sum(m.before in ("killed", "timeout") for m in results)
     survived = sum(m.status == "survived" for m in results)
@@ -385,6 +389,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / ".mutation", help="folder of the results")
     parser.add_argument("--only", type=int, nargs="+", help="re-run only these mutant ids (others kept)")
     parser.add_argument("--resume", action="store_true", help="keep the mutants <out> already has, run the rest")
+    parser.add_argument("--shuffle", type=int, metavar="SEED",
+                        help="run the mutants in a random order (an interrupted run is a uniform sample)")
     parser.add_argument("--list", action="store_true", help="print the module -> tests mapping")
     parser.add_argument("--summary", action="store_true", help="print a markdown table of the runs in --out")
     args = parser.parse_args(argv)
@@ -395,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
         for module, tests in TESTS.items():
             print(f"{module}: {' '.join(tests)}")
         return 0
-    result = run_module(args.module, args.out.resolve(), only=args.only, resume=args.resume)
+    result = run_module(args.module, args.out.resolve(), only=args.only, resume=args.resume, shuffle=args.shuffle)
     print(_text(result).splitlines()[0])
     print(f"every mutant: {args.out / (args.module.replace('/', '__').removesuffix('.py') + '.json')}")
     return 0
