@@ -327,12 +327,13 @@ def test_the_old_folder_vanishing_before_the_first_rename(tmp_path, monkeypatch)
 def _writer(dest, tag, barrier, rounds, queue):
     try:
         for _ in range(rounds):
-            barrier.wait(timeout=60)
+            barrier.wait(timeout=30)
             with atomic_output(dest, generator="t") as tmp:
                 for k in range(20):
                     (tmp / f"f{k}.txt").write_text(tag)
         queue.put((tag, "ok"))
-    except BaseException as exc:  # reported to the parent
+    except BaseException as exc:  # reported to the parent; the other writer stops at once
+        barrier.abort()
         queue.put((tag, f"{type(exc).__name__}: {exc}"))
 
 
@@ -393,3 +394,30 @@ def test_an_old_or_partial_folder_that_cannot_be_removed_fails_nothing(tmp_path,
             (tmp / "a.txt").write_text("newer")
             raise RuntimeError("half-way")
     assert _files(dest) == {"a.txt": "new"} and removed[-1].startswith(".o.partial-")
+
+
+def test_a_stubborn_old_folder_after_a_concurrent_finish_fails_nothing(tmp_path, monkeypatch):
+    dest = tmp_path / "o"
+    _write_run(dest)
+    state = {"done": False}
+
+    def racing(src, dst):
+        if os.path.basename(src).startswith(".o.partial-") and not state["done"]:
+            state["done"] = True
+            other = tmp_path / ".other"
+            other.mkdir()
+            (other / MARKER).write_text(json.dumps({"generator": "t"}))
+            _REAL_REPLACE(other, dst)
+        return _REAL_REPLACE(src, dst)
+
+    real_rmtree = atomic.shutil.rmtree
+
+    def stubborn(path, ignore_errors=False, **kw):
+        if not ignore_errors:
+            raise OSError(16, "Device or resource busy", str(path))
+        real_rmtree(path, ignore_errors=True)
+
+    monkeypatch.setattr(atomic.os, "replace", racing)
+    monkeypatch.setattr(atomic.shutil, "rmtree", stubborn)
+    _write_run(dest, files={"a.txt": "mine"})
+    assert _files(dest) == {"a.txt": "mine"} and sorted(p.name for p in tmp_path.iterdir()) == ["o"]
