@@ -319,9 +319,11 @@ def _mc_problem(n=50, rms=1e-3, channels=("y",)):
     return problem
 
 
-def _fake_simulation(n, channels, bad=()):
+def _fake_simulation(n, channels, bad=(), plants_seen=None):
     def simulate_experiment(experiment, data, plants, chans, noisy=False, rng=None):
         assert list(chans) == list(channels) and len(plants) == 1
+        if plants_seen is not None:
+            plants_seen.append(plants[0])
         if not noisy:
             return {c: np.zeros((1, n)) for c in chans}, np.array(["clean" in bad])
         noise = np.random.default_rng(1000 + rng)
@@ -465,3 +467,17 @@ def test_fit_result_is_frozen_with_documented_defaults():
     assert (bare.experiment, bare.simulated, bare.data) == (None, {}, None)
     text = repr(res)
     assert "estimate=" in text and "experiment=" not in text and "simulated=" not in text and "data=" not in text
+
+
+def test_noise_covariance_simulates_the_identified_plant(monkeypatch):
+    import ehservo.identify.experiment as experiment
+
+    n = 20
+    seen = []
+    monkeypatch.setattr(experiment, "simulate_experiment", _fake_simulation(n, ["y"], plants_seen=seen))
+    jac = np.random.default_rng(0).standard_normal((n, 2))
+    unc.noise_covariance(_mc_problem(n), np.array([0.1, -0.2]), jac, np.zeros(n), n_runs=4)
+    assert len(seen) == 5  # the clean run and 4 noisy ones, all of the plant at theta
+    for plant in seen:
+        assert plant.params.Kf == pytest.approx(40.0 * math.exp(0.1), rel=1e-12)
+        assert plant.params.mt == pytest.approx(20.0 * math.exp(-0.2), rel=1e-12)
