@@ -182,7 +182,9 @@ def test_sigint_during_the_swap_is_delivered_after_it(tmp_path, monkeypatch):
     _write_run(dest)
 
     def interrupting(src, dst):
-        os.kill(os.getpid(), signal.SIGINT)  # blocked: held until the mask is restored
+        # to this thread (a process-wide signal may go to any other thread that does not block it):
+        # blocked here, so held until the mask is restored
+        signal.pthread_kill(threading.get_ident(), signal.SIGINT)
         return _REAL_REPLACE(src, dst)
 
     monkeypatch.setattr(atomic.os, "replace", interrupting)
