@@ -188,8 +188,12 @@ def test_sigint_during_the_swap_is_delivered_after_it(tmp_path, monkeypatch):
         return _REAL_REPLACE(src, dst)
 
     monkeypatch.setattr(atomic.os, "replace", interrupting)
-    with pytest.raises(KeyboardInterrupt):
-        _write_run(dest, files={"a.txt": "new"})
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # a background job ignores it
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _write_run(dest, files={"a.txt": "new"})
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert _files(dest) == {"a.txt": "new"}  # both renames done before the interrupt
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
