@@ -308,8 +308,9 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
 
             random.Random(shuffle).shuffle(order)
         for number, mid in order:
-            if number in previous and (resume or number not in only):
-                results.append(previous[number])
+            if (only and number not in only) or (resume and number in previous):
+                if number in previous:
+                    results.append(previous[number])
                 continue
             mutated, count = mutate(Context(source=original, mutation_id=mid, filename=rel, dict_synonyms=[]))
             if count == 0:
@@ -367,6 +368,9 @@ def summary(out: Path) -> str:
     for path in sorted(out.glob("*.json")):
         d = json.loads(path.read_text(encoding="utf-8"))
         res = d["results"]
+        for m in res:  # listed as equivalent after the run
+            if m["status"] == "survived" and _equivalent_reason(d["module"], m["diff"]):
+                m["status"] = m["before"] = "equivalent"
         eq = sum(m["status"] == "equivalent" for m in res)
         kb = sum(m.get("before", m["status"]) in ("killed", "timeout") for m in res)
         ka = sum(m["status"] in ("killed", "timeout") for m in res)
@@ -378,7 +382,8 @@ def summary(out: Path) -> str:
         for m in res:
             if m["status"] in ("survived", "equivalent"):
                 old, new = _changed(m["diff"])
-                tag = f"equivalent: {m['reason']}" if m.get("reason") else "survived"
+                reason = m.get("reason") or _equivalent_reason(d["module"], m["diff"])
+                tag = f"equivalent: {reason}" if reason else "survived"
                 notes.append(f"* `{d['module']}` #{m['id']} line {m['line_number']}: `{old}` -> `{new}` ({tag})")
     return "\n".join(rows + [""] + notes) + "\n"
 
