@@ -481,3 +481,16 @@ def test_noise_covariance_simulates_the_identified_plant(monkeypatch):
     for plant in seen:
         assert plant.params.Kf == pytest.approx(40.0 * math.exp(0.1), rel=1e-12)
         assert plant.params.mt == pytest.approx(20.0 * math.exp(-0.2), rel=1e-12)
+
+
+def test_flag_edges_singular_value_correlation_and_bound(monkeypatch):
+    import dataclasses
+
+    out, _ = unc._unidentifiable(_two_columns(8e-3), ["a", "b"])  # 8e-3 < 1e-2 of the largest: flagged
+    assert len(out) == 1 and out[0].endswith("(relative singular value 8.0e-03)")
+    problem, ls = _fit()
+    monkeypatch.setattr(unc, "noise_covariance", lambda *a, **k: np.array([[1.0, 0.95], [0.95, 1.0]]))
+    assert unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0).flagged_pairs == []  # not > 0.95
+    res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=0)
+    near = dataclasses.replace(res, estimate={"Kf": 10.0 * (1 + 1.5e-6), "mt": 30.0})  # 1.5e-5 > 1e-8 + 1e-6 * 10
+    assert near.to_dict()["parameters"]["Kf"]["at_bound"] is False
