@@ -1,0 +1,416 @@
+"""Mutation testing of one module with its own tests (mutmut's mutants; docs/testing.md).
+
+Usage (from the repository root, with the venv's python)::
+
+    python scripts/mutation.py robust/design.py
+    python scripts/mutation.py identify/uncertainty.py --out .mutation
+    python scripts/mutation.py core/atomic.py --only 12 40    # re-run two mutants
+    python scripts/mutation.py core/atomic.py --resume        # go on after an interrupted run
+    python scripts/mutation.py --list                         # module -> tests
+
+The mutants are mutmut's (``mutmut.list_mutations`` / ``mutmut.mutate``, the
+operators of ``mutmut run``: numbers, comparisons, operators, keywords,
+strings, arguments, assignments ...). Each one is written into
+``src/ehservo/<MODULE>`` alone, the module's tests (``TESTS`` below, plus the
+module's own doctests) are run on it, all of them, and the mutant is
+*killed* when one fails (or the run times out: 10 x the clean run + 30 s).
+The failing tests are recorded, so one run gives two kill rates: with every
+mapped test ("after") and with the tests that existed before issue 25
+(``NEW_TESTS`` left out: "before"; a timeout counts for both).
+
+Why not ``mutmut run`` itself: it starts a new interpreter per mutant, and
+importing numpy/scipy/numba/dask costs 10-20 s of wall time per mutant on
+this (shared, 2-core) machine, hours per module. Here one parent process
+imports the third-party packages and every ehservo module once and *forks*
+a child per mutant; the child drops the mutated module and every ehservo
+module that holds something of it (so they are imported from disk, the
+mutant included) and runs ``pytest.main``. No bytecode is written while
+mutants are on disk, and the original file (with its timestamp) is restored
+at the end whatever happens, also after an interrupted run
+(``<out>/<module>.py.orig``).
+
+Output: ``<out>/<module>.json`` (every mutant: id, line, status with all
+tests and before, the first failing tests, diff; survivors marked equivalent
+when ``scripts/mutation_equivalent.json`` lists them, with the reason) and
+``<out>/<module>.txt`` (the survivors' diffs)::
+
+    kill rate = killed / (mutants - equivalent)
+
+None of the listed modules holds a numba kernel; a mutant of a
+``@njit(cache=True)`` kernel would recompile in every child (tens of
+seconds): run such a module with ``NUMBA_DISABLE_JIT=1`` in the environment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "ehservo"
+EQUIVALENT_FILE = Path(__file__).with_name("mutation_equivalent.json")
+
+_ROBUST = ["tests/test_mutation_robust.py",
+           *(f"tests/test_robust.py::{t}" for t in (
+               "test_vary_forms_give_the_stated_distributions", "test_vary_errors_name_the_parameter",
+               "test_bench_parameter_needs_the_bench", "test_bench_units_cover_every_numeric_bench_field",
+               "test_uniform_range_round_trips", "test_uncertainty_table_and_vary_override",
+               "test_static_force_follows_coulomb_force", "test_design_is_the_scipy_sobol_sample_and_repeatable",
+               "test_noise_seeds_are_a_design_factor"))]
+_CONTROL = ["tests/test_smc.py", "tests/test_dsvsc.py"]
+
+#: module (under src/ehservo) -> the test files or node ids that guard it
+TESTS: dict[str, list[str]] = {
+    "core/atomic.py": ["tests/test_mutation_atomic.py",
+                       "tests/test_cli_hardening.py::test_atomic_output_cleans_up_on_error_and_keeps_the_old_folder",
+                       "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix"],
+    "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
+                                "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
+    "robust/uncertainty.py": _ROBUST,
+    "robust/design.py": _ROBUST,
+    "analysis/metrics.py": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"],
+    **{f"control/{name}": _CONTROL for name in (
+        "base.py", "defaults.py", "dsvsc.py", "dsvsc_design.py", "ismc.py", "openloop.py", "pid.py",
+        "poles.py", "registry.py", "sliding.py", "smc.py", "space.py", "stsmc.py", "tsmc.py")},
+}
+
+#: test files added by issue 25: a mutant only they kill counts as a survivor of the "before" tests
+NEW_TESTS = ("tests/test_mutation_", "tests/test_uncertainty_pinned.py")
+
+#: third-party packages the parent imports once (children inherit them)
+_WARM = ("numpy", "scipy.stats", "scipy.optimize", "scipy.signal", "scipy.linalg", "scipy.integrate",
+         "scipy.stats.qmc", "numba", "control", "matplotlib", "click", "rich", "tomli_w", "pyarrow",
+         "dask", "distributed", "SALib", "hypothesis", "pytest", "statsmodels.api")
+
+
+@dataclass(frozen=True)
+class Mutant:
+    """One mutant and what the tests did to it."""
+
+    id: int
+    line_number: int
+    line: str
+    status: str  # with every mapped test: "killed", "timeout", "survived" or "equivalent"
+    before: str  # with the tests that existed before issue 25 alone (same values)
+    diff: str
+    reason: str = ""  # why it is equivalent
+    failed: tuple[str, ...] = ()  # the first failing tests
+
+
+@dataclass(frozen=True)
+class ModuleResult:
+    """Outcome of one module's run."""
+
+    module: str
+    tests: list[str]
+    mutants: int
+    killed: int
+    survived: int
+    equivalent: int
+    kill_rate: float
+    killed_before: int
+    kill_rate_before: float
+    clean_run_s: float
+    wall_time_s: float
+    results: list[Mutant]
+
+
+def _changed(diff: str) -> tuple[str, str]:
+    old = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("-") and not ln.startswith("---")]
+    new = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+") and not ln.startswith("+++")]
+    return " ".join(old), " ".join(new)
+
+
+def _equivalent_reason(module: str, diff: str) -> str:
+    """The reason ``scripts/mutation_equivalent.json`` gives for this mutant, or ''."""
+    if not EQUIVALENT_FILE.is_file():
+        return ""
+    old, new = _changed(diff)
+    for entry in json.loads(EQUIVALENT_FILE.read_text(encoding="utf-8")).get(module, []):
+        if entry["from"].strip() == old and entry["to"].strip() == new:
+            return entry["reason"]
+    return ""
+
+
+def _warm() -> None:
+    import importlib
+    import warnings
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for name in _WARM:
+            try:
+                importlib.import_module(name)
+            except ImportError:
+                pass
+
+
+class _Failures:
+    """pytest plugin of the child: the node ids that failed, written to ``path`` at session end."""
+
+    def __init__(self, path: str) -> None:
+        self.path, self.failed = path, set()
+
+    def pytest_runtest_logreport(self, report) -> None:
+        if report.failed:
+            self.failed.add(report.nodeid)
+
+    def pytest_collectreport(self, report) -> None:
+        if report.failed:
+            self.failed.add(f"collect:{report.nodeid}")
+
+    def pytest_sessionfinish(self, session, exitstatus) -> None:
+        with open(self.path, "w", encoding="utf-8") as fh:
+            json.dump({"failed": sorted(self.failed), "status": int(exitstatus)}, fh)
+        os._exit(0)  # skip pytest's unconfigure (seconds on a loaded machine): nothing to keep
+
+
+def _dependents(target: str) -> set[str]:
+    """``target`` and every loaded ehservo module holding something of it (to a fixpoint)."""
+    gone = {target}
+    changed = True
+    while changed:
+        changed = False
+        for name, mod in list(sys.modules.items()):
+            if name in gone or not (name == "ehservo" or name.startswith("ehservo.")) or mod is None:
+                continue
+            for value in list(vars(mod).values()):
+                owner = value.__name__ if isinstance(value, type(sys)) else getattr(value, "__module__", None)
+                if owner in gone:
+                    gone.add(name)
+                    changed = True
+                    break
+    return gone | {n for n in sys.modules if n.startswith(target + ".")}
+
+
+def _run_tests(args: list[str], timeout: float, forget: set[str]) -> tuple[str, float, list[str]]:
+    """Run pytest on ``args`` in a forked child: (status, seconds, failed node ids).
+
+    ``forget``: the ehservo modules the child drops so that they are imported from disk.
+    """
+    import tempfile
+
+    fd, report = tempfile.mkstemp(suffix=".json")
+    os.close(fd)
+    start = time.perf_counter()
+    pid = os.fork()
+    if pid == 0:  # child
+        try:
+            for name in forget:
+                sys.modules.pop(name, None)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
+            import pytest
+
+            pytest.main(args, plugins=[_Failures(report)])
+        finally:
+            os._exit(3)  # only reached when the session did not finish
+    deadline = start + timeout
+    try:
+        while True:
+            done, _ = os.waitpid(pid, os.WNOHANG)
+            if done:
+                with open(report, encoding="utf-8") as fh:
+                    text = fh.read()
+                if not text:
+                    return "killed", time.perf_counter() - start, ["crash"]
+                data = json.loads(text)
+                failed = data["failed"] or ([] if data["status"] in (0, 5) else [f"exit:{data['status']}"])
+                return ("killed" if failed else "survived"), time.perf_counter() - start, failed
+            if time.perf_counter() > deadline:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                return "timeout", time.perf_counter() - start, ["timeout"]
+            time.sleep(0.05)
+    finally:
+        os.unlink(report)
+
+
+def _is_new(nodeid: str) -> bool:
+    return any(nodeid.removeprefix("collect:").startswith(p) for p in NEW_TESTS)
+
+
+def _warm_ehservo() -> None:
+    """Import every ehservo module once in the parent (children drop the mutated one's dependents)."""
+    import importlib
+    import pkgutil
+    import warnings
+
+    import ehservo
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for info in pkgutil.walk_packages(ehservo.__path__, "ehservo."):
+            if info.name.endswith("__main__"):
+                continue  # runs the CLI
+            try:
+                importlib.import_module(info.name)
+            except Exception:  # noqa: BLE001 - a module that cannot load alone is imported by the tests
+                pass
+
+
+def run_module(module: str, out: Path, *, only: list[int] | None = None, resume: bool = False,
+               shuffle: int | None = None, extra_tests: list[str] | None = None) -> ModuleResult:
+    """Mutate ``src/ehservo/<module>`` mutant by mutant; write ``<out>/<slug>.json`` and ``.txt``."""
+    from mutmut import ALL, Context, list_mutations, mutate
+
+    if module not in TESTS:
+        raise SystemExit(f"error: module: no tests mapped for {module!r}; known: {', '.join(TESTS)}")
+    source = SRC / module
+    missing = [t for t in TESTS[module] if not (ROOT / t.split("::")[0]).exists()]
+    tests = [t for t in TESTS[module] + list(extra_tests or []) if t not in missing]
+    if missing:
+        print(f"note: not there, left out: {' '.join(missing)}", file=sys.stderr)
+    rel = str(source.relative_to(ROOT))
+    args = ["-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-p", "no:randomly", *tests, rel]
+    slug = module.replace("/", "__").removesuffix(".py")
+    out.mkdir(parents=True, exist_ok=True)
+    backup = out / f"{slug}.py.orig"
+    if backup.exists():  # an earlier run was killed while a mutant was on disk
+        shutil.copy2(backup, source)
+        print(f"restored {source} from {backup}", file=sys.stderr)
+    shutil.copy2(source, backup)
+    original = source.read_text(encoding="utf-8")
+    ids = list_mutations(Context(source=original, mutation_id=ALL, filename=rel, dict_synonyms=[]))
+    sys.dont_write_bytecode = True
+    os.chdir(ROOT)
+    sys.path.insert(0, str(ROOT / "src"))
+    os.environ.update(PYTHONPATH=str(ROOT / "src"), EHSERVO_COMPILE_NOTICE="0", PYTHONDONTWRITEBYTECODE="1")
+    _warm()
+    _warm_ehservo()
+    forget = _dependents("ehservo." + module.removesuffix(".py").replace("/", "."))
+    start = time.perf_counter()
+    status, clean, failed = _run_tests(args, 3600.0, forget)
+    if status != "survived":
+        raise SystemExit(f"error: the tests fail on the unmutated {module}: {failed[:5]}")
+    timeout = 10.0 * clean + 30.0
+    results: list[Mutant] = []
+    previous = {}
+    if only or resume:
+        old = out / f"{slug}.json"
+        if old.is_file():
+            previous = {m["id"]: Mutant(**{**m, "failed": tuple(m["failed"])})
+                        for m in json.loads(old.read_text())["results"]}
+    try:
+        order = list(enumerate(ids, start=1))
+        if shuffle is not None:  # a partial run is then a uniform sample of the mutants
+            import random
+
+            random.Random(shuffle).shuffle(order)
+        for number, mid in order:
+            if (only and number not in only) or (resume and number in previous):
+                if number in previous:
+                    results.append(previous[number])
+                continue
+            mutated, count = mutate(Context(source=original, mutation_id=mid, filename=rel, dict_synonyms=[]))
+            if count == 0:
+                continue
+            diff = "".join(difflib.unified_diff(original.splitlines(True), mutated.splitlines(True),
+                                                fromfile=rel, tofile=rel, n=1))
+            source.write_text(mutated, encoding="utf-8")
+            got, seconds, failed = _run_tests(args, timeout, forget)
+            before = got if got != "killed" or any(not _is_new(f) for f in failed) else "survived"
+            reason = _equivalent_reason(module, diff) if got == "survived" else ""
+            if reason:
+                got = before = "equivalent"
+            results.append(Mutant(number, mid.line_number + 1, mid.line.strip(), got, before, diff, reason,
+                                  tuple(failed[:3])))
+            print(f"{number}/{len(ids)} line {mid.line_number + 1}: {got} (before: {before}) {seconds:.1f} s",
+                  file=sys.stderr, flush=True)
+            partial = {"module": module, "partial": True, "results": [asdict(m) for m in results]}
+            (out / f"{slug}.json").write_text(json.dumps(partial, indent=1) + "\n", encoding="utf-8")
+    finally:
+        shutil.copy2(backup, source)  # content and timestamp: the original .pyc stays valid
+        backup.unlink()
+    results.sort(key=lambda m: m.id)
+    killed = sum(m.status in ("killed", "timeout") for m in results)
+    killed_before = sum(m.before in ("killed", "timeout") for m in results)
+    survived = sum(m.status == "survived" for m in results)
+    equivalent = sum(m.status == "equivalent" for m in results)
+    counted = len(results) - equivalent
+    result = ModuleResult(module=module, tests=tests, mutants=len(results), killed=killed, survived=survived,
+                          equivalent=equivalent, kill_rate=killed / counted if counted else 1.0,
+                          killed_before=killed_before,
+                          kill_rate_before=killed_before / counted if counted else 1.0,
+                          clean_run_s=round(clean, 1), wall_time_s=round(time.perf_counter() - start, 1),
+                          results=results)
+    (out / f"{slug}.json").write_text(json.dumps(asdict(result), indent=1) + "\n", encoding="utf-8")
+    (out / f"{slug}.txt").write_text(_text(result), encoding="utf-8")
+    return result
+
+
+def _text(r: ModuleResult) -> str:
+    lines = [f"{r.module}: {r.killed} killed of {r.mutants} mutants, {r.equivalent} equivalent, "
+             f"{r.survived} survived: kill rate {100 * r.kill_rate:.1f} % (before issue 25's tests: "
+             f"{r.killed_before} killed, {100 * r.kill_rate_before:.1f} %)", f"tests: {' '.join(r.tests)}", ""]
+    for m in r.results:
+        if m.status in ("survived", "equivalent"):
+            tag = f"EQUIVALENT: {m.reason}" if m.reason else "SURVIVED"
+            lines += [f"--- mutant {m.id}, line {m.line_number}: {tag}", m.diff.rstrip(), ""]
+    return "\n".join(lines) + "\n"
+
+
+def summary(out: Path) -> str:
+    """A markdown table of every module's run in ``out`` and the survivors (docs/testing.md)."""
+    rows = ["| module | mutants | killed before | killed after | equivalent | survived | kill rate before | after |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    notes = []
+    for path in sorted(out.glob("*.json")):
+        d = json.loads(path.read_text(encoding="utf-8"))
+        res = d["results"]
+        for m in res:  # listed as equivalent after the run
+            if m["status"] == "survived" and _equivalent_reason(d["module"], m["diff"]):
+                m["status"] = m["before"] = "equivalent"
+        eq = sum(m["status"] == "equivalent" for m in res)
+        kb = sum(m.get("before", m["status"]) in ("killed", "timeout") for m in res)
+        ka = sum(m["status"] in ("killed", "timeout") for m in res)
+        sv = sum(m["status"] == "survived" for m in res)
+        n = len(res) - eq
+        part = " (partial)" if d.get("partial") else ""
+        rows.append(f"| `{d['module']}`{part} | {len(res)} | {kb} | {ka} | {eq} | {sv} | "
+                    f"{100 * kb / n:.1f} % | {100 * ka / n:.1f} % |")
+        for m in res:
+            if m["status"] in ("survived", "equivalent"):
+                old, new = _changed(m["diff"])
+                reason = m.get("reason") or _equivalent_reason(d["module"], m["diff"])
+                tag = f"equivalent: {reason}" if reason else "survived"
+                notes.append(f"* `{d['module']}` #{m['id']} line {m['line_number']}: `{old}` -> `{new}` ({tag})")
+    return "\n".join(rows + [""] + notes) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("module", nargs="?", help="module under src/ehservo, e.g. robust/design.py")
+    parser.add_argument("--out", type=Path, default=ROOT / ".mutation", help="folder of the results")
+    parser.add_argument("--only", type=int, nargs="+", help="re-run only these mutant ids (others kept)")
+    parser.add_argument("--resume", action="store_true", help="keep the mutants <out> already has, run the rest")
+    parser.add_argument("--shuffle", type=int, metavar="SEED",
+                        help="run the mutants in a random order (an interrupted run is a uniform sample)")
+    parser.add_argument("--list", action="store_true", help="print the module -> tests mapping")
+    parser.add_argument("--summary", action="store_true", help="print a markdown table of the runs in --out")
+    args = parser.parse_args(argv)
+    if args.summary:
+        print(summary(args.out), end="")
+        return 0
+    if args.list or not args.module:
+        for module, tests in TESTS.items():
+            print(f"{module}: {' '.join(tests)}")
+        return 0
+    result = run_module(args.module, args.out.resolve(), only=args.only, resume=args.resume, shuffle=args.shuffle)
+    print(_text(result).splitlines()[0])
+    print(f"every mutant: {args.out / (args.module.replace('/', '__').removesuffix('.py') + '.json')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
