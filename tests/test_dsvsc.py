@@ -124,15 +124,16 @@ def test_design_lyapunov_solution_and_ellipsoid_level():
     resid = d.A0.T @ d.R + d.R @ d.A0 + d.Q
     assert np.abs(resid).max() <= 1e-9 * np.abs(d.A0.T @ d.R).max()
     assert np.linalg.eigvalsh(d.R).min() > 0
-    # c_max: on the ellipsoid boundary max |k^T x| equals u0 (sampled boundary + maximiser)
+    # c_max: on the ellipsoid boundary max |k^T x| equals the law's tightened limit ub = u0 / (1 + mu)
+    ub = M.u0 / (1.0 + CTRL.mu)
     L = np.linalg.cholesky(R_SPEC)  # R = L L^T, x = sqrt(c) L^-T y with |y| = 1
     y = np.random.default_rng(1).standard_normal((3, 20000))
     y /= np.linalg.norm(y, axis=0)
     xs = math.sqrt(d.c_max) * np.linalg.solve(L.T, y)
-    assert np.abs(CTRL.k @ xs).max() <= M.u0 * (1 + 1e-9)
+    assert np.abs(CTRL.k @ xs).max() <= ub * (1 + 1e-9)
     x_star = np.linalg.solve(R_SPEC, CTRL.k)
     x_star *= math.sqrt(d.c_max / (x_star @ R_SPEC @ x_star))
-    assert abs(CTRL.k @ x_star) == pytest.approx(M.u0, rel=1e-7)
+    assert abs(CTRL.k @ x_star) == pytest.approx(ub, rel=1e-7)
     # the largest guaranteed step, from the same closed form
     assert CTRL.max_step(M) == pytest.approx(math.sqrt(d.c_max / R_SPEC[0, 0]) / M.Kf, rel=1e-7)
 
@@ -511,3 +512,87 @@ def test_paper_preset_works_in_closed_loop(plant):
     sine = simulate(plant, ctrl, Sine(0.02, 0.4 * math.pi), duration=10.0)
     m = sine_metrics(sine.t, sine.y, amplitude=0.02, omega=0.4 * math.pi)
     assert abs(m.amplitude_attenuation_pct) <= 1.0 and abs(m.phase_lag_deg) <= 1.0
+
+
+# --------------------------------------------------------------------------- issue 21: the guarantee
+def _kron_lyapunov(A0, Q):
+    """R of A0^T R + R A0 = -Q by the Kronecker (vectorised) form: independent of scipy's solver."""
+    n = A0.shape[0]
+    eye = np.eye(n)
+    M_ = np.kron(eye, A0.T) + np.kron(A0.T, eye)
+    R = np.linalg.solve(M_, -Q.reshape(-1, order="F")).reshape(n, n, order="F")
+    return 0.5 * (R + R.T)
+
+
+@pytest.mark.parametrize("which", ["default", "shipped"])
+def test_guaranteed_level_is_the_largest_ellipsoid_inside_the_enforced_slab(which):
+    """c_max = min {x^T R x : k^T x = ub}, ub = u0/(1+mu), found by scipy.optimize from R and k directly."""
+    from scipy.optimize import minimize
+
+    from ehservo.study.tuned import load_tuned
+
+    ctrl = CTRL if which == "default" else DSVSC(**load_tuned(None)["dsvsc"].gains)
+    A0 = A_SPEC - np.outer(B_SPEC, ctrl.k)
+    R = _kron_lyapunov(A0, ctrl.Q)
+    ub = M.u0 / (1.0 + ctrl.mu)
+    scale = np.sqrt(np.diag(R))  # well-conditioned variables z = scale * x
+    res = minimize(lambda z: float(np.sum((z / scale) @ R @ (z / scale))), x0=np.ones(3) * 0.1,
+                   constraints=[{"type": "eq", "fun": lambda z: float(ctrl.k @ (z / scale)) - ub}],
+                   method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
+    assert res.success
+    assert ctrl.design(M).c_max == pytest.approx(res.fun, rel=1e-4)
+    # the largest guaranteed step: the largest h with (Kf h e1)^T R (Kf h e1) <= c_max
+    h = math.sqrt(res.fun / R[0, 0]) / M.Kf
+    assert ctrl.max_step(M) == pytest.approx(h, rel=5e-3)
+    if which == "shipped":  # the shipped gains were tuned with the old level (u0): 30.09 mm then, 27.4 mm now
+        assert 0.027 < h < 0.0275
+
+
+def test_frozen_hurwitz_interval_matches_an_eigenvalue_scan():
+    """The closed-form interval of p against a bisection on the eigenvalues of A - B (k + p l)^T."""
+    from ehservo.control.dsvsc_design import frozen_hurwitz_interval
+    from ehservo.study.tuned import load_tuned
+
+    def stable(ctrl, p):
+        return np.linalg.eigvals(A_SPEC - np.outer(B_SPEC, ctrl.k + p * ctrl.l)).real.max() < 0.0
+
+    def edge(ctrl, inside, outside):
+        for _ in range(200):
+            mid = 0.5 * (inside + outside)
+            inside, outside = (mid, outside) if stable(ctrl, mid) else (inside, mid)
+        return inside
+
+    for ctrl in (CTRL, DSVSC(**load_tuned(None)["dsvsc"].gains), DSVSC.paper_preset(M)):
+        lo, hi = frozen_hurwitz_interval(A_SPEC, B_SPEC, ctrl.k, ctrl.l)
+        for bound, far in ((hi, 1e4), (lo, -1e4)):
+            if math.isinf(bound):
+                assert all(stable(ctrl, p) for p in np.linspace(0.0, far / 100.0, 400))
+            else:
+                assert not stable(ctrl, far) or not stable(ctrl, bound + np.sign(bound) * 1e-6)
+                assert edge(ctrl, 0.0, bound * 1.5) == pytest.approx(bound, rel=1e-6)
+    shipped = DSVSC(**load_tuned(None)["dsvsc"].gains)
+    lo, hi = frozen_hurwitz_interval(A_SPEC, B_SPEC, shipped.k, shipped.l)
+    assert 1.0 < hi < 1.05 < shipped.P  # the shipped P = 2.2 reaches beyond the Hurwitz range
+
+
+def test_feedforward_off_is_the_papers_eq26():
+    """feedforward=False: u = -(k + p l)^T x whatever the reference derivatives; True adds z / b."""
+    from ehservo.control.dsvsc import dsvsc_step
+
+    rd = np.array([0.5, 2.0, -30.0, 400.0])
+    xh = np.array([0.4, 1.5, -20.0])
+    outs = {}
+    for ff in (True, False):
+        ctrl = DSVSC(feedforward=ff)
+        cp = ctrl.pack(M, 1e-3)
+        cs = np.zeros(1)
+        log = np.zeros(4)
+        outs[ff] = (dsvsc_step(np.asarray(cp, dtype=float), cs, rd, xh, 1e-3, log), cs[0])
+    x = rd[:3] - xh
+    z = M.a2 * rd[1] + M.a3 * rd[2] + rd[3]
+    u_off, p_off = outs[False]
+    assert u_off == pytest.approx(-(CTRL.k + p_off * CTRL.l) @ x, rel=1e-12)
+    u_on, p_on = outs[True]
+    assert u_on == pytest.approx(z / M.b - (CTRL.k + p_on * CTRL.l) @ x, rel=1e-12)
+    with pytest.raises(ValueError, match="feedforward"):
+        DSVSC(feedforward=0.5)

@@ -46,9 +46,13 @@ EXACTLY (piecewise exponential, switching pieces at the breakpoints of h) with
 that interval (an implicit-in-x, exact-in-p step: no stiffness limit on ``ts``,
 however large ``kappa / q`` is).
 
+Feedforward switch. ``feedforward = False`` drops ``u_ff`` (``u = v``), the law
+exactly as the paper's Eq. 26 prints it; the default (``True``) keeps the
+tracking feedforward ``z / b`` that this implementation adds (docs/dsvsc.md §1).
+
 Compiled layout of ``cp`` (``DSVSC.pack``)::
 
-    [a2, a3, b, u0, k1, k2, k3, l1, l2, l3, R (9, row-major), q, mu0, mu, P, RB (3)]
+    [a2, a3, b, u0, k1, k2, k3, l1, l2, l3, R (9, row-major), q, mu0, mu, P, RB (3), ff]
 
 Logged signals: ``p``, ``alpha``, ``beta`` (with the tightened limit ``ub``) and
 ``V = x^T R x + q p^2`` [V^2 in the volt-scale error coordinates].
@@ -81,8 +85,8 @@ __all__ = [
 ]
 
 #: fields of the packed gains ``cp`` (``DSVSC.packed``)
-LAYOUT = Layout("a2", "a3", "b", "u0", ("k", 3), ("l", 3), ("R", 9), "q", "mu0", "mu", "P", ("RB", 3))
-_A2, _A3, _B, _U0, _K, _L, _R, _Q, _MU0, _MU, _P, _RB = LAYOUT.constants()
+LAYOUT = Layout("a2", "a3", "b", "u0", ("k", 3), ("l", 3), ("R", 9), "q", "mu0", "mu", "P", ("RB", 3), "ff")
+_A2, _A3, _B, _U0, _K, _L, _R, _Q, _MU0, _MU, _P, _RB, _FF = LAYOUT.constants()
 
 #: The paper's GWO result (Section 4.3): gains on the state pair (e1, e2) in SI
 #: units (m, m/s), command in volts. See ``DSVSC.paper_preset`` and docs/dsvsc.md.
@@ -235,7 +239,7 @@ def dsvsc_step(cp, cs, rd, xh, ts, log):
     x[0] = rd[0] - xh[0]
     x[1] = rd[1] - xh[1]
     x[2] = rd[2] - xh[2]
-    uff = (cp[_A2] * rd[1] + cp[_A3] * rd[2] + rd[3]) / cp[_B]       # u_ff = z / b
+    uff = cp[_FF] * (cp[_A2] * rd[1] + cp[_A3] * rd[2] + rd[3]) / cp[_B]  # u_ff = z / b (ff = 0: Eq. 26)
     a, c, g, alpha, beta, lo, hi, kappa = dsvsc_selection(cp, x, uff)
     p = _advance(cs[0], g, lo, hi, cp[_MU0], kappa, cp[_Q], ts)     # paper Eq. 34, exact
     cs[0] = p
@@ -284,6 +288,9 @@ class DSVSC(Controller):
         Value of r inside ``(alpha, beta)``, in (0, 1).
     P : float
         Bound ``|p| <= P`` (> 0).
+    feedforward : bool
+        Add the tracking feedforward ``u_ff = z / b`` (default ``True``); ``False``
+        is the paper's Eq. 26 as printed, ``u = -(k + p l)^T x``.
 
     Notes
     -----
@@ -323,6 +330,7 @@ class DSVSC(Controller):
     mu: float = 0.05
     mu0: float = 0.5
     P: float = 1.0
+    feedforward: bool = True
 
     name: ClassVar[str] = "dsvsc"
     layout: ClassVar[Layout] = LAYOUT
@@ -333,8 +341,13 @@ class DSVSC(Controller):
     kernel: ClassVar[str] = "dsvsc_step"
 
     def __post_init__(self) -> None:
+        ff = self.feedforward
+        if not isinstance(ff, (bool, np.bool_)):
+            raise ValueError(f"feedforward: must be true or false (got {ff!r})")
+        object.__setattr__(self, "feedforward", bool(ff))
         for f in fields(self):
-            object.__setattr__(self, f.name, check_finite(f.name, getattr(self, f.name)))
+            if f.name != "feedforward":
+                object.__setattr__(self, f.name, check_finite(f.name, getattr(self, f.name)))
         for name in ("Q1", "Q2", "Q3", "q", "P"):
             check_positive(name, getattr(self, name))
         for name in ("mu", "mu0"):
@@ -369,13 +382,18 @@ class DSVSC(Controller):
                             self.mu0, x0=x0)
 
     def packed(self, model: SystemParameters, ts: float) -> dict[str, object]:
-        """The checked design on ``model`` (module docstring): ``a2, a3, b, u0, k, l, R, q, mu0, mu, P, RB``."""
+        """The checked design on ``model`` (module docstring): ``a2, a3, b, u0, k, l, R, q, mu0, mu, P, RB, ff``."""
         d = self.design(model)
         return {"a2": model.a2, "a3": model.a3, "b": model.b, "u0": model.u0, "k": d.k, "l": d.l,
-                "R": d.R.ravel(), "q": d.q, "mu0": d.mu0, "mu": d.mu, "P": d.P, "RB": d.RB}
+                "R": d.R.ravel(), "q": d.q, "mu0": d.mu0, "mu": d.mu, "P": d.P, "RB": d.RB,
+                "ff": 1.0 if self.feedforward else 0.0}
 
     def max_step(self, model: SystemParameters) -> float:
-        """Largest step from rest [m] inside the guaranteed ellipsoid (no feedforward)."""
+        """Largest step from rest [m] inside the guaranteed ellipsoid (a step has no feedforward).
+
+        The ellipsoid's level uses the tightened limit ``ub = u0 / (1 + mu)`` the law
+        enforces (docs/dsvsc.md §2), so a step of this height starts with ``p = 0`` admissible.
+        """
         return self.design(model).max_scale([model.Kf, 0.0, 0.0])
 
     # ------------------------------------------------------------ constructors

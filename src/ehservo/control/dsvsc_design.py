@@ -13,11 +13,18 @@ offline part: it checks that ``A0`` is Hurwitz, solves the Lyapunov equation
 with :func:`scipy.linalg.solve_continuous_lyapunov`, checks that ``R`` is
 positive definite and computes the guaranteed ellipsoid level
 
-    c_max = u0^2 / (k^T R^-1 k)                          (docs/equations.md §5.5)
+    c_max = ub^2 / (k^T R^-1 k),   ub = u0 / (1 + mu)    (docs/dsvsc.md §2)
 
 ``max_{x^T R x <= c} |k^T x| = sqrt(c k^T R^-1 k)``, so inside the ellipsoid
-``x^T R x <= c_max`` the linear law ``v = -k^T x`` alone respects ``|v| <= u0``
-(with ``p = 0``); ``V`` decreases, so a trajectory that starts there stays there.
+``x^T R x <= c_max`` the linear law ``v = -k^T x`` alone respects ``|v| <= ub``,
+the tightened limit the selection strategy enforces (``p = 0`` admissible); ``V``
+decreases, so a trajectory that starts there stays there. (Before issue 21 the
+level used ``u0`` instead of ``ub``: then ``p = 0`` was admissible only on the
+part of the ellipsoid inside the slab ``|k^T x| <= ub``.)
+
+:func:`frozen_hurwitz_interval` gives the interval of ``p`` on which the frozen
+law ``A - B (k + p l)^T`` is Hurwitz (closed form, Routh-Hurwitz on the
+characteristic polynomial, which is affine in ``p``).
 
 The routine is cheap (one 3x3 Lyapunov solve, one eigenvalue and one Cholesky
 factorisation, about 0.1 ms) because a tuner calls it for every candidate.
@@ -49,7 +56,8 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_continuous_ly
 
 from ehservo.core.checks import check_positive
 
-__all__ = ["DSVSCDesign", "design_dsvsc", "error_model", "OutsideEllipsoidWarning"]
+__all__ = ["DSVSCDesign", "design_dsvsc", "error_model", "OutsideEllipsoidWarning", "frozen_hurwitz_interval",
+           "frozen_worst_real"]
 
 
 class OutsideEllipsoidWarning(UserWarning):
@@ -110,7 +118,8 @@ class DSVSCDesign:
     poles : ndarray
         Eigenvalues of ``A0`` (all with negative real part).
     c_max : float
-        Level of the guaranteed ellipsoid ``x^T R x <= c_max``.
+        Level of the guaranteed ellipsoid ``x^T R x <= c_max``: the largest level on
+        which ``|k^T x| <= ub = u0 / (1 + mu)``, the bound the law enforces.
     """
 
     A: NDArray[np.float64]
@@ -132,6 +141,15 @@ class DSVSCDesign:
     def n(self) -> int:
         """State dimension."""
         return self.A.shape[0]
+
+    @property
+    def ub(self) -> float:
+        """The tightened limit ``u0 / (1 + mu)`` the selection strategy keeps ``|u|`` within."""
+        return self.u0 / (1.0 + self.mu)
+
+    def hurwitz_interval(self) -> tuple[float, float]:
+        """``(p_lo, p_hi)``: the open interval of ``p`` around 0 with ``A - B (k + p l)^T`` Hurwitz."""
+        return frozen_hurwitz_interval(self.A, self.B, self.k, self.l)
 
     @property
     def RB(self) -> NDArray[np.float64]:
@@ -279,7 +297,8 @@ def design_dsvsc(
             "k: A0 = A - B k^T is too ill-conditioned"
         ) from None
     kRk = float(k @ cho_solve(cR, k))
-    c_max = math.inf if kRk <= 0.0 else u0 * u0 / kRk                 # docs/equations.md §5.5
+    ub = u0 / (1.0 + mu)                                              # the law's tightened limit
+    c_max = math.inf if kRk <= 0.0 else ub * ub / kRk                 # docs/dsvsc.md §2
     design = DSVSCDesign(
         A=A, B=B, k=k, l=l, Q=Q, R=R, q=q, P=P, u0=u0, mu=mu, mu0=mu0, A0=A0, poles=poles,
         c_max=c_max,
@@ -293,3 +312,73 @@ def _fmt(z: complex) -> str:
     if abs(z.imag) <= 1e-12 * max(1.0, abs(z.real)):
         return f"{z.real:.5g}"
     return f"{z.real:.5g}{z.imag:+.5g}j"
+
+
+def frozen_hurwitz_interval(A: ArrayLike, B: ArrayLike, k: ArrayLike, l: ArrayLike) -> tuple[float, float]:
+    """The interval ``(p_lo, p_hi)`` around ``p = 0`` on which ``A - B (k + p l)^T`` is Hurwitz (3 states).
+
+    The characteristic polynomial of the frozen law is ``s^3 + a(p) s^2 + b(p) s + c(p)``
+    with coefficients affine in ``p`` (``B`` has rank one); Routh-Hurwitz asks
+    ``a > 0``, ``c > 0`` and ``a b - c > 0`` (a quadratic in ``p``). The interval is the
+    connected set of ``p`` containing 0 where all three hold (``-inf`` / ``inf`` when
+    unbounded); ``A - B k^T`` must be Hurwitz (``p = 0`` inside).
+
+    Examples
+    --------
+    >>> A, B = error_model(1.0, 1.0, 1.0)
+    >>> lo, hi = frozen_hurwitz_interval(A, B, [-1.0, -1.0, -1.0], [-1.0, 0.0, 0.0])
+    >>> round(lo, 6), round(hi, 6)
+    (-1.0, 3.0)
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(-1)
+    k = np.asarray(k, dtype=float).reshape(-1)
+    l = np.asarray(l, dtype=float).reshape(-1)
+    if A.shape != (3, 3):
+        raise ValueError(f"A: frozen_hurwitz_interval needs a 3x3 model (got shape {A.shape})")
+    c0 = np.poly(A - np.outer(B, k))            # [1, a, b, c] at p = 0
+    c1 = np.poly(A - np.outer(B, k + l)) - c0   # affine in p: coefficients at p = 1 minus p = 0
+    a = (c0[1], c1[1])
+    b = (c0[2], c1[2])
+    c = (c0[3], c1[3])
+    # a b - c = q0 + q1 p + q2 p^2
+    q = (a[0] * b[0] - c[0], a[0] * b[1] + a[1] * b[0] - c[1], a[1] * b[1])
+    lo, hi = -math.inf, math.inf
+    for v0, v1 in (a, c):
+        if v0 <= 0.0:
+            raise ValueError("k: A - B k^T is not Hurwitz")
+        if v1 > 0.0:
+            lo = max(lo, -v0 / v1)
+        elif v1 < 0.0:
+            hi = min(hi, -v0 / v1)
+    if q[0] <= 0.0:
+        raise ValueError("k: A - B k^T is not Hurwitz")
+    roots = np.roots([q[2], q[1], q[0]]) if abs(q[2]) > 0.0 else (np.array([-q[0] / q[1]]) if q[1] else [])
+    for root in np.atleast_1d(roots):
+        if abs(root.imag) > 1e-12 * max(1.0, abs(root.real)):
+            continue
+        r = float(root.real)
+        if r > 0.0:
+            hi = min(hi, r)
+        elif r < 0.0:
+            lo = max(lo, r)
+    return float(lo), float(hi)
+
+
+def frozen_worst_real(A: ArrayLike, B: ArrayLike, k: ArrayLike, l: ArrayLike, p_min: float, p_max: float,
+                      n: int = 201) -> tuple[float, float]:
+    """``(max real part, p at which)`` of the eigenvalues of ``A - B (k + p l)^T`` over ``[p_min, p_max]``.
+
+    A grid of ``n`` points plus both ends; the report's "worst frozen-law eigenvalue".
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(-1)
+    k = np.asarray(k, dtype=float).reshape(-1)
+    l = np.asarray(l, dtype=float).reshape(-1)
+    worst, where = -math.inf, float(p_min)
+    for p in np.unique(np.concatenate([np.linspace(p_min, p_max, n), [p_min, p_max, 0.0 if p_min <= 0.0 <= p_max
+                                                                        else p_min]])):
+        re = float(np.max(np.linalg.eigvals(A - np.outer(B, k + p * l)).real))
+        if re > worst:
+            worst, where = re, float(p)
+    return worst, where

@@ -203,8 +203,8 @@ def _gains(ctx: _Ctx, key: str, value: Any) -> dict[str, Any]:
     table = _table(ctx, key, value)
     out: dict[str, Any] = {}
     for name, raw in table.items():
-        if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
-            raise ctx.error(f"{key}.{name}", f"must be a number or a string (got {raw!r})")
+        if not isinstance(raw, (bool, int, float, str)):
+            raise ctx.error(f"{key}.{name}", f"must be a number, a string or a boolean (got {raw!r})")
         out[name] = raw
     return out
 
