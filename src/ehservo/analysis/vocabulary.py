@@ -105,6 +105,7 @@ def _metric_table() -> Mapping[str, MetricDef]:
          "Control total variation, last 20 % of the run (V)", "V", 1.0, "any"),
         ("chattering_index", "chattering_index", None, 1.0,
          "Chattering index (share of u power above 50 Hz)", "", 1.0, "any"),
+        ("peak_command_v", "peak_command", "voltage", 1.0, "Peak |u| (V)", "V", 1.0, "any"),
         ("clamp_share_pct", "clamp_share_pct", None, 1.0,
          "Clamp share |u| = u0 (% of samples)", "%", 1.0, "any"),
         ("output_steady_variation_m", None, None, 1.0,
@@ -158,6 +159,7 @@ def study_metrics(t: ArrayLike, y: ArrayLike, u: ArrayLike, e: ArrayLike, refere
     if kind == "step":
         out["output_steady_variation_m"] = float(_m.total_variation(y[tail]))
     out["clamp_share_pct"] = None if clamped is None else 100.0 * float(np.mean(clamped))
+    out["peak_command_v"] = float(np.max(np.abs(u))) if u.size else None  # the command after the loop's clamp
     return {k: (None if v is None or not math.isfinite(float(v)) else float(v)) for k, v in out.items()}
 
 

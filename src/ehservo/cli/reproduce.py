@@ -107,7 +107,9 @@ def _reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...
             result, report = run_reproduce(study, out, tuned=tuned, tuned_source=source,
                                            command=shlex.join(words), extra=extra, pool=pool,
                                            progress=None if quiet else _progress_lines())
-    for claim in report["claims"]:
+    for item in report.get("answer", []):
+        click.echo(f"{item['question']} {item['verdict']}")
+    for claim in (*report["claims"], *report.get("robust_claims", [])):
         click.echo(f"{claim['ours']['verdict']:>13} ({claim['ours']['score']}): {claim['statement']}")
     failed = [f"{r.case.id}/{r.label}" for r in result.runs if r.failed]
     if failed:

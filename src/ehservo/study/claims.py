@@ -12,111 +12,18 @@ verdicts is typed by hand. A new claim is one function and one
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Mapping, Sequence
 
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
 from ehservo.analysis.vocabulary import METRICS, complete_metrics
 from ehservo.study.scenarios import Case, ClaimSettings
+from ehservo.study.claim_rules import by_construction, forced_metric, forced_switching
 
 __all__ = ["Comparison", "Verdict", "Claim", "ClaimContext", "ClaimSpec", "CLAIMS", "check_claims",
            "merge_seeds", "seed_spread", "by_construction", "robust_claims"]
 
-
-@dataclass(frozen=True)
-class Comparison:
-    """One checked inequality (or tolerance) behind a verdict.
-
-    Attributes
-    ----------
-    text : str
-        Human-readable statement with the numbers.
-    holds : bool
-        Whether it supports the claim.
-    values : dict
-        The numbers compared (JSON units).
-    """
-
-    text: str
-    holds: bool
-    values: Mapping[str, Any]
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """Verdict of a claim on one data source (our runs, or the paper's numbers).
-
-    ``verdict`` is ``"supported"`` (every comparison holds), ``"partly"`` (some
-    do), ``"not supported"`` (none does) or ``"not checked"`` (no comparison
-    possible: cases or numbers missing).
-    """
-
-    verdict: str
-    comparisons: tuple[Comparison, ...]
-
-    @property
-    def score(self) -> str:
-        """``"k/n"``: comparisons that hold out of those made."""
-        return f"{sum(c.holds for c in self.comparisons)}/{len(self.comparisons)}"
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"verdict": self.verdict, "score": self.score,
-                "comparisons": [{"text": c.text, "holds": c.holds, "values": dict(c.values)}
-                                for c in self.comparisons]}
-
-
-@dataclass(frozen=True)
-class Claim:
-    """One claim of the paper and whether the runs (and the paper's own numbers) support it."""
-
-    id: str
-    statement: str
-    source: str
-    method: str
-    ours: Verdict
-    paper: Verdict
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"id": self.id, "statement": self.statement, "source": self.source, "method": self.method,
-                "ours": self.ours.to_dict(), "paper": self.paper.to_dict()}
-
-
-def _verdict(comparisons: list[Comparison]) -> Verdict:
-    if not comparisons:
-        return Verdict("not checked", ())
-    n = sum(c.holds for c in comparisons)
-    word = "supported" if n == len(comparisons) else "not supported" if n == 0 else "partly"
-    return Verdict(word, tuple(comparisons))
-
-
-#: below these differences two numbers count as equal in the claims (JSON units, by key suffix):
-#: 1 um (the bench's ADC step is 49 um), 0.001 %, 0.0001 deg, 0.1 ms, 1 mV
-_RESOLUTION = {"_m": 1e-6, "_pct": 1e-3, "_deg": 1e-4, "_s": 1e-4, "_v": 1e-3}
-
-
-def _resolution(key: str) -> float:
-    for suffix, res in _RESOLUTION.items():
-        if key.endswith(suffix):
-            return res
-    return 1e-4 if key == "chattering_index" else 1e-9  # chattering index; IAE/ITAE [m s, m s^2]
-
-
-def _less(a: float, b: float, key: str) -> tuple[bool, str]:
-    """``a < b`` by more than the resolution of ``key``; the note says when they are equal."""
-    res = _resolution(key)
-    if abs(b - a) <= res:
-        return False, f" (equal within {_fmt(res, key, 2)})"
-    return a < b, ""
-
-
-def _fmt(value: float | None, key: str, digits: int = 4) -> str:
-    if value is None:
-        return "n/a"
-    m = METRICS.get(key)
-    unit = m.unit if m else ""
-    scale = m.scale if m else 1.0
-    return f"{value * scale:.{digits}g} {unit}".rstrip()
-
+from ehservo.study.verdicts import Claim, Comparison, Verdict, _fmt, _less, _verdict  # noqa: F401  (re-exported)
 
 
 def _sines(cases: Sequence[Case]) -> list[Case]:
@@ -171,6 +78,20 @@ class ClaimContext:
     cfg: ClaimSettings
     spread: Callable[[Case, str, str], float] = lambda case, label, key: 0.0
     switching_v: float | None = None
+    #: the controller of a (case, label) run; ``None`` for the paper's numbers (no by-construction rules)
+    controller: Callable[[Case, str], Any] | None = None
+    #: the comparisons left out by the by-construction rules (filled while a claim is checked)
+    excluded: list = field(default_factory=list)
+
+    def forced(self, case: Case, label: str, key: str) -> bool:
+        """Whether ``key`` of this run cannot go either way (:func:`claim_rules.forced_metric`); records why."""
+        if self.controller is None:
+            return False
+        why = forced_metric(case, key, self.controller(case, label))
+        if why is not None:
+            m = METRICS.get(key)
+            self.excluded.append(f"{_short(case)}, {label}, {(m.label if m else key).split(' (')[0]}: {why}")
+        return why is not None
 
     @property
     def labels(self) -> tuple[str, str]:
@@ -196,6 +117,8 @@ def _grows(ctx: ClaimContext, get: _Getter, vary: str, increasing: bool, key: st
                 continue
             a, b = get(lo, label).get(key), get(hi, label).get(key)
             if a is None or b is None:
+                continue
+            if ctx.forced(lo, label, key) | ctx.forced(hi, label, key):
                 continue
             first, second = (lo, hi) if increasing else (hi, lo)
             va, vb = (a, b) if increasing else (b, a)
@@ -225,13 +148,6 @@ def _tolerance(ctx: ClaimContext, key: str, a: float, b: float, spread: float) -
     return tol, f"{tol * scale:.3g} {unit} (stated {base * scale:.3g}, seed spread {spread * scale:.3g})"
 
 
-def by_construction(case: Case) -> bool:
-    """A noise-free run of a linear time-invariant plant: shifting its step in time cannot change it."""
-    daq = case.daq
-    noise = 0.0 if daq is None else float(getattr(daq, "noise_rms", 0.0))
-    return case.plant.name in ("linear3", "linear5") and noise == 0.0
-
-
 def _unchanged(ctx: ClaimContext, get: _Getter, vary: str, keys: Sequence[str]) -> list[Comparison]:
     """Each of ``keys`` stays within its tolerance along step pairs that differ only in ``vary``.
 
@@ -241,6 +157,9 @@ def _unchanged(ctx: ClaimContext, get: _Getter, vary: str, keys: Sequence[str]) 
     out = []
     for lo, hi in _pairs(_steps(ctx.cases), vary):
         if vary == "at" and by_construction(lo) and by_construction(hi):
+            if ctx.controller is not None:
+                ctx.excluded.append(f"{_short(lo)} vs {_short(hi)}: a noise-free run of a linear time-invariant "
+                                    "plant shifted in time is the same run")
             continue
         for label in ctx.labels:
             if label not in lo.controllers or label not in hi.controllers:
@@ -306,12 +225,21 @@ def chattering(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
         tv_s, tv_d = a.get("control_total_variation_v"), b.get("control_total_variation_v")
         if None in (sw_s, sw_d, tv_s, tv_d, ci_s, ci_d):
             continue
-        out.append(Comparison(f"{_short(c)}: {smc} steady |du| per sample {sw_s:.3g} V >= {thr:.3g} V "
-                              f"(chattering index {ci_s:.3g})", sw_s >= thr,
-                              {"case": c.id, "step_v": sw_s, "index": ci_s}))
+        why = None
+        if ctx.controller is not None:
+            ctrl = ctx.controller(c, smc)
+            why = forced_switching(ctrl, thr, c.plant.params.b)
+        if why is None:
+            out.append(Comparison(f"{_short(c)}: {smc} steady |du| per sample {sw_s:.3g} V >= {thr:.3g} V "
+                                  f"(chattering index {ci_s:.3g})", sw_s >= thr,
+                                  {"case": c.id, "step_v": sw_s, "index": ci_s}))
+        else:
+            ctx.excluded.append(f"{_short(c)}, {smc} switching and the control-TV ratio: {why}")
         out.append(Comparison(f"{_short(c)}: {dsvsc} steady |du| per sample {sw_d:.3g} V < {thr:.3g} V "
                               f"(chattering index {ci_d:.3g})", sw_d < thr,
                               {"case": c.id, "step_v": sw_d, "index": ci_d}))
+        if why is not None:
+            continue
         ratio = tv_s / tv_d if tv_d > 0 else math.inf
         out.append(Comparison(
             f"{_short(c)}: control total variation {smc} {tv_s:.4g} V vs {dsvsc} {tv_d:.4g} V "
@@ -364,7 +292,7 @@ def phase_unchanged(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
     limit = ctx.cfg.phase_unchanged_deg
     for label in ctx.labels:
         vals = [(c, get(c, label).get("phase_lag_deg")) for c in sims if label in c.controllers]
-        vals = [(c, v) for c, v in vals if v is not None]
+        vals = [(c, v) for c, v in vals if v is not None and not ctx.forced(c, label, "phase_lag_deg")]
         if len(vals) < 2:
             continue
         spread = max(v for _, v in vals) - min(v for _, v in vals)
@@ -427,7 +355,7 @@ def sim_vs_bench(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
                     continue
                 for k in (key, "rmse_m"):
                     vs, vb = get(s, label).get(k), get(b, label).get(k)
-                    if vs is None or vb is None:
+                    if vs is None or vb is None or ctx.forced(s, label, k):
                         continue
                     holds, note = _less(vs, vb, k)
                     out.append(Comparison(f"{label}, {METRICS[k].label.split(' (')[0]}: "
@@ -447,7 +375,7 @@ def tracking(ctx: ClaimContext, get: _Getter) -> list[Comparison]:
             continue
         for k in ("iae", "amplitude_error_pct" if c.kind == "sine" else "steady_state_abs_error_m"):
             a, b = get(c, dsvsc).get(k), get(c, smc).get(k)
-            if a is None or b is None:
+            if a is None or b is None or ctx.forced(c, dsvsc, k) | ctx.forced(c, smc, k):
                 continue
             name = "IAE" if k == "iae" else ("amplitude error" if c.kind == "sine" else "|steady-state error|")
             holds, note = _less(a, b, k)
@@ -471,6 +399,7 @@ class ClaimSpec:
     source: str
     method: str
     compare: Callable[[ClaimContext, _Getter], list[Comparison]]
+    refutation: str = ""
 
     def check(self, ctx: ClaimContext, ours: _Getter | Sequence[_Getter], paper: _Getter,
               paper_ctx: ClaimContext | None = None) -> Claim:
@@ -482,9 +411,17 @@ class ClaimSpec:
         words = {"smc": ctx.smc, "dsvsc": ctx.dsvsc, "SMC": ctx.smc.upper(), "DSVSC": ctx.dsvsc.upper(),
                  "cfg": ctx.cfg}
         getters = [ours] if callable(ours) else list(ours)
-        mine = merge_seeds([self.compare(ctx, g) for g in getters])
+        excluded: list[str] = []
+        per_seed = []
+        for g in getters:
+            c = replace(ctx, excluded=[])
+            per_seed.append(self.compare(c, g))
+            excluded += c.excluded
+        mine = merge_seeds(per_seed)
+        theirs = replace(paper_ctx or ctx, excluded=[], controller=None)
         return Claim(self.id, self.statement.format(**words), self.source, self.method.format(**words),
-                     _verdict(mine), _verdict(self.compare(paper_ctx or ctx, paper)))
+                     _verdict(mine, excluded), _verdict(self.compare(theirs, paper)),
+                     self.refutation.format(**words))
 
 
 def merge_seeds(per_seed: Sequence[list[Comparison]]) -> list[Comparison]:
@@ -512,44 +449,56 @@ def merge_seeds(per_seed: Sequence[list[Comparison]]) -> list[Comparison]:
 #: the claims of the paper's sections 5-7, in the order of the report
 CLAIMS: tuple[ClaimSpec, ...] = (
     ClaimSpec("overshoot", "{DSVSC} has a smaller overshoot than {SMC} (simulation and bench).",
-              "sections 5, 6.2 and 7", "overshoot % of every step case, compared per case", overshoot),
+              "sections 5, 6.2 and 7", "overshoot % of every step case, compared per case", overshoot,
+              "a step case where {dsvsc} overshoots at least as much as {smc}"),
     ClaimSpec("chattering", "On the bench {SMC} chatters and {DSVSC} does not.", "sections 6.2 and 7",
               "per bench case and noise seed: the mean change of the command per sample over the last "
               "20 % of the run of {smc} at least the bench's matched-disturbance bound (docs/smc.md: the "
               "smallest switching that rejects its friction) and of {dsvsc} below it, and the control "
               "total variation of {smc} at least {cfg.chatter_ratio:g} times that of {dsvsc}; the "
-              "chattering index (share of the power of u above 50 Hz) is shown", chattering),
+              "chattering index (share of the power of u above 50 Hz) is shown", chattering,
+              "a bench case where {dsvsc}'s steady command changes per sample by at least the bound, or (where not forced by a sign law) {smc}'s by less, or the TV ratio below {cfg.chatter_ratio:g}"),
     ClaimSpec("smooth", "{DSVSC} gives a smoother response curve after reaching steady state (bench).",
               "section 6.2", "total variation of the position over the last 20 % of each bench step run",
-              smooth),
+              smooth,
+              "a bench step where the position of {dsvsc} varies at least as much as that of {smc} over the last 20 %"),
     ClaimSpec("sine_amplitude", "The sine amplitude error grows with the sine amplitude.",
               "sections 5 and 6.2", "amplitude error |attenuation| % of sine cases that differ only in "
-              "amplitude (same study, same frequency), smaller amplitude -> larger", sine_amplitude),
+              "amplitude (same study, same frequency), smaller amplitude -> larger", sine_amplitude,
+              "a pair of sines differing only in amplitude where the larger one has an amplitude error no larger than the smaller one's"),
     ClaimSpec("sine_frequency", "The sine amplitude error grows as the sine frequency decreases.",
               "sections 5 and 6.2", "amplitude error |attenuation| % of sine cases that differ only in "
-              "frequency, higher frequency -> lower", sine_frequency),
+              "frequency, higher frequency -> lower", sine_frequency,
+              "a pair of sines differing only in frequency where the lower frequency has an amplitude error no larger"),
     ClaimSpec("phase_unchanged_sim", "In simulation the phase lag remains basically unchanged across the "
               "sines.", "section 5", "spread (max - min) of the phase lag over the simulation sine cases, "
-              "per controller, at most {cfg.phase_unchanged_deg:g} deg", phase_unchanged),
+              "per controller, at most {cfg.phase_unchanged_deg:g} deg", phase_unchanged,
+              "a spread of the simulation sines' phase lag above the tolerance, for either controller"),
     ClaimSpec("phase_grows_bench", "On the bench the phase lag grows when the sine amplitude or frequency "
               "grows.", "section 6.2", "phase lag of bench sine cases that differ only in amplitude, or "
-              "only in frequency", phase_grows_bench),
+              "only in frequency", phase_grows_bench,
+              "a bench pair where the larger amplitude or the higher frequency has a phase lag no larger"),
     ClaimSpec("step_amplitude", "The step steady-state error and the overshoot grow with the step's final "
               "value.", "sections 5 and 6.2", "|steady-state error| and overshoot % of step cases that "
-              "differ only in the final value (same study, same step time)", step_amplitude),
+              "differ only in the final value (same study, same step time)", step_amplitude,
+              "a step pair where the larger final value has a |steady-state error| or an overshoot no larger"),
     ClaimSpec("step_time", "The step time does not affect the step metrics.", "section 5 (Fig. 8 b vs f)",
               "rise time, overshoot, settling time (from t0) and |steady-state error| of step cases that "
-              "differ only in the step time", step_time),
+              "differ only in the step time", step_time,
+              "a step pair differing only in t0 whose rise, overshoot, settling or |sse| differ by more than the tolerance"),
     ClaimSpec("step_times_unchanged", "Rise time and settling time remain basically unchanged as the "
               "step's final value grows.", "sections 5 and 6.2", "rise time and settling time (from t0) "
-              "of step cases that differ only in the final value", step_times_unchanged),
+              "of step cases that differ only in the final value", step_times_unchanged,
+              "a step pair differing only in the final value whose rise or settling time differ by more than the tolerance"),
     ClaimSpec("sim_vs_bench", "The control errors of the experiment (bench) are greater than those of "
               "the simulation.", "section 6.2", "each bench case against every simulation case with the "
               "same reference (for steps: the same final value, any step time): amplitude error % "
-              "(sine) or |steady-state error| (step), and RMS error", sim_vs_bench),
+              "(sine) or |steady-state error| (step), and RMS error", sim_vs_bench,
+              "a bench case whose error is no larger than that of a simulation case with the same reference"),
     ClaimSpec("tracking", "{DSVSC} tracks better than {SMC}.", "sections 5, 6.2 and 7",
               "IAE of every case, and the amplitude error (sine) or |steady-state error| (step), "
-              "{dsvsc} smaller than {smc}", tracking),
+              "{dsvsc} smaller than {smc}", tracking,
+              "a case where the IAE, amplitude error or |steady-state error| of {dsvsc} is at least that of {smc}"),
 )
 
 
@@ -566,14 +515,23 @@ def check_claims(study: Study, claims: Sequence[ClaimSpec] = CLAIMS) -> list[Cla
     Returns
     -------
     list of Claim
-        In the order of ``claims`` (default :data:`CLAIMS`: the paper's sections 5 and 6), then
-        the claims of the study's robust-tuning cases (:func:`robust_claims`).
+        In the order of ``claims`` (default :data:`CLAIMS`: the paper's sections 5 and 6). The
+        robust-tuning cases' results are not claims of the paper: :func:`robust_claims`, reported in
+        their own section. Comparisons whose outcome is fixed by how the run is built are left out
+        (for support and refutation alike) and listed in each verdict's ``excluded``
+        (:mod:`ehservo.study.claim_rules`).
     """
     sc = study.scenarios
     thr = switching_threshold(sc.cases)
     paper_ctx = ClaimContext(tuple(sc.cases), sc.claims.smc, sc.claims.dsvsc, sc.claims, switching_v=thr)
+
+    def controller(case: Case, label: str):
+        run = study.run(case.id, label)
+        return None if run is None else run.controller
+
     ctx = ClaimContext(tuple(sc.cases), sc.claims.smc, sc.claims.dsvsc, sc.claims,
-                       spread=lambda case, label, key: seed_spread(study, case, label, key), switching_v=thr)
+                       spread=lambda case, label, key: seed_spread(study, case, label, key), switching_v=thr,
+                       controller=controller)
     n_seeds = max((len(c.seeds) for c in sc.cases), default=1)
 
     def ours(seed: int) -> _Getter:
@@ -584,10 +542,7 @@ def check_claims(study: Study, claims: Sequence[ClaimSpec] = CLAIMS) -> list[Cla
     def paper(case: Case, label: str) -> Mapping[str, float | None]:
         return {} if case.id in repeated else paper_metrics(case, label)
 
-    checked = [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper, paper_ctx) for spec in claims]
-    if study.robust:  # the robust-tuning cases' claims, computed from their runs (ehservo.study.robust_case)
-        checked += robust_claims(study.robust)
-    return checked
+    return [spec.check(ctx, [ours(i) for i in range(n_seeds)], paper, paper_ctx) for spec in claims]
 
 
 def _repeated_paper_cases(cases: Sequence[Case]) -> set[str]:
@@ -621,41 +576,5 @@ def seed_spread(study: Study, case: Case, label: str, key: str) -> float:
     return max(vals) - min(vals) if len(vals) > 1 else 0.0
 
 
-# --------------------------------------------------------------------------- robust-tuning cases
-#: below this difference of two IAE statistics [m s] they count as equal (the claims' IAE resolution)
-IAE_RESOLUTION = 1e-9
-
-
-def robust_claims(outcomes: Sequence[Any]) -> list:
-    """One claim per compared kind: robust-tuned ``stat`` of the held-out IAE < the nominally tuned one's."""
-    out = []
-    for oc in outcomes:
-        c = oc.case
-        for kind in c.controllers:
-            nom, rob = oc.get(kind, "nominal"), oc.get(kind, "robust")
-            a, b = rob.stat(c.stat), nom.stat(c.stat)
-            holds = bool(b - a > IAE_RESOLUTION)
-            rel = (a / b - 1.0) * 100.0 if b and math.isfinite(b) and math.isfinite(a) else math.nan
-            others = ", ".join(f"{w} {rob.stat(w) * 1e3:.4g} vs {nom.stat(w) * 1e3:.4g}"
-                               for w in ("mean", "p95", "max") if w != c.stat)
-            trade = ("; lower on the nominal plant too, so this is no trade of nominal for worst-case "
-                     "performance" if rob.nominal_iae < nom.nominal_iae - IAE_RESOLUTION else
-                     "; paid for on the nominal plant" if holds and rob.nominal_iae > nom.nominal_iae else "")
-            text = (f"{c.id}: {c.stat} of the IAE over {len(oc.values)} held-out plants (seed {c.seed}): robust-tuned "
-                    f"{a * 1e3:.5g} mm s {'<' if holds else 'not <'} nominally tuned {b * 1e3:.5g} mm s "
-                    f"({rel:+.2f} %); {others} mm s; nominal plant {rob.nominal_iae * 1e3:.5g} vs "
-                    f"{nom.nominal_iae * 1e3:.5g} mm s{trade}")
-            values = {"stat": c.stat, "robust_iae_m_s": a, "nominal_iae_m_s": b, "relative_pct": rel,
-                      "held_out": int(len(oc.values)), "seed": c.seed}
-            name = kind.upper()
-            out.append(Claim(
-                id=f"robust_{kind}_{c.id}",
-                statement=f"On held-out plants the robust-tuned {name} has a lower {c.stat} tracking error (IAE) "
-                          f"than the nominally tuned {name}.",
-                source="ehservo (issue 12, robust tuning); not a claim of the paper",
-                method=f"{c.stat} of the per-plant IAE ({' + '.join(s.name for s in c.scenarios)}) over "
-                       f"{len(oc.values)} plants drawn ({c.design}, seed {c.seed}) from {c.vary}, the controller "
-                       f"designed on the nominal model, noise seed {c.noise_seed}; strict, {IAE_RESOLUTION:g} m s "
-                       f"resolution",
-                ours=_verdict([Comparison(text, holds, values)]), paper=Verdict("not checked", ())))
-    return out
+# the robust-tuning cases' results (not claims of the paper) live in ehservo.study.robust_claims
+from ehservo.study.robust_claims import IAE_RESOLUTION, robust_claims  # noqa: E402  (re-exported)

@@ -218,7 +218,8 @@ class _Figures:
             except WorkerDied as exc:
                 raise FigureError(f"figures: {exc}") from None
         case_figures = [rel for rel in self._jobs
-                        if rel.startswith("figures/") and not rel.startswith("figures/overview-")]
+                        if rel.startswith("figures/") and not rel.startswith("figures/overview-")
+                        and rel != "figures/surface-sweep.png"]
         if progress is not None:
             for i, rel in enumerate(case_figures):
                 progress(i + 1, len(case_figures), f"figure {Path(rel).stem}")
@@ -281,6 +282,14 @@ class _Content:
     files: Mapping[tuple[str, str], Mapping[str, str]]
     robust: Sequence[TableData] = ()
     robust_files: Mapping[str, Mapping[str, str]] | None = None
+    robust_claims: Sequence[Claim] = ()
+    ablations: Any = None                 # ehservo.study.ablation.Ablations
+    ablation: Sequence[TableData] = ()
+    sweep: TableData | None = None
+    sweep_figure: str = ""
+    answer: Sequence[Mapping[str, Any]] = ()
+    departures: Sequence[Mapping[str, str]] = ()
+    guarantee: Mapping[str, Any] | None = None
 
 
 _METRIC_NOTES = [
@@ -309,20 +318,59 @@ def _document(study: Study, root: Path, c: _Content) -> Document:
              f"{study.tuned_source}. {len(study.runs)} runs simulated in {study.elapsed_s:.1f} s (including the "
              f"one-time compilation of the simulation loop, if any).")
     doc.code(study.command)
+    if c.answer:
+        doc.heading(2, "Answer", "answer")
+        doc.para("The paper's questions, answered from this run's metrics (verdicts computed by the claims below; "
+                 "comparisons whose outcome is fixed by how the run is built are excluded).")
+        for a in c.answer:
+            doc.heading(3, a["question"], "")
+            doc.para(f"Verdict: {a['verdict']}.")
+            doc.bullets([*a["numbers"], f"cases: {', '.join(a['cases']) or 'none'}",
+                         f"what would change it: {a['would_change']}"])
     doc.table(claims_table(c.claims), 2)
     doc.heading(2, "Tables in the paper's layout: the paper's values beside ours", "tables")
     for t in c.tables:
         doc.table(t)
-    if c.robust:  # robust-tuning cases (ehservo.study.robust_case)
-        doc.heading(2, "Nominal vs robust tuning on held-out plants", "robust")
+    if c.departures:
+        doc.heading(2, "Departures from the paper", "departures")
+        doc.bullets([f"{d['what']}. Paper: {d['paper']}. Ours: {d['ours']}. Effect: {d['effect']}."
+                     for d in c.departures])
+    if c.ablation or c.sweep is not None:
+        doc.heading(2, "Ablations: one departure changed at a time", "ablations")
+        for t in c.ablation:
+            doc.table(t)
+        if c.sweep is not None:
+            doc.table(c.sweep)
+            if c.sweep_figure:
+                doc.image(c.sweep_figure, "Fig. 8(b): the SMC's overshoot against the damping of its sliding surface")
+    if c.guarantee:
+        g = c.guarantee
+        doc.heading(2, "The DSVSC guarantee", "guarantee")
+        doc.para(f"c_max is the largest level on which |k^T x| <= ub = u0 / (1 + mu) = {g['ub_v']:.4g} V, the bound "
+                 f"the selection strategy enforces (docs/dsvsc.md §2). With it the shipped DSVSC gains guarantee "
+                 f"steps up to {g['max_step_m'] * 1e3:.4g} mm ({g['old_max_step_m'] * 1e3:.4g} mm with the earlier "
+                 f"level from u0, the one they were tuned with); their tuning constraint "
+                 f"({(g['tuning_limit_m'] or 0) * 1e3:.4g} mm) is "
+                 f"{'satisfied' if g['constraint_holds'] else 'VIOLATED: the 30 mm steps start outside the guarantee'}. "
+                 f"The gains are used as shipped, not re-tuned. The frozen law A - B (k + p l)^T is Hurwitz for p in "
+                 f"({g['hurwitz_p'][0]:.4g}, {g['hurwitz_p'][1]:.4g}); the bound is P = {g['P']:.4g} and p spans "
+                 f"[{g['p_range'][0]:.3g}, {g['p_range'][1]:.3g}] over the runs "
+                 f"({'inside' if g['p_within_hurwitz'] else 'beyond'} the Hurwitz interval; the regime table gives "
+                 "each run's range and worst frozen-law eigenvalue).")
+    if c.robust:  # robust-tuning cases (ehservo.study.robust_case): not claims of the paper
+        doc.heading(2, "Nominal vs robust tuning on held-out plants (not claims of the paper)", "robust")
         for t in c.robust:
             doc.table(t)
+        doc.bullets([f"{x.statement} {x.ours.verdict} ({x.ours.score}): {x.ours.comparisons[0].text}"
+                     for x in c.robust_claims if x.ours.comparisons])
     doc.heading(2, "Claims in detail", "claims")
     for claim in c.claims:
         doc.heading(3, claim.statement, f"claim-{claim.id}")
-        doc.para(f"Paper: {claim.source}. Checked: {claim.method}. Our runs: {claim.ours.verdict} "
-                 f"({claim.ours.score}); the paper's own numbers: {claim.paper.verdict} ({claim.paper.score}).")
+        doc.para(f"Paper: {claim.source}. Checked: {claim.method}. Refuted by: {claim.refutation}. Our runs: "
+                 f"{claim.ours.verdict} ({claim.ours.score}); the paper's own numbers: {claim.paper.verdict} "
+                 f"({claim.paper.score}).")
         doc.bullets([f"ours: {'holds' if x.holds else 'fails'}: {x.text}" for x in claim.ours.comparisons]
+                    + [f"excluded (by construction): {x}" for x in claim.ours.excluded]
                     + [f"paper: {'holds' if x.holds else 'fails'}: {x.text}" for x in claim.paper.comparisons])
     doc.heading(2, "The regime of each run: guarantee, switching, clamping", "regime")
     doc.table(c.regime)
@@ -377,8 +425,14 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
                                 "files": c.files[(case.id, r.label)]}
                       for r in study.runs if r.case.id == case.id}}
             for case in sc.cases],
-        "tables": [t.to_dict() for t in (*c.tables, c.regime, c.effort, c.allm, c.gains)],
+        "answer": [dict(a) for a in c.answer],
+        "departures": [dict(d) for d in c.departures],
+        "guarantee": dict(c.guarantee) if c.guarantee else None,
+        "tables": [t.to_dict() for t in (*c.tables, c.regime, c.effort, c.allm, c.gains, *c.ablation,
+                                         *((c.sweep,) if c.sweep is not None else ()))],
+        "ablations": c.ablations.to_dict() if c.ablations is not None else None,
         "claims": [claim.to_dict() for claim in c.claims],
+        "robust_claims": [claim.to_dict() for claim in c.robust_claims],
         **({"robust": [{**oc.to_dict(), "files": (c.robust_files or {}).get(oc.case.id, {})} for oc in study.robust],
             "robust_tables": [t.to_dict() for t in c.robust]} if study.robust else {}),
         "notes": c.notes,
@@ -394,15 +448,27 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     (default: none yet, drawn here); the remaining ones are submitted first so
     that the workers draw while this process writes the CSVs and tables.
     """
+    from ehservo.study.ablation import ablation_tables, draw_sweep, run_ablations, sweep_points, sweep_table
+    from ehservo.study.answer import answer, departures, guarantee_summary
+
     figs = figs if figs is not None else _Figures(root)
     figures, overviews = figs.submit_rest(study)
+    ab = run_ablations(study)  # simulated while the workers draw
+    sweep_rel = ""
+    if ab.sweep:
+        sweep_rel = "figures/surface-sweep.png"
+        figs._submit(sweep_rel, draw_sweep, (sweep_points(ab), root / sweep_rel))
     files = _write_runs(study, root, figs)
+    claims = check_claims(study)
     content = _Content(
         created=_dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
-        claims=check_claims(study), tables=paper_tables(study), effort=effort_table(study),
+        claims=claims, tables=paper_tables(study), effort=effort_table(study),
         regime=regime_table(study),
         allm=metrics_table(study), gains=gains_table(study), notes=report_notes(study),
-        figures=figures, overviews=overviews, files=files, **_robust_content(study, root))
+        figures=figures, overviews=overviews, files=files, **_robust_content(study, root),
+        ablations=ab, ablation=ablation_tables(ab, study), sweep=sweep_table(ab) if ab.sweep else None,
+        sweep_figure=sweep_rel, answer=answer(study, claims, ab), departures=departures(study, ab),
+        guarantee=guarantee_summary(study))
     _write_inputs(study, root, extra)
     figs.wait(progress)  # the HTML embeds the figures
     doc = _document(study, root, content)
@@ -418,9 +484,11 @@ def _robust_content(study: Study, root: Path) -> dict[str, Any]:
     if not study.robust:
         return {}
     from ehservo.study.robust_case import write_robust_files
+    from ehservo.study.robust_claims import robust_claims
     from ehservo.study.tables import robust_tables
 
-    return {"robust": robust_tables(study.robust), "robust_files": write_robust_files(study.robust, root)}
+    return {"robust": robust_tables(study.robust), "robust_files": write_robust_files(study.robust, root),
+            "robust_claims": tuple(robust_claims(study.robust))}
 
 
 def write_report(study: Study, out: str | Path, *, extra: Mapping[str, Path] | None = None,

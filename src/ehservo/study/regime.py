@@ -8,6 +8,12 @@ comparison is the paper's comparison (``docs/reproduce.md``, "The regime"):
   guaranteed ellipsoid), the largest level reached in the run (the continuous-time
   guarantee keeps it <= the start; the sampled, noisy loop may exceed it), and the share of the ``p l`` term in the feedback
   ``v = -(k + p l)^T x`` (RMS ratio ``rms(p l^T x) / rms(v)``);
+* DSVSC, issue 21: the range ``[p_min, p_max]`` the selection parameter took in the run, its
+  bound ``P``, the interval of ``p`` on which the frozen law ``A - B (k + p l)^T`` is Hurwitz
+  (:func:`ehservo.control.dsvsc_design.frozen_hurwitz_interval`) and the largest real part of the
+  frozen law's eigenvalues over the run's range of ``p`` (> 0: the run visits frozen laws that are
+  unstable on their own; the Lyapunov identity of docs/dsvsc.md §3 does not need them stable, the
+  sampled, observed loop has no such guarantee);
 * SMC family: the switching amplitude ``eps / b`` [V];
 * every run: the clamp share (samples at the actuator limit) and the gains that sit on
   a bound of the search box of the tuning that produced them (from the tuned file).
@@ -23,7 +29,9 @@ import numpy as np
 __all__ = ["run_regime", "REGIME_KEYS"]
 
 #: keys of a run's regime record, in the order of the report's table
-REGIME_KEYS = ("level_start", "level_max", "c_max", "max_step_m", "pl_share", "switching_v", "clamp_share_pct", "on_bound")
+REGIME_KEYS = ("level_start", "level_max", "c_max", "max_step_m", "pl_share", "p_min", "p_max", "p_bound",
+               "hurwitz_p", "frozen_worst_real", "frozen_worst_p", "switching_v", "clamp_share_pct",
+               "peak_command_v", "on_bound")
 
 
 def _error_state(result: Any, reference: Any, kf: float) -> np.ndarray | None:
@@ -71,6 +79,7 @@ def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str,
     model = case.plant.params
     out: dict[str, Any] = dict.fromkeys(REGIME_KEYS)
     out["clamp_share_pct"] = metrics.get("clamp_share_pct")
+    out["peak_command_v"] = metrics.get("peak_command_v")
     out["on_bound"] = dict(on_bound) if on_bound else {}
     if controller.name == "dsvsc":
         design = controller.design(model)
@@ -82,6 +91,15 @@ def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str,
             out["level_max"] = float(np.nanmax(V) / design.c_max)
         x = _error_state(result, case.reference, model.Kf)
         p = result.signals.get("p")
+        out["p_bound"] = float(design.P)
+        out["hurwitz_p"] = list(design.hurwitz_interval())
+        if p is not None and np.any(np.isfinite(p)):
+            from ehservo.control.dsvsc_design import frozen_worst_real
+
+            out["p_min"], out["p_max"] = float(np.nanmin(p)), float(np.nanmax(p))
+            worst, where = frozen_worst_real(design.A, design.B, design.k, design.l, out["p_min"], out["p_max"],
+                                             n=41)
+            out["frozen_worst_real"], out["frozen_worst_p"] = worst, where
         if x is not None and p is not None:
             pl = p * (x @ controller.l)
             v = x @ controller.k + pl

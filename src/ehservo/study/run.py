@@ -220,29 +220,40 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
     total = len(controllers)
     start = time.perf_counter()
     runs: list[RunRecord] = []
+    roles = (scenarios.claims.smc, scenarios.claims.dsvsc)
     for case in scenarios.cases:
         estimator = case.estimator or default_estimator(case.plant)
         daq = case.daq or default_daq(case.plant)
+        kw = dict(duration=case.duration, ts=case.ts, estimator=estimator, daq=daq, u_limit=case.u_limit)
+        # the controllers of one kind run in one batch (the batch's parallel range uses both cores)
+        groups: dict[str, list[str]] = {}
+        for label in case.controllers:
+            groups.setdefault(controllers[(case.id, label)][0].name, []).append(label)
+        recorded: dict[str, tuple] = {}
+        for labels in groups.values():
+            ctrls = [controllers[(case.id, label)][0] for label in labels]
+            try:
+                batch = simulate_batch(case.plant, ctrls if len(ctrls) > 1 else ctrls[0], case.reference,
+                                       rng=case.seed, log=True, **kw)
+            except ValueError as exc:  # a design or packing error: name the file, case and controller
+                names = ", ".join(f"{label} ({c.name})" for label, c in zip(labels, ctrls))
+                raise ValueError(f"{scenarios.source} [case {case.id}] {names}: {exc}") from None
+            for i, label in enumerate(labels):
+                recorded[label] = (batch[i], bool(batch.failed[i]), float(batch.fail_time[i]))
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
-            kw = dict(duration=case.duration, ts=case.ts, estimator=estimator, daq=daq, u_limit=case.u_limit)
-            try:
-                batch = simulate_batch(case.plant, ctrl, case.reference, rng=case.seed, log=True, **kw)
-            except ValueError as exc:  # a design or packing error: name the file, case and controller
-                raise ValueError(f"{scenarios.source} [case {case.id}] {label} ({ctrl.name}): {exc}") from None
-            result = batch[0]
-            failed = bool(batch.failed[0])
+            result, failed, fail_time = recorded[label]
             metrics = dict.fromkeys(METRICS) if failed else run_metrics(result, case)
             per_seed = [metrics]
-            for seed in case.seeds[1:]:
+            # the other noise seeds serve the claims: only the controllers in the paper's roles run them
+            for seed in (case.seeds[1:] if label in roles else ()):
                 other = simulate_batch(case.plant, ctrl, case.reference, rng=seed, log=True, **kw)
                 per_seed.append(dict.fromkeys(METRICS) if other.failed[0] else run_metrics(other[0], case))
             entry = tuned.get(ctrl.name)
             on_bound = entry.tuning.get("on_bound") if entry is not None and "tuned" in source else None
             regime = {} if failed else run_regime(ctrl, case, result, metrics=metrics, on_bound=on_bound)
             runs.append(RunRecord(case, label, ctrl, source, result, failed,
-                                  float(batch.fail_time[0]) if failed else None, metrics, tuple(per_seed),
-                                  regime))
+                                  fail_time if failed else None, metrics, tuple(per_seed), regime))
             if on_run is not None:
                 on_run(runs[-1])
             if progress is not None:

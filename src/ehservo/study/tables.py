@@ -42,12 +42,15 @@ def _cell(value: float | None, key: str, digits: int) -> str:
 def paper_tables(study: Study) -> list[TableData]:
     """The tables of the scenario file, in the paper's layout, paper's values beside ours.
 
-    Rows: metric x case (the case's ``label``); columns: for each controller
-    of the tables' cases, the paper's value and ours. A metric that does not
-    apply to a case's reference (a step metric for a sine) gives no row.
+    Rows: metric x case (the case's ``label``); columns: for the controllers in the
+    paper's roles (``[claims]``) the paper's value and ours, for every other
+    controller (the paper's own designs ``smc_paper``, ``dsvsc_paper``, a user's)
+    ours. A metric that does not apply to a case's reference (a step metric for a
+    sine) gives no row. Every table ends with the peak command ``max |u|`` per case.
     """
     out = []
     sc = study.scenarios
+    roles = [sc.claims.dsvsc, sc.claims.smc]
     for spec in sc.tables:
         cases = [sc.case(i) for i in spec.cases]
         labels: list[str] = []
@@ -56,21 +59,24 @@ def paper_tables(study: Study) -> list[TableData]:
                 if label not in labels:
                     labels.append(label)
         # the paper's DSVSC column comes first, as in Tables 3 and 4
-        roles = [sc.claims.dsvsc, sc.claims.smc]
         labels.sort(key=lambda x: roles.index(x) if x in roles else len(roles))
         header = ("Evaluating indicator", "Case") + tuple(
-            f"{label.upper()} {src}" for label in labels for src in ("paper", "ours"))
+            f"{label.upper()} {src}" for label in labels for src in (("paper", "ours") if label in roles
+                                                                      else ("ours",)))
         rows = []
-        for key in spec.metrics:
+        keys = list(spec.metrics) + ([] if "peak_command_v" in spec.metrics else ["peak_command_v"])
+        for key in keys:
             m = METRICS[key]
             for c in cases:
                 if m.applies not in ("any", c.kind):
                     continue
                 row = [m.label, c.label]
                 for label in labels:
-                    p = paper_metrics(c, label).get(key) if label in c.controllers else None
                     o = our_metrics(study, c, label).get(key) if label in c.controllers else None
-                    row += [_cell(p, key, 6), _cell(o, key, 4)]
+                    if label in roles:
+                        p = paper_metrics(c, label).get(key) if label in c.controllers else None
+                        row.append(_cell(p, key, 6))
+                    row.append(_cell(o, key, 4))
                 rows.append(tuple(row))
         out.append(TableData(spec.id, spec.title, header, tuple(rows), spec.note))
     return out
@@ -78,9 +84,10 @@ def paper_tables(study: Study) -> list[TableData]:
 
 def effort_table(study: Study) -> TableData:
     """Chattering and effort of every run: total variation, chattering index, clamp share."""
-    keys = ("control_total_variation_v", "steady_total_variation_v", "chattering_index", "clamp_share_pct")
+    keys = ("control_total_variation_v", "steady_total_variation_v", "chattering_index", "clamp_share_pct",
+            "peak_command_v")
     header = ("Case", "Study", "Controller", "TV of u (V)", "TV of u, last 20 % (V)",
-              "Chattering index", "Clamp share (%)")
+              "Chattering index", "Clamp share (%)", "Peak |u| (V)")
     rows = []
     for r in study.runs:
         cells = [_cell(r.metrics.get(k), k, 4) for k in keys]
@@ -95,37 +102,61 @@ def _num(value: float | None, scale: float = 1.0, digits: int = 3) -> str:
     return "-" if value is None else f"{value * scale:.{digits}g}"
 
 
+def _p_range(g: dict) -> str:
+    if g.get("p_min") is None:
+        return "-"
+    return f"[{g['p_min']:.3g}, {g['p_max']:.3g}] (P {g['p_bound']:.3g})"
+
+
+def _hurwitz(g: dict) -> str:
+    h = g.get("hurwitz_p")
+    if not h:
+        return "-"
+    return f"({h[0]:.4g}, {h[1]:.4g})"
+
+
 def regime_table(study: Study) -> TableData:
     """Per case and controller: the regime that decides whether this is the paper's comparison."""
-    header = ("Case", "Regime", "Controller", "V(x0)/c_max", "max V/c_max", "Guaranteed step (mm)", "Clamp share (%)",
-              "Switching eps/b (V)", "p l share of feedback", "Gains on a bound")
+    header = ("Case", "Regime", "Controller", "V(x0)/c_max", "max V/c_max", "Guaranteed step (mm)",
+              "p range in the run (bound P)", "p with a Hurwitz frozen law", "Worst frozen-law Re(eig) (1/s)",
+              "Clamp share (%)", "Peak |u| (V)", "Switching eps/b (V)", "p l share of feedback",
+              "Gains on a bound")
     rows = []
     for r in study.runs:
         g = r.regime
         if not g:
-            rows.append((_short(r.case), r.case.regime, r.label + " (failed)", *("-",) * 7))
+            rows.append((_short(r.case), r.case.regime, r.label + " (failed)", *("-",) * 11))
             continue
         bound = ", ".join(f"{k} ({v})" for k, v in g.get("on_bound", {}).items()) or "none"
+        worst = "-" if g.get("frozen_worst_real") is None else \
+            f"{g['frozen_worst_real']:.3g} at p = {g['frozen_worst_p']:.3g}"
         rows.append((_short(r.case), r.case.regime, r.label, _num(g.get("level_start")), _num(g.get("level_max")),
-                     _num(g.get("max_step_m"), 1e3, 4), _num(g.get("clamp_share_pct")),
+                     _num(g.get("max_step_m"), 1e3, 4), _p_range(g), _hurwitz(g), worst,
+                     _num(g.get("clamp_share_pct")), _num(g.get("peak_command_v")),
                      _num(g.get("switching_v")), _num(g.get("pl_share")), bound))
     return TableData("regime", "The regime of every run", header, tuple(rows),
                      "V(x0)/c_max: the level of the DSVSC's Lyapunov function at the initial error state "
                      "(the step from rest, or the sine's start) relative to its guaranteed level c_max (<= 1: "
-                     "the run starts inside the guaranteed ellipsoid); max V/c_max: the largest level over "
-                     "the run (the continuous-time design never exceeds the start; the sampled loop, the "
-                     "bench's nonlinearity and its noise can); guaranteed step: the largest step from rest inside it (DSVSC.max_step); "
-                     "clamp share: samples at the actuator limit (0 without a limit); eps/b: the SMC's "
-                     "switching amplitude in volts (it must exceed the matched-disturbance bound of "
-                     "docs/smc.md on the bench); p l share: rms(p l^T x) / rms((k + p l)^T x), the part of "
-                     "the DSVSC's feedback that the selection strategy changes; gains on a bound: tuned "
-                     "parameters at an end of the tuning's search box (from the tuned file).")
+                     "the run starts inside the guaranteed ellipsoid); c_max is the largest level on which "
+                     "|k^T x| <= ub = u0 / (1 + mu), the bound the law enforces (docs/dsvsc.md §2); max V/c_max: "
+                     "the largest level over the run (the continuous-time design never exceeds the start; the "
+                     "sampled loop, the bench's nonlinearity and its noise can); guaranteed step: the largest "
+                     "step from rest inside it (DSVSC.max_step; the shipped gains were tuned against 30 mm with "
+                     "the earlier level from u0, see the section 'The DSVSC guarantee'); p range: min and max "
+                     "of the selection parameter in the run and its bound P; Hurwitz p: the interval of p on "
+                     "which A - B (k + p l)^T is Hurwitz (closed form); worst frozen-law Re(eig): the largest "
+                     "real part of its eigenvalues over the run's p range (> 0: the run visits frozen laws "
+                     "unstable on their own); clamp share: samples at the actuator limit (0 without a limit); "
+                     "peak |u|: the largest command; eps/b: the SMC's switching amplitude in volts (it must "
+                     "exceed the matched-disturbance bound of docs/smc.md on the bench); p l share: "
+                     "rms(p l^T x) / rms((k + p l)^T x); gains on a bound: tuned parameters at an end of the "
+                     "tuning's search box (from the tuned file).")
 
 
 def metrics_table(study: Study) -> TableData:
     """Our main metrics of every run."""
     keys = ("amplitude_attenuation_pct", "phase_lag_deg", "rise_time_s", "overshoot_pct",
-            "settling_time_s", "steady_state_error_m", "rmse_m", "max_abs_error_m", "iae")
+            "settling_time_s", "steady_state_error_m", "rmse_m", "max_abs_error_m", "iae", "peak_command_v")
     header = ("Case", "Controller") + tuple(METRICS[k].label for k in keys)
     rows = []
     for r in study.runs:
