@@ -582,8 +582,9 @@ def test_the_documented_format_example_is_a_valid_scenario_file():
 
 
 # --------------------------------------------------------------------------- the regime of the shipped gains
-def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
-    """Every DSVSC step case starts inside the guaranteed ellipsoid; no clamping (linear), < 0.5 % (bench)."""
+def test_shipped_dsvsc_guarantee_on_every_step_case():
+    """The 20 mm steps start inside the guaranteed ellipsoid, the 30 mm ones outside (issue 21: c_max from
+    ub = u0/(1+mu), 27.4 mm); no clamping (linear), < 0.5 % (bench)."""
     from ehservo.sim.simulation import default_daq, default_estimator, simulate_batch
     from ehservo.study.regime import run_regime
 
@@ -598,7 +599,8 @@ def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
         step = abs(case.reference.final_value - case.reference.initial)
         design = ctrl.design(model)
         x0 = np.array([model.Kf * step, 0.0, 0.0])  # the error state at the step, from rest
-        assert design.level(x0) <= 1.0 and ctrl.max_step(model) >= step
+        inside = step <= 0.025
+        assert (design.level(x0) <= 1.0) == inside and (ctrl.max_step(model) >= step) == inside
         batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
                                estimator=default_estimator(case.plant), daq=default_daq(case.plant),
                                rng=case.seed, log=True, u_limit=case.u_limit)
@@ -609,7 +611,9 @@ def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
         else:
             assert clamp < 0.005, case.id
         regime = run_regime(ctrl, case, res, metrics={"clamp_share_pct": 100 * clamp})
-        assert regime["level_max"] is not None and regime["max_step_m"] >= step
+        assert regime["level_max"] is not None and (regime["max_step_m"] >= step) == inside
+        lo, hi = regime["hurwitz_p"]
+        assert regime["p_bound"] == pytest.approx(ctrl.P) and hi < ctrl.P  # P reaches beyond the Hurwitz range
 
 
 def test_shipped_smc_switching_dominates_the_bench_disturbance():
@@ -807,7 +811,7 @@ def test_the_bench_selects_a_dsvsc_designed_for_it(tmp_path, capsys):
     assert gains and plant_defaults("linear3", "dsvsc") == {}
     ctrl = DSVSC(**gains)
     params = make_plant("bench").params
-    assert ctrl.max_step(params) >= 0.03  # its guarantee covers the paper's steps
+    assert ctrl.max_step(params) >= 0.027  # 27.4 mm with the level the law enforces (tuned to 30 mm with u0)
     out = tmp_path / "run"
     code, stdout, err = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc",
                                 "--reference", "step:final=20mm,at=0.5s", "--duration", "3", "--out", str(out))

@@ -165,10 +165,11 @@ def _variants(study: Study, cases: Sequence[Any], bench: bool) -> list[tuple[str
         if any(r is None for r in base.values()):
             continue
         dsvsc = base[sc.claims.dsvsc].controller
-        out.append(("DSVSC feedforward off (Eq. 26 as printed)", sc.claims.dsvsc, case, case.plant,
-                    replace(dsvsc, feedforward=False), None, None))
+        if dsvsc.name == "dsvsc":
+            out.append(("DSVSC feedforward off (Eq. 26 as printed)", sc.claims.dsvsc, case, case.plant,
+                        replace(dsvsc, feedforward=False), None, None))
         paper_d = study.run(case.id, "dsvsc_paper")
-        if paper_d is not None:
+        if paper_d is not None and paper_d.controller.name == "dsvsc":
             out.append(("paper's designs and DSVSC feedforward off", "dsvsc_paper", case, case.plant,
                         replace(paper_d.controller, feedforward=False), None, None))
         for label in roles:
@@ -176,8 +177,8 @@ def _variants(study: Study, cases: Sequence[Any], bench: bool) -> list[tuple[str
             if bench:
                 out.append(("true state instead of the observer", label, case, case.plant, ctrl,
                             make_estimator("full"), None))
-                nofric = case.plant.replace(friction=False)
-                out.append(("no friction", label, case, nofric, ctrl, None, None))
+                if case.plant.name == "bench":
+                    out.append(("no friction", label, case, case.plant.replace(friction=False), ctrl, None, None))
                 out.append(("ideal data acquisition (no noise, quantisation or delay)", label, case, case.plant,
                             ctrl, None, Daq()))
             else:
@@ -231,7 +232,7 @@ def surface_sweep(study: Study, zetas: Sequence[float] = (0.011, 0.05, 0.1, 0.2,
     points = []
     for family, label in (("paper-fit omega_n (smc_paper)", "smc_paper"), ("GWO-tuned omega_n (smc)", sc.claims.smc)):
         run = study.run(case.id, label)
-        if run is None:
+        if run is None or not hasattr(run.controller, "c1") or not hasattr(run.controller, "c2"):
             continue
         ctrl = run.controller
         wn, _ = surface_roots(ctrl.c1, ctrl.c2)

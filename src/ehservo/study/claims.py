@@ -126,7 +126,7 @@ def _grows(ctx: ClaimContext, get: _Getter, vary: str, increasing: bool, key: st
             out.append(Comparison(
                 f"{lo.study}, {label}: {_fmt(va, key)} ({_short(first)}) -> {_fmt(vb, key)} "
                 f"({_short(second)}){note}", holds,
-                {"cases": [first.id, second.id], "label": label, "values": [va, vb]}))
+                {"cases": [first.id, second.id], "label": label, "key": key, "values": [va, vb]}))
     return out
 
 

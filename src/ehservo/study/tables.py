@@ -183,12 +183,15 @@ def gains_table(study: Study) -> TableData:
 
 def claims_table(claims: Sequence[Claim]) -> TableData:
     """The summary table of the claims' verdicts."""
-    rows = tuple((c.statement, f"{c.ours.verdict} ({c.ours.score})", f"{c.paper.verdict} ({c.paper.score})")
-                 for c in claims)
+    rows = tuple((c.statement, f"{c.ours.verdict} ({c.ours.score})", str(len(c.ours.excluded)),
+                  f"{c.paper.verdict} ({c.paper.score})", c.refutation) for c in claims)
     return TableData("claims-summary", "Claims of the paper: verdicts",
-                     ("Claim", "Our runs", "The paper's own numbers"), rows,
+                     ("Claim", "Our runs", "Excluded by construction", "The paper's own numbers",
+                      "Refuted by"), rows,
                      "supported: every comparison holds; partly: some do; not supported: none does; "
-                     "not checked: no comparison possible (k/n: comparisons that hold / made).")
+                     "not checked: no comparison possible (k/n: comparisons that hold / made). A comparison "
+                     "whose outcome is fixed by how the run is built (ehservo.study.claim_rules) is not "
+                     "made, for support and refutation alike; 'Claims in detail' lists each with its reason.")
 
 
 def report_notes(study: Study) -> list[str]:

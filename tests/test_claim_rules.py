@@ -1,0 +1,121 @@
+"""Claims that can fail (issue 21): no claim counts a comparison whose verdict cannot change.
+
+``test_no_claim_is_counted_where_its_verdict_cannot_change`` enumerates every claim of
+``ehservo.study.claims.CLAIMS`` on a study with cases of each kind the rules of
+``ehservo.study.claim_rules`` distinguish, and fails if a counted comparison involves a run
+the rules call forced. The rules' premises are checked by simulation, independently of the
+claims: on the exact design model the steady-state error is below the claims' resolution and
+the sine error after the first period vanishes (unless the DSVSC's feedforward is off), and a
+step shifted in time gives the same run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ehservo.study.claim_rules import exact_model, forced_metric, forced_switching
+from ehservo.study.claims import CLAIMS, check_claims, switching_threshold
+from ehservo.study.run import run_study
+from ehservo.study.scenarios import load_scenarios
+
+DATA = Path(__file__).parent / "data" / "claims_rules.toml"
+
+#: the metric each claim's comparisons are about, where the comparison's values do not say
+_IMPLICIT_KEY = {"overshoot": "overshoot_pct", "smooth": "output_steady_variation_m",
+                 "phase_unchanged_sim": "phase_lag_deg"}
+
+
+@pytest.fixture(scope="module")
+def study():
+    return run_study(load_scenarios(DATA))
+
+
+def _counted_runs(claim_id, comparison, sc):
+    """(case, label, key) of every run a counted comparison rests on."""
+    v = comparison.values
+    ids = [v["case"]] if "case" in v else list(v.get("cases", []))
+    labels = [v["label"]] if "label" in v else [sc.claims.smc, sc.claims.dsvsc]
+    key = v.get("key", _IMPLICIT_KEY.get(claim_id))
+    if claim_id == "phase_unchanged_sim":
+        ids = [c.id for c in sc.cases if c.study == "simulation" and c.kind == "sine"]
+        labels = [v["label"]]
+    return [(sc.case(i), label, key) for i in ids for label in labels]
+
+
+def test_no_claim_is_counted_where_its_verdict_cannot_change(study):
+    sc = study.scenarios
+    claims = {c.id: c for c in check_claims(study)}
+    # every claim is enumerated here: a new claim must be looked at by this test
+    assert set(claims) == {spec.id for spec in CLAIMS} == {
+        "overshoot", "chattering", "smooth", "sine_amplitude", "sine_frequency", "phase_unchanged_sim",
+        "phase_grows_bench", "step_amplitude", "step_time", "step_times_unchanged", "sim_vs_bench", "tracking"}
+    thr = switching_threshold(sc.cases)
+    assert thr is not None
+    excluded_somewhere = 0
+    for cid, claim in claims.items():
+        assert claim.refutation, f"{cid}: states no refutation"
+        excluded_somewhere += len(claim.ours.excluded)
+        for comp in claim.ours.comparisons:
+            for case, label, key in _counted_runs(cid, comp, sc):
+                run = study.run(case.id, label)
+                if cid == "chattering":
+                    if label == sc.claims.smc or "control total variation" in comp.text:
+                        assert forced_switching(run.controller, thr, case.plant.params.b) is None, comp.text
+                    continue
+                if cid == "step_time":
+                    assert not (exact_model(case) and math.isinf(case.u_limit or 0.0)), comp.text
+                if key is not None:
+                    assert forced_metric(case, key, run.controller) is None, f"{cid}: {comp.text}"
+    assert excluded_somewhere > 0  # the study has forced comparisons, and they were excluded
+    # the phase claim has only exact-model sines here: nothing left to count
+    assert claims["phase_unchanged_sim"].ours.verdict == "not checked"
+    assert claims["phase_unchanged_sim"].ours.excluded
+    # the chattering claim keeps the DSVSC's side
+    assert claims["chattering"].ours.comparisons and claims["chattering"].ours.excluded
+
+
+def test_the_rules_premises_hold_on_the_simulation(study):
+    """Exact model: zero steady-state error, vanishing sine error; the feedforward off breaks the latter."""
+    from ehservo.sim.simulation import simulate_batch
+
+    sc = study.scenarios
+    for cid in ("step20", "step30", "step20_late"):
+        for label in ("smc", "dsvsc"):
+            assert abs(study.run(cid, label).metrics["steady_state_error_m"]) < 1e-6  # the claims' resolution
+    case = sc.case("sine20")
+    period = 2 * math.pi / case.reference.omega
+    for label in ("smc", "dsvsc"):
+        r = study.run("sine20", label).result
+        tail = r.t >= r.t[-1] - period
+        assert np.max(np.abs(r.e[tail])) < 1e-4 * case.reference.amplitude
+    dsvsc = study.run("sine20", "dsvsc").controller
+    off = simulate_batch(case.plant, replace(dsvsc, feedforward=False), case.reference, duration=case.duration,
+                         ts=case.ts, u_limit=case.u_limit, log=True)[0]
+    tail = off.t >= off.t[-1] - period
+    assert np.max(np.abs(off.e[tail])) > 1e-2 * case.reference.amplitude
+    assert forced_metric(case, "amplitude_error_pct", replace(dsvsc, feedforward=False)) is None
+    # a step shifted in time on the noise-free linear model: the same run
+    a, b = study.run("step20", "smc").metrics, study.run("step20_late", "smc").metrics
+    for key in ("rise_time_s", "overshoot_pct", "settling_time_s"):
+        assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12)
+
+
+def test_a_boundary_layer_makes_the_smc_side_of_chattering_count(study):
+    """The physics changed (sign -> tanh): the SMC's switching comparisons are made again, and fail."""
+    from ehservo.study.scenarios import ControllerSpec
+
+    sc = load_scenarios(DATA).select(["b_step20", "b_step30"])
+    specs = dict(sc.controllers)
+    specs["smc"] = ControllerSpec("smc", "smc", {"switching": "tanh", "phi": 1e5})
+    sc = replace(sc, controllers=specs)
+    claims = {c.id: c for c in check_claims(run_study(sc))}
+    chat = claims["chattering"].ours
+    assert not chat.excluded
+    smc_side = [c for c in chat.comparisons if c.text.split(": ", 1)[1].startswith("smc steady")]
+    assert smc_side and not any(c.holds for c in smc_side)
+    assert chat.verdict == "partly"
