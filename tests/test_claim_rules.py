@@ -63,9 +63,10 @@ def test_no_claim_is_counted_where_its_verdict_cannot_change(study):
         for comp in claim.ours.comparisons:
             for case, label, key in _counted_runs(cid, comp, sc):
                 run = study.run(case.id, label)
-                if cid == "chattering":
-                    if label == sc.claims.smc or "control total variation" in comp.text:
-                        assert forced_switching(run.controller, thr, case.plant.params.b) is None, comp.text
+                if cid == "chattering":  # the SMC's side: its switching and the TV ratio
+                    if f": {sc.claims.smc} steady" in comp.text or "control total variation" in comp.text:
+                        smc = study.run(case.id, sc.claims.smc).controller
+                        assert forced_switching(smc, thr, case.plant.params.b) is None, comp.text
                     continue
                 if cid == "step_time":
                     assert not (exact_model(case) and math.isinf(case.u_limit or 0.0)), comp.text
@@ -89,15 +90,18 @@ def test_the_rules_premises_hold_on_the_simulation(study):
             assert abs(study.run(cid, label).metrics["steady_state_error_m"]) < 1e-6  # the claims' resolution
     case = sc.case("sine20")
     period = 2 * math.pi / case.reference.omega
-    for label in ("smc", "dsvsc"):
-        r = study.run("sine20", label).result
-        tail = r.t >= r.t[-1] - period
-        assert np.max(np.abs(r.e[tail])) < 1e-4 * case.reference.amplitude
+    for label in ("smc", "dsvsc"):  # scale invariance: the relative sine errors of 20 and 30 mm are equal
+        a, b = study.run("sine20", label).metrics, study.run("sine30", label).metrics
+        assert abs(a["amplitude_error_pct"] - b["amplitude_error_pct"]) < 1e-3  # the claims' resolution
+        assert abs(a["phase_lag_deg"] - b["phase_lag_deg"]) < sc.claims.phase_unchanged_deg  # the phase claim's tolerance
     dsvsc = study.run("sine20", "dsvsc").controller
     off = simulate_batch(case.plant, replace(dsvsc, feedforward=False), case.reference, duration=case.duration,
                          ts=case.ts, u_limit=case.u_limit, log=True)[0]
+    on = study.run("sine20", "dsvsc").result
     tail = off.t >= off.t[-1] - period
+    # the feedforward, not the feedback, keeps the sine error small: 100x larger without it
     assert np.max(np.abs(off.e[tail])) > 1e-2 * case.reference.amplitude
+    assert np.max(np.abs(off.e[tail])) > 100.0 * np.max(np.abs(on.e[tail]))
     assert forced_metric(case, "amplitude_error_pct", replace(dsvsc, feedforward=False)) is None
     # a step shifted in time on the noise-free linear model: the same run
     a, b = study.run("step20", "smc").metrics, study.run("step20_late", "smc").metrics
@@ -119,3 +123,43 @@ def test_a_boundary_layer_makes_the_smc_side_of_chattering_count(study):
     smc_side = [c for c in chat.comparisons if c.text.split(": ", 1)[1].startswith("smc steady")]
     assert smc_side and not any(c.holds for c in smc_side)
     assert chat.verdict == "partly"
+
+
+def _one_study(cases, controllers=None):
+    """A study of some cases of the rules' file, with controller specs replaced (the physics changed)."""
+    from ehservo.study.scenarios import ControllerSpec
+
+    sc = load_scenarios(DATA)
+    specs = dict(sc.controllers)
+    for label, (kind, gains) in (controllers or {}).items():
+        specs[label] = ControllerSpec(label, kind, gains)
+    sc = replace(sc, cases=tuple(cases), tables=(), controllers=specs)
+    return {c.id: c for c in check_claims(run_study(sc))}
+
+
+def test_overshoot_verdict_flips_when_the_controllers_change():
+    """Rerun, not edited: a critically damped SMC surface and the paper's DSVSC gains on a 50 mm step."""
+    from ehservo.control import DSVSC
+    from ehservo.study.tuned import load_tuned
+
+    from ehservo.sim.signals import parse_reference
+
+    base = load_scenarios(DATA).case("step20")
+    big = replace(base, id="step50", reference=parse_reference("step:final=50mm,at=0.1s"), duration=1.5)
+    assert _one_study([big])["overshoot"].ours.verdict == "supported"  # shipped gains: DSVSC 0 %, SMC 9.5 %
+    smc = load_tuned(None)["smc"].gains
+    wn = math.sqrt(smc["c1"])
+    paper = {k: v for k, v in DSVSC.paper_preset().gains().items()}
+    flipped = _one_study([big], {"smc": ("smc", {"c2": 2.0 * wn}), "dsvsc": ("dsvsc", paper)})["overshoot"]
+    assert flipped.ours.verdict == "not supported", flipped.ours.comparisons[0].text
+
+
+def test_phase_claim_counts_once_the_plant_is_not_the_design_model():
+    """The exact-model sines are excluded; the same sines on linear5 (valve lag, observer) are counted."""
+    from ehservo.model.registry import make_plant
+
+    sc = load_scenarios(DATA)
+    sines = [replace(sc.case(i), plant=make_plant("linear5")) for i in ("sine20", "sine30")]
+    claim = _one_study(sines)["phase_unchanged_sim"]
+    assert claim.ours.verdict != "not checked" and not claim.ours.excluded
+    assert len(claim.ours.comparisons) == 2

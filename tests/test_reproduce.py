@@ -145,10 +145,12 @@ def test_markdown_tables_and_values(report):
     tables = md_tables(text)
     assert len(tables) >= 6  # claims, 2 paper-layout tables, effort, controllers, metrics
     claims = md_table_after(text, "Claims of the paper: verdicts")
-    assert claims[0] == ["Claim", "Our runs", "The paper's own numbers"] and len(claims) == 13
+    assert claims[0] == ["Claim", "Our runs", "Excluded by construction", "The paper's own numbers",
+                         "Refuted by"] and len(claims) == 13
     for row in claims[1:]:
-        for cell in row[1:]:
+        for cell in (row[1], row[3]):
             assert re.fullmatch(r"(supported|partly|not supported|not checked) \(\d+/\d+\)", cell), cell
+        assert row[2].isdigit() and row[4]
     numbers = md_table_after(text, "Section numbers")
     assert numbers[0] == ["Evaluating indicator", "Case", "PID paper", "PID ours", "SMC paper", "SMC ours"]
     rows = {r[0]: r for r in numbers[1:]}
@@ -394,6 +396,24 @@ def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
 
 
 # --------------------------------------------------------------------------- loader and metrics
+def test_packaged_paper_designs_are_the_published_gains_and_the_fitted_surface():
+    """dsvsc_paper: k = [-51, 1.38], l = [18.7, -51.4] on (e1 [m], e2 [m/s]) -> / Kf on the volt-scale state;
+    smc_paper: surface roots omega_n = 128.8 rad/s, zeta = 0.31 (benchmarks/fit_smc_paper.py)."""
+    from ehservo.control import DSVSC
+
+    sc = load_scenarios()
+    ctrls = resolve_controllers(sc, load_tuned(None))
+    d = ctrls[("fig8b", "dsvsc_paper")][0]
+    kf = sc.case("fig8b").plant.params.Kf
+    np.testing.assert_allclose(d.k * kf, [-51.0, 1.38, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(d.l * kf, [18.7, -51.4, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(d.k, DSVSC.paper_preset().k, rtol=1e-12)
+    s = ctrls[("fig8b", "smc_paper")][0]
+    roots = np.roots([1.0, s.c2, s.c1])
+    assert abs(roots[0]) == pytest.approx(128.8, rel=2e-3)
+    assert -roots[0].real / abs(roots[0]) == pytest.approx(0.31, rel=1e-2)
+
+
 def test_packaged_paper_study():
     sc = load_scenarios()
     assert [c.id for c in sc.cases] == ["fig8a", "fig8b", "fig8c", "fig8d", "fig8e", "fig8f",
@@ -410,7 +430,8 @@ def test_packaged_paper_study():
     for c in sc.cases:
         kind, size, x = expected[c.id]
         assert c.kind == kind and c.duration == 10.0 and c.ts == 1e-3
-        assert c.controllers == ("smc", "dsvsc")
+        # the tuned controllers in the paper's roles, then the paper's own designs (issue 21)
+        assert c.controllers == ("smc", "dsvsc", "smc_paper", "dsvsc_paper")
         assert c.study == ("bench" if c.id.startswith("g") else "simulation")
         assert (c.plant.name == "bench") == (c.study == "bench")
         # the paper's simulation ran without an actuator limit; the limited steps are extra cases
@@ -488,7 +509,7 @@ def test_packaged_tuned_gains_build_valid_controllers():
         assert entry.tuning["command"].startswith(f"ehservo tune --controller {kind} ")
         assert isinstance(entry.tuning["seed"], int)
     ctrls = resolve_controllers(load_scenarios(), tuned)
-    assert {k for _, k in ctrls} == {"smc", "dsvsc"} and len(ctrls) == 28
+    assert {k for _, k in ctrls} == {"smc", "dsvsc", "smc_paper", "dsvsc_paper"} and len(ctrls) == 56
 
 
 def test_cases_option_and_unknown_case(tmp_path, capsys):

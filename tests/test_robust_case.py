@@ -151,7 +151,16 @@ def test_shipped_robust_gains_keep_their_controllers_constraints():
                                 seed=record["robust_seed"], stat=record["robust_stat"])
         for con in (*problem.constraints, *robust.constraints):  # design constraints, from the shipped gains
             if con.stage == "design":  # (the SMC's bound over the tuning plants is the strictest)
-                assert con.margin(con.value(ctrl, plant.params)) >= 0.0, con.name
+                margin = con.margin(con.value(ctrl, plant.params))
+                if con.name == "guaranteed_step":
+                    # issue 21: the level from ub = u0 / (1 + mu) the law enforces; the gains were tuned with the
+                    # level from u0, under which the recorded constraint held: it is violated now, by the factor
+                    # 1 / (1 + mu) exactly, and the report says so
+                    recorded = next(c for c in record["constraints"] if c["name"] == con.name)
+                    assert margin + 1.0 == pytest.approx((recorded["margin"] + 1.0) / (1.0 + ctrl.mu), rel=1e-6)
+                    assert margin < 0.0
+                else:
+                    assert margin >= 0.0, con.name
 
 
 def test_report_shows_the_case_table_files_and_claims(tmp_path):
@@ -159,8 +168,9 @@ def test_report_shows_the_case_table_files_and_claims(tmp_path):
 
     sc = _parse(_robust())
     study, report = reproduce(sc, tmp_path / "rep")
-    ids = [c["id"] for c in report["claims"]]
+    ids = [c["id"] for c in report["robust_claims"]]  # their own section, not claims of the paper (issue 21)
     assert "robust_dsvsc_r" in ids and "robust_smc_r" in ids
+    assert not any(c["id"].startswith("robust_") for c in report["claims"])
     assert report["robust"][0]["held_out"] == 3 and len(report["robust"][0]["sets"]) == 4
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "Nominal vs robust tuning on held-out plants" in md and "robust-tuned DSVSC" in md

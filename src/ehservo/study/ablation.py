@@ -18,8 +18,8 @@ sliding surface's roots ``omega_n (-zeta +/- j sqrt(1 - zeta^2))`` for a range o
 at the paper-fit ``omega_n`` (``smc_paper``) and at the GWO-tuned one: the overshoot
 follows the surface's damping.
 
-Runs of one controller kind and one state source / data path are batched
-(``simulate_batch``, both cores). Every table shows the peak command ``max |u|``.
+Bench runs of one controller kind and one state source / data path are batched
+(``simulate_batch``, both cores; :func:`ehservo.study.run.simulate_group`). Every table shows the peak command ``max |u|``.
 """
 
 from __future__ import annotations
@@ -122,7 +122,8 @@ def _pick(cases, study: str, kind: str):
 
 def _simulate(jobs: Sequence[tuple[Any, Any, Any, Any, Any]]) -> list[dict[str, float | None]]:
     """Run ``(case, plant, controller, estimator, daq)`` jobs, batched by kind, estimator, daq and case."""
-    from ehservo.sim.simulation import default_daq, default_estimator, simulate_batch
+    from ehservo.sim.simulation import default_daq, default_estimator
+    from ehservo.study.run import simulate_group
 
     groups: dict[tuple, list[int]] = {}
     for i, (case, plant, ctrl, est, daq) in enumerate(jobs):
@@ -135,11 +136,10 @@ def _simulate(jobs: Sequence[tuple[Any, Any, Any, Any, Any]]) -> list[dict[str, 
         case, _, _, est, daq = jobs[idx[0]]
         plants = [jobs[i][1] for i in idx]
         ctrls = [jobs[i][2] for i in idx]
-        batch = simulate_batch(plants if len(idx) > 1 else plants[0], ctrls if len(idx) > 1 else ctrls[0],
-                               case.reference, duration=case.duration, ts=case.ts, estimator=est, daq=daq,
-                               u_limit=case.u_limit, rng=case.seed, log=True)
-        for j, i in enumerate(idx):
-            m = dict.fromkeys(METRICS) if batch.failed[j] else run_metrics(batch[j], case)
+        results = simulate_group(plants, ctrls, case.reference, duration=case.duration, ts=case.ts,
+                                 estimator=est, daq=daq, u_limit=case.u_limit, rng=case.seed, log=True)
+        for i, (res, failed, _) in zip(idx, results):
+            m = dict.fromkeys(METRICS) if failed else run_metrics(res, case)
             out[i] = complete_metrics(m, case.reference)
     return out
 
@@ -220,9 +220,9 @@ def surface_sweep(study: Study, zetas: Sequence[float] = (0.011, 0.05, 0.1, 0.2,
     """Fig. 8(b)'s SMC step with the surface damping swept at the paper-fit and the GWO-tuned omega_n.
 
     The reaching law of each family is its own (``smc_paper``'s eps, k; the tuned SMC's);
-    the runs last ``duration`` (the step at 1 s, so 0.6 s after it), one batch per family.
+    the runs last ``duration`` (the step at 1 s, so 0.6 s after it), each run alone on the linear model (no batch kernel to compile).
     """
-    from ehservo.sim.simulation import simulate_batch
+    from ehservo.study.run import simulate_group
 
     sc = study.scenarios
     case = _pick(sc.cases, "simulation", "step")
@@ -237,11 +237,11 @@ def surface_sweep(study: Study, zetas: Sequence[float] = (0.011, 0.05, 0.1, 0.2,
         ctrl = run.controller
         wn, _ = surface_roots(ctrl.c1, ctrl.c2)
         ctrls = [replace(ctrl, c1=wn * wn, c2=2.0 * z * wn) for z in zetas]
-        batch = simulate_batch(case.plant, ctrls, case.reference, duration=short.duration, ts=case.ts,
-                               estimator=case.estimator, daq=case.daq, u_limit=case.u_limit, rng=case.seed,
-                               log=True)
-        for i, (c, z) in enumerate(zip(ctrls, zetas)):
-            m = dict.fromkeys(METRICS) if batch.failed[i] else run_metrics(batch[i], short)
+        results = simulate_group(case.plant, ctrls, case.reference, duration=short.duration, ts=case.ts,
+                                 estimator=case.estimator, daq=case.daq, u_limit=case.u_limit, rng=case.seed,
+                                 log=True)
+        for (res, failed, _), c, z in zip(results, ctrls, zetas):
+            m = dict.fromkeys(METRICS) if failed else run_metrics(res, short)
             points.append(SweepPoint(family, wn, float(z), c.c1, c.c2, m))
     return tuple(points), case.id
 

@@ -28,6 +28,7 @@ __all__ = [
     "resolve_controllers",
     "scenario_tuned_gains",
     "run_study",
+    "simulate_group",
     "run_metrics",
     "paper_metrics",
     "our_metrics",
@@ -178,6 +179,28 @@ def short_name(case: Case) -> str:
     return case.figure or case.id
 
 
+def simulate_group(plants: Any, controllers: Any, reference: Any, **kw: Any) -> list[tuple[Any, bool, float]]:
+    """Simulate runs of one controller kind: ``[(result, failed, fail_time)]``, one per controller.
+
+    ``plants`` is one plant or one per controller. On the bench (expensive, nonlinear) the
+    runs go in one ``simulate_batch`` (its parallel range uses both cores); on the linear
+    plants (cheap) one run each, so no batch kernel has to be compiled for them.
+    """
+    from ehservo.sim.simulation import simulate_batch
+
+    ctrls = list(controllers) if isinstance(controllers, (list, tuple)) else [controllers]
+    many = isinstance(plants, (list, tuple))
+    plist = list(plants) if many else [plants] * len(ctrls)
+    if len(ctrls) > 1 and plist[0].name == "bench":
+        batch = simulate_batch(plist, ctrls, reference, **kw)
+        return [(batch[i], bool(batch.failed[i]), float(batch.fail_time[i])) for i in range(len(ctrls))]
+    out = []
+    for plant, ctrl in zip(plist, ctrls):
+        batch = simulate_batch(plant, ctrl, reference, **kw)
+        out.append((batch[0], bool(batch.failed[0]), float(batch.fail_time[0])))
+    return out
+
+
 def scenario_tuned_gains(scenarios) -> tuple[dict, str]:
     """The base gains a scenario file asks for (its ``tuned`` setting) and their source."""
     if scenarios.tuned == "none":
@@ -233,13 +256,11 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
         for labels in groups.values():
             ctrls = [controllers[(case.id, label)][0] for label in labels]
             try:
-                batch = simulate_batch(case.plant, ctrls if len(ctrls) > 1 else ctrls[0], case.reference,
-                                       rng=case.seed, log=True, **kw)
+                results = simulate_group(case.plant, ctrls, case.reference, rng=case.seed, log=True, **kw)
             except ValueError as exc:  # a design or packing error: name the file, case and controller
                 names = ", ".join(f"{label} ({c.name})" for label, c in zip(labels, ctrls))
                 raise ValueError(f"{scenarios.source} [case {case.id}] {names}: {exc}") from None
-            for i, label in enumerate(labels):
-                recorded[label] = (batch[i], bool(batch.failed[i]), float(batch.fail_time[i]))
+            recorded.update(zip(labels, results))
         for label in case.controllers:
             ctrl, source = controllers[(case.id, label)]
             result, failed, fail_time = recorded[label]
