@@ -29,7 +29,7 @@ import numpy as np
 __all__ = ["run_regime", "REGIME_KEYS"]
 
 #: keys of a run's regime record, in the order of the report's table
-REGIME_KEYS = ("level_start", "level_max", "c_max", "max_step_m", "pl_share", "p_min", "p_max", "p_bound",
+REGIME_KEYS = ("level_start", "level_max", "c_max", "max_step_m", "step_limit_m", "step_constraint_met", "pl_share", "p_min", "p_max", "p_bound",
                "hurwitz_p", "frozen_worst_real", "frozen_worst_p", "switching_v", "clamp_share_pct",
                "peak_command_v", "on_bound")
 
@@ -60,7 +60,7 @@ def initial_error(reference: Any, kf: float) -> np.ndarray:
 
 
 def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str, Any],
-               on_bound: Mapping[str, str] | None = None) -> dict[str, Any]:
+               on_bound: Mapping[str, str] | None = None, step_limit: float | None = None) -> dict[str, Any]:
     """The regime record of one run (``None`` where a quantity does not apply).
 
     Parameters
@@ -75,6 +75,9 @@ def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str,
         The run's metrics (``clamp_share_pct``).
     on_bound : Mapping, optional
         Gains on a bound of the tuning box (``[KIND.tuning] on_bound`` of the tuned file).
+    step_limit : float, optional
+        The guaranteed-step constraint [m] the gains were tuned under (``step_limit_m``; the
+        record ``step_constraint_met`` says whether today's guarantee still meets it).
     """
     model = case.plant.params
     out: dict[str, Any] = dict.fromkeys(REGIME_KEYS)
@@ -85,6 +88,9 @@ def run_regime(controller: Any, case: Any, result: Any, *, metrics: Mapping[str,
         design = controller.design(model)
         out["c_max"] = float(design.c_max)
         out["max_step_m"] = float(controller.max_step(model))
+        if step_limit is not None:
+            out["step_limit_m"] = float(step_limit)
+            out["step_constraint_met"] = bool(out["max_step_m"] >= step_limit)
         out["level_start"] = float(design.level(initial_error(case.reference, model.Kf)))
         V = result.signals.get("V")
         if V is not None and np.any(np.isfinite(V)):

@@ -272,7 +272,12 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
                 per_seed.append(dict.fromkeys(METRICS) if other.failed[0] else run_metrics(other[0], case))
             entry = tuned.get(ctrl.name)
             on_bound = entry.tuning.get("on_bound") if entry is not None and "tuned" in source else None
-            regime = {} if failed else run_regime(ctrl, case, result, metrics=metrics, on_bound=on_bound)
+            limit = None  # the tuning's guaranteed-step constraint, checked again with today's guarantee
+            if entry is not None and source == f"tuned ({Path(entry.source).name})":
+                limit = next((c.get("limit_m") for c in entry.tuning.get("constraints", []) or []
+                              if c.get("name") == "guaranteed_step"), None)
+            regime = {} if failed else run_regime(ctrl, case, result, metrics=metrics, on_bound=on_bound,
+                                                  step_limit=limit)
             runs.append(RunRecord(case, label, ctrl, source, result, failed,
                                   fail_time if failed else None, metrics, tuple(per_seed), regime))
             if on_run is not None:

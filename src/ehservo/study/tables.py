@@ -108,6 +108,13 @@ def _p_range(g: dict) -> str:
     return f"[{g['p_min']:.3g}, {g['p_max']:.3g}] (P {g['p_bound']:.3g})"
 
 
+def _step(g: dict) -> str:
+    text = _num(g.get("max_step_m"), 1e3, 4)
+    if g.get("step_limit_m") is not None:
+        text += f" (tuned for >= {g['step_limit_m'] * 1e3:g}: {'met' if g['step_constraint_met'] else 'VIOLATED'})"
+    return text
+
+
 def _hurwitz(g: dict) -> str:
     h = g.get("hurwitz_p")
     if not h:
@@ -131,7 +138,7 @@ def regime_table(study: Study) -> TableData:
         worst = "-" if g.get("frozen_worst_real") is None else \
             f"{g['frozen_worst_real']:.3g} at p = {g['frozen_worst_p']:.3g}"
         rows.append((_short(r.case), r.case.regime, r.label, _num(g.get("level_start")), _num(g.get("level_max")),
-                     _num(g.get("max_step_m"), 1e3, 4), _p_range(g), _hurwitz(g), worst,
+                     _step(g), _p_range(g), _hurwitz(g), worst,
                      _num(g.get("clamp_share_pct")), _num(g.get("peak_command_v")),
                      _num(g.get("switching_v")), _num(g.get("pl_share")), bound))
     return TableData("regime", "The regime of every run", header, tuple(rows),
@@ -141,8 +148,9 @@ def regime_table(study: Study) -> TableData:
                      "|k^T x| <= ub = u0 / (1 + mu), the bound the law enforces (docs/dsvsc.md §2); max V/c_max: "
                      "the largest level over the run (the continuous-time design never exceeds the start; the "
                      "sampled loop, the bench's nonlinearity and its noise can); guaranteed step: the largest "
-                     "step from rest inside it (DSVSC.max_step; the shipped gains were tuned against 30 mm with "
-                     "the earlier level from u0, see the section 'The DSVSC guarantee'); p range: min and max "
+                     "step from rest inside it (DSVSC.max_step), beside the tuning constraint the gains were tuned "
+                     "under (with the earlier level from u0; 'VIOLATED': today's consistent guarantee no longer "
+                     "meets it, see the section 'The DSVSC guarantee'); p range: min and max "
                      "of the selection parameter in the run and its bound P; Hurwitz p: the interval of p on "
                      "which A - B (k + p l)^T is Hurwitz (closed form); worst frozen-law Re(eig): the largest "
                      "real part of its eigenvalues over the run's p range (> 0: the run visits frozen laws "
