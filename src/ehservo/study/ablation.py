@@ -30,9 +30,10 @@ from typing import Any, Mapping, Sequence
 
 from ehservo.analysis.vocabulary import METRICS, complete_metrics
 from ehservo.study.run import Study, paper_metrics, run_metrics, short_name
+from ehservo.study.verdicts import _resolution
 
 __all__ = ["AblationRow", "Ablation", "SweepPoint", "Ablations", "run_ablations", "surface_sweep",
-           "surface_roots", "ablation_tables", "sweep_table", "draw_sweep"]
+           "surface_roots", "ablation_tables", "sweep_table", "draw_sweep", "gap_explanations", "gaps_table"]
 
 _SINE_KEYS = ("amplitude_attenuation_pct", "phase_lag_deg", "peak_command_v")
 _STEP_KEYS = ("steady_state_value_m", "rise_time_abs_s", "peak_time_abs_s", "overshoot_pct", "settling_time_abs_s",
@@ -261,6 +262,65 @@ def run_ablations(study: Study) -> Ablations:
                                              f"changed at a time", [case], bench=True))
     sweep, sweep_case = surface_sweep(study)
     return Ablations(tuple(tables), sweep, sweep_case)
+
+
+# --------------------------------------------------------------------------- which departure explains which gap
+_AS_RUN = "none: as run (GWO-tuned gains)"
+_PAPER_ROW = "paper (published)"
+
+
+def gap_explanations(ab: Ablations, study: Study) -> list[dict[str, Any]]:
+    """Per published number of an ablation table: the gap of our run and the departures that close it.
+
+    A departure *explains* a gap when changing it alone at least halves the distance to the paper's
+    number (``|variant - paper| <= |as run - paper| / 2``); the paper's designs count as a departure
+    of the gains (rows of ``smc_paper`` / ``dsvsc_paper`` against the role they stand for). Gaps no
+    departure halves are listed with ``explained_by = []``.
+    """
+    sc = study.scenarios
+    stands_for = {"smc_paper": sc.claims.smc, "dsvsc_paper": sc.claims.dsvsc}
+    out = []
+    for t in ab.tables:
+        for cid in t.cases:
+            for label in (sc.claims.dsvsc, sc.claims.smc):
+                paper = t.row(_PAPER_ROW, label)
+                ours = t.row(_AS_RUN, label)
+                if paper is None or ours is None:
+                    continue
+                for key in t.keys[cid]:
+                    p, o = paper.metrics[cid].get(key), ours.metrics[cid].get(key)
+                    if p is None or o is None:
+                        continue
+                    gap = abs(o - p)
+                    if gap <= _resolution(key):  # equal within the claims' resolution: no gap
+                        continue
+                    closes = []
+                    for r in t.rows:
+                        if r.change in (_PAPER_ROW, _AS_RUN) or stands_for.get(r.label, r.label) != label:
+                            continue
+                        v = r.metrics[cid].get(key)
+                        if v is not None and abs(v - p) <= 0.5 * gap:
+                            closes.append({"change": r.change, "controller": r.label, "value": v})
+                    out.append({"table": t.id, "case": cid, "controller": label, "metric": key, "paper": p,
+                                "ours": o, "explained_by": closes})
+    return out
+
+
+def gaps_table(gaps: Sequence[Mapping[str, Any]], study: Study):
+    """The gaps as a report table: which departure, changed alone, halves the distance to the paper."""
+    from ehservo.study.tables import TableData
+
+    sc = study.scenarios
+    rows = []
+    for g in gaps:
+        key = g["metric"]
+        by = "; ".join(f"{c['change']} ({c['controller']}: {_cell(c['value'], key)})" for c in g["explained_by"])
+        rows.append((short_name(sc.case(g["case"])), g["controller"].upper(), METRICS[key].label,
+                     _cell(g["paper"], key), _cell(g["ours"], key), by or "none: no single departure explains it"))
+    return TableData("ablation-gaps", "Which departure explains which gap to the paper",
+                     ("Case", "Controller", "Metric", "Paper", "Ours (as run)", "Departures that halve the gap"),
+                     tuple(rows), "A departure explains a gap when changing it alone (ablation tables above) at "
+                                  "least halves the distance between our number and the paper's.")
 
 
 # --------------------------------------------------------------------------- rendering

@@ -296,6 +296,13 @@ def departures(study: Study, ab: Any = None) -> list[dict[str, str]]:
     out.append({"what": "Q of the Lyapunov equation", "paper": "not printed",
                 "ours": "Q = diag(1, Q2, Q3), Q2 and Q3 tuned", "effect": "sets R, hence c_max and the guaranteed step"})
     fr = _row(ab, "ablation-table3", "no friction", dsvsc, ga.id if ga else "", "amplitude_attenuation_pct")
+    from ehservo.analysis.vocabulary import METRICS
+    from ehservo.study.ablation import gap_explanations
+
+    unexplained = "; ".join(
+        f"{short_name(sc.case(gp['case']))} {gp['controller'].upper()} {METRICS[gp['metric']].label.split(' (')[0]}"
+        for gp in (gap_explanations(ab, study) if ab is not None else [])
+        if gp["table"] != "ablation-fig8" and not gp["explained_by"])
     idl = _row(ab, "ablation-table3", "ideal data acquisition (no noise, quantisation or delay)", smc,
                ga.id if ga else "", "phase_lag_deg")
     out.append({"what": "Assumed bench values",
@@ -305,8 +312,8 @@ def departures(study: Study, ab: Any = None) -> list[dict[str, str]]:
                 "effect": f"{short_name(ga) if ga else 'Fig. 10(a)'}: DSVSC attenuation {f(m(ga, dsvsc, 'amplitude_attenuation_pct'), ' %')}"
                           f" ({f(fr, ' %')} without friction; paper {f(ga.paper.get(dsvsc, {}).get('amplitude_attenuation_pct') if ga else None, ' %')});"
                           f" SMC phase lag {f(m(ga, smc, 'phase_lag_deg'), ' deg')} ({f(idl, ' deg')} with an ideal "
-                          f"data path; paper {f(ga.paper.get(smc, {}).get('phase_lag_deg') if ga else None, ' deg')}): no "
-                          "single bench effect reproduces the sign of the paper's amplitude error or its SMC phase lead"})
+                          f"data path; paper {f(ga.paper.get(smc, {}).get('phase_lag_deg') if ga else None, ' deg')}); "
+                          f"bench gaps no single departure halves: {unexplained or 'none'}"})
     out.append({"what": "Actuator limit in Fig. 8", "paper": "evidently none (rise times below the limited bound)",
                 "ours": "none (u_limit = none), plus the +/-10 V variants fig8b_limited, fig8d_limited",
                 "effect": f"the SMC commands up to {f(max((m(c, smc, 'peak_command_v') or 0) for c in sc.cases if c.study == 'simulation'), ' V')} "

@@ -285,6 +285,7 @@ class _Content:
     robust_claims: Sequence[Claim] = ()
     ablations: Any = None                 # ehservo.study.ablation.Ablations
     ablation: Sequence[TableData] = ()
+    gaps: Sequence[Mapping[str, Any]] = ()
     sweep: TableData | None = None
     sweep_figure: str = ""
     answer: Sequence[Mapping[str, Any]] = ()
@@ -430,7 +431,8 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
         "guarantee": dict(c.guarantee) if c.guarantee else None,
         "tables": [t.to_dict() for t in (*c.tables, c.regime, c.effort, c.allm, c.gains, *c.ablation,
                                          *((c.sweep,) if c.sweep is not None else ()))],
-        "ablations": c.ablations.to_dict() if c.ablations is not None else None,
+        "ablations": ({**c.ablations.to_dict(), "gaps": [dict(g) for g in c.gaps]}
+                      if c.ablations is not None else None),
         "claims": [claim.to_dict() for claim in c.claims],
         "robust_claims": [claim.to_dict() for claim in c.robust_claims],
         **({"robust": [{**oc.to_dict(), "files": (c.robust_files or {}).get(oc.case.id, {})} for oc in study.robust],
@@ -448,7 +450,8 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     (default: none yet, drawn here); the remaining ones are submitted first so
     that the workers draw while this process writes the CSVs and tables.
     """
-    from ehservo.study.ablation import ablation_tables, draw_sweep, run_ablations, sweep_points, sweep_table
+    from ehservo.study.ablation import (ablation_tables, draw_sweep, gap_explanations, gaps_table, run_ablations,
+                                        sweep_points, sweep_table)
     from ehservo.study.answer import answer, departures, guarantee_summary
 
     figs = figs if figs is not None else _Figures(root)
@@ -460,13 +463,15 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
         figs._submit(sweep_rel, draw_sweep, (sweep_points(ab), root / sweep_rel))
     files = _write_runs(study, root, figs)
     claims = check_claims(study)
+    gaps = gap_explanations(ab, study)
     content = _Content(
         created=_dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         claims=claims, tables=paper_tables(study), effort=effort_table(study),
         regime=regime_table(study),
         allm=metrics_table(study), gains=gains_table(study), notes=report_notes(study),
         figures=figures, overviews=overviews, files=files, **_robust_content(study, root),
-        ablations=ab, ablation=ablation_tables(ab, study), sweep=sweep_table(ab) if ab.sweep else None,
+        ablations=ab, ablation=(*ablation_tables(ab, study), *([gaps_table(gaps, study)] if gaps else [])),
+        gaps=gaps, sweep=sweep_table(ab) if ab.sweep else None,
         sweep_figure=sweep_rel, answer=answer(study, claims, ab), departures=departures(study, ab),
         guarantee=guarantee_summary(study))
     _write_inputs(study, root, extra)
