@@ -163,3 +163,22 @@ def test_phase_claim_counts_once_the_plant_is_not_the_design_model():
     claim = _one_study(sines)["phase_unchanged_sim"]
     assert claim.ours.verdict != "not checked" and not claim.ours.excluded
     assert len(claim.ours.comparisons) == 2
+
+
+def test_answer_and_departures_are_computed_from_the_run(study):
+    """Each answer's verdict is its claim's verdict on the run; every entry has the documented keys."""
+    from ehservo.study.answer import answer, departures
+
+    claims = check_claims(study)
+    by_id = {c.id: c for c in claims}
+    entries = answer(study, claims)
+    assert [set(e) for e in entries] == [{"question", "verdict", "numbers", "cases", "would_change"}] * 5
+    words = {"supported": "yes", "not supported": "no", "partly": "partly"}
+    for entry, cid in zip(entries, ("overshoot", "chattering", "smooth", "tracking", "sim_vs_bench")):
+        claim = by_id[cid]
+        assert entry["verdict"].startswith(words.get(claim.ours.verdict, "not decidable")), (cid, entry["verdict"])
+        assert claim.ours.score in entry["verdict"]
+        assert set(entry["cases"]) <= {c.id for c in study.scenarios.cases}
+    deps = departures(study)
+    assert deps and all(set(d) == {"what", "paper", "ours", "effect"} for d in deps)
+    assert any(d["what"] == "DSVSC tracking feedforward" for d in deps)

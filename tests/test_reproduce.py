@@ -431,7 +431,8 @@ def test_packaged_paper_study():
         kind, size, x = expected[c.id]
         assert c.kind == kind and c.duration == 10.0 and c.ts == 1e-3
         # the tuned controllers in the paper's roles, then the paper's own designs (issue 21)
-        assert c.controllers == ("smc", "dsvsc", "smc_paper", "dsvsc_paper")
+        assert c.controllers == (("smc", "dsvsc") if c.id[:2] in ("g2", "g3")
+                                 else ("smc", "dsvsc", "smc_paper", "dsvsc_paper"))
         assert c.study == ("bench" if c.id.startswith("g") else "simulation")
         assert (c.plant.name == "bench") == (c.study == "bench")
         # the paper's simulation ran without an actuator limit; the limited steps are extra cases
@@ -509,7 +510,7 @@ def test_packaged_tuned_gains_build_valid_controllers():
         assert entry.tuning["command"].startswith(f"ehservo tune --controller {kind} ")
         assert isinstance(entry.tuning["seed"], int)
     ctrls = resolve_controllers(load_scenarios(), tuned)
-    assert {k for _, k in ctrls} == {"smc", "dsvsc", "smc_paper", "dsvsc_paper"} and len(ctrls) == 56
+    assert {k for _, k in ctrls} == {"smc", "dsvsc", "smc_paper", "dsvsc_paper"} and len(ctrls) == 48
 
 
 def test_cases_option_and_unknown_case(tmp_path, capsys):

@@ -201,8 +201,10 @@ def guarantee_summary(study: Study) -> dict[str, Any] | None:
         for con in entry.tuning.get("constraints", []) or []:
             if con.get("name") == "guaranteed_step":
                 limit = con.get("limit_m")
-    pmax = max((r.regime.get("p_max") or -math.inf) for r in study.runs if r.label == sc.claims.dsvsc and r.regime)
-    pmin = min((r.regime.get("p_min") or math.inf) for r in study.runs if r.label == sc.claims.dsvsc and r.regime)
+    ranges = [(r.regime["p_min"], r.regime["p_max"]) for r in study.runs
+              if r.label == sc.claims.dsvsc and r.regime and r.regime.get("p_min") is not None]
+    pmin = min((a for a, _ in ranges), default=math.nan)
+    pmax = max((b for _, b in ranges), default=math.nan)
     step = float(run.controller.max_step(model))
     return {"ub_v": d.ub, "u0_v": d.u0, "mu": d.mu, "c_max": d.c_max, "max_step_m": step,
             "old_max_step_m": step * (1.0 + d.mu),
