@@ -174,6 +174,7 @@ def test_tuned_flag_uses_the_shipped_gains(tmp_path, capsys):
                            "--duration", "2", "--out", str(tmp_path / "t"))
     assert code == 0, err
     gains = json.loads((tmp_path / "t" / "run.json").read_text())["controller"]["gains"]
+    assert gains.pop("feedforward") is True  # the default switch (issue 21), not a tuned gain
     assert gains == pytest.approx(shipped["dsvsc"]["gains"])
     # the class defaults are designed on the linear model and chatter on the bench (issue 10): without
     # gains the bench selects its own DSVSC default (ehservo.control.defaults), which does not
@@ -183,6 +184,7 @@ def test_tuned_flag_uses_the_shipped_gains(tmp_path, capsys):
                        "--out", str(tmp_path / "d"))
     assert code == 0
     default_gains = json.loads((tmp_path / "d" / "run.json").read_text())["controller"]["gains"]
+    assert default_gains.pop("feedforward") is True
     assert default_gains == pytest.approx(plant_defaults("bench", "dsvsc"))
     tv_tuned = json.loads((tmp_path / "t" / "metrics.json").read_text())["control_total_variation_v"]
     tv_default = json.loads((tmp_path / "d" / "metrics.json").read_text())["control_total_variation_v"]
