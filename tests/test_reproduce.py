@@ -145,10 +145,12 @@ def test_markdown_tables_and_values(report):
     tables = md_tables(text)
     assert len(tables) >= 6  # claims, 2 paper-layout tables, effort, controllers, metrics
     claims = md_table_after(text, "Claims of the paper: verdicts")
-    assert claims[0] == ["Claim", "Our runs", "The paper's own numbers"] and len(claims) == 13
+    assert claims[0] == ["Claim", "Our runs", "Excluded by construction", "The paper's own numbers",
+                         "Refuted by"] and len(claims) == 13
     for row in claims[1:]:
-        for cell in row[1:]:
+        for cell in (row[1], row[3]):
             assert re.fullmatch(r"(supported|partly|not supported|not checked) \(\d+/\d+\)", cell), cell
+        assert row[2].isdigit() and row[4]
     numbers = md_table_after(text, "Section numbers")
     assert numbers[0] == ["Evaluating indicator", "Case", "PID paper", "PID ours", "SMC paper", "SMC ours"]
     rows = {r[0]: r for r in numbers[1:]}
@@ -394,6 +396,24 @@ def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
 
 
 # --------------------------------------------------------------------------- loader and metrics
+def test_packaged_paper_designs_are_the_published_gains_and_the_fitted_surface():
+    """dsvsc_paper: k = [-51, 1.38], l = [18.7, -51.4] on (e1 [m], e2 [m/s]) -> / Kf on the volt-scale state;
+    smc_paper: surface roots omega_n = 128.8 rad/s, zeta = 0.31 (benchmarks/fit_smc_paper.py)."""
+    from ehservo.control import DSVSC
+
+    sc = load_scenarios()
+    ctrls = resolve_controllers(sc, load_tuned(None))
+    d = ctrls[("fig8b", "dsvsc_paper")][0]
+    kf = sc.case("fig8b").plant.params.Kf
+    np.testing.assert_allclose(d.k * kf, [-51.0, 1.38, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(d.l * kf, [18.7, -51.4, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(d.k, DSVSC.paper_preset().k, rtol=1e-12)
+    s = ctrls[("fig8b", "smc_paper")][0]
+    roots = np.roots([1.0, s.c2, s.c1])
+    assert abs(roots[0]) == pytest.approx(128.8, rel=2e-3)
+    assert -roots[0].real / abs(roots[0]) == pytest.approx(0.31, rel=1e-2)
+
+
 def test_packaged_paper_study():
     sc = load_scenarios()
     assert [c.id for c in sc.cases] == ["fig8a", "fig8b", "fig8c", "fig8d", "fig8e", "fig8f",
@@ -410,7 +430,9 @@ def test_packaged_paper_study():
     for c in sc.cases:
         kind, size, x = expected[c.id]
         assert c.kind == kind and c.duration == 10.0 and c.ts == 1e-3
-        assert c.controllers == ("smc", "dsvsc")
+        # the tuned controllers in the paper's roles, then the paper's own designs (issue 21)
+        assert c.controllers == (("smc", "dsvsc") if c.id[:2] in ("g2", "g3")
+                                 else ("smc", "dsvsc", "smc_paper", "dsvsc_paper"))
         assert c.study == ("bench" if c.id.startswith("g") else "simulation")
         assert (c.plant.name == "bench") == (c.study == "bench")
         # the paper's simulation ran without an actuator limit; the limited steps are extra cases
@@ -488,7 +510,7 @@ def test_packaged_tuned_gains_build_valid_controllers():
         assert entry.tuning["command"].startswith(f"ehservo tune --controller {kind} ")
         assert isinstance(entry.tuning["seed"], int)
     ctrls = resolve_controllers(load_scenarios(), tuned)
-    assert {k for _, k in ctrls} == {"smc", "dsvsc"} and len(ctrls) == 28
+    assert {k for _, k in ctrls} == {"smc", "dsvsc", "smc_paper", "dsvsc_paper"} and len(ctrls) == 48
 
 
 def test_cases_option_and_unknown_case(tmp_path, capsys):
@@ -582,8 +604,9 @@ def test_the_documented_format_example_is_a_valid_scenario_file():
 
 
 # --------------------------------------------------------------------------- the regime of the shipped gains
-def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
-    """Every DSVSC step case starts inside the guaranteed ellipsoid; no clamping (linear), < 0.5 % (bench)."""
+def test_shipped_dsvsc_guarantee_on_every_step_case():
+    """The 20 mm steps start inside the guaranteed ellipsoid, the 30 mm ones outside (issue 21: c_max from
+    ub = u0/(1+mu), 27.4 mm); no clamping (linear), < 0.5 % (bench)."""
     from ehservo.sim.simulation import default_daq, default_estimator, simulate_batch
     from ehservo.study.regime import run_regime
 
@@ -598,7 +621,8 @@ def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
         step = abs(case.reference.final_value - case.reference.initial)
         design = ctrl.design(model)
         x0 = np.array([model.Kf * step, 0.0, 0.0])  # the error state at the step, from rest
-        assert design.level(x0) <= 1.0 and ctrl.max_step(model) >= step
+        inside = step <= 0.025
+        assert (design.level(x0) <= 1.0) == inside and (ctrl.max_step(model) >= step) == inside
         batch = simulate_batch(case.plant, ctrl, case.reference, duration=case.duration, ts=case.ts,
                                estimator=default_estimator(case.plant), daq=default_daq(case.plant),
                                rng=case.seed, log=True, u_limit=case.u_limit)
@@ -609,7 +633,9 @@ def test_shipped_dsvsc_keeps_its_guarantee_on_every_step_case():
         else:
             assert clamp < 0.005, case.id
         regime = run_regime(ctrl, case, res, metrics={"clamp_share_pct": 100 * clamp})
-        assert regime["level_max"] is not None and regime["max_step_m"] >= step
+        assert regime["level_max"] is not None and (regime["max_step_m"] >= step) == inside
+        lo, hi = regime["hurwitz_p"]
+        assert regime["p_bound"] == pytest.approx(ctrl.P) and hi < ctrl.P  # P reaches beyond the Hurwitz range
 
 
 def test_shipped_smc_switching_dominates_the_bench_disturbance():
@@ -807,7 +833,7 @@ def test_the_bench_selects_a_dsvsc_designed_for_it(tmp_path, capsys):
     assert gains and plant_defaults("linear3", "dsvsc") == {}
     ctrl = DSVSC(**gains)
     params = make_plant("bench").params
-    assert ctrl.max_step(params) >= 0.03  # its guarantee covers the paper's steps
+    assert ctrl.max_step(params) >= 0.027  # 27.4 mm with the level the law enforces (tuned to 30 mm with u0)
     out = tmp_path / "run"
     code, stdout, err = run_cli(capsys, "simulate", "--plant", "bench", "--controller", "dsvsc",
                                 "--reference", "step:final=20mm,at=0.5s", "--duration", "3", "--out", str(out))
