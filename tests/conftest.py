@@ -9,3 +9,20 @@ before any test starts a subprocess, which inherits it) and on in the test of th
 import os
 
 os.environ["EHSERVO_COMPILE_NOTICE"] = "0"
+
+
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+# the export tests' helpers (tests/export_support.py) import by name
+sys.path.insert(0, str(Path(__file__).parent))
+
+
+@pytest.fixture(scope="session")
+def probe_lib(tmp_path_factory):
+    """The exported kernels' C compiled once per session (tests/export_support.py)."""
+    from export_support import build_probe
+
+    return build_probe(tmp_path_factory.mktemp("probe"))
