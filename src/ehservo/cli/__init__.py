@@ -29,6 +29,7 @@ from ehservo.cli._common import UserError, app  # noqa: E402
 # the commands register themselves on ``app``
 from ehservo.cli import excite, identify, reproduce, simulate, tune  # noqa: E402,F401
 from ehservo.cli import robustness  # noqa: E402,F401
+from ehservo.cli import export  # noqa: E402,F401
 
 __all__ = ["app", "main", "UserError"]
 

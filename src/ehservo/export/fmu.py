@@ -374,7 +374,7 @@ def controller_fmu_model(setup, sources: dict[str, str]) -> FmuModel:
     files = {k: t for k, t in sources.items() if k.endswith((".h", ".c")) and k != "ehs_check.c"}
     desc = (f"ehservo {c.name} controller with the {setup.estimator.name} state source and the DAQ of the "
             f"{setup.plant.name} plant; one communication step = ts = {setup.ts!r} s")
-    model = FmuModel(f"ehservo_{c.name}_controller", desc, tuple(v), _CONTROLLER_C,
+    model = FmuModel(f"ehservo_{c.name}_controller", desc, tuple(v), _CONTROLLER_C.format(),
                      {k: t for k, t in files.items() if k != "ehservo_controller.c"}, setup.ts)
     # the controller's C is compiled with the wrapper: included as a second translation unit
     return _with_controller_c(model, files["ehservo_controller.c"])
