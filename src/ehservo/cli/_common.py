@@ -18,7 +18,8 @@ import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
            "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
-           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller"]
+           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "FMU_PREFIX", "is_fmu_plant",
+           "fmu_plant"]
 
 
 class UserError(Exception):
@@ -163,3 +164,31 @@ def working(message: str, *, show: bool) -> Iterator[None]:
 
     with Console(stderr=True).status(message):
         yield
+
+
+# --------------------------------------------------------------------------- FMU plants
+#: the prefix of ``--plant fmu:PATH.fmu`` (any co-simulation FMU, ehservo.export.fmu_plant)
+FMU_PREFIX = "fmu:"
+
+
+def is_fmu_plant(plant: str | None) -> bool:
+    """Whether ``--plant`` names an FMU (``fmu:PATH``)."""
+    return plant is not None and plant.startswith(FMU_PREFIX)
+
+
+def fmu_plant(plant: str, fmu_io: str | None):
+    """The ``FmuPlant`` of ``--plant fmu:PATH`` with ``--fmu-io``; one-line ``UserError``s (needs fmpy)."""
+    import importlib.util
+
+    path = plant[len(FMU_PREFIX):]
+    if not path:
+        raise UserError("--plant: write fmu:PATH.fmu")
+    if importlib.util.find_spec("fmpy") is None:
+        raise UserError("--plant fmu: needs fmpy; pip install 'ehservo[fmi]'")
+    from ehservo.export.fmu_plant import FmuPlant, parse_fmu_io
+
+    io = option_value(parse_fmu_io, "--fmu-io", fmu_io)
+    try:
+        return FmuPlant(Path(path), io)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None

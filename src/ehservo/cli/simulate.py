@@ -9,8 +9,8 @@ from typing import Any, Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text,
-    option_value, out_option, path_option, resolve_controller, working,
+    CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, fmu_plant,
+    gains_text, is_fmu_plant, option_value, out_option, path_option, resolve_controller, working,
 )
 
 GENERATOR = "ehservo simulate"
@@ -19,7 +19,10 @@ _LONG_RUN_SAMPLES = 500_000
 
 
 @app.command()
-@click.option("--plant", help="Plant model: linear3 (default), linear5, bench; or the one a --params tuned.toml was tuned on.")
+@click.option("--plant", help="Plant model: linear3 (default), linear5, bench, fmu:PATH.fmu (any co-simulation FMU); "
+                             "or the one a --params tuned.toml was tuned on.")
+@click.option("--fmu-io", help="With --plant fmu:PATH: the FMU's command input and position output, "
+                               "'u=NAME,y=NAME' (default u=u,y=x_pos).")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
 @click.option("--tuned", is_flag=True,
@@ -37,6 +40,7 @@ _LONG_RUN_SAMPLES = 500_000
               help="Output folder (replaces only a previous 'ehservo simulate' output).")
 def simulate(
     plant: Optional[str],
+    fmu_io: Optional[str],
     controller: Optional[str],
     gains: Optional[str],
     tuned: bool,
@@ -58,7 +62,9 @@ def simulate(
 
     # ---- checks that need no numerical library
     check_output_dir(out, generator=GENERATOR)
-    if plant is not None:
+    if fmu_io is not None and not is_fmu_plant(plant):
+        raise UserError("--fmu-io: only with --plant fmu:PATH.fmu")
+    if plant is not None and not is_fmu_plant(plant):
         check_name("--plant", plant, PLANT_NAMES, "plant")
     if controller is not None:
         check_name("--controller", controller, CONTROLLER_NAMES, "controller")
@@ -74,14 +80,22 @@ def simulate(
 
         check_run_size(dur or 10.0, period or 1e-3, states=6, signals=4)
 
-    spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
-                                              estimator, substeps, seed, load, params, config)
+    if is_fmu_plant(plant):
+        if config is not None or load is not None or substeps is not None:
+            raise UserError("--plant fmu: --config, --load and --substeps do not apply to an FMU plant")
+        from ehservo.cli.fmu_run import simulate_fmu
+
+        spec, result, ctrl_name, plant_name = simulate_fmu(fmu_plant(plant, fmu_io), controller, gains, tuned,
+                                                           reference, dur, period, estimator, seed, params)
+    else:
+        spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
+                                                  estimator, substeps, seed, load, params, config)
+        result = _run(spec, Path(out), source=f" (--params {params})" if params else
+                      (f" (--config {config})" if config else ""))
+        for message in _doubts(spec):  # after the run: an error above is the only line
+            warn(message)
     from ehservo.sim.plotting import short_reference
 
-    result = _run(spec, Path(out), source=f" (--params {params})" if params else
-                  (f" (--config {config})" if config else ""))
-    for message in _doubts(spec):  # after the run: an error above is the only line
-        warn(message)
     metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {short_reference(spec.reference)}")
     shown = ", ".join(
         f"{k}={v:.4g}" for k, v in metrics.items()
