@@ -9,8 +9,8 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text, option_value,
-    out_option, path_option,
+    CONTROLLER_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, fmu_plant, gains_text,
+    is_fmu_plant, option_value, out_option, path_option,
 )
 
 GENERATOR = "ehservo tune"
@@ -18,7 +18,9 @@ GENERATOR = "ehservo tune"
 
 @app.command()
 @click.option("--controller", required=True, help="Controller to tune: smc, dsvsc, pid, stsmc, ismc, tsmc.")
-@click.option("--plant", default="linear3", show_default=True, help="Plant simulated: linear3, linear5, bench.")
+@click.option("--plant", default="linear3", show_default=True,
+              help="Plant simulated: linear3, linear5, bench, fmu:PATH.fmu (runs one after the other).")
+@click.option("--fmu-io", help="With --plant fmu:PATH: 'u=NAME,y=NAME' (default u=u,y=x_pos).")
 @click.option("--agents", type=click.IntRange(min=1), default=30, show_default=True,
               help="Population size (wolves).")
 @click.option("--iterations", type=click.IntRange(min=1), default=100, show_default=True,
@@ -62,6 +64,7 @@ GENERATOR = "ehservo tune"
 def tune(
     controller: str,
     plant: str,
+    fmu_io: Optional[str],
     agents: int,
     iterations: int,
     seed: int,
@@ -98,7 +101,12 @@ def tune(
     # ---- checks that need no numerical library
     check_output_dir(out, generator=GENERATOR)
     check_name("--controller", controller, CONTROLLER_NAMES, "controller")
-    check_name("--plant", plant, PLANT_NAMES, "plant")
+    if fmu_io is not None and not is_fmu_plant(plant):
+        raise UserError("--fmu-io: only with --plant fmu:PATH.fmu")
+    if not is_fmu_plant(plant):
+        check_name("--plant", plant, PLANT_NAMES, "plant")
+    elif vary is not None:
+        raise UserError("--vary: robust tuning samples ehservo's own plants, not an FMU")
     if gains is not None:
         gains_text("--gains", gains)
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
@@ -114,7 +122,8 @@ def tune(
         raise UserError(f"--start: only for --method gwo (got {method})")
     if start_spread is not None and start is None:
         raise UserError("--start-spread: needs --start")
-    extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None}
+    extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None,
+             "fmu": fmu_plant(plant, fmu_io) if is_fmu_plant(plant) else None}
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
                                      agents, **extra)
     init = _start_pack(start, controller, problem, agents, seed, start_spread) if start is not None else None
@@ -146,7 +155,7 @@ def tune(
 
 
 def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents, *,
-             scenario_set="paper", noise_seeds=(), constraints=None):
+             scenario_set="paper", noise_seeds=(), constraints=None, fmu=None):
     """The tuning problem and the default controller, every input checked before the search."""
     from ehservo.control import parse_gains
     from ehservo.core.budget import check_run_size
@@ -159,7 +168,12 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
     if file.get("controller") is not None:
         raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")
     fixed = option_value(parse_gains, "--gains", gains) if gains else {}
-    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
+    if fmu is not None:  # the FMU is simulated; [plant] is the design model
+        from dataclasses import replace
+
+        plant_obj = replace(fmu, params=file.get("params") or fmu.params)
+    else:
+        plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     from ehservo.optimize.tuning.problem import SCENARIO_SETS
 
     scen = SCENARIO_SETS[scenario_set](dur) if scenario_set != "paper" else None
@@ -177,8 +191,9 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
                             f"at {at:g} s; give more than {at:g} s")
         check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
                        signals=len(default_ctrl.signal_names), log=False)
-    compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
-                                                                if agents > 1 else []))
+    if fmu is None:
+        compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
+                                                                    if agents > 1 else []))
     return problem, default_ctrl
 
 
@@ -269,5 +284,8 @@ def _write_and_say(result, out, words, method, controller, plant, index, agents,
     if not result.cost <= default_cost:
         warn(f"the tuned gains cost more than the hand-set defaults ({result.cost:.6g} > {default_cost:.6g} "
              f"{unit}); raise --agents / --iterations or keep the defaults")
+    if is_fmu_plant(plant):
+        click.echo(f"run it with: ehservo simulate --plant {shlex.quote(plant)} --params {files[0]}")
+        return
     click.echo(f"run it with: ehservo simulate --params {files[0]}"
                + ("" if plant == "linear3" else f"   (the {plant} plant is recorded in it)"))

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FmuIO", "FmuPlant", "parse_fmu_io", "simulate_fmu_plant"]
+__all__ = ["FmuIO", "FmuPlant", "parse_fmu_io", "simulate_fmu_plant", "simulate_fmu_batch"]
 
 
 @dataclass(frozen=True)
@@ -68,14 +68,26 @@ class FmuPlant:
 
     path: Path
     io: FmuIO = FmuIO()
+    #: the nominal design model of the controllers run on it (Table 1 by default)
+    params: object = None
     name: str = "fmu"
     _md: object = field(default=None, repr=False, compare=False)
+
+    #: the state source and DAQ of runs that name none (the FMU gives only its position)
+    default_estimator_name = "observer"
+    default_daq_name = "ideal"
+    family = "fmu"
+    n_states = 1
 
     def __post_init__(self) -> None:
         from fmpy import read_model_description
 
+        from ehservo.model.parameters import SystemParameters
+
         path = Path(self.path)
         object.__setattr__(self, "path", path)
+        if self.params is None:
+            object.__setattr__(self, "params", SystemParameters())
         if not path.is_file():
             raise ValueError(f"--plant fmu:{path}: no such file")
         if not zipfile.is_zipfile(path):
@@ -134,7 +146,7 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
     from ehservo.sim.simulation import (SimulationError, SimulationResult, _controller_state, _reference_table,
                                         time_grid)
 
-    model = model or SystemParameters()
+    model = model or plant.params or SystemParameters()
     estimator = estimator or Observer()
     daq = daq or Daq()
     if estimator.name == "full":
@@ -220,3 +232,26 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
               "daq": daq.to_dict(), "model": model.to_dict(), "duration": duration, "ts": ts, "seed": rng}
     return SimulationResult(t=t, r=ref[:, 0].copy(), y=out_y, u=out_u, e=ref[:, 0] - out_y, signals=signals,
                             config=config, reference=reference)
+
+
+def simulate_fmu_batch(plant: FmuPlant, controllers, reference, *, duration: float, ts: float, estimator=None,
+                       daq=None, model=None, rng: int = 0):
+    """The runs of ``controllers`` one after the other (an FMU instance is not thread-safe in
+    general): a ``BatchResult`` as ``simulate_batch(..., log=False)`` gives, failed runs NaN."""
+    from ehservo.sim.simulation import BatchResult, SimulationError, _grid, _reference_column
+
+    t = _grid(duration, ts)
+    b = len(controllers)
+    y, u = np.full((b, t.size), np.nan), np.full((b, t.size), np.nan)
+    failed, fail_time = np.zeros(b, dtype=bool), np.full(b, np.nan)
+    for i, ctrl in enumerate(controllers):
+        try:
+            res = simulate_fmu_plant(plant, ctrl, reference, duration=duration, ts=ts, estimator=estimator,
+                                     daq=daq, model=model, rng=rng)
+        except SimulationError:
+            failed[i] = True
+            fail_time[i] = t[0]
+            continue
+        y[i], u[i] = res.y, res.u
+    return BatchResult(t=t, r=_reference_column(reference, duration, ts), y=y, u=u, failed=failed,
+                       fail_time=fail_time)

@@ -105,6 +105,9 @@ def write_tuned_toml(result: TuningResult, path: str | Path, *, command: str = "
         "date": date or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         "ehservo": __version__,
     }
+    if getattr(problem.plant, "family", "") == "fmu":  # not a registry plant: the FMU file instead
+        del tuning["plant"]
+        tuning["fmu"] = str(problem.plant.path)
     if result.seed is not None:
         tuning["seed"] = result.seed
     tuning["noise_seeds"] = list(problem.seeds)

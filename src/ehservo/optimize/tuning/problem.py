@@ -317,8 +317,8 @@ class TuningProblem:
         if len(set(names)) != len(names):
             raise ValueError(f"parameters: names must be unique (got {names})")
         object.__setattr__(self, "parameters", params)
-        if not isinstance(self.plant, Plant):
-            raise ValueError(f"plant: must be an ehservo.model.linear.Plant (got {self.plant!r})")
+        if not isinstance(self.plant, Plant) and getattr(self.plant, "family", "") != "fmu":
+            raise ValueError(f"plant: must be an ehservo.model.linear.Plant or an FmuPlant (got {self.plant!r})")
         scen = tuple(self.scenarios)
         if not scen or not all(isinstance(s, Scenario) for s in scen):
             raise ValueError("scenarios: need at least one ehservo.optimize.tuning.Scenario")
@@ -440,10 +440,15 @@ class TuningProblem:
         """
         from ehservo.sim.simulation import simulate_batch
 
+        run = simulate_batch
+        if getattr(self.plant, "family", "") == "fmu":  # --plant fmu:PATH: one run after the other
+            from ehservo.export.fmu_plant import simulate_fmu_batch
+
+            run = partial(_fmu_batch, simulate_fmu_batch)
         while pool.valid:
             t0 = time.perf_counter()
             try:
-                batch = simulate_batch(
+                batch = run(
                     self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
                     substeps=self.substeps, estimator=estimator, daq=daq, model=self.model,
                     rng=int(seed), log=False, u_limit=self.u_limit, workspace=self._workspace,
@@ -645,6 +650,12 @@ class _Pool:
         self.checked = True
         self.feasible &= np.array([c is not None and feasible(c) for c in self.controllers])
         self._select()
+
+
+def _fmu_batch(fn, plant, controllers, reference, *, duration, ts, estimator, daq, model, rng, **_):
+    """``simulate_fmu_batch`` called as ``simulate_batch`` (substeps, u_limit, workspace do not apply)."""
+    return fn(plant, controllers, reference, duration=duration, ts=ts, estimator=estimator, daq=daq, model=model,
+              rng=rng)
 
 
 def _batch_terms(batch, reference: Reference, index: str, want_os: bool, want_tv: bool):
