@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent / "src" / "ehservo"
 DOC = Path(__file__).resolve().parent.parent / "docs" / "architecture.md"
 
 #: subpackages from the bottom up: a module may import only from its own layer or below
-LAYERS = ("core", "model", "control", "analysis", "sim", "optimize", "identify", "robust", "study", "cli")
+LAYERS = ("core", "model", "control", "analysis", "sim", "export", "optimize", "identify", "robust", "study", "cli")
 
 
 def _module_name(path: Path, root: Path) -> str:
