@@ -184,6 +184,10 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
         scenarios=scen, noise_seeds=noise_seeds, constraints=constraints,
     )
     default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
+    if fmu is not None:
+        from ehservo.export.fmu_plant import check_period
+
+        option_value(lambda ts: check_period(plant_obj, ts), "--plant", problem.ts)
     for scen in problem.scenarios:
         at = getattr(scen.reference, "at", None)
         if getattr(scen.reference, "kind", "") in ("step", "smoothstep") and at is not None and at >= scen.duration:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FmuIO", "FmuPlant", "parse_fmu_io", "simulate_fmu_plant", "simulate_fmu_batch"]
+__all__ = ["FmuIO", "FmuPlant", "check_period", "parse_fmu_io", "simulate_fmu_plant", "simulate_fmu_batch"]
 
 
 @dataclass(frozen=True)
@@ -122,6 +122,32 @@ class FmuPlant:
                 "model": self._md.modelName}
 
 
+def _callbacks(messages: list[str]):
+    """FMI callbacks whose logger keeps the FMU's messages (for the error) instead of printing them."""
+    from fmpy import fmi2
+
+    def log(env, name, status, category, message):
+        messages.append((message or b"").decode("utf-8", "replace"))
+
+    cb = fmi2.fmi2CallbackFunctions()
+    cb.logger = fmi2.fmi2CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+    cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+    return cb
+
+
+def check_period(plant: FmuPlant, ts: float) -> None:
+    """An FMU exported by ehservo steps in whole periods of its exported ``ts``: say so before the run."""
+    md = plant.model_description
+    step = getattr(md.defaultExperiment, "stepSize", None) if md.defaultExperiment is not None else None
+    if not (md.generationTool or "").startswith("ehservo") or not step:
+        return
+    ratio = ts / float(step)
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * max(round(ratio), 1):
+        raise ValueError(f"ts: {plant.path.name} was exported for ts = {float(step):g} s and steps in whole "
+                         f"periods of it (got ts = {ts:g} s); give --ts {float(step):g} or export it again")
+
+
 def _kernel(obj, attr: str):
     name = getattr(type(obj), attr, "")
     return getattr(importlib.import_module(type(obj).__module__), name) if name else None
@@ -172,11 +198,14 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
     out_clamp, out_xh, out_log = np.zeros(n), np.zeros((n, 3)), np.zeros((n, n_log))
 
     md = plant.model_description
+    check_period(plant, ts)
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(plant.path)),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="ehservo_plant")
     vr_u, vr_y = [plant.vr(plant.io.u)], [plant.vr(plant.io.y)]
+    messages: list[str] = []
+    callbacks = _callbacks(messages)
     try:
-        slave.instantiate()
+        slave.instantiate(callbacks=callbacks)
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
         slave.exitInitializationMode()
@@ -214,7 +243,9 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
         slave.terminate()
     except Exception as exc:  # fmpy raises on an FMU error status
         if type(exc).__name__ == "FMICallException":
-            raise SimulationError(f"simulation: the FMU reported an error ({' '.join(str(exc).split())})") from None
+            said = f": {messages[-1]}" if messages else ""
+            raise SimulationError(f"simulation: the FMU reported an error ({' '.join(str(exc).split())}){said}") \
+                from None
         raise
     finally:
         slave.freeInstance()

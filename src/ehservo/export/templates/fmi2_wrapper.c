@@ -27,7 +27,7 @@ static void logmsg(ehs_instance *c, fmi2Status status, const char *msg)
 {
     if (c->cb.logger)
         c->cb.logger(c->cb.componentEnvironment, c->name, status, status == fmi2OK ? "logAll" : "logStatusError",
-                     "%s", msg);
+                     msg); /* msg holds no conversion: it is the whole message */
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
