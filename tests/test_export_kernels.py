@@ -111,22 +111,29 @@ def test_differentiators(probe_lib, kind, ys):
         assert same_bits(xh_c, xh_py) and same_bits(es_c, es_py)
 
 
-def _bench(flags_off):
+def _bench(flags_off, effects):
+    changes = {**{f: False for f in flags_off}, **effects}
     plant = BenchPlant()
-    return plant.replace(**{f: False for f in flags_off}) if flags_off else plant
+    return plant.replace(**changes) if changes else plant
 
 
+#: the hardware effects (off at their neutral values), any subset on with a random value
+effects_st = st.fixed_dictionaries({}, optional={
+    "spool_lap": st.floats(-0.05, 0.05), "friction_asymmetry": st.floats(0.5, 2.0),
+    "air_fraction": st.floats(0.0, 0.02), "polytropic_index": st.floats(1.0, 1.4),
+    "dead_volume_ratio": st.floats(0.5, 2.0), "supply_drop": st.floats(0.0, 1e6),
+    "supply_time_constant": st.floats(2e-3, 0.05)})
 bench_state = st.tuples(st.floats(-0.12, 0.12), st.floats(-1, 1), st.floats(-1e6, 8e6), st.floats(-1e6, 8e6),
-                        st.floats(-1.3, 1.3), st.floats(-2e3, 2e3))
+                        st.floats(-1.3, 1.3), st.floats(-2e3, 2e3), st.floats(-1e6, 8e6))
 
 
 @SETTINGS
-@given(flags_off=st.lists(st.sampled_from(BENCH_FLAGS), max_size=3, unique=True), x=bench_state,
-       u=volts, load=st.floats(-5e3, 5e3))
-def test_bench_derivatives(probe_lib, flags_off, x, u, load):
-    plant = _bench(flags_off)
+@given(flags_off=st.lists(st.sampled_from(BENCH_FLAGS), max_size=3, unique=True), effects=effects_st,
+       x=bench_state, u=volts, load=st.floats(-5e3, 5e3))
+def test_bench_derivatives(probe_lib, flags_off, effects, x, u, load):
+    plant = _bench(flags_off, effects)
     pp = plant.pack(plant.params, 1e-3)
-    d_c = np.zeros(6)
+    d_c = np.zeros(7)
     probe_lib.probe_bench_derivs(ptr(pp), ptr(np.array(x)), u, load, ptr(d_c))
     q = _unpack(pp)
     d_py = _derivs(q, *x, _spool_command(q, u), load)
@@ -134,10 +141,11 @@ def test_bench_derivatives(probe_lib, flags_off, x, u, load):
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(flags_off=st.lists(st.sampled_from(BENCH_FLAGS), max_size=2, unique=True), x=bench_state,
-       u=volts, load=st.floats(-5e3, 5e3), nsub=st.sampled_from([10, 20]), ts=st.sampled_from([5e-4, 1e-3]))
-def test_bench_step(probe_lib, flags_off, x, u, load, nsub, ts):
-    plant = _bench(flags_off)
+@given(flags_off=st.lists(st.sampled_from(BENCH_FLAGS), max_size=2, unique=True), effects=effects_st,
+       x=bench_state, u=volts, load=st.floats(-5e3, 5e3), nsub=st.sampled_from([10, 20]),
+       ts=st.sampled_from([5e-4, 1e-3]))
+def test_bench_step(probe_lib, flags_off, effects, x, u, load, nsub, ts):
+    plant = _bench(flags_off, effects)
     pp = plant.pack(plant.params, ts)
     x_c = np.array(x)
     probe_lib.probe_bench_step(ptr(pp), ptr(x_c), u, load, ts, nsub)

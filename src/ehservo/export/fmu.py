@@ -42,13 +42,14 @@ _UNITS = {"m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s^2": {"m": 1, "s": -2}, "
           "Pa": {"kg": 1, "m": -1, "s": -2}, "s": {"s": 1}, "1/s": {"s": -1}, "A": {"A": 1},
           "A/s": {"A": 1, "s": -1}, "m2": {"m": 2}, "m3": {"m": 3}, "1/kg": {"kg": -1},
           "N.s/m": {"kg": 1, "s": -1}, "m3/(s.Pa)": {"kg": -1, "m": 4, "s": 1}, "m3/s": {"m": 3, "s": -1},
-          "rad/s": {"rad": 1, "s": -1}, "s/m": {"m": -1, "s": 1}, "V/m": {"kg": 1, "m": 1, "s": -3, "A": -1}}
+          "rad/s": {"rad": 1, "s": -1}, "Pa.s/m3": {"kg": 1, "m": -4, "s": -1}, "s/m": {"m": -1, "s": 1}, "V/m": {"kg": 1, "m": 1, "s": -3, "A": -1}}
 
 #: units of the bench's packed fields (BENCH_LAYOUT); "" = dimensionless or not an SI power
 BENCH_UNITS = {"Ps": "Pa", "beta_e": "Pa", "Ap": "m2", "V0": "m3", "inv_mt": "1/kg", "Bp": "N.s/m",
                "Kc": "m3/(s.Pa)", "Cip": "m3/(s.Pa)", "Cep": "m3/(s.Pa)", "K_orifice": "", "Q_rated": "m3/s",
                "dp_t": "Pa", "omega_sv": "rad/s", "xi_sv": "", "g_cmd": "", "amp_limit": "", "xv_max": "",
-               "Fc": "N", "Fs": "N", "inv_vs": "s/m", "inv_vt": "s/m", "stroke": "m", "lambda_max": "1/s"}
+               "Fc": "N", "Fs": "N", "inv_vs": "s/m", "inv_vt": "s/m", "stroke": "m", "lambda_max": "1/s",
+               "V02": "m3", "p_atm": "Pa", "supply_gain": "Pa.s/m3", "inv_tau": "1/s"}
 
 
 @dataclass(frozen=True)
@@ -311,7 +312,12 @@ def _bench_doc(name: str) -> str:
     docs = {"inv_mt": "1 / moving mass", "inv_vs": "1 / Stribeck velocity", "inv_vt": "1 / friction smoothing "
             "velocity", "V0": "chamber volume at mid-stroke (Vt/2 + dead volume)", "g_cmd": "Ka / rated current",
             "lambda_max": "largest eigenvalue estimate for the RK4 step check", "amp_limit": "spool command limit",
-            "xv_max": "spool stop (normalised)", "K_orifice": "orifice coefficient [m3/(s Pa^0.5)]"}
+            "xv_max": "spool stop (normalised)", "K_orifice": "orifice coefficient [m3/(s Pa^0.5)]",
+            "V02": "chamber 2 volume at mid-stroke", "lap": "spool lap (fraction of the rated opening)",
+            "friction_ratio": "retraction / extension friction", "air_ratio": "air fraction / (1 - air fraction)",
+            "inv_n": "1 / polytropic index of the air", "p_atm": "atmospheric pressure",
+            "log_p_atm": "log of the atmospheric pressure in Pa", "supply_gain": "supply drop / rated flow",
+            "inv_tau": "1 / supply time constant"}
     if name.startswith("f_"):
         return f"effect switch {name[2:]} (1 on, 0 off)"
     return docs.get(name, f"bench parameter {name} (BenchPlant.pack)")

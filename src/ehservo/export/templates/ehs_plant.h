@@ -10,16 +10,32 @@
 
 #define EHS_RK4_LIMIT EHS_BENCH_RK4_LIMIT_VALUE
 #define EHS_PLANT_TINY 1e-150
+/* the bench's states: x_pos, x_vel, P1, P2, spool_pos, spool_vel, P_supply */
+#define EHS_BENCH_NX 7
 
 /* ehservo.model.bench._ssqrt */
 static inline double ehs_ssqrt(double dp, double dpt) { return dp / sqrt(sqrt(dp * dp + dpt * dpt)); }
+
+/* ehservo.model.bench._air_bulk_modulus: oil with entrained air at gauge pressure p */
+static inline double ehs_air_bulk_modulus(const double *q, double p)
+{
+    const double beta = q[EHS_BENCH_BETA_E];
+    const double pa = q[EHS_BENCH_P_ATM];
+    double pabs = p + pa;
+    if (pabs < 1e-3 * pa)
+        pabs = 1e-3 * pa;
+    const double r = q[EHS_BENCH_AIR_RATIO] *
+                     exp((q[EHS_BENCH_LOG_P_ATM] - log(pabs)) * q[EHS_BENCH_INV_N] + (pabs - pa) / beta);
+    return beta * (1.0 + r) / (1.0 + r * beta * q[EHS_BENCH_INV_N] / pabs);
+}
 
 /* ehservo.model.bench._derivs: the right-hand side; xcmd is the limited spool command */
 static inline void ehs_bench_derivs(const double *q, const double *s, double xcmd, double load,
                                     double *d)
 {
-    const double x = s[0], v = s[1], p1 = s[2], p2 = s[3], xv = s[4], dxv = s[5];
-    const double ps = q[EHS_BENCH_PS];
+    const double x = s[0], v = s[1], p1 = s[2], p2 = s[3], xv = s[4], dxv = s[5], psup = s[6];
+    const double plim = q[EHS_BENCH_PS];
+    const double ps = q[EHS_BENCH_F_SUPPLY] != 0.0 ? psup : plim;
     const double xvmax = q[EHS_BENCH_XV_MAX];
     double ddxv, d_xv, xo;
     if (q[EHS_BENCH_F_VALVE] != 0.0) {
@@ -40,19 +56,52 @@ static inline void ehs_bench_derivs(const double *q, const double *s, double xcm
         xo = xvmax;
     else if (xo < -xvmax)
         xo = -xvmax;
-    double q1, q2;
-    if (q[EHS_BENCH_F_ORIFICE] != 0.0) {
+    double q1, q2, qs;
+    if (q[EHS_BENCH_F_LAP] != 0.0) { /* lapped edges: x_PA = x_BT = max(0, xv - e), x_AT = x_PB = max(0, -xv - e) */
+        const double lap = q[EHS_BENCH_LAP];
+        double xa = xo - lap;
+        if (xa < 0.0)
+            xa = 0.0;
+        double xb = -xo - lap;
+        if (xb < 0.0)
+            xb = 0.0;
+        if (q[EHS_BENCH_F_ORIFICE] != 0.0) {
+            const double kor = q[EHS_BENCH_K_ORIFICE], dpt = q[EHS_BENCH_DP_T];
+            const double qpa = kor * xa * ehs_ssqrt(ps - p1, dpt);
+            const double qpb = kor * xb * ehs_ssqrt(ps - p2, dpt);
+            q1 = qpa - kor * xb * ehs_ssqrt(p1, dpt);
+            q2 = qpb - kor * xa * ehs_ssqrt(p2, dpt);
+            qs = qpa + qpb;
+        } else {
+            const double qr = q[EHS_BENCH_Q_RATED];
+            q1 = qr * (xa - xb);
+            q2 = -q1;
+            qs = qr * (xa + xb);
+        }
+    } else if (q[EHS_BENCH_F_ORIFICE] != 0.0) {
         const double kor = q[EHS_BENCH_K_ORIFICE], dpt = q[EHS_BENCH_DP_T];
         if (xo >= 0.0) {
             q1 = kor * xo * ehs_ssqrt(ps - p1, dpt);
             q2 = -kor * xo * ehs_ssqrt(p2, dpt);
+            qs = q1;
         } else {
             q1 = kor * xo * ehs_ssqrt(p1, dpt);
             q2 = -kor * xo * ehs_ssqrt(ps - p2, dpt);
+            qs = q2;
         }
     } else {
         q1 = q[EHS_BENCH_Q_RATED] * xo;
         q2 = -q1;
+        qs = fabs(q1);
+    }
+    /* supply pressure: first-order lag to the static droop Ps - drop Q_s / Q_rated */
+    double dps;
+    if (q[EHS_BENCH_F_SUPPLY] != 0.0) {
+        dps = (plim - q[EHS_BENCH_SUPPLY_GAIN] * qs - psup) * q[EHS_BENCH_INV_TAU];
+        if (q[EHS_BENCH_F_PLIM] != 0.0 && ((psup >= plim && dps > 0.0) || (psup <= 0.0 && dps < 0.0)))
+            dps = 0.0;
+    } else {
+        dps = 0.0;
     }
     const double kc = q[EHS_BENCH_KC];
     q1 += kc * (ps - 2.0 * p1);
@@ -64,19 +113,25 @@ static inline void ehs_bench_derivs(const double *q, const double *s, double xcm
     }
     const double ap = q[EHS_BENCH_AP];
     const double v1 = q[EHS_BENCH_V0] + ap * x;
-    const double v2 = q[EHS_BENCH_V0] - ap * x;
+    const double v2 = q[EHS_BENCH_V02] - ap * x;
     if (v1 <= 0.0 || v2 <= 0.0) {
-        for (int i = 0; i < 6; i++)
+        for (int i = 0; i < EHS_BENCH_NX; i++)
             d[i] = NAN;
         return;
     }
-    const double g = q[EHS_BENCH_BETA_E] / (v1 * v2);
-    double dp1 = g * v2 * (q1 - ap * v);
-    double dp2 = g * v1 * (q2 + ap * v);
+    double dp1, dp2;
+    if (q[EHS_BENCH_F_AIR] != 0.0) { /* entrained air: bulk modulus of each chamber's pressure */
+        dp1 = ehs_air_bulk_modulus(q, p1) / v1 * (q1 - ap * v);
+        dp2 = ehs_air_bulk_modulus(q, p2) / v2 * (q2 + ap * v);
+    } else {
+        const double g = q[EHS_BENCH_BETA_E] / (v1 * v2);
+        dp1 = g * v2 * (q1 - ap * v);
+        dp2 = g * v1 * (q2 + ap * v);
+    }
     if (q[EHS_BENCH_F_PLIM] != 0.0) {
-        if ((p1 >= ps && dp1 > 0.0) || (p1 <= 0.0 && dp1 < 0.0))
+        if ((p1 >= plim && dp1 > 0.0) || (p1 <= 0.0 && dp1 < 0.0))
             dp1 = 0.0;
-        if ((p2 >= ps && dp2 > 0.0) || (p2 <= 0.0 && dp2 < 0.0))
+        if ((p2 >= plim && dp2 > 0.0) || (p2 <= 0.0 && dp2 < 0.0))
             dp2 = 0.0;
     }
     double force = ap * (p1 - p2) - q[EHS_BENCH_BP] * v - load;
@@ -88,7 +143,10 @@ static inline void ehs_bench_derivs(const double *q, const double *s, double xcm
         double th = (1.0 - e) / (1.0 + e);
         if (z < 0.0)
             th = -th;
-        force -= (fc + (q[EHS_BENCH_FS] - fc) * exp(-r * r)) * th;
+        double ff = (fc + (q[EHS_BENCH_FS] - fc) * exp(-r * r)) * th;
+        if (v < 0.0) /* retraction: Coulomb and break-away forces times the ratio */
+            ff *= q[EHS_BENCH_FRICTION_RATIO];
+        force -= ff;
     }
     double acc = force * q[EHS_BENCH_INV_MT];
     const double stroke = q[EHS_BENCH_STROKE];
@@ -102,6 +160,7 @@ static inline void ehs_bench_derivs(const double *q, const double *s, double xcm
     d[3] = dp2;
     d[4] = d_xv;
     d[5] = ddxv;
+    d[6] = dps;
 }
 
 /* ehservo.model.bench._spool_command */
@@ -120,20 +179,20 @@ static inline double ehs_bench_spool_command(const double *q, double u)
 static inline void ehs_bench_rk4(const double *q, const double *x, double xc, double load, double h,
                                  double *out)
 {
-    double a[6], b[6], c[6], d[6], t[6];
+    double a[EHS_BENCH_NX], b[EHS_BENCH_NX], c[EHS_BENCH_NX], d[EHS_BENCH_NX], t[EHS_BENCH_NX];
     ehs_bench_derivs(q, x, xc, load, a);
     const double hh = 0.5 * h;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < EHS_BENCH_NX; i++)
         t[i] = x[i] + hh * a[i];
     ehs_bench_derivs(q, t, xc, load, b);
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < EHS_BENCH_NX; i++)
         t[i] = x[i] + hh * b[i];
     ehs_bench_derivs(q, t, xc, load, c);
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < EHS_BENCH_NX; i++)
         t[i] = x[i] + h * c[i];
     ehs_bench_derivs(q, t, xc, load, d);
     const double s = h / 6.0;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < EHS_BENCH_NX; i++)
         out[i] = x[i] + s * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
 }
 
@@ -170,6 +229,10 @@ static inline void ehs_bench_project(const double *q, double *x)
             x[3] = 0.0;
         else if (x[3] > ps)
             x[3] = ps;
+        if (x[6] < 0.0) /* the supply pressure (constant Ps without droop) */
+            x[6] = 0.0;
+        else if (x[6] > ps)
+            x[6] = ps;
     }
 }
 
@@ -192,12 +255,12 @@ static inline void ehs_bench_step(const double *q, double *x, double u, double l
     const double xc = ehs_bench_spool_command(q, u);
     const double h = ts / nsub;
     if (h * q[EHS_BENCH_LAMBDA_MAX] > EHS_RK4_LIMIT) {
-        for (int i = 0; i < 6; i++)
+        for (int i = 0; i < EHS_BENCH_NX; i++)
             x[i] = NAN;
         return;
     }
-    double s[6], n[6], m[6];
-    for (int i = 0; i < 6; i++)
+    double s[EHS_BENCH_NX], n[EHS_BENCH_NX], m[EHS_BENCH_NX];
+    for (int i = 0; i < EHS_BENCH_NX; i++)
         s[i] = x[i];
     if (q[EHS_BENCH_F_VALVE] == 0.0) {
         s[4] = xc;
@@ -223,17 +286,17 @@ static inline void ehs_bench_step(const double *q, double *x, double u, double l
             ehs_bench_rk4(q, m, xc, load, (1.0 - theta) * h, n);
         }
         ehs_bench_project(q, n);
-        for (int i = 0; i < 6; i++)
+        for (int i = 0; i < EHS_BENCH_NX; i++)
             s[i] = n[i];
     }
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < EHS_BENCH_NX; i++)
         x[i] = ehs_flush(s[i]);
 }
 
 /* ehservo.model.bench.bench_mech: the acceleration from the force balance */
 static inline double ehs_bench_acceleration(const double *q, const double *x, double load)
 {
-    double d[6];
+    double d[EHS_BENCH_NX];
     ehs_bench_derivs(q, x, 0.0, load, d);
     return d[1];
 }
