@@ -11,8 +11,8 @@ import click
 from ehservo.cli._common import (
     count_range, processes_range,
     CONTROLLER_NAMES, DEADBAND_HELP, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_name, compiling_notice,
-    gains_text, option_value, out_option, parse_deadband_option, parse_integral_option, path_option,
-    resolve_actuator,
+    fmu_plant, gains_text, is_fmu_plant, option_value, out_option, parse_deadband_option, parse_integral_option,
+    path_option, resolve_actuator,
 )
 
 GENERATOR = "ehservo tune"
@@ -20,8 +20,10 @@ GENERATOR = "ehservo tune"
 
 @app.command()
 @click.option("--controller", required=True, help="Controller to tune: smc, dsvsc, pid, stsmc, ismc, tsmc.")
-@click.option("--plant", help="Plant simulated: linear3, linear5, bench (default: the one --params was tuned on, "
-                             "bench when --params has a [bench] table, else linear3).")
+@click.option("--plant", help="Plant simulated: linear3, linear5, bench, fmu:PATH.fmu (runs one after the other) "
+                             "(default: the one --params was tuned on, bench when --params has a [bench] table, "
+                             "else linear3).")
+@click.option("--fmu-io", help="With --plant fmu:PATH: 'u=NAME,y=NAME' (default u=u,y=x_pos).")
 @click.option("--agents", type=count_range("agents"), default=30, show_default=True,
               help="Population size (wolves).")
 @click.option("--iterations", type=count_range("iterations"), default=100, show_default=True,
@@ -72,6 +74,7 @@ GENERATOR = "ehservo tune"
 def tune(
     controller: str,
     plant: Optional[str],
+    fmu_io: Optional[str],
     agents: int,
     iterations: int,
     seed: int,
@@ -111,11 +114,17 @@ def tune(
     # ---- checks that need no numerical library
     check_output_dir(out, generator=GENERATOR)
     check_name("--controller", controller, CONTROLLER_NAMES, "controller")
-    if plant is not None:
-        check_name("--plant", plant, PLANT_NAMES, "plant")
-    from ehservo.cli._common import plant_from_file
+    if fmu_io is not None and not is_fmu_plant(plant):
+        raise UserError("--fmu-io: only with --plant fmu:PATH.fmu")
+    if is_fmu_plant(plant):
+        if vary is not None:
+            raise UserError("--vary: robust tuning samples ehservo's own plants, not an FMU")
+    else:
+        if plant is not None:
+            check_name("--plant", plant, PLANT_NAMES, "plant")
+        from ehservo.cli._common import plant_from_file
 
-    plant = plant_from_file(plant, params)
+        plant = plant_from_file(plant, params)
     if gains is not None:
         gains_text("--gains", gains)
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
@@ -140,7 +149,7 @@ def tune(
     stage_options = (parse_deadband_option(deadband) if deadband is not None else None, deadband is not None,
                      parse_integral_option(integral) if integral is not None else None, integral is not None)
     extra = {"scenario_set": scenario_set, "noise_seeds": seeds, "constraints": () if no_constraints else None,
-             "stage_options": stage_options}
+             "stage_options": stage_options, "fmu": fmu_plant(plant, fmu_io) if is_fmu_plant(plant) else None}
     problem, default_ctrl = _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params,
                                      agents, **extra)
     init = _start_pack(start, controller, problem, agents, seed, start_spread) if start is not None else None
@@ -192,7 +201,8 @@ def _robust_options_need_vary(ctx: click.Context, vary: Optional[str], params: O
 
 
 def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, params, agents, *,
-             scenario_set="paper", noise_seeds=(), constraints=None, stage_options=(None, False, None, False)):
+             scenario_set="paper", noise_seeds=(), constraints=None, stage_options=(None, False, None, False),
+             fmu=None):
     """The tuning problem and the default controller, every input checked before the search."""
     from ehservo.control import parse_gains
     from ehservo.core.budget import check_run_size
@@ -205,7 +215,12 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
     if file.get("controller") is not None:
         raise UserError(f"--params: {params} has a [controller] table; give fixed gains with --gains")
     fixed = option_value(parse_gains, "--gains", gains) if gains else {}
-    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
+    if fmu is not None:  # the FMU is simulated; [plant] is the design model
+        from dataclasses import replace
+
+        plant_obj = replace(fmu, params=file.get("params") or fmu.params)
+    else:
+        plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     from ehservo.optimize.tuning.problem import SCENARIO_SETS
 
     scen = SCENARIO_SETS[scenario_set](dur) if scenario_set != "paper" else None
@@ -223,6 +238,10 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
             raise UserError(f"--gains: {str(exc)[len('fixed: '):]}") from None
         raise
     default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
+    if fmu is not None:
+        from ehservo.export.fmu_plant import check_period
+
+        option_value(lambda ts: check_period(plant_obj, ts), "--plant", problem.ts)
     for scen in problem.scenarios:
         at = getattr(scen.reference, "at", None)
         if getattr(scen.reference, "kind", "") in ("step", "smoothstep") and at is not None and at >= scen.duration:
@@ -230,8 +249,9 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
                             f"at {at:g} s; give more than {at:g} s")
         check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
                        signals=len(default_ctrl.signal_names), log=False)
-    compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
-                                                                if agents > 1 else []))
+    if fmu is None:
+        compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
+                                                                    if agents > 1 else []))
     return problem, default_ctrl
 
 
@@ -323,5 +343,8 @@ def _write_and_say(result, out, words, method, controller, plant, index, agents,
     if not result.cost <= default_cost:
         warn(f"the tuned gains cost more than the hand-set defaults ({result.cost:.6g} > {default_cost:.6g} "
              f"{unit}); raise --agents / --iterations or keep the defaults")
+    if is_fmu_plant(plant):
+        click.echo(f"run it with: ehservo simulate --plant {shlex.quote(plant)} --params {files[0]}")
+        return
     click.echo(f"run it with: ehservo simulate --params {files[0]}"
                + ("" if plant == "linear3" else f"   (the {plant} plant is recorded in it)"))
