@@ -40,10 +40,14 @@ class Plant(Packed):
     #: (``inline="always"``, or a plain compiled function for a large integrator such as the
     #: bench's), named here, in the class's module. The loop's plant state is a tuple of
     #: ``n_states`` floats (kept in registers): ``state(x0)`` makes it from the initial-state
-    #: array, ``step(pp, x, u, d, ts, nsub)`` returns it one period ``ts`` later (command ``u``
-    #: and load ``d`` held), ``mech(pp, x, d)`` returns (position, velocity, acceleration);
-    #: state 0 is the position [m] for every plant
+    #: array, ``step(pp, x, u, d, ts, integ)`` returns it one period ``ts`` later (command ``u``
+    #: and load ``d`` held, ``integ`` the integrator array of ``ehservo.model.integrator``),
+    #: ``mech(pp, x, d)`` returns (position, velocity, acceleration); state 0 is the position
+    #: [m] for every plant, and the tuple may carry more entries than ``n_states`` (integrator
+    #: memory, neither logged nor shown)
     family: ClassVar[str] = ""
+    #: the module that holds the three kernels ("": the class's own module)
+    kernel_module: ClassVar[str] = ""
     state_kernel: ClassVar[str] = ""
     step_kernel: ClassVar[str] = ""
     mech_kernel: ClassVar[str] = ""

@@ -139,8 +139,11 @@ class BenchPlant(Plant):
     name: ClassVar[str] = "bench"
     layout: ClassVar[Layout] = BENCH_LAYOUT
     family: ClassVar[str] = "bench"
-    step_kernel: ClassVar[str] = "bench_step"
-    state_kernel: ClassVar[str] = "bench_state"
+    # the loop's kernels: the integrator chosen per run (ehservo.model.integrator; default
+    # the adaptive DP54 of bench_adaptive, or this module's RK4 bench_step)
+    kernel_module: ClassVar[str] = "ehservo.model.bench_adaptive"
+    step_kernel: ClassVar[str] = "bench_loop_step"
+    state_kernel: ClassVar[str] = "bench_loop_state"
     mech_kernel: ClassVar[str] = "bench_mech"
     default_estimator_name: ClassVar[str] = "observer"
     default_daq_name: ClassVar[str] = "bench"

@@ -214,8 +214,8 @@ def lti_step(pp: np.ndarray, x: np.ndarray, u: float, tmp: np.ndarray) -> None:
 # The plant kernels of the loop (docs/architecture.md, "Component contract"). The state is a
 # tuple of ``n`` floats, which the compiler keeps in registers (a heap array it must reload
 # after every store to an output): ``*_state`` makes it from the initial-state array, ``*_step``
-# returns the state one period later (the exact ZOH update; the load ``d`` and ``nsub`` are
-# unused), ``linear_mech`` returns (position, velocity, acceleration).
+# returns the state one period later (the exact ZOH update; the load ``d`` and the integrator
+# ``integ`` are unused), ``linear_mech`` returns (position, velocity, acceleration).
 # ``inline="always"``: each is inlined into the loop of its own (plant, controller) pairs only.
 @njit(cache=True, inline="always")
 def linear3_state(x0):
@@ -230,7 +230,7 @@ def linear5_state(x0):
 
 
 @njit(cache=True, inline="always")
-def linear3_step(pp, x, u, d, ts, nsub):
+def linear3_step(pp, x, u, d, ts, integ):
     """One period of ``Linear3Plant``: the state tuple ``Ad x + Bd u``.
 
     Written out (the rows of ``lti_step`` with ``n = 3``, the same operations in the same
@@ -243,7 +243,7 @@ def linear3_step(pp, x, u, d, ts, nsub):
 
 
 @njit(cache=True, inline="always")
-def linear5_step(pp, x, u, d, ts, nsub):
+def linear5_step(pp, x, u, d, ts, integ):
     """One period of ``Linear5Plant``: the state tuple ``Ad x + Bd u``.
 
     Written out (the rows of ``lti_step`` with ``n = 5``, the same operations in the same

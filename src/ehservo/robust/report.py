@@ -86,7 +86,9 @@ def run_config(result: StudyResult, i: int) -> dict[str, Any]:
     spec = result.spec
     run = RunSpec(plant=sample_plant(spec, result.design.values[i]), controller=spec.controller,
                   reference=spec.reference, duration=spec.duration, ts=spec.ts,
-                  substeps=spec.substeps_used, estimator=spec.estimator_used, daq=spec.daq_used,
+                  substeps=spec.integrator_used.substeps_used(spec.plant.default_substeps),
+                  integrator=spec.integrator_used.method, tol=spec.integrator_used.tol,
+                  estimator=spec.estimator_used, daq=spec.daq_used,
                   model=spec.nominal, seed=int(result.design.noise_seeds[i]), load=spec.load)
     return spec_to_dict(run)
 

@@ -40,6 +40,7 @@ import numpy as np
 
 from ehservo.control.base import Controller
 from ehservo.model.base import Plant
+from ehservo.model.integrator import Integrator
 from ehservo.model.parameters import SystemParameters
 from ehservo.robust.design import Design, sample_design
 from ehservo.robust.executor import DaskExecutor, ExecutorInfo, set_numba_threads
@@ -79,7 +80,7 @@ class StudySpec:
         Design (``design.sample_design``).
     noise_seeds : int
         Number of distinct sensor-noise seeds.
-    duration, ts, substeps, estimator, daq, load
+    duration, ts, substeps, integrator, tol, estimator, daq, load
         As for ``simulate_batch``.
     model : SystemParameters, optional
         Nominal design model (default the base plant's parameters).
@@ -98,6 +99,8 @@ class StudySpec:
     duration: float = 10.0
     ts: float = 1e-3
     substeps: int | None = None
+    integrator: str | None = None
+    tol: float | None = None
     estimator: Estimator | None = None
     daq: Daq | None = None
     load: Any = None
@@ -109,6 +112,7 @@ class StudySpec:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name}: must be an integer >= 1 (got {value!r})")
+        Integrator.resolve(self.integrator, self.substeps, self.tol)  # a bad option fails here
 
     @property
     def nominal(self) -> SystemParameters:
@@ -116,9 +120,9 @@ class StudySpec:
         return self.model if self.model is not None else self.plant.params
 
     @property
-    def substeps_used(self) -> int:
-        """Integrator sub-steps per period."""
-        return self.substeps if self.substeps is not None else self.plant.default_substeps
+    def integrator_used(self) -> Integrator:
+        """The integrator of the runs (``Integrator.resolve`` of the options)."""
+        return Integrator.resolve(self.integrator, self.substeps, self.tol)
 
     @property
     def estimator_used(self) -> Estimator:
@@ -175,7 +179,7 @@ def _metric_row(spec: StudySpec, t, r, y, u) -> dict[str, float]:
 def _simulate(spec: StudySpec, plants: list[Plant], seed: int):
     return simulate_batch(
         plants, spec.controller, spec.reference, duration=spec.duration, ts=spec.ts,
-        substeps=spec.substeps, estimator=spec.estimator, daq=spec.daq, model=spec.nominal,
+        integrator=spec.integrator_used, estimator=spec.estimator, daq=spec.daq, model=spec.nominal,
         load=spec.load, rng=int(seed), log=False,
     )
 

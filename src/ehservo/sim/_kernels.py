@@ -22,14 +22,14 @@ from ehservo.control.pid import pid_step
 from ehservo.control.smc import smc_step
 from ehservo.control.stsmc import stsmc_step
 from ehservo.control.tsmc import tsmc_step
-from ehservo.model.bench import bench_mech, bench_state, bench_step
+from ehservo.model.bench_adaptive import bench_loop_state, bench_loop_step, bench_mech
 from ehservo.model.linear import linear3_state, linear3_step, linear5_state, linear5_step, linear_mech
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
 from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _KF, _NOISE, _ULIM, quantize
 
 
 @njit(cache=True)
-def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -89,14 +89,14 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -112,13 +112,13 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -178,14 +178,14 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -201,13 +201,13 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -267,14 +267,14 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -290,13 +290,13 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -356,14 +356,14 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -379,13 +379,13 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -445,14 +445,14 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -468,13 +468,13 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -534,14 +534,14 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -557,13 +557,13 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -623,14 +623,14 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -646,13 +646,13 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -712,14 +712,14 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -735,13 +735,13 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -801,14 +801,14 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -824,13 +824,13 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -890,14 +890,14 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -913,13 +913,13 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -979,14 +979,14 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1002,13 +1002,13 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1068,14 +1068,14 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1091,13 +1091,13 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1157,14 +1157,14 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1180,13 +1180,13 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1246,14 +1246,14 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1269,13 +1269,13 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1286,7 +1286,7 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1335,14 +1335,14 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1358,13 +1358,13 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1375,7 +1375,7 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1424,14 +1424,14 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1447,13 +1447,13 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1464,7 +1464,7 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1513,14 +1513,14 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1536,13 +1536,13 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1553,7 +1553,7 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1602,14 +1602,14 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1625,13 +1625,13 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1642,7 +1642,7 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1691,14 +1691,14 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1714,13 +1714,13 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1731,7 +1731,7 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1780,14 +1780,14 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1803,13 +1803,13 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1820,7 +1820,7 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     dac_bits = cfg[_DAC_BITS]
     dac_range = cfg[_DAC_RANGE]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1869,14 +1869,14 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1892,9 +1892,9 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 #: (plant family, controller name) -> (one run, batch)

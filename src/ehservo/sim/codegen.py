@@ -42,7 +42,7 @@ not edit by hand (``docs/architecture.md``, "Adding a controller").
 # fmt: off
 '''
 
-_ONE_ARGS = ("pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, "
+_ONE_ARGS = ("pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, "
              "out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log")
 
 
@@ -171,8 +171,8 @@ def _kernels(reg: Registries, package: str) -> str:
     body, used, placeholders = _template()
     from_dispatch = sorted(n for n in used if n in ("EST_FULL", "estimator_update", "estimator_predict"))
     from_loop = sorted(n for n in used if n not in from_dispatch and n not in ("np", "math"))
-    leaves = [(c.__module__, getattr(c, attr)) for attr in placeholders.values() if attr != "kernel"
-              for c in fams]
+    leaves = [(c.kernel_module or c.__module__, getattr(c, attr)) for attr in placeholders.values()
+              if attr != "kernel" for c in fams]
     leaves += [(c.__module__, c.kernel) for c in reg.controllers]
     out = [_HEADER.format(what="Entry points of the compiled loop, one per (plant family, controller).\n\n"
                                 "Each ``run_one__F__C`` is the template ``ehservo.sim.loop.loop`` with the\n"

@@ -48,6 +48,7 @@ __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_pla
 _PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
+    "integrator", "tol",
     "u0_v", "daq", "load_n", "seed", "versions",
 }
 #: keys a report adds to each run's run.json (``ehservo reproduce``): accepted, not needed to replay
@@ -63,7 +64,9 @@ class RunSpec:
     reference: Reference
     duration: float = 10.0
     ts: float = 1e-3
-    substeps: int | None = None
+    substeps: int | None = None  # RK4 sub-steps (alone: integrator "rk4")
+    integrator: str | None = None  # None: "dp54", or "rk4" if substeps is given
+    tol: float | None = None  # the tolerance of "dp54" (None: its default)
     estimator: Estimator | None = None  # None: the plant's default
     daq: Daq | None = None  # None: the plant's default
     model: SystemParameters | None = None
@@ -76,7 +79,7 @@ class RunSpec:
 
         return simulate(
             self.plant, self.controller, self.reference, duration=self.duration, ts=self.ts,
-            substeps=self.substeps, estimator=self.estimator, daq=self.daq, model=self.model,
+            substeps=self.substeps, integrator=self.integrator, tol=self.tol, estimator=self.estimator, daq=self.daq, model=self.model,
             rng=self.seed, load=self.load,
         )
 
@@ -217,12 +220,13 @@ def _estimator(table: Mapping[str, Any], source: str) -> Estimator:
 
 def spec_to_dict(spec: RunSpec) -> dict[str, Any]:
     """The JSON form of a run (without versions); inverse of ``read_run_json``."""
+    from ehservo.model.integrator import Integrator
     from ehservo.sim.simulation import _config  # the loop writes the same form
 
     return _config(spec.plant, spec.controller, spec.reference,
                    spec.estimator or default_estimator(spec.plant), spec.daq or default_daq(spec.plant),
-                   spec.model or spec.plant.params, spec.duration, spec.ts, spec.substeps,
-                   spec.seed, spec.load)
+                   spec.model or spec.plant.params, spec.duration, spec.ts,
+                   Integrator.resolve(spec.integrator, spec.substeps, spec.tol), spec.seed, spec.load)
 
 
 def _number(path: Path, data: Mapping[str, Any], key: str, default: float) -> float:
@@ -295,13 +299,26 @@ def read_run_json(path: str | Path) -> RunSpec:
     elif load is not None and (isinstance(load, bool) or not isinstance(load, (int, float))
                                or not math.isfinite(load)):
         raise ValueError(f"{path}: load_n: must be null, a finite number [N] or a reference table")
+    integrator = data.get("integrator")
+    if integrator is not None and not isinstance(integrator, str):
+        raise ValueError(f"{path}: integrator: must be null or a name (got {integrator!r})")
+    tol = data.get("tol")
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, (int, float))):
+        raise ValueError(f"{path}: tol: must be null or a number (got {tol!r})")
+    substeps = _optional_int(path, data, "substeps", 1)
+    try:
+        from ehservo.model.integrator import Integrator
+
+        Integrator.resolve(integrator, substeps, tol)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     seed = data.get("seed", 0)
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"{path}: seed: must be null or an integer >= 0 (got {seed!r})")
     return RunSpec(
         plant=plant, controller=controller, reference=reference,
         duration=_number(path, data, "duration_s", 10.0), ts=_number(path, data, "ts_s", 1e-3),
-        substeps=_optional_int(path, data, "substeps", 1), estimator=estimator, daq=daq, model=model,
+        substeps=substeps, integrator=integrator, tol=tol, estimator=estimator, daq=daq, model=model,
         seed=seed, load=load,
     )
 

@@ -8,7 +8,8 @@ One controller period ``ts`` of the loop (all batch members alike)::
     limit     u = Q_dac(clip(u, -u_limit, u_limit)), flag ``clamped``
     delay     the plant receives the command of ``delay_samples`` periods ago
     integrate the plant over [t_k, t_k + ts] with that command held (ZOH):
-              exactly for linear plants (x+ = Ad x + Bd u), RK4 sub-steps otherwise
+              exactly for linear plants (x+ = Ad x + Bd u), otherwise by the integrator
+              of ``integ`` (ehservo.model.integrator: adaptive DP54 or fixed RK4)
 
 ``loop`` is a template: ``ehservo.sim.codegen`` copies its source once per
 (plant family, controller) pair into ``_kernels.py``, with the pair's own
@@ -76,7 +77,7 @@ TEMPLATE_NAMES = {"plant_state": "state_kernel", "plant_step": "step_kernel", "p
 # flat loop with the pair's kernels inlined, which is what makes it fast.
 def loop(
     pp, x0, cp, cs0, est_code, ep, es0, cfg,
-    ref, dist, noise, ts, nsub, log_full,
+    ref, dist, noise, ts, integ, log_full,
     out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log,
 ):
     """Simulate one parameter set; return the failing sample index or ``OK`` (template)."""
@@ -139,14 +140,14 @@ def loop(
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = plant_step(pp, x, ua, d, ts, nsub)
+            x = plant_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):

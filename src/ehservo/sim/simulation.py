@@ -26,6 +26,7 @@ import numpy as np
 from ehservo.control.base import Controller
 from ehservo.core.budget import check_run_size
 from ehservo.model.base import Plant
+from ehservo.model.integrator import Integrator
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
 from ehservo.sim.blocks import OUTPUTS
@@ -124,7 +125,8 @@ class _Prepared:
     r: np.ndarray  # ref[:, 0], contiguous (read-only when cached)
     dist: np.ndarray
     noise: np.ndarray
-    nsub: int
+    integrator: Integrator
+    integ: np.ndarray  # the integrator array the plant's step kernel reads
     kernels: tuple[Any, Any]
     pp: np.ndarray
     x0: np.ndarray
@@ -174,6 +176,11 @@ def _reference_column(reference, duration: float, ts: float) -> np.ndarray:
 @functools.lru_cache(maxsize=4096)
 def _pack(component, model: SystemParameters, ts: float) -> np.ndarray:
     return np.ascontiguousarray(component.pack(model, ts), dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=64)
+def _integrator_array(integrator: Integrator, default_substeps: int) -> np.ndarray:
+    return integrator.pack(default_substeps)
 
 
 @functools.lru_cache(maxsize=256)
@@ -229,8 +236,8 @@ def _each(fn, keys: Sequence[tuple]) -> list[np.ndarray]:
 
 
 @functools.lru_cache(maxsize=128)
-def _prepared_one(plant, controller, reference, duration, ts, substeps, estimator, daq, model, u_limit, rng):
-    return _prepare([plant], [controller], reference, duration=duration, ts=ts, substeps=substeps,
+def _prepared_one(plant, controller, reference, duration, ts, integrator, estimator, daq, model, u_limit, rng):
+    return _prepare([plant], [controller], reference, duration=duration, ts=ts, integrator=integrator,
                     estimator=estimator, daq=daq, models=[model], load=None, x0=None, rng=rng,
                     u_limit=u_limit)
 
@@ -257,7 +264,9 @@ def _prepare(
     *,
     duration: float,
     ts: float,
-    substeps: int | None,
+    substeps: int | None = None,
+    integrator: Integrator | str | None = None,
+    tol: float | None = None,
     estimator: Estimator,
     daq: Daq,
     models: Sequence[SystemParameters],
@@ -273,9 +282,7 @@ def _prepare(
         raise ValueError("controller: all batch members must be the same controller type")
     t = _memo(_grid, duration, ts)
     plant0 = plants[0]
-    nsub = plant0.default_substeps if substeps is None else substeps
-    if isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer)) or nsub < 1:
-        raise ValueError(f"substeps: must be an integer >= 1 (got {nsub!r})")
+    integ = Integrator.resolve(integrator, substeps, tol)
     ref = _memo(_reference_table, reference, duration, ts)
     try:
         r = _reference_column(reference, duration, ts)
@@ -322,7 +329,8 @@ def _prepare(
         r=r,
         dist=dist,
         noise=noise,
-        nsub=int(nsub),
+        integrator=integ,
+        integ=_memo(_integrator_array, integ, plant0.default_substeps),
         kernels=kernels,
         pp=_rows(_pack, [(p, m, ts) for p, m in zip(plants, models)], "plant"),
         x0=_stack(x0s, "x0"),
@@ -373,7 +381,7 @@ def _execute(prep: _Prepared, n_log: int, log_full: bool, workspace: dict | None
     yu = _output_block(b, n, workspace)
     logged = _logged(full, nx, n_log) if log_full else _unlogged(b, nx, n_log)
     out = {"y": yu[0], "u": yu[1], **logged, "fail": np.full(b, _OK, dtype=np.int64)}
-    common = (prep.ref, prep.dist, prep.noise, prep.ts, prep.nsub, log_full)
+    common = (prep.ref, prep.dist, prep.noise, prep.ts, prep.integ, log_full)
     run_one, run_batch = prep.kernels
     if b == 1:  # a single run: no thread-pool start-up
         out["fail"][0] = run_one(
@@ -524,7 +532,7 @@ def _load_to_json(load):
     return f"python callable {load!r}"
 
 
-def _config(plant, controller, reference, estimator, daq, model, duration, ts, nsub, seed, load):
+def _config(plant, controller, reference, estimator, daq, model, duration, ts, integrator, seed, load):
     return {
         "plant": plant.to_dict(),
         "controller": controller.to_dict(),
@@ -533,7 +541,7 @@ def _config(plant, controller, reference, estimator, daq, model, duration, ts, n
         "reference": reference.to_dict(),
         "duration_s": duration,
         "ts_s": ts,
-        "substeps": nsub,
+        **integrator.to_config(plant.default_substeps),
         "u0_v": model.u0,
         "daq": daq.to_dict(),
         "load_n": _load_to_json(load),
@@ -572,7 +580,7 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
                 SimulationResult(
                     t=t, r=r, y=y[i], u=out["u"][i], e=r - y[i], signals=signals,
                     config=_config(plant, ctrl, reference, estimator, daq, model, duration, ts,
-                                   prep.nsub, seed, load),
+                                   prep.integrator, seed, load),
                     reference=reference,
                 )
             )
@@ -588,6 +596,8 @@ def simulate_batch(
     duration: float = 10.0,
     ts: float = 1e-3,
     substeps: int | None = None,
+    integrator: Integrator | str | None = None,
+    tol: float | None = None,
     estimator: Estimator | None = None,
     daq: Daq | None = None,
     model: SystemParameters | Sequence[SystemParameters] | None = None,
@@ -610,8 +620,17 @@ def simulate_batch(
     duration, ts : float
         Run length and controller period [s]; ``ts`` must divide ``duration``.
     substeps : int, optional
-        Integrator sub-steps per period for nonlinear plants (default: the
-        plant's own); linear plants are integrated exactly and ignore it.
+        RK4 sub-steps per period (``integrator="rk4"``; default: the plant's
+        ``default_substeps``). Given without ``integrator``, it selects
+        ``"rk4"``, so earlier calls repeat bit for bit.
+    integrator : {"dp54", "rk4"} or Integrator, optional
+        How nonlinear plants are integrated over each period
+        (``ehservo.model.integrator``): ``"dp54"`` (default), Dormand-Prince
+        5(4) with error control, or ``"rk4"`` with fixed sub-steps. Linear
+        plants are integrated exactly and ignore it.
+    tol : float, optional
+        Error tolerance of ``"dp54"`` relative to each state's scale
+        (default ``ehservo.model.integrator.DEFAULT_TOL``; docs/bench.md).
     estimator : Estimator, optional
         Source of ``[y, y', y'']`` (default: the plant's own,
         ``default_estimator(plant)``: the true state on linear3, the
@@ -679,11 +698,11 @@ def simulate_batch(
     seed_key = _shared_seed(daq, rng)
     if b == 1 and load is None and x0 is None and seed_key is not False:
         # a single run's preparation, shared by the calls with the same inputs (see _memo)
-        prep = _memo(_prepared_one, plants[0], controllers[0], reference, duration, ts, substeps, estimator,
-                     daq, models[0], u_limit, seed_key)
+        prep = _memo(_prepared_one, plants[0], controllers[0], reference, duration, ts,
+                     Integrator.resolve(integrator, substeps, tol), estimator, daq, models[0], u_limit, seed_key)
     else:
         prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
-                        estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
+                        integrator=integrator, tol=tol, estimator=estimator, daq=daq, models=models, load=load, x0=x0, rng=rng,
                         u_limit=u_limit)
     out = _execute(prep, len(controllers[0].signal_names), log, workspace)
     return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
@@ -698,6 +717,8 @@ def simulate(
     duration: float = 10.0,
     ts: float = 1e-3,
     substeps: int | None = None,
+    integrator: Integrator | str | None = None,
+    tol: float | None = None,
     estimator: Estimator | None = None,
     daq: Daq | None = None,
     model: SystemParameters | None = None,
@@ -725,11 +746,11 @@ def simulate(
     20.0
     """
     batch = simulate_batch(plant, controller, reference, duration=duration, ts=ts, substeps=substeps,
-                           estimator=estimator, daq=daq, model=model, load=load, x0=x0, rng=rng,
+                           integrator=integrator, tol=tol, estimator=estimator, daq=daq, model=model, load=load, x0=x0, rng=rng,
                            log=True, u_limit=u_limit)
     if batch.failed[0]:
         raise SimulationError(
             f"simulation: the state became non-finite at t = {batch.fail_time[0]:.6g} s "
-            f"(unstable loop or too few integrator sub-steps)"
+            f"(unstable loop, or too few RK4 sub-steps)"
         )
     return batch[0]

@@ -1,0 +1,317 @@
+"""The bench integrated with error control: Dormand-Prince 5(4) inside each controller period.
+
+The loop's bench kernels (``BenchPlant.kernel_module``) live here: ``bench_loop_state``,
+``bench_loop_step`` and ``bench_mech``. ``bench_loop_step`` reads the integrator array
+(``ehservo.model.integrator``): ``"rk4"`` runs ``bench.bench_step`` (fixed sub-steps, bit
+for bit the integrator of earlier versions), ``"dp54"`` runs ``dp54_period`` below.
+
+Method (Dormand & Prince 1980; Hairer, Norsett & Wanner, *Solving ODEs I*, §II.5 and
+§II.4 for the step-size control)::
+
+    7 stages, FSAL (the last stage is the first of the next step): 6 right-hand sides
+    per step, 5th-order solution, embedded 4th-order one for the error estimate
+    err_i = h sum_j e_j k_j,i            (e = b5 - b4, the DOPRI5 coefficients)
+    ||err|| = max_i |err_i| / (tol * scale_i)
+    scale = (V0 / Ap [m], Q_rated / Ap [m/s], Ps, Ps [Pa], 1, omega_sv [1/s])
+    accept if ||err|| <= 1;  h_new = h * min(5, max(0.2, 0.9 ||err||^(-1/5)))
+    (no growth right after a rejection)
+
+Why this method for this plant (docs/bench.md, "Integration", gives the measurements):
+the stiffness is local and moderate. The fast eigenvalues are the orifice's laminar
+region near zero pressure drop with a chamber at its dead volume (1.8e4 1/s, only at a
+stop with the valve open), the friction smoothing near zero velocity (5.2e3 1/s) and
+the hydraulic mode (0.7-1.2e3 rad/s); most of the time accuracy, not stability, sets
+the step, and an explicit 5th-order pair takes it 2-3x longer than RK4 at the same
+error. Where a fast eigenvalue is active, the error estimate itself limits the step
+to DOPRI5's stability region (|h lambda| < 3.3 on the real axis), so a stiffer plant
+(smaller dead volume, higher bulk modulus) runs without a sub-step setting: it only
+costs more right-hand sides while it is stiff. A linearly implicit method would need
+the 6x6 Jacobian and a factorisation per step, more than the 6 right-hand sides of a
+step here.
+
+The period boundaries: the command is held over a period (ZOH) and changes at its
+end, so each period restarts the stages (one right-hand side at the new command); the
+step-size proposal carries over (it is the 7th entry of the loop's state tuple, which
+the loop neither logs nor shows). The last steps of a period share the time left
+equally (no sliver step). Contacts are split exactly as in ``bench.bench_step``: an
+accepted step in which the piston or the spool reaches its stop is redone up to the
+contact (located by linear interpolation), the outward velocity is lost (inelastic
+impact) and the integration goes on from the stop; after every step the state is
+projected onto the admissible set (stops, pressures in [0, Ps]), and a projection
+that moved the state restarts the stages.
+
+State tuples are combined by the small helpers below (``_axpy``, ``_lc*``): a plant
+state more means one more line in each.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ehservo.model.bench import (
+    _AP, _F_VALVE, _PS, _QR, _STROKE, _V0, _WSV, _XVMAX,
+    _crossing, _derivs, _flush, _project, _spool_command, _unpack, bench_mech, bench_step,
+)
+from ehservo.model.integrator import I_METHOD, I_SUBSTEPS, I_TOL, RK4
+
+__all__ = ["bench_loop_state", "bench_loop_step", "bench_mech", "dp54_period", "replay", "N_STATES"]
+
+#: plant states the helpers combine (the loop's tuple has one more: the step-size proposal)
+N_STATES = 6
+#: memory exponent of the PI step-size controller (Hairer, Norsett & Wanner I, §II.4: 0.04
+#: for DOPRI5; it damps the step-size oscillation where stability limits the step)
+_BETA = 0.04
+#: most steps of one period before the run fails (NaN): a step-size collapse
+_MAX_STEPS = 100000
+
+# Dormand-Prince 5(4) (DOPRI5) coefficients
+_A21 = 1.0 / 5.0
+_A31, _A32 = 3.0 / 40.0, 9.0 / 40.0
+_A41, _A42, _A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+_A51, _A52, _A53, _A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+_A61, _A62, _A63, _A64, _A65 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0
+_B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+_E1, _E3, _E4, _E5, _E6, _E7 = (71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
+                                22.0 / 525.0, -1.0 / 40.0)
+
+
+# ------------------------------------------------------------------ tuple arithmetic
+@njit(cache=True, inline="always")
+def _rhs(q, s, xc, load):
+    return _derivs(q, s[0], s[1], s[2], s[3], s[4], s[5], xc, load)
+
+
+@njit(cache=True, inline="always")
+def _axpy(x, h, d):
+    """``x + h d``."""
+    return (x[0] + h * d[0], x[1] + h * d[1], x[2] + h * d[2], x[3] + h * d[3], x[4] + h * d[4],
+            x[5] + h * d[5])
+
+
+@njit(cache=True, inline="always")
+def _lc2(a, k, b, m):
+    return (a * k[0] + b * m[0], a * k[1] + b * m[1], a * k[2] + b * m[2], a * k[3] + b * m[3],
+            a * k[4] + b * m[4], a * k[5] + b * m[5])
+
+
+@njit(cache=True, inline="always")
+def _lc3(a, k, b, m, c, n):
+    return _axpy(_lc2(a, k, b, m), c, n)
+
+
+@njit(cache=True, inline="always")
+def _lc4(a, k, b, m, c, n, d, o):
+    return _axpy(_lc3(a, k, b, m, c, n), d, o)
+
+
+@njit(cache=True, inline="always")
+def _lc5(a, k, b, m, c, n, d, o, e, p):
+    return _axpy(_lc4(a, k, b, m, c, n, d, o), e, p)
+
+
+@njit(cache=True, inline="always")
+def _lc6(a, k, b, m, c, n, d, o, e, p, f, r):
+    return _axpy(_lc5(a, k, b, m, c, n, d, o, e, p), f, r)
+
+
+@njit(cache=True, inline="always")
+def _norm(err, w):
+    """``max_i |err_i| w_i`` (NaN if any entry is NaN)."""
+    m = 0.0
+    for i in range(N_STATES):
+        v = abs(err[i]) * w[i]
+        if not v <= m:
+            m = v
+    return m
+
+
+@njit(cache=True, inline="always")
+def _moved(a, b):
+    """True if the tuples differ (a projection or an impact moved the state)."""
+    for i in range(N_STATES):
+        if a[i] != b[i]:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _weights(q, tol):
+    """``1 / (tol * scale_i)`` of the error norm (see the module docstring)."""
+    ap = q[_AP]
+    ps = q[_PS]
+    w = q[_WSV] if q[_F_VALVE] != 0.0 else 1.0
+    return (ap / (tol * q[_V0]), ap / (tol * q[_QR]), 1.0 / (tol * ps), 1.0 / (tol * ps), 1.0 / tol,
+            1.0 / (tol * w))
+
+
+# ------------------------------------------------------------------ one period
+@njit(cache=True)
+def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
+    """The bench state ``x`` (tuple) advanced over ``ts`` with ``u`` and ``load`` held.
+
+    ``h`` is the step-size proposal (<= 0: none yet), ``lerr`` the log of the last
+    accepted error norm (the PI controller's memory; 0 at the start), ``beta`` the
+    controller's memory exponent. Returns ``(state, h_next, lerr_next, right-hand sides,
+    rejected steps)``; the state is NaN if the step size collapsed.
+    """
+    alpha = 0.2 - 0.75 * beta
+    q = _unpack(pp)
+    xc = _spool_command(q, u)
+    x0, x1, x2, x3, x4, x5 = x
+    if q[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
+        x4 = xc
+        x5 = 0.0
+    s = (x0, x1, x2, x3, x4, x5)
+    w = _weights(q, tol)
+    stroke = q[_STROKE]
+    xvmax = q[_XVMAX]
+    if not h > 0.0:
+        h = 0.25 * ts
+    k1 = _rhs(q, s, xc, load)
+    nf = 1
+    nrej = 0
+    t = 0.0
+    split = False  # redoing an accepted step up to a contact
+    hsplit = 0.0
+    hit_p = False
+    hit_v = False
+    up_p = False
+    up_v = False
+    grow = True
+    done = False
+    for _ in range(_MAX_STEPS):
+        rem = ts - t
+        if split:
+            hs = hsplit
+            last = False
+        elif h >= rem:
+            hs = rem
+            last = True
+        else:  # the steps left in the period share its rest equally
+            hs = rem / math.ceil(rem / h)
+            last = False
+        k2 = _rhs(q, _axpy(s, hs * _A21, k1), xc, load)
+        k3 = _rhs(q, _axpy(s, hs, _lc2(_A31, k1, _A32, k2)), xc, load)
+        k4 = _rhs(q, _axpy(s, hs, _lc3(_A41, k1, _A42, k2, _A43, k3)), xc, load)
+        k5 = _rhs(q, _axpy(s, hs, _lc4(_A51, k1, _A52, k2, _A53, k3, _A54, k4)), xc, load)
+        k6 = _rhs(q, _axpy(s, hs, _lc5(_A61, k1, _A62, k2, _A63, k3, _A64, k4, _A65, k5)), xc, load)
+        y = _axpy(s, hs, _lc5(_B1, k1, _B3, k3, _B4, k4, _B5, k5, _B6, k6))
+        k7 = _rhs(q, y, xc, load)
+        nf += 6
+        en = hs * _norm(_lc6(_E1, k1, _E3, k3, _E4, k4, _E5, k5, _E6, k6, _E7, k7), w)
+        if not en <= 1.0:  # rejected (or NaN: the step shrinks until h underflows)
+            nrej += 1
+            split = False
+            fac = 0.2 if en != en else max(0.2, 0.9 * math.exp(-0.2 * math.log(en)))
+            h = hs * fac
+            grow = False
+            if not h > 1e-14 * ts:
+                break
+            continue
+        if not split:
+            tp = _crossing(s[0], y[0], stroke)
+            tv = _crossing(s[4], y[4], xvmax)
+            theta = min(tp, tv)
+            if theta <= 1.0:  # contact inside the step: redo it up to the contact
+                split = True
+                hsplit = theta * hs
+                hit_p = tp == theta
+                hit_v = tv == theta
+                up_p = y[0] > 0.0
+                up_v = y[4] > 0.0
+                h = hs  # the proposal after the contact
+                continue
+        # accepted
+        t += hs
+        z = _project(q, y[0], y[1], y[2], y[3], y[4], y[5])
+        if split:  # the impact: at the stop, outward velocity lost
+            z0, z1, z2, z3, z4, z5 = z
+            if hit_p:
+                z0 = stroke if up_p else -stroke
+                z1 = 0.0
+            if hit_v:
+                z4 = xvmax if up_v else -xvmax
+                z5 = 0.0
+            z = (z0, z1, z2, z3, z4, z5)
+            split = False
+        else:
+            le = math.log(max(en, 1e-4))
+            fac = min(5.0, max(0.2, 0.9 * math.exp(beta * lerr - alpha * le)))
+            lerr = le
+            if not grow and fac > 1.0:
+                fac = 1.0
+            h = hs * fac
+            grow = True
+        if last:
+            s = z
+            done = True
+            break
+        if _moved(z, y):  # the state was moved: the last stage is not its derivative
+            k1 = _rhs(q, z, xc, load)
+            nf += 1
+        else:
+            k1 = k7
+        s = z
+    if not (done and h > 1e-14 * ts):
+        nan = math.nan
+        return (nan, nan, nan, nan, nan, nan), 0.0, 0.0, nf, nrej
+    return ((_flush(s[0]), _flush(s[1]), _flush(s[2]), _flush(s[3]), _flush(s[4]), _flush(s[5])), h, lerr,
+            nf, nrej)
+
+
+# ------------------------------------------------------------------ the loop's kernels
+@njit(cache=True, inline="always")
+def bench_loop_state(x0):
+    """The loop's state tuple: the 6 bench states, the step-size proposal (0: none yet) and
+    the step-size controller's memory (``dp54_period``)."""
+    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def bench_loop_step(pp, x, u, load, ts, integ):
+    """One controller period of the loop's state tuple with the integrator of ``integ``."""
+    s = (x[0], x[1], x[2], x[3], x[4], x[5])
+    if integ[I_METHOD] == RK4:
+        n = bench_step(pp, s, u, load, ts, int(integ[I_SUBSTEPS]))
+        return (n[0], n[1], n[2], n[3], n[4], n[5], x[6], x[7])
+    n, h, lerr, _, _ = dp54_period(pp, s, x[6], x[7], u, load, ts, integ[I_TOL])
+    return (n[0], n[1], n[2], n[3], n[4], n[5], h, lerr)
+
+
+@njit(cache=True)
+def _replay(pp, x0, u, load, ts, tol, beta, out_x, counts):
+    s = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5])
+    h = 0.0
+    lerr = 0.0
+    nf = 0
+    nrej = 0
+    for j in range(N_STATES):
+        out_x[0, j] = s[j]
+    for k in range(u.shape[0]):
+        s, h, lerr, f, r = dp54_period(pp, s, h, lerr, u[k], load[k], ts, tol, beta)
+        nf += f
+        nrej += r
+        for j in range(N_STATES):
+            out_x[k + 1, j] = s[j]
+    counts[0] = nf
+    counts[1] = nrej
+
+
+def replay(pp: np.ndarray, x0: np.ndarray, u: np.ndarray, load: np.ndarray, ts: float,
+           tol: float, *, beta: float = _BETA) -> tuple[np.ndarray, int, int]:
+    """The bench over the held commands ``u[k]`` and loads ``load[k]``, as the loop steps it.
+
+    Returns the states ``(len(u) + 1, 6)`` from ``x0``, the number of right-hand
+    sides and of rejected steps: the counters of a closed-loop run, replayed
+    from its applied commands (the same arithmetic, hence the same bits).
+    """
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    load = np.ascontiguousarray(np.broadcast_to(np.asarray(load, dtype=np.float64), u.shape))
+    out = np.empty((u.size + 1, N_STATES))
+    counts = np.zeros(2, dtype=np.int64)
+    _replay(np.ascontiguousarray(pp, dtype=np.float64), np.ascontiguousarray(x0, dtype=np.float64), u, load,
+            float(ts), float(tol), float(beta), out, counts)
+    return out, int(counts[0]), int(counts[1])
