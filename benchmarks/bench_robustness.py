@@ -1,7 +1,8 @@
 """Throughput of ``ehservo robustness`` on Dask: runs/s with 1 and 2 workers, task overhead, cold/warm start.
 
-The case (issue 12): the bench plant with all effects on (10 RK4 sub-steps per
-1-ms period, bench DAQ, Kalman observer), the shipped GWO-tuned DSVSC,
+The case (issue 12): the bench plant with all effects on (the default integrator,
+adaptive dp54; ``--integrator rk4`` for 10 RK4 sub-steps per 1-ms period; bench
+DAQ, Kalman observer), the shipped GWO-tuned DSVSC,
 20-mm step at 1 s, ten-second runs, ``--vary 'beta_e=±30%,mt=20..60kg,
 Ps=4..6MPa,coulomb_force=50..250N'``, Sobol' design, chunks of 250 runs.
 
@@ -19,10 +20,13 @@ Measured:
    imports ehservo and runs one 2-member batch of the bench with DSVSC, with
    an empty ``EHSERVO_CACHE_DIR`` (cold: compiles that kernel) and again with
    the cache it left (warm: loads it). ``--skip-cold`` skips it (it costs a minute of CPU).
+5. ``--compare-rk4``: the 2-worker study again with ``integrator="rk4"`` (10
+   sub-steps), in the same run, and the ratio of the two wall times (on a loaded
+   machine the ratio is the meaningful number).
 
 Usage::
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_robustness.py [--samples 1000] [--skip-cold]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_robustness.py [--samples 1000] [--skip-cold] [--compare-rk4]
 
 On a machine shared with other jobs use a reduced ``--samples`` and read the
 extrapolated 10,000-run time; the numbers in docs/robustness.md say which.
@@ -62,14 +66,14 @@ print(t1 - t0, t2 - t1)
 """
 
 
-def study_spec(samples: int, chunk: int, duration: float) -> StudySpec:
+def study_spec(samples: int, chunk: int, duration: float, integrator: str | None = None) -> StudySpec:
     from ehservo.study.scenarios import load_tuned  # benchmarks may use the shipped gains
 
     plant = BenchPlant()
     ctrl = make_controller("dsvsc", load_tuned()["dsvsc"].gains)
     return StudySpec(plant=plant, controller=ctrl, reference=Step(0.02, at=1.0),
                      space=parse_vary(VARY, plant.params, plant.bench), samples=samples, seed=1,
-                     duration=duration, chunk_size=chunk)
+                     duration=duration, chunk_size=chunk, integrator=integrator)
 
 
 def first_task(cache_dir: str) -> tuple[float, float]:
@@ -89,12 +93,15 @@ def main() -> None:
     ap.add_argument("--tiny-tasks", type=int, default=200)
     ap.add_argument("--skip-cold", action="store_true")
     ap.add_argument("--json", help="also write the results here")
+    ap.add_argument("--integrator", choices=("dp54", "rk4"), default=None, help="default: dp54")
+    ap.add_argument("--compare-rk4", action="store_true", help="also the 2-worker study with rk4 x10")
     args = ap.parse_args()
     out: dict = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
                  "load_avg_start": os.getloadavg()[0], "samples": args.samples, "chunk_size": args.chunk_size,
                  "duration_s": args.duration}
 
-    spec = study_spec(args.samples, args.chunk_size, args.duration)
+    spec = study_spec(args.samples, args.chunk_size, args.duration, args.integrator)
+    out["integrator"] = spec.integrator_used.method
     design = sample_design(spec.space, args.samples, seed=1)
     set_numba_threads(1)
     run_chunk(make_jobs(dataclasses.replace(spec, duration=0.01), design)[0])  # load the loop
@@ -118,6 +125,15 @@ def main() -> None:
     out["extrapolated_10000_s"] = 10_000 / r2 + out["workers_2"]["startup_s"]
     print(f"scaling efficiency 1 -> 2 workers: {100 * out['scaling_efficiency']:.0f} %; "
           f"10,000 runs extrapolated: {out['extrapolated_10000_s']:.0f} s on 2 workers")
+
+    if args.compare_rk4:
+        rk4 = dataclasses.replace(spec, integrator="rk4")
+        with DaskExecutor(workers=2, numba_threads=1, warm_with=[(spec.plant, spec.controller)]) as ex:
+            res = run_study(rk4, ex)
+        out["rk4_workers_2"] = {"wall_s": res.wall_time, "runs_per_s": res.runs_per_s, "failed": res.n_failed}
+        out["ratio_to_rk4"] = out["workers_2"]["wall_s"] / res.wall_time
+        print(f"rk4 x10, 2 workers: {args.samples} runs in {res.wall_time:.1f} s = {res.runs_per_s:.1f} runs/s; "
+              f"{out['integrator']} / rk4 wall time = {out['ratio_to_rk4']:.2f}")
 
     tiny = dataclasses.replace(spec, samples=args.tiny_tasks, chunk_size=1, duration=0.01)
     with DaskExecutor(workers=2, warm_with=[(spec.plant, spec.controller)]) as ex:

@@ -22,7 +22,12 @@ Usage::
 
     python benchmarks/bench_tuning.py                       # smc, linear3 and bench, 30 x 100
     python benchmarks/bench_tuning.py --plants linear3 --controller pid
-    python benchmarks/bench_tuning.py --plants bench --duration 5 --substeps 5
+    python benchmarks/bench_tuning.py --plants bench --duration 5 --substeps 5   # RK4 x5
+    python benchmarks/bench_tuning.py --plants bench --compare-rk4   # default and RK4 x10, one run
+
+On the bench the runs use the default integrator (adaptive dp54); ``--substeps N``
+selects RK4 with N sub-steps, ``--compare-rk4`` adds a row with RK4 x10 measured
+in the same process (the ratio is what a loaded machine still measures).
 
 Always run with a private numba cache dir on a shared machine
 (``NUMBA_CACHE_DIR=/tmp/numba-$NAME``).
@@ -111,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--duration", type=float, default=10.0, help="scenario length [s]")
     ap.add_argument("--substeps", type=int, default=None, help="integrator sub-steps (nonlinear plants)")
     ap.add_argument("--method", default="gwo", choices=("gwo", "de", "random"))
+    ap.add_argument("--compare-rk4", action="store_true", help="on the bench, also a row with RK4 x10")
     args = ap.parse_args(argv)
 
     print(f"# {args.method} tuning of {args.controller}: {args.agents} x {args.iterations} candidates, "
@@ -122,12 +128,19 @@ def main(argv: list[str] | None = None) -> None:
     print("| plant | runs | wall [s] | simulation [s] | of which loop [s] | of which batch prep [s] | "
           "cost bookkeeping [s] | optimizer [s] | overhead [%] | best cost | warm-up [s] |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name in args.plants.split(","):
-        r = run(args.controller, name.strip(), args.agents, args.iterations, args.seed, args.duration,
-                args.substeps, args.method)
+    print(f"# load average {os.getloadavg()[0]:.1f} at the start")
+    rows = [(name.strip(), args.substeps) for name in args.plants.split(",")]
+    if args.compare_rk4:
+        rows += [(name, 10) for name, sub in rows if name == "bench" and sub is None]
+    for name, substeps in rows:
+        r = run(args.controller, name, args.agents, args.iterations, args.seed, args.duration,
+                substeps, args.method)
+        if substeps is not None:
+            r["plant"] += f" (rk4 x{substeps})"
         print(f"| {r['plant']} | {r['runs']} | {r['wall']:.2f} | {r['sim']:.2f} | {r['loop']:.2f} | "
               f"{r['prep']:.2f} | {r['cost']:.3f} | {r['opt']:.3f} | {r['overhead']:.2f} | "
               f"{r['best']:.6g} | {r['warmup']:.2f} |", flush=True)
+    print(f"# load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":

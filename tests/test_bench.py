@@ -378,21 +378,27 @@ def integrate_with_solve_ivp(plant, x0, u_seq, t, load=0.0):
 
 
 @pytest.mark.parametrize(
-    "ref, load, constrained",
+    "ref, load, constrained, integrator, within",
     [
-        (Step(final=0.02, at=0.1), 500.0, False),  # smooth: orifices, friction, leakage, load
-        (Step(final=0.12, at=0.1), 0.0, True),  # beyond the stroke: amplifier, spool and end stops
+        (Step(final=0.02, at=0.1), 500.0, False, "rk4", 1e-6),  # smooth: orifices, friction, leakage, load
+        (Step(final=0.12, at=0.1), 0.0, True, "rk4", 1e-6),  # beyond the stroke: amplifier, spool, end stops
+        # the default integrator, 20x closer than RK4 on the smooth run (6e-11 m measured). The
+        # constrained run is checked against fine RK4 (test_bench_integrator.py): on its command
+        # sequence Radau's event location at the end stop fails ("required step size is less
+        # than spacing between numbers") with the valve open against the stop
+        (Step(final=0.02, at=0.1), 500.0, False, "dp54", 1e-9),
     ],
 )
-def test_rk4_bench_run_agrees_with_solve_ivp_within_1um(ref, load, constrained):
+def test_bench_run_agrees_with_solve_ivp(ref, load, constrained, integrator, within):
     plant = BenchPlant()
-    res = simulate(plant, PID(kp=5.0), ref, duration=2.0, estimator=FullState(), daq=Daq(), load=load)
+    res = simulate(plant, PID(kp=5.0), ref, duration=2.0, estimator=FullState(), daq=Daq(), load=load,
+                   integrator=integrator)
     x = states(res)
     ivp, n_events = integrate_with_solve_ivp(plant, x[0], res.u, res.t, load=load)
     assert (n_events >= 2) is constrained  # spool and end stop reached
     if constrained:
         assert np.max(x[:, 0]) == P.stroke and np.max(np.abs(x[:, 4])) <= plant.bench.spool_max
-    assert np.max(np.abs(ivp[:, 0] - x[:, 0])) < 1e-6
+    assert np.max(np.abs(ivp[:, 0] - x[:, 0])) < within
 
 
 # --------------------------------------------------------------------------- limits

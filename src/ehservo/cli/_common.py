@@ -18,7 +18,8 @@ import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
            "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
-           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller"]
+           "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "INTEGRATOR_NAMES",
+           "integrator_options", "check_integrator"]
 
 
 class UserError(Exception):
@@ -43,6 +44,35 @@ out_option = click.STRING
 PLANT_NAMES = ("bench", "linear3", "linear5")
 CONTROLLER_NAMES = ("dsvsc", "ismc", "pid", "smc", "stsmc", "tsmc")
 ESTIMATOR_NAMES = ("fd", "full", "levant", "observer")
+#: ehservo.model.integrator.INTEGRATORS (sorted)
+INTEGRATOR_NAMES = ("dp54", "rk4")
+
+
+def integrator_options(command):
+    """``--integrator``, ``--substeps`` and ``--tol`` of a command that runs the bench."""
+    for option in reversed((
+        click.option("--integrator", type=click.Choice(INTEGRATOR_NAMES),
+                     help="Nonlinear plants: dp54 (default; adaptive, error control) or rk4 (fixed "
+                          "sub-steps, the integrator of ehservo <= 0.x; --substeps alone selects it)."),
+        click.option("--substeps", type=click.IntRange(min=1),
+                     help="RK4 sub-steps per period (--integrator rk4; default 10 on the bench)."),
+        click.option("--tol", type=float,
+                     help="Error tolerance of dp54 per state scale (default 1e-7; docs/bench.md)."),
+    )):
+        command = option(command)
+    return command
+
+
+def check_integrator(integrator: str | None, substeps: int | None, tol: float | None) -> None:
+    """``--integrator``, ``--substeps``, ``--tol`` consistent (checked before any work)."""
+    method = integrator or ("rk4" if substeps is not None else None)
+    if substeps is not None and method == "dp54":
+        raise UserError("--substeps: only with --integrator rk4 (dp54 takes --tol)")
+    if tol is not None:
+        if method == "rk4":
+            raise UserError("--tol: only with --integrator dp54 (rk4 takes --substeps)")
+        if not (0.0 < tol <= 0.1):  # NaN fails too
+            raise UserError(f"--tol: must be in (0, 0.1] (got {tol!r})")
 
 
 def option_value(parse, option: str, text: str):

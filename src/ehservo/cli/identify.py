@@ -134,9 +134,3 @@ def identify(data_path: Path, validate_path: Optional[Path], plant: str, free: s
     for line in summary_lines(result, validation):
         click.echo(line)
     click.echo(f"wrote {', '.join(str(out / f.name) for f in files)}")
-    from ehservo.identify.experiment import stable_substeps
-
-    need = stable_substeps(experiment, [result.plant], data.ts)
-    if need is not None and need > result.plant.default_substeps:
-        click.echo(f"note: the identified plant is stiffer than {result.plant.default_substeps} RK4 sub-steps "
-                   f"integrate; run it with --substeps {need}")

@@ -12,7 +12,8 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, UserError, app, check_name, option_value, out_option, path_option, resolve_controller,
+    CONTROLLER_NAMES, UserError, app, check_integrator, check_name, integrator_options, option_value, out_option,
+    path_option, resolve_controller,
 )
 
 
@@ -99,7 +100,7 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own).")
-@click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
+@integrator_options
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s'.")
 @click.option("--params", type=path_option,
               help="TOML: [plant] nominal parameters, [bench], [controller], [estimator], [daq], [uncertainty].")
@@ -115,8 +116,8 @@ def _command_line(ctx: click.Context) -> str:
               help="Output folder (replaces only a previous 'ehservo robustness' output).")
 def robustness(plant: str, controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
                vary: Optional[str], samples: int, seed: int, design: str, noise_seeds: int,
-               duration: Optional[str], ts: Optional[str], estimator: Optional[str], substeps: Optional[int],
-               load: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
+               duration: Optional[str], ts: Optional[str], estimator: Optional[str],
+               integrator: Optional[str], substeps: Optional[int], tol: Optional[float], load: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
                scheduler: Optional[str], rank_metric: str, worst: int, quiet: bool, out: str) -> None:
     """Monte Carlo robustness study: the controller, designed on the nominal model, on sampled plants.
 
@@ -141,6 +142,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
         if workers is not None:
             raise UserError("--workers: sizes the local cluster only; with --scheduler the cluster has its own")
     check_output_dir(out, generator=GENERATOR)
+    check_integrator(integrator, substeps, tol)
     if controller is not None:
         check_name("--controller", controller, CONTROLLER_NAMES, "controller")
     file = read_params_file(params) if params is not None else {}
@@ -159,6 +161,7 @@ def robustness(plant: str, controller: Optional[str], gains: Optional[str], tune
         space=space, samples=samples, seed=seed, method=design, noise_seeds=noise_seeds,
         duration=option_value(parse_time_option, "--duration", duration) if duration else 10.0,
         ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3, substeps=substeps,
+        integrator=integrator, tol=tol,
         estimator=(option_value(make_estimator, "--estimator", estimator) if estimator
                    else file.get("estimator")),
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"), load=option_value(parse_load, "--load", load) if load else None,

@@ -9,8 +9,8 @@ from typing import Any, Optional
 import click
 
 from ehservo.cli._common import (
-    CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_name, compiling_notice, gains_text,
-    option_value, out_option, path_option, resolve_controller, working,
+    CONTROLLER_NAMES, ESTIMATOR_NAMES, PLANT_NAMES, UserError, app, check_integrator, check_name, compiling_notice,
+    gains_text, integrator_options, option_value, out_option, path_option, resolve_controller, working,
 )
 
 GENERATOR = "ehservo simulate"
@@ -28,7 +28,7 @@ _LONG_RUN_SAMPLES = 500_000
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own; observer on the bench).")
-@click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
+@integrator_options
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
 @click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench].")
@@ -44,7 +44,9 @@ def simulate(
     duration: Optional[str],
     ts: Optional[str],
     estimator: Optional[str],
+    integrator: Optional[str],
     substeps: Optional[int],
+    tol: Optional[float],
     seed: Optional[int],
     load: Optional[str],
     params: Optional[Path],
@@ -66,6 +68,7 @@ def simulate(
         check_name("--estimator", estimator, ESTIMATOR_NAMES, "estimator")
     if gains is not None:
         gains_text("--gains", gains)
+    check_integrator(integrator, substeps, tol)
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else None
     period = option_value(lambda s: parse_time_option(s, name="--ts"), "--ts", ts) if ts is not None else None
@@ -75,7 +78,7 @@ def simulate(
         check_run_size(dur or 10.0, period or 1e-3, states=6, signals=4)
 
     spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
-                                              estimator, substeps, seed, load, params, config)
+                                              estimator, (integrator, substeps, tol), seed, load, params, config)
     from ehservo.sim.plotting import short_reference
 
     result = _run(spec, Path(out), source=f" (--params {params})" if params else
@@ -93,7 +96,7 @@ def simulate(
     click.echo(f"wrote {', '.join(str(Path(out) / n) for n in names)}")
 
 
-def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, substeps, seed, load,
+def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, integration, seed, load,
                 params, config):
     """The ``RunSpec`` from the options, a ``--params`` file and a ``--config`` run.json."""
     from ehservo.core.warn import warn
@@ -138,13 +141,16 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     force = option_value(parse_load, "--load", load) if load is not None else (base.load if base else None)
     if force is not None and not isinstance(plant_obj, BenchPlant):
         raise UserError(f"--load: the {plant_name} plant has no load input (only the bench models F_L)")
+    integrator, substeps, tol = _integration(integration, base)
     spec = RunSpec(
         plant=plant_obj,
         controller=ctrl_obj,
         reference=ref,
         duration=dur if dur is not None else (base.duration if base else 10.0),
         ts=period if period is not None else (base.ts if base else 1e-3),
-        substeps=substeps if substeps is not None else (base.substeps if base else None),
+        substeps=substeps,
+        integrator=integrator,
+        tol=tol,
         estimator=est,
         daq=daq,
         model=base.model if base else None,
@@ -152,6 +158,26 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
         load=force,
     )
     return spec, ctrl_name, plant_name
+
+
+def _integration(options, base):
+    """``(integrator, substeps, tol)`` from the options, completed by a --config run's own.
+
+    The options win; a run.json's substeps or tol are kept when its integrator is the one used.
+    """
+    from ehservo.model.integrator import Integrator
+
+    integrator, substeps, tol = options
+    old = Integrator.resolve(base.integrator, base.substeps, base.tol) if base is not None else None
+    method = integrator or ("rk4" if substeps is not None else "dp54" if tol is not None else None)
+    if method is None:
+        method = old.method if old is not None else "dp54"
+    same = old is not None and old.method == method
+    if substeps is None and same:
+        substeps = old.substeps
+    if tol is None and same:
+        tol = old.tol
+    return method, substeps, tol
 
 
 def _doubts(spec) -> list[str]:

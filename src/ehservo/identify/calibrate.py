@@ -92,12 +92,9 @@ class CalibrationResult:
 
 def run_metrics_of(plants: Sequence[Plant], run: MetricRun, start: Plant) -> list[dict[str, float | None]]:
     """Metrics of ``run`` for every plant (one batched simulation)."""
-    from ehservo.identify.experiment import rk4_substeps
-
     batch = simulate_batch(
         list(plants), run.controller, run.reference, duration=run.duration, ts=run.ts,
         estimator=run.estimator, daq=run.daq, model=run.model or start.params, rng=run.seed, log=True,
-        substeps=rk4_substeps(plants, run.ts),
     )
     return [({} if failed else dict(run.metrics(res))) for res, failed in zip(batch.runs, batch.failed)]
 

@@ -50,7 +50,8 @@ class Experiment:
         The nominal parameters the controller and estimator were designed on
         (default: the start plant's; they do not move with the fit).
     substeps : int or None
-        Integrator sub-steps (nonlinear plants).
+        RK4 sub-steps (nonlinear plants); None (default): the adaptive
+        integrator, which needs no setting however stiff a fit makes the plant.
     """
 
     plant: Plant
@@ -146,17 +147,16 @@ def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
 
 
 def stable_substeps(experiment: Experiment, plants: Sequence[Plant], ts: float) -> int | None:
-    """Sub-steps for one batch: the experiment's, or on the bench enough for RK4 to be stable.
+    """RK4 sub-steps for one batch: the experiment's ``substeps``, or None (the default integrator).
 
-    The bench refuses a sub-step beyond RK4's stability limit (the run turns
-    NaN), and a fit moves ``beta_e``, ``Ksv``, ``mt`` ... far enough to
-    cross it; each batched call takes the plant's default sub-steps or,
-    when its stiffest member needs more, that many with a 10 % margin. The
-    members of one call (the nominal and its perturbed copies) share it.
+    A fit moves ``beta_e``, ``Ksv``, ``mt`` ... far enough to make the bench
+    stiffer than RK4 with its default sub-steps integrates; the default
+    integrator (``"dp54"``, error control) takes any such plant as it comes.
+    ``rk4_substeps`` gives the sub-steps RK4 would need.
     """
     if experiment.substeps is not None:
         return experiment.substeps
-    return rk4_substeps(plants, ts)
+    return None
 
 
 def rk4_substeps(plants: Sequence[Plant], ts: float) -> int | None:
