@@ -1,8 +1,8 @@
 """Cost of a 10-s run on the virtual bench, against scipy's solve_ivp on the same RHS.
 
-The case: ``--plant bench`` with its defaults (all effects on, 10 RK4 sub-steps
-per 1-ms period, bench DAQ: 12-bit converters, noise, one sample delay;
-Kalman observer), PID controller, 20-mm step at 1 s, 10 s. Measured in one
+The case: ``--plant bench`` with its defaults (all effects on, the default
+integrator, or ``--integrator rk4`` with 10 sub-steps per 1-ms period; bench DAQ:
+12-bit converters, noise, one sample delay; Kalman observer), PID controller, 20-mm step at 1 s, 10 s. Measured in one
 process:
 
 1. ``simulate`` (one run, everything from Python objects to the result), and
@@ -20,7 +20,7 @@ Targets (issue 3): < 20 ms for one 10-s run; >= 50x faster than solve_ivp.
 
 Usage::
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_bench.py [--repeat 15] [--ivp-seconds 1]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_bench.py [--repeat 15] [--ivp-seconds 1] [--integrator rk4]
 
 (On a shared 2-core machine OpenBLAS threads can slow scipy's linear algebra
 by 10-50x; one thread keeps the observer design and Radau honest.)
@@ -79,19 +79,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--ivp-seconds", type=float, default=1.0, help="simulated seconds given to solve_ivp")
+    ap.add_argument("--integrator", choices=("dp54", "rk4"), default="dp54")
     args = ap.parse_args()
 
     plant = BenchPlant()
     ref = Step(final=0.02, at=1.0)
     ctrl = PID(kp=5.0)
     est, daq = default_estimator(plant), default_daq(plant)
-    kw = dict(duration=10.0, ts=1e-3, estimator=est, daq=daq)
+    kw = dict(duration=10.0, ts=1e-3, estimator=est, daq=daq, integrator=args.integrator)
     res = simulate(plant, ctrl, ref, **kw)  # compile / load the cache
     batch = [PID(kp=k) for k in np.linspace(2.0, 8.0, 30)]
     simulate_batch(plant, batch, ref, **kw)
 
     t_single = best_of(lambda: simulate(plant, ctrl, ref, **kw), args.repeat)
-    prep = _prepare([plant], [ctrl], ref, duration=10.0, ts=1e-3, substeps=None, estimator=est, daq=daq,
+    prep = _prepare([plant], [ctrl], ref, duration=10.0, ts=1e-3, integrator=args.integrator, estimator=est, daq=daq,
                     models=[plant.params], load=None, x0=None, rng=0)
     t_loop = best_of(lambda: _execute(prep, len(ctrl.signal_names), False), args.repeat)
     t_batch = best_of(lambda: simulate_batch(plant, batch, ref, **kw), max(3, args.repeat // 3))
@@ -113,10 +114,12 @@ def main() -> None:
 
     rk4_evals = 10_000 * plant.default_substeps * 4
     print(f"ehservo bench benchmark  ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)")
-    print(f"case: bench defaults, PID, 20-mm step, 10 s at 1 ms, {plant.default_substeps} RK4 sub-steps, "
+    how = f"{plant.default_substeps} RK4 sub-steps" if args.integrator == "rk4" else "dp54 (adaptive)"
+    print(f"case: bench defaults, PID, 20-mm step, 10 s at 1 ms, {how}, "
           f"{daq.adc_bits}-bit DAQ, {est.name} (order {est.order})")
     print(f"  simulate(), one 10-s run          {t_single * 1e3:8.2f} ms   (target < 20 ms)")
-    print(f"  compiled loop only                {t_loop * 1e3:8.2f} ms   ({t_loop / rk4_evals * 1e9:.1f} ns per RHS call)")
+    per = f"  ({t_loop / rk4_evals * 1e9:.1f} ns per RHS call)" if args.integrator == "rk4" else ""
+    print(f"  compiled loop only                {t_loop * 1e3:8.2f} ms {per}")
     print(f"  simulate_batch, 30 runs           {t_batch * 1e3:8.2f} ms   ({t_batch / 30 * 1e3:.2f} ms per run)")
     for method, (elapsed, nfev, err) in ivp.items():
         print(f"  solve_ivp {method:5s} (scaled to 10 s) {elapsed:8.2f} s    {nfev * 10 / args.ivp_seconds:9.0f} RHS calls, "

@@ -2,9 +2,11 @@
 
 ``BenchPlant`` (``--plant bench``) adds to the linear models of
 ``ehservo.model.linear`` the effects that the paper's simulations ignore and its test
-bench has. It runs in the same compiled loop as the linear plants, integrated
-by classic Runge-Kutta (RK4) with ``substeps`` sub-steps per controller period
-(default 10) and the command held over the period (zero-order hold).
+bench has. It runs in the same compiled loop as the linear plants, with the
+command held over each controller period (zero-order hold), integrated by the
+run's integrator (``ehservo.model.integrator``): by default Dormand-Prince 5(4)
+with error control (``bench_adaptive.py``), or classic Runge-Kutta (RK4,
+``bench_step`` below) with ``substeps`` sub-steps per period (default 10).
 
 States (SI; CSV column names in brackets)::
 
@@ -321,7 +323,8 @@ class BenchPlant(Plant):
 
     def step(self, x: np.ndarray, u: float, ts: float, *, load: float = 0.0,
              substeps: int | None = None) -> np.ndarray:
-        """A copy of ``x`` advanced over one period ``ts`` with ``u`` held (the loop's step)."""
+        """A copy of ``x`` advanced over one period ``ts`` with ``u`` held, by RK4 with ``substeps``
+        (the loop's ``integrator="rk4"``; ``bench_adaptive.replay`` steps the default one)."""
         nsub = self.default_substeps if substeps is None else int(substeps)
         return np.array(bench_step(self.pack(self.params, ts), self._state(x), float(u), float(load),
                                    float(ts), nsub))
