@@ -47,7 +47,7 @@ from ehservo.sim.estimators import FullState  # noqa: E402
 from ehservo.sim.signals import Step  # noqa: E402
 from ehservo.sim.simulation import SimulationError, simulate, simulate_batch  # noqa: E402
 
-STATES = ("x_pos", "x_vel", "P1", "P2", "spool_pos", "spool_vel")
+STATES = BenchPlant.state_names
 
 
 def stiff_plant() -> BenchPlant:

@@ -337,7 +337,7 @@ def _project(plant, x):
 
 
 def integrate_with_solve_ivp(plant, x0, u_seq, t, load=0.0):
-    """Radau, rtol 1e-9, on the compiled RHS with u held per period; the stops and the
+    """Radau, rtol 1e-10, on the compiled RHS with u held per period; the stops and the
     pressure bounds are events (terminal) at which the state is projected (inelastic)."""
     pp = plant.pack(plant.params, 0.0)
     p, b = plant.params, plant.bench
@@ -366,7 +366,7 @@ def integrate_with_solve_ivp(plant, x0, u_seq, t, load=0.0):
 
         start = t[k]
         while True:
-            sol = solve_ivp(f, (start, t[k + 1]), x, method="Radau", rtol=1e-9, atol=atol, events=events)
+            sol = solve_ivp(f, (start, t[k + 1]), x, method="Radau", rtol=1e-10, atol=atol, events=events)
             assert sol.status >= 0, sol.message
             x = _project(plant, sol.y[:, -1])
             if sol.status != 1 or t[k + 1] - sol.t[-1] < 1e-12:
@@ -382,11 +382,11 @@ def integrate_with_solve_ivp(plant, x0, u_seq, t, load=0.0):
     [
         (Step(final=0.02, at=0.1), 500.0, False, "rk4", 1e-6),  # smooth: orifices, friction, leakage, load
         (Step(final=0.12, at=0.1), 0.0, True, "rk4", 1e-6),  # beyond the stroke: amplifier, spool, end stops
-        # the default integrator, 20x closer than RK4 on the smooth run (6e-11 m measured). The
-        # constrained run is checked against fine RK4 (test_bench_integrator.py): on its command
-        # sequence Radau's event location at the end stop fails ("required step size is less
-        # than spacing between numbers") with the valve open against the stop
+        # the default integrator: measured 6e-5 um and 0.011 um (RK4 x10: 1.2e-3 and 0.032 um).
+        # (At rtol 1e-9 Radau itself failed on the second one's command sequence, "required step
+        # size is less than spacing between numbers", with the valve open against the stop.)
         (Step(final=0.02, at=0.1), 500.0, False, "dp54", 1e-9),
+        (Step(final=0.12, at=0.1), 0.0, True, "dp54", 0.05e-6),
     ],
 )
 def test_bench_run_agrees_with_solve_ivp(ref, load, constrained, integrator, within):

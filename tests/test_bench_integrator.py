@@ -30,7 +30,7 @@ from ehservo.sim.signals import Step
 from ehservo.sim.simulation import SimulationError, simulate, simulate_batch
 
 ROOT = Path(__file__).resolve().parents[1]
-STATES = ("x_pos", "x_vel", "P1", "P2", "spool_pos", "spool_vel")
+STATES = BenchPlant.state_names
 
 
 def stiff_plant() -> BenchPlant:
