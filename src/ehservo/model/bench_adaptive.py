@@ -60,7 +60,7 @@ from ehservo.model.integrator import I_METHOD, I_SUBSTEPS, I_TOL, RK4
 __all__ = ["bench_loop_state", "bench_loop_step", "bench_mech", "dp54_period", "replay", "N_STATES"]
 
 #: plant states the helpers combine (the loop's tuple has one more: the step-size proposal)
-N_STATES = 6
+N_STATES = 7
 #: memory exponent of the PI step-size controller (Hairer, Norsett & Wanner I, §II.4: 0.04
 #: for DOPRI5; it damps the step-size oscillation where stability limits the step)
 _BETA = 0.04
@@ -81,20 +81,20 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, 
 # ------------------------------------------------------------------ tuple arithmetic
 @njit(cache=True, inline="always")
 def _rhs(q, s, xc, load):
-    return _derivs(q, s[0], s[1], s[2], s[3], s[4], s[5], xc, load)
+    return _derivs(q, s[0], s[1], s[2], s[3], s[4], s[5], s[6], xc, load)
 
 
 @njit(cache=True, inline="always")
 def _axpy(x, h, d):
     """``x + h d``."""
     return (x[0] + h * d[0], x[1] + h * d[1], x[2] + h * d[2], x[3] + h * d[3], x[4] + h * d[4],
-            x[5] + h * d[5])
+            x[5] + h * d[5], x[6] + h * d[6])
 
 
 @njit(cache=True, inline="always")
 def _lc2(a, k, b, m):
     return (a * k[0] + b * m[0], a * k[1] + b * m[1], a * k[2] + b * m[2], a * k[3] + b * m[3],
-            a * k[4] + b * m[4], a * k[5] + b * m[5])
+            a * k[4] + b * m[4], a * k[5] + b * m[5], a * k[6] + b * m[6])
 
 
 @njit(cache=True, inline="always")
@@ -144,7 +144,7 @@ def _weights(q, tol):
     ps = q[_PS]
     w = q[_WSV] if q[_F_VALVE] != 0.0 else 1.0
     return (ap / (tol * q[_V0]), ap / (tol * q[_QR]), 1.0 / (tol * ps), 1.0 / (tol * ps), 1.0 / tol,
-            1.0 / (tol * w))
+            1.0 / (tol * w), 1.0 / (tol * ps))
 
 
 # ------------------------------------------------------------------ one period
@@ -160,11 +160,11 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     alpha = 0.2 - 0.75 * beta
     q = _unpack(pp)
     xc = _spool_command(q, u)
-    x0, x1, x2, x3, x4, x5 = x
+    x0, x1, x2, x3, x4, x5, x6 = x
     if q[_F_VALVE] == 0.0:  # proportional valve: the spool follows the command
         x4 = xc
         x5 = 0.0
-    s = (x0, x1, x2, x3, x4, x5)
+    s = (x0, x1, x2, x3, x4, x5, x6)
     w = _weights(q, tol)
     stroke = q[_STROKE]
     xvmax = q[_XVMAX]
@@ -226,16 +226,16 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
                 continue
         # accepted
         t += hs
-        z = _project(q, y[0], y[1], y[2], y[3], y[4], y[5])
+        z = _project(q, y[0], y[1], y[2], y[3], y[4], y[5], y[6])
         if split:  # the impact: at the stop, outward velocity lost
-            z0, z1, z2, z3, z4, z5 = z
+            z0, z1, z2, z3, z4, z5, z6 = z
             if hit_p:
                 z0 = stroke if up_p else -stroke
                 z1 = 0.0
             if hit_v:
                 z4 = xvmax if up_v else -xvmax
                 z5 = 0.0
-            z = (z0, z1, z2, z3, z4, z5)
+            z = (z0, z1, z2, z3, z4, z5, z6)
             split = False
         else:
             le = math.log(max(en, 1e-4))
@@ -257,33 +257,34 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
         s = z
     if not (done and h > 1e-14 * ts):
         nan = math.nan
-        return (nan, nan, nan, nan, nan, nan), 0.0, 0.0, nf, nrej
-    return ((_flush(s[0]), _flush(s[1]), _flush(s[2]), _flush(s[3]), _flush(s[4]), _flush(s[5])), h, lerr,
+        return (nan, nan, nan, nan, nan, nan, nan), 0.0, 0.0, nf, nrej
+    return ((_flush(s[0]), _flush(s[1]), _flush(s[2]), _flush(s[3]), _flush(s[4]), _flush(s[5]), _flush(s[6])),
+            h, lerr,
             nf, nrej)
 
 
 # ------------------------------------------------------------------ the loop's kernels
 @njit(cache=True, inline="always")
 def bench_loop_state(x0):
-    """The loop's state tuple: the 6 bench states, the step-size proposal (0: none yet) and
+    """The loop's state tuple: the 7 bench states, the step-size proposal (0: none yet) and
     the step-size controller's memory (``dp54_period``)."""
-    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], 0.0, 0.0)
+    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], 0.0, 0.0)
 
 
 @njit(cache=True, inline="always")
 def bench_loop_step(pp, x, u, load, ts, integ):
     """One controller period of the loop's state tuple with the integrator of ``integ``."""
-    s = (x[0], x[1], x[2], x[3], x[4], x[5])
+    s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6])
     if integ[I_METHOD] == RK4:
         n = bench_step(pp, s, u, load, ts, int(integ[I_SUBSTEPS]))
-        return (n[0], n[1], n[2], n[3], n[4], n[5], x[6], x[7])
-    n, h, lerr, _, _ = dp54_period(pp, s, x[6], x[7], u, load, ts, integ[I_TOL])
-    return (n[0], n[1], n[2], n[3], n[4], n[5], h, lerr)
+        return (n[0], n[1], n[2], n[3], n[4], n[5], n[6], x[7], x[8])
+    n, h, lerr, _, _ = dp54_period(pp, s, x[7], x[8], u, load, ts, integ[I_TOL])
+    return (n[0], n[1], n[2], n[3], n[4], n[5], n[6], h, lerr)
 
 
 @njit(cache=True)
 def _replay(pp, x0, u, load, ts, tol, beta, out_x, counts):
-    s = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5])
+    s = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6])
     h = 0.0
     lerr = 0.0
     nf = 0
@@ -304,7 +305,7 @@ def replay(pp: np.ndarray, x0: np.ndarray, u: np.ndarray, load: np.ndarray, ts: 
            tol: float, *, beta: float = _BETA) -> tuple[np.ndarray, int, int]:
     """The bench over the held commands ``u[k]`` and loads ``load[k]``, as the loop steps it.
 
-    Returns the states ``(len(u) + 1, 6)`` from ``x0``, the number of right-hand
+    Returns the states ``(len(u) + 1, 7)`` from ``x0``, the number of right-hand
     sides and of rejected steps: the counters of a closed-loop run, replayed
     from its applied commands (the same arithmetic, hence the same bits).
     """
