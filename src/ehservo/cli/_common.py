@@ -20,7 +20,8 @@ __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "che
            "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
            "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "count_range",
            "processes_range", "DEADBAND_HELP", "INTEGRAL_HELP", "parse_deadband_option", "parse_integral_option",
-           "resolve_actuator", "FMU_PREFIX", "is_fmu_plant", "fmu_plant"]
+           "resolve_actuator", "FMU_PREFIX", "is_fmu_plant", "fmu_plant", "INTEGRATOR_NAMES",
+           "integrator_options", "check_integrator"]
 
 
 class UserError(Exception):
@@ -45,6 +46,35 @@ out_option = click.STRING
 PLANT_NAMES = ("bench", "linear3", "linear5")
 CONTROLLER_NAMES = ("dsvsc", "ismc", "pid", "smc", "stsmc", "tsmc")
 ESTIMATOR_NAMES = ("fd", "full", "levant", "observer")
+#: ehservo.model.integrator.INTEGRATORS (sorted)
+INTEGRATOR_NAMES = ("dp54", "rk4")
+
+
+def integrator_options(command):
+    """``--integrator``, ``--substeps`` and ``--tol`` of a command that runs the bench."""
+    for option in reversed((
+        click.option("--integrator", type=click.Choice(INTEGRATOR_NAMES),
+                     help="Nonlinear plants: rk4 (default; fixed sub-steps) or dp54 (adaptive, error "
+                          "control; --tol alone selects it; docs/bench.md)."),
+        click.option("--substeps", type=count_range("substeps"),
+                     help="RK4 sub-steps per period (--integrator rk4; default 10 on the bench)."),
+        click.option("--tol", type=float,
+                     help="Error tolerance of dp54 per state scale (default 1e-7; docs/bench.md)."),
+    )):
+        command = option(command)
+    return command
+
+
+def check_integrator(integrator: str | None, substeps: int | None, tol: float | None) -> None:
+    """``--integrator``, ``--substeps``, ``--tol`` consistent (checked before any work)."""
+    method = integrator or ("rk4" if substeps is not None else None)
+    if substeps is not None and method == "dp54":
+        raise UserError("--substeps: only with --integrator rk4 (dp54 takes --tol)")
+    if tol is not None:
+        if method == "rk4":
+            raise UserError("--tol: only with --integrator dp54 (rk4 takes --substeps)")
+        if not (0.0 < tol <= 0.1):  # NaN fails too
+            raise UserError(f"--tol: must be in (0, 0.1] (got {tol!r})")
 
 
 def count_range(name: str, min: int = 1) -> click.IntRange:

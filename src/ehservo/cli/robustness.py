@@ -13,8 +13,9 @@ import click
 
 from ehservo.cli._common import (
     count_range, processes_range,
-    CONTROLLER_NAMES, DEADBAND_HELP, INTEGRAL_HELP, UserError, app, check_name, option_value, out_option,
-    parse_deadband_option, parse_integral_option, path_option, resolve_actuator, resolve_controller,
+    CONTROLLER_NAMES, DEADBAND_HELP, INTEGRAL_HELP, UserError, app, check_integrator, check_name,
+    integrator_options, option_value, out_option, parse_deadband_option, parse_integral_option, path_option,
+    resolve_actuator, resolve_controller,
 )
 
 
@@ -126,7 +127,7 @@ def _check_before_start(spec, plant_obj, ctrl, rank_metric: str) -> None:
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own).")
-@click.option("--substeps", type=count_range("substeps"), help="Integrator sub-steps per period (nonlinear plants).")
+@integrator_options
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s'.")
 @click.option("--uncertainty", "uncertainty_file", type=path_option,
               help="TOML holding an [uncertainty] table (e.g. identify's uncertainty.toml; same as --vary @FILE): "
@@ -148,7 +149,8 @@ def _check_before_start(spec, plant_obj, ctrl, rank_metric: str) -> None:
               help="Output folder (replaces only a previous 'ehservo robustness' output).")
 def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
                vary: Optional[str], samples: int, seed: int, design: str, noise_seeds: int,
-               duration: Optional[str], ts: Optional[str], estimator: Optional[str], substeps: Optional[int],
+               duration: Optional[str], ts: Optional[str], estimator: Optional[str],
+               integrator: Optional[str], substeps: Optional[int], tol: Optional[float],
                load: Optional[str], uncertainty_file: Optional[Path], deadband: Optional[str],
                integral: Optional[str], params: Optional[Path], chunk_size: int, workers: Optional[int],
                scheduler: Optional[str], rank_metric: str, worst: int, quiet: bool, out: str) -> None:
@@ -177,6 +179,7 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
         if workers is not None:
             raise UserError("--workers: sizes the local cluster only; with --scheduler the cluster has its own")
     check_output_dir(out, generator=GENERATOR)
+    check_integrator(integrator, substeps, tol)
     if controller is not None:
         check_name("--controller", controller, CONTROLLER_NAMES, "controller")
     dead = parse_deadband_option(deadband) if deadband is not None else None
@@ -200,7 +203,8 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
         space=space, samples=samples, seed=seed, method=design, noise_seeds=noise_seeds,
         duration=option_value(parse_time_option, "--duration", duration) if duration else 10.0,
         ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3,
-        substeps=substeps if substeps is not None else file.get("substeps"),
+        substeps=substeps if substeps is not None else (file.get("substeps") if integrator is None else None),
+        integrator=integrator, tol=tol,
         estimator=(option_value(make_estimator, "--estimator", estimator) if estimator
                    else file.get("estimator")),
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"), load=option_value(parse_load, "--load", load) if load else None,

@@ -10,9 +10,9 @@ import click
 
 from ehservo.cli._common import (
     count_range,
-    CONTROLLER_NAMES, DEADBAND_HELP, ESTIMATOR_NAMES, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_name,
-    compiling_notice, fmu_plant, gains_text, is_fmu_plant, option_value, out_option, parse_deadband_option,
-    parse_integral_option, path_option, resolve_actuator, resolve_controller, working,
+    CONTROLLER_NAMES, DEADBAND_HELP, ESTIMATOR_NAMES, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_integrator,
+    check_name, compiling_notice, fmu_plant, gains_text, integrator_options, is_fmu_plant, option_value, out_option,
+    parse_deadband_option, parse_integral_option, path_option, resolve_actuator, resolve_controller, working,
 )
 
 GENERATOR = "ehservo simulate"
@@ -33,7 +33,7 @@ _LONG_RUN_SAMPLES = 500_000
 @click.option("--duration", help="Run length: seconds, or with a unit (default 10).")
 @click.option("--ts", help="Controller period: seconds, or with a unit (default 1ms).")
 @click.option("--estimator", help="State source: full, fd, observer, levant (default: the plant's own; observer on the bench).")
-@click.option("--substeps", type=count_range("substeps"), help="Integrator sub-steps per period (nonlinear plants).")
+@integrator_options
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
 @click.option("--deadband-inverse", "deadband", help=DEADBAND_HELP)
@@ -53,7 +53,9 @@ def simulate(
     duration: Optional[str],
     ts: Optional[str],
     estimator: Optional[str],
+    integrator: Optional[str],
     substeps: Optional[int],
+    tol: Optional[float],
     seed: Optional[int],
     load: Optional[str],
     deadband: Optional[str],
@@ -81,6 +83,7 @@ def simulate(
         gains_text("--gains", gains)
     stage_options = (parse_deadband_option(deadband) if deadband is not None else None, deadband is not None,
                      parse_integral_option(integral) if integral is not None else None, integral is not None)
+    check_integrator(integrator, substeps, tol)
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else None
     period = option_value(lambda s: parse_time_option(s, name="--ts"), "--ts", ts) if ts is not None else None
@@ -90,16 +93,18 @@ def simulate(
         check_run_size(dur or 10.0, period or 1e-3, states=6, signals=4)
 
     if is_fmu_plant(plant):
-        if config is not None or load is not None or substeps is not None or deadband is not None or integral is not None:
-            raise UserError("--plant fmu: --config, --load, --substeps, --deadband-inverse and --integral do not "
-                            "apply to an FMU plant")
+        if (config is not None or load is not None or substeps is not None or integrator is not None
+                or tol is not None or deadband is not None or integral is not None):
+            raise UserError("--plant fmu: --config, --load, --integrator, --substeps, --tol, --deadband-inverse and "
+                            "--integral do not apply to an FMU plant")
         from ehservo.cli.fmu_run import simulate_fmu
 
         spec, result, ctrl_name, plant_name = simulate_fmu(fmu_plant(plant, fmu_io), controller, gains, tuned,
                                                            reference, dur, period, estimator, seed, params)
     else:
         spec, ctrl_name, plant_name = _build_spec(plant, controller, gains, tuned, reference, dur, period,
-                                                  estimator, substeps, seed, load, params, config, stage_options)
+                                                  estimator, (integrator, substeps, tol), seed, load, params,
+                                                  config, stage_options)
         from ehservo.sim.signals import aliasing_error
 
         if (alias := aliasing_error(spec.reference, spec.ts)) is not None:
@@ -121,13 +126,14 @@ def simulate(
     click.echo(f"wrote {', '.join(str(Path(out) / n) for n in names)}")
 
 
-def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, substeps, seed, load,
+def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimator, integration, seed, load,
                 params, config, stage_options=(None, False, None, False)):
     """The ``RunSpec`` from the options, a ``--params`` file and a ``--config`` run.json.
 
     Precedence, highest first: the options, the ``--params`` file, the ``--config`` run.
-    ``stage_options``: ``(deadband, given, integral, given)`` as parsed by
-    ``parse_deadband_option`` / ``parse_integral_option``.
+    ``integration``: ``(integrator, substeps, tol)`` of the options; ``stage_options``:
+    ``(deadband, given, integral, given)`` as parsed by ``parse_deadband_option`` /
+    ``parse_integral_option``.
     """
     from ehservo.core.warn import warn
     from ehservo.model.bench import BenchPlant
@@ -176,6 +182,9 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     if force is not None and not isinstance(plant_obj, BenchPlant):
         raise UserError(f"--load: the {plant_name} plant has no load input (only the bench models F_L)")
     file_substeps = file.get("substeps")
+    if integration == (None, None, None) and file_substeps is not None:  # [simulation] substeps: rk4
+        integration = (None, file_substeps, None)
+    integrator, substeps, tol = _integration(integration, base)
     deadband, deadband_given, integral, integral_given = stage_options
     stage = resolve_actuator(deadband, integral, plant_obj,
                              file.get("actuator") or (base.actuator if base else None),
@@ -186,8 +195,9 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
         reference=ref,
         duration=dur if dur is not None else (base.duration if base else 10.0),
         ts=period if period is not None else (base.ts if base else 1e-3),
-        substeps=substeps if substeps is not None else (
-            file_substeps if file_substeps is not None else (base.substeps if base else None)),
+        substeps=substeps,
+        integrator=integrator,
+        tol=tol,
         estimator=est,
         daq=daq,
         model=base.model if base else None,
@@ -196,6 +206,28 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
         actuator=stage,
     )
     return spec, ctrl_name, plant_name
+
+
+def _integration(options, base):
+    """``(integrator, substeps, tol)`` from the options, completed by a --config run's own.
+
+    The options win; a run.json's substeps or tol are kept when its integrator is the one used.
+    """
+    from ehservo.model.integrator import Integrator
+
+    integrator, substeps, tol = options
+    old = Integrator.resolve(base.integrator, base.substeps, base.tol) if base is not None else None
+    method = integrator or ("rk4" if substeps is not None else "dp54" if tol is not None else None)
+    if method is None:
+        from ehservo.model.integrator import DEFAULT_METHOD
+
+        method = old.method if old is not None else DEFAULT_METHOD
+    same = old is not None and old.method == method
+    if substeps is None and same:
+        substeps = old.substeps
+    if tol is None and same:
+        tol = old.tol
+    return method, substeps, tol
 
 
 def _doubts(spec) -> list[str]:

@@ -22,14 +22,14 @@ from ehservo.control.pid import pid_step
 from ehservo.control.smc import smc_step
 from ehservo.control.stsmc import stsmc_step
 from ehservo.control.tsmc import tsmc_step
-from ehservo.model.bench import bench_mech, bench_state, bench_step
+from ehservo.model.bench_adaptive import bench_loop_state, bench_loop_step, bench_mech
 from ehservo.model.linear import linear3_state, linear3_step, linear5_state, linear5_step, linear_mech
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
 from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _I_LIMIT, _KF, _KI, _LAP_BAND, _NOISE, _ULIM, _U_LAP, deadband_inverse, quantize
 
 
 @njit(cache=True)
-def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -106,14 +106,14 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -129,13 +129,13 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -212,14 +212,14 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -235,13 +235,13 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -318,14 +318,14 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -341,13 +341,13 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -424,14 +424,14 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -447,13 +447,13 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -530,14 +530,14 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -553,13 +553,13 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -636,14 +636,14 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -659,13 +659,13 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -742,14 +742,14 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear3_step(pp, x, ua, d, ts, nsub)
+            x = linear3_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -765,13 +765,13 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear3__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear3__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -848,14 +848,14 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -871,13 +871,13 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -954,14 +954,14 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -977,13 +977,13 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1060,14 +1060,14 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1083,13 +1083,13 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1166,14 +1166,14 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1189,13 +1189,13 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1272,14 +1272,14 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1295,13 +1295,13 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1378,14 +1378,14 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1401,13 +1401,13 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1484,14 +1484,14 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = linear5_step(pp, x, ua, d, ts, nsub)
+            x = linear5_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1507,13 +1507,13 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
 
 
 @njit(parallel=True, cache=True)
-def run_batch__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__linear5__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__linear5__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1529,7 +1529,7 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1590,14 +1590,14 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1613,13 +1613,13 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1635,7 +1635,7 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1696,14 +1696,14 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1719,13 +1719,13 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1741,7 +1741,7 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1802,14 +1802,14 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1825,13 +1825,13 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1847,7 +1847,7 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -1908,14 +1908,14 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1931,13 +1931,13 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1953,7 +1953,7 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -2014,14 +2014,14 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -2037,13 +2037,13 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -2059,7 +2059,7 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -2120,14 +2120,14 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -2143,13 +2143,13 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -2165,7 +2165,7 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
 
-    x = bench_state(x0)
+    x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
     cs = cs0.copy()
     es = es0.copy()
@@ -2226,14 +2226,14 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
-            for j in range(nx):
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
                 out_x[k, j] = x[j]
             for j in range(3):
                 out_xh[k, j] = xh[j] / kf
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_step(pp, x, ua, d, ts, nsub)
+            x = bench_loop_step(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -2249,9 +2249,9 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, nsub, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, nsub, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 #: (plant family, controller name) -> (one run, batch)
