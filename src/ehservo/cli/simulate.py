@@ -144,7 +144,7 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
         reference=ref,
         duration=dur if dur is not None else (base.duration if base else 10.0),
         ts=period if period is not None else (base.ts if base else 1e-3),
-        substeps=substeps if substeps is not None else (base.substeps if base else None),
+        substeps=substeps if substeps is not None else (file.get("substeps") or (base.substeps if base else None)),
         estimator=est,
         daq=daq,
         model=base.model if base else None,

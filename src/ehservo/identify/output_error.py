@@ -80,8 +80,14 @@ class _Problem:
     def start(self) -> np.ndarray:
         return np.array([p.start for p in self.free])
 
+    @property
+    def offset(self) -> np.ndarray:
+        return np.array([p.offset for p in self.free])
+
     def values(self, theta: np.ndarray) -> np.ndarray:
-        return self.start * np.exp(theta)
+        """``(p_start + offset) exp(theta) - offset`` (offset 0: ``p_start exp(theta)``)."""
+        off = self.offset
+        return (self.start + off) * np.exp(theta) - off
 
     def plants(self, thetas: np.ndarray) -> tuple[list[Plant], np.ndarray]:
         """Plants at ``thetas``; rows whose values are invalid get the start plant and a fail flag."""
@@ -153,6 +159,115 @@ class _Problem:
         if failed[0]:
             return {}
         return {c: float(np.sqrt(np.mean((out[c][0] - self.measured(c)) ** 2))) for c in self.channels}
+
+
+class _Joint:
+    """Several records, one parameter vector: residuals and Jacobians stacked (internal).
+
+    Duck-types the parts of ``_Problem`` that the search uses (``costs``, ``fun``,
+    ``jac``, ``channel_rms``, ``stage``, ``best``); ``parts`` are the records'
+    problems, each on its current segment.
+    """
+
+    def __init__(self, parts: list[_Problem], full: list[Dataset],
+                 callback: Callable[[FitProgress], Any] | None = None) -> None:
+        self.parts = parts
+        self.full = full
+        self.callback = callback
+        self.best = math.inf
+        self._stage = "start"
+        self._cache: dict = {}
+        self.free = parts[0].free
+        self.channels = parts[0].channels
+
+    @property
+    def stage(self) -> str:
+        return self._stage
+
+    @stage.setter
+    def stage(self, value: str) -> None:
+        self._stage = value
+        for p in self.parts:
+            p.stage = value
+
+    @property
+    def nsim(self) -> int:
+        return sum(p.nsim for p in self.parts)
+
+    @property
+    def ncall(self) -> int:
+        return sum(p.ncall for p in self.parts)
+
+    @property
+    def sim_time(self) -> float:
+        return sum(p.sim_time for p in self.parts)
+
+    def values(self, theta: np.ndarray) -> np.ndarray:
+        return self.parts[0].values(theta)
+
+    def set_length(self, length: float) -> None:
+        """Each record cut to its first ``length`` seconds (the whole record when shorter)."""
+        for p, d in zip(self.parts, self.full):
+            p.data = d.segment(0.0, length) if length < d.duration * (1 - 1e-9) else d
+            p._cache = {}
+        self._cache = {}
+
+    def _report(self, cost: float) -> None:
+        self.best = min(self.best, cost)
+        if self.callback is not None:
+            self.callback(FitProgress(self.stage, self.nsim, self.best))
+
+    def costs(self, thetas: np.ndarray) -> np.ndarray:
+        total = 0.0
+        for p in self.parts:
+            res = p.residuals(*p.simulate(thetas))
+            total = total + 0.5 * np.einsum("ij,ij->i", res, res)
+        self._report(float(np.min(total)))
+        return total
+
+    def fun(self, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        res = [p.fun(theta, lower, upper) for p in self.parts]
+        self._cache = {"theta": theta.copy(), "jac": np.vstack([p._cache["jac"] for p in self.parts])}
+        out = np.concatenate(res)
+        self._report(0.5 * float(out @ out))
+        return out
+
+    def jac(self, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        cached = self._cache
+        if not cached or not np.array_equal(cached["theta"], theta):
+            self.fun(theta, lower, upper)
+        return self._cache["jac"]
+
+    def channel_rms(self, theta: np.ndarray) -> dict[str, float]:
+        """Residual rms per channel over all records (empty when a simulation failed)."""
+        sums: dict[str, float] = {}
+        count = 0
+        for p in self.parts:
+            rms = p.channel_rms(theta)
+            if not rms:
+                return {}
+            for c, v in rms.items():
+                sums[c] = sums.get(c, 0.0) + v * v * p.data.n
+            count += p.data.n
+        return {c: math.sqrt(v / count) for c, v in sums.items()}
+
+
+def check_records(records: Sequence[Dataset]) -> None:
+    """Estimation records must share the sampling period and the logged columns.
+
+    Raises ``ValueError`` naming the first record that differs from the first one.
+    """
+    first = records[0]
+    cols = sorted(first.channels) + (["r"] if first.r is not None else [])
+    for d in records[1:]:
+        if not math.isclose(d.ts, first.ts, rel_tol=1e-3):
+            raise ValueError(f"--data: {d.source} is sampled every {d.ts:.6g} s, {first.source} every "
+                             f"{first.ts:.6g} s; estimation records must share the sample rate")
+        other = sorted(d.channels) + (["r"] if d.r is not None else [])
+        if other != cols:
+            raise ValueError(f"--data: {d.source} has columns {', '.join(['t', 'u', 'y'] + other)}, "
+                             f"{first.source} has {', '.join(['t', 'u', 'y'] + cols)}; estimation records "
+                             "must log the same columns")
 
 
 def _initial_sigma(experiment: Experiment, data: Dataset, channels: Sequence[str]) -> dict[str, float]:
@@ -241,7 +356,7 @@ def _log_likelihood_score(problem: _Problem, theta: np.ndarray) -> float:
 
 
 def fit(
-    data: Dataset,
+    data: Dataset | Sequence[Dataset],
     experiment: Experiment,
     free: Sequence[str],
     *,
@@ -257,13 +372,17 @@ def fit(
     start_nfev: int = 15,
     rng: int | np.random.Generator | None = 0,
     callback: Callable[[FitProgress], Any] | None = None,
+    validation: Dataset | None = None,
+    mc_runs: int = 24,
 ):
     """Fit the free parameters of ``experiment.plant`` to ``data``.
 
     Parameters
     ----------
-    data : Dataset
-        The estimation record (``ehservo.identify.data``).
+    data : Dataset or sequence of Dataset
+        The estimation record(s) (``ehservo.identify.data``). Several records
+        (same sample rate and columns, ``check_records``) are fitted jointly:
+        one parameter vector, their residuals stacked into one cost.
     experiment : Experiment
         Plant (fixed parameters, start values), controller, estimator, DAQ.
     free : sequence of str
@@ -298,37 +417,50 @@ def fit(
         Seed of the Grey Wolf search and the Sobol design.
     callback : callable, optional
         Called with a ``FitProgress`` after every batched simulation.
+    validation : Dataset, optional
+        A validation record: it enters the model-error part of the intervals
+        (``ehservo.identify.model_error``), never the fit.
+    mc_runs : int
+        Monte Carlo runs of the noise sandwich per record (0: none).
 
     Returns
     -------
     FitResult
-        See ``ehservo.identify.uncertainty.FitResult``.
+        See ``ehservo.identify.uncertainty.FitResult``; ``std_error``,
+        ``ci_low``, ``ci_high`` include the model-error part
+        (``ehservo.identify.model_error``), the noise-only ones are in
+        ``std_error_conditional``, ``ci_conditional``.
     """
-    from ehservo.identify.uncertainty import summarise
+    from ehservo.identify.model_error import finish
 
     t_start = time.perf_counter()
+    records = [data] if isinstance(data, Dataset) else list(data)
+    if not records:
+        raise ValueError("data: give at least one estimation record")
+    check_records(records)
     free_pars = free_parameters(experiment.plant, list(free), bounds)
-    require_samples(data, len(free_pars))
+    for d in records:
+        require_samples(d, len(free_pars))
     if global_start not in ("gwo", "none"):
         raise ValueError(f"global_start: must be 'gwo' or 'none' (got {global_start!r})")
-    channels = ["y"] + (sorted(data.pressures) if use_pressures else [])
-    lengths = _segment_lengths(data.duration, first_segment)
-    first = data.segment(0.0, lengths[0]) if lengths[0] < data.duration else data
-    problem = _Problem(experiment, first, free_pars, channels, _initial_sigma(experiment, data, channels),
-                       callback=callback)
-    lower = np.log([p.low / p.start for p in free_pars])
-    upper = np.log([p.high / p.start for p in free_pars])
-    ls, gwo_result, nfev = _best_start(problem, lower, upper, global_start=global_start, n_agents=n_agents,
+    channels = ["y"] + (sorted(records[0].pressures) if use_pressures else [])
+    longest = max(d.duration for d in records)
+    lengths = _segment_lengths(longest, first_segment)
+    parts = [_Problem(experiment, d, free_pars, channels, _initial_sigma(experiment, d, channels))
+             for d in records]
+    joint = _Joint(parts, records, callback=callback)
+    joint.set_length(lengths[0])
+    lower = np.log([(p.low + p.offset) / (p.start + p.offset) for p in free_pars])
+    upper = np.log([(p.high + p.offset) / (p.start + p.offset) for p in free_pars])
+    ls, gwo_result, nfev = _best_start(joint, lower, upper, global_start=global_start, n_agents=n_agents,
                                        n_iter=n_iter, n_starts=n_starts, start_nfev=start_nfev, rng=rng)
     for length in lengths:  # the first segment again with the full budget, then longer ones
-        problem.data = data.segment(0.0, length) if length < data.duration else data
-        problem._cache = {}
-        problem.best = math.inf
-        ls = _local(problem, ls.x, lower, upper, max_nfev, max_rounds)
+        joint.set_length(length)
+        joint.best = math.inf
+        ls = _local(joint, ls.x, lower, upper, max_nfev, max_rounds)
         nfev += ls.nfev
     ls.nfev = nfev
-    ls.fun = problem.fun(ls.x, lower, upper)
+    ls.fun = joint.fun(ls.x, lower, upper)
     ls.cost = 0.5 * float(ls.fun @ ls.fun)
-    jac = problem.jac(ls.x, lower, upper)
-    return summarise(problem, ls, jac, gwo_result=gwo_result,
-                     wall_time=time.perf_counter() - t_start)
+    return finish(joint, ls, lower, upper, gwo_result=gwo_result, t_start=t_start, validation=validation,
+                  mc_runs=mc_runs)

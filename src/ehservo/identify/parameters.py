@@ -14,17 +14,40 @@ from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
 
 __all__ = ["FreeParameter", "free_parameters", "parse_bounds", "apply_values", "UNITS"]
 
-#: SI unit of every BenchParameters field that is a number
-_BENCH_UNITS: dict[str, str] = {
+#: SI unit of the BenchParameters fields that are numbers (a float field not named here is
+#: dimensionless: the bench's fractions, ratios and indices)
+_KNOWN_BENCH_UNITS: dict[str, str] = {
     "rated_current": "A", "spool_max": "1", "dead_volume": "m^3", "transition_pressure": "Pa",
     "external_leakage_fraction": "1", "coulomb_force": "N", "static_force": "N",
-    "stribeck_velocity": "m/s", "smoothing_velocity": "m/s",
+    "stribeck_velocity": "m/s", "smoothing_velocity": "m/s", "spool_lap": "1",
+    "friction_asymmetry": "1", "air_fraction": "1", "polytropic_index": "1",
+    "atmospheric_pressure": "Pa", "dead_volume_ratio": "1", "supply_drop": "Pa",
+    "supply_time_constant": "s",
 }
+
+
+def _bench_units() -> dict[str, str]:
+    """Every float field of ``BenchParameters`` with its SI unit."""
+    out = {}
+    for f in fields(BenchParameters):
+        if isinstance(getattr(BenchParameters(), f.name), bool):
+            continue
+        if isinstance(getattr(BenchParameters(), f.name), (int, float)):
+            out[f.name] = _KNOWN_BENCH_UNITS.get(f.name, "1")
+    return out
+
+
+_BENCH_UNITS: dict[str, str] = _bench_units()
 #: SI unit of every parameter that can be free
 UNITS: dict[str, str] = {**{k: v[0] for k, v in PARAMETER_DOC.items()}, **_BENCH_UNITS}
+#: signed parameters: name -> the open interval they live in. The fit moves them as
+#: ``log((p - lo) / (p_start - lo))`` (``offset = -lo``), everything else as ``log(p / p_start)``
+SIGNED: dict[str, tuple[float, float]] = {"spool_lap": (-1.0, 1.0)}
+#: search box of a signed parameter freed without --bounds
+SIGNED_DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {"spool_lap": (-0.05, 0.1)}
 #: unit -> ehservo.core.units kind, for the units that kind knows
 _KIND_OF_UNIT = {"Pa": "pressure", "kg": "mass", "N": "force", "m": "length",
-                 "rad/s": "angular_frequency", "V": "voltage"}
+                 "rad/s": "angular_frequency", "V": "voltage", "s": "time"}
 _NUMBER = re.compile(r"^\s*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
 #: default search box: a factor of this either side of the start value
 DEFAULT_FACTOR = 3.0
@@ -45,6 +68,9 @@ class FreeParameter:
         Start value and bounds (SI, ``0 < low <= start <= high``).
     unit : str
         SI unit.
+    offset : float
+        ``p + offset > 0`` is what the fit scales logarithmically (0 for the
+        positive parameters; 1 for ``spool_lap``, which lives in (-1, 1)).
     """
 
     name: str
@@ -53,6 +79,12 @@ class FreeParameter:
     low: float
     high: float
     unit: str
+    offset: float = 0.0
+
+    @property
+    def signed(self) -> bool:
+        """True for a parameter that may be negative (moved as ``log(p + offset)``)."""
+        return self.offset != 0.0
 
 
 def _parse_value(name: str, text: str, unit: str) -> float:
@@ -100,7 +132,12 @@ def parse_bounds(text: str) -> dict[str, tuple[float, float]]:
         if lo_match and not lo_text[lo_match.end():].strip() and hi_unit:
             lo_text = lo_text.strip() + hi_unit
         low, high = _parse_value(name, lo_text, unit), _parse_value(name, hi_text, unit)
-        if not 0.0 < low < high:
+        if name in SIGNED:
+            lo_lim, hi_lim = SIGNED[name]
+            if not lo_lim < low < high < hi_lim:
+                raise ValueError(f"bounds: {name}: need {lo_lim:g} < low < high < {hi_lim:g} "
+                                 f"(got {low!r}..{high!r})")
+        elif not 0.0 < low < high:
             raise ValueError(f"bounds: {name}: need 0 < low < high (got {low!r}..{high!r} {unit})")
         out[name] = (low, high)
     return out
@@ -137,6 +174,13 @@ def free_parameters(plant: Plant, names: Sequence[str],
     for name in names:
         table = _table_of(plant, name)
         start = float(getattr(plant.params if table == "plant" else plant.bench, name))
+        if name in SIGNED:
+            offset = -SIGNED[name][0]
+            low, high = bounds.get(name, SIGNED_DEFAULT_BOUNDS[name])
+            if not low <= start <= high:
+                start = math.sqrt((low + offset) * (high + offset)) - offset
+            out.append(FreeParameter(name, table, start, low, high, UNITS[name], offset))
+            continue
         if name in bounds:
             low, high = bounds[name]
             if not low <= start <= high:

@@ -31,17 +31,28 @@ def validate(result: FitResult, data: Dataset) -> dict[str, float]:
     return {c: fit_percent(data.y if c == "y" else data.channels[c], out[c][0]) for c in channels}
 
 
-def write_params(result: FitResult, path: Path, *, command: str = "") -> Path:
-    """``identified.toml``: ``[plant]`` (all Table 1 fields) and ``[bench]`` on the bench.
+def write_params(result: FitResult, path: Path, *, command: str = "", substeps: int | None = None,
+                 structure: str | None = None, adequate: bool | None = None) -> Path:
+    """``identified.toml``: ``[plant]`` (all Table 1 fields), ``[bench]`` on the bench.
 
-    ``ehservo simulate --params`` and ``ehservo tune --params`` read it as it is.
+    With ``substeps`` (the RK4 sub-steps the identified plant needs, more than
+    the plant's default) a ``[simulation] substeps`` table, which ``simulate
+    --params`` applies. ``ehservo simulate --params`` and ``ehservo tune
+    --params`` read it as it is.
     """
     import tomli_w
 
     tables: dict[str, Any] = {"plant": result.plant.params.to_dict()}
     if isinstance(result.plant, BenchPlant):
         tables["bench"] = result.plant.bench.to_dict()
-    lines = [f"# identified by ehservo from {getattr(result.data, 'source', '?')}"]
+    if substeps is not None:
+        tables["simulation"] = {"substeps": int(substeps)}
+    sources = [getattr(d, "source", "?") for d in (result.records or [result.data])]
+    lines = [f"# identified by ehservo from {', '.join(sources)}"]
+    if structure is not None:
+        lines.append(f"# structure {structure}" + ("" if adequate is None else
+                                                   (": adequate" if adequate else
+                                                    ": NOT adequate, intervals conditional on the model")))
     if command:
         lines.append(f"# {command}")
     for p in result.free:
@@ -62,25 +73,52 @@ def _clean(value):
 
 
 def write_fit_json(result: FitResult, path: Path, *, validation: dict[str, float] | None = None,
-                   validation_source: str | None = None) -> Path:
-    """``fit.json``: estimates, intervals, correlations, fit %, counts and times."""
-    data = result.to_dict()
+                   validation_source: str | None = None, adequacy=None, structure: str | None = None,
+                   structures: list[dict] | None = None, substeps: int | None = None) -> Path:
+    """``fit.json``: estimates, intervals, correlations, fit %, counts and times.
+
+    With ``adequacy`` (``ehservo.identify.adequacy.Adequacy``) the top-level
+    ``adequate``, ``failures``, ``warnings``, the per-record diagnostics and
+    ``intervals``: what the intervals cover; with ``structure`` the chosen
+    name and ``structures`` the ranked ladder.
+    """
+    data: dict[str, Any] = {}
+    if adequacy is not None:
+        data["adequate"] = adequacy.adequate
+        data["failures"] = adequacy.failures
+        data["warnings"] = adequacy.warnings
+        data["intervals"] = ("noise and model error (docs/identify.md)" if adequacy.adequate
+                             else "conditional on the model: the model is not adequate")
+    if structure is not None:
+        data["structure"] = structure
+    if structures is not None:
+        data["structures"] = structures
+    if substeps is not None:
+        data["substeps"] = substeps
+    data.update(result.to_dict())
+    if adequacy is not None:
+        data["diagnostics"] = adequacy.to_dict()["records"]
     if validation is not None:
         data["validation"] = {"data": validation_source, "fit_percent": validation}
     path.write_text(json.dumps(_clean(data), indent=2) + "\n", encoding="utf-8")
     return path
 
 
-def plot_fit(result: FitResult, path: Path) -> Path:
-    """Measured vs simulated and the residual, one row per channel."""
+def plot_fit(result: FitResult, path: Path, adequacy=None) -> Path:
+    """Measured vs simulated and the residual, one row per channel; with ``adequacy`` a
+    last row: the residual's autocorrelation and its cross-covariance with the input of
+    each record, with their 99 % bands (``ehservo.identify.adequacy``)."""
     from ehservo.core.plot import pyplot
 
     plt = pyplot()
     data = result.data
     channels = list(result.simulated)
     scale = {"y": (1e3, "mm")}
-    fig, axes = plt.subplots(len(channels), 2, figsize=(11, 2.6 * len(channels)), squeeze=False,
-                             sharex=True)
+    rows = len(channels) + (1 if adequacy is not None else 0)
+    fig, axes = plt.subplots(rows, 2, figsize=(11, 2.6 * rows), squeeze=False)
+    if adequacy is not None:
+        _plot_tests(axes[-1], adequacy)
+        axes = axes[:-1]
     for row, c in zip(axes, channels):
         factor, unit = scale.get(c, (1e-6, "MPa"))
         meas = data.y if c == "y" else data.channels[c]
@@ -98,6 +136,27 @@ def plot_fit(result: FitResult, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _plot_tests(row, adequacy) -> None:
+    """Residual tests of every record: autocorrelation and input cross-covariance with bands."""
+    for k, rec in enumerate(adequacy.records):
+        w, ind = rec.whiteness, rec.independence
+        label = f"{rec.role} {Path(rec.source).name}"
+        row[0].plot(w.lags, w.values, marker=".", lw=0.8, color=f"C{k}", label=label)
+        row[0].plot(w.lags, w.band, ls="--", lw=0.6, color=f"C{k}")
+        row[0].plot(w.lags, [-b for b in w.band], ls="--", lw=0.6, color=f"C{k}")
+        scale = np.maximum(np.array(ind.band), 1e-300)
+        row[1].plot(ind.lags, np.array(ind.values) / scale, marker=".", lw=0.8, color=f"C{k}",
+                    label=f"{label}: {ind.statistic:.1f} / {ind.threshold:.1f}")
+    row[1].axhline(1.0, ls="--", lw=0.6, color="k")
+    row[1].axhline(-1.0, ls="--", lw=0.6, color="k")
+    row[0].set_title("residual autocorrelation, 99 % band (whiteness)", fontsize=9)
+    row[1].set_title("residual-input cross-covariance / its 99 % band (independence)", fontsize=9)
+    row[0].set_xlabel("lag [samples]")
+    row[1].set_xlabel("lag [samples]")
+    row[0].legend(fontsize=7)
+    row[1].legend(fontsize=7)
 
 
 def summary_lines(result: FitResult, validation: dict[str, float] | None = None) -> list[str]:

@@ -123,6 +123,15 @@ class FitResult:
     experiment: Any = field(default=None, repr=False)
     simulated: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     data: Any = field(default=None, repr=False)
+    #: noise-only (conditional on the model) standard errors and 95 % intervals
+    std_error_conditional: dict[str, float] = field(default_factory=dict)
+    ci_conditional: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: the model-error part of the standard error (``ehservo.identify.model_error``)
+    std_error_model: dict[str, float] = field(default_factory=dict)
+    block_seconds: float = 0.0
+    validation_step: dict[str, float] = field(default_factory=dict)
+    #: every estimation record (``data`` is the first)
+    records: list = field(default_factory=list, repr=False)
 
     @property
     def names(self) -> list[str]:
@@ -139,11 +148,17 @@ class FitResult:
                 "std_error_white_noise": self.std_error_white.get(p.name),
                 "std_error_hac": self.std_error_hac.get(p.name),
                 "ci95": [self.ci_low[p.name], self.ci_high[p.name]],
+                "std_error_conditional": self.std_error_conditional.get(p.name),
+                "ci95_conditional": list(self.ci_conditional[p.name]) if p.name in self.ci_conditional else None,
+                "std_error_model": self.std_error_model.get(p.name),
                 "at_bound": bool(np.isclose(self.estimate[p.name], p.low, rtol=1e-6)
                                  or np.isclose(self.estimate[p.name], p.high, rtol=1e-6)),
             }
         return {
             "data": getattr(self.data, "source", None),
+            "records": [getattr(d, "source", None) for d in self.records] or [getattr(self.data, "source", None)],
+            "block_seconds": self.block_seconds,
+            "validation_step_theta": self.validation_step,
             "parameters": params,
             "correlation": {"names": self.names, "matrix": np.round(self.correlation, 6).tolist()},
             "flagged_pairs": [{"a": a, "b": b, "corr": c} for a, b, c in self.flagged_pairs],

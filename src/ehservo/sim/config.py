@@ -18,6 +18,8 @@ Parameter files (``--params FILE.toml``) hold any of these tables (and
     kind = "full"
     [daq]                   # optional: ehservo.sim.daq.Daq fields; the ones not
     delay_samples = 1       # given keep the plant's own DAQ (daq_for)
+    [simulation]            # optional: integrator sub-steps per period (nonlinear
+    substeps = 14           # plants; written by identify for a stiff identified plant)
 
 ``[tuning]`` (written by ``ehservo tune``) is not read back except its
 ``plant``, the plant the gains were tuned on (``read_params_file(...)["plant"]``).
@@ -45,7 +47,7 @@ __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_pla
 
 # [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant;
 # [uncertainty]: read by `ehservo robustness` and `ehservo tune --vary`, passed on raw
-_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty"}
+_PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty", "simulation"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "u0_v", "daq", "load_n", "seed", "versions",
@@ -86,13 +88,14 @@ class RunSpec:
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant", "uncertainty"}``.
+    """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant", "uncertainty", "substeps"}``.
 
     Absent tables give ``None`` entries. ``daq`` is the mapping of the
     ``[daq]`` fields given (validated; :func:`daq_for` completes it from the
     plant's own DAQ); ``plant`` is ``[tuning] plant``, the plant a
     ``tuned.toml`` was tuned on; ``uncertainty`` the raw ``[uncertainty]``
-    table (read by ``ehservo robustness``). Raises ``ValueError`` naming the file and the
+    table (read by ``ehservo robustness``); ``substeps`` the ``[simulation] substeps``
+    integer (>= 1), the sub-steps a run of this plant needs. Raises ``ValueError`` naming the file and the
     key on unknown tables, keys or invalid values.
     """
     path = Path(path)
@@ -103,7 +106,8 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
             f"{path}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(_PARAM_TABLES))}"
         )
     out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
-                           "bench": None, "plant": None, "uncertainty": data.get("uncertainty")}
+                           "bench": None, "plant": None, "uncertainty": data.get("uncertainty"),
+                           "substeps": None}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
@@ -116,6 +120,8 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     if "daq" in data:
         Daq.from_dict(data["daq"], source=f"{path} [daq]")  # names and values checked here
         out["daq"] = dict(data["daq"])
+    if "simulation" in data:
+        out["substeps"] = _simulation_substeps(data["simulation"], f"{path} [simulation]")
     tuned_on = data.get("tuning", {}).get("plant")
     if tuned_on is not None:
         if tuned_on not in PLANTS:
@@ -127,6 +133,19 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
 
         out["bench"] = BenchParameters.from_dict(data["bench"], source=f"{path} [bench]")
     return out
+
+
+def _simulation_substeps(table: Mapping[str, Any], source: str) -> int | None:
+    """``[simulation] substeps``: an integer >= 1 (the only key of the table)."""
+    unknown = sorted(set(table) - {"substeps"})
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: substeps")
+    value = table.get("substeps")
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{source}: substeps must be an integer >= 1 (got {value!r})")
+    return int(value)
 
 
 #: a Table 1 parameter this many times larger or smaller than the paper's value is
