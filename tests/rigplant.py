@@ -132,7 +132,6 @@ def _rhs(truth: RigTruth, i_cmd: float):
     kor = g.Kor
     xv_cmd = max(-1.0, min(1.0, i_cmd / g.rated_current))
     fc_ext, fc_ret = g.coulomb_extend, g.coulomb_retract
-    a_air, n_poly, p_atm, beta0 = g.air_fraction, g.polytropic_index, g.p_atm, g.beta_e
     wsv, xisv = g.omega_sv, g.xi_sv
 
     def flow_root(dp: float) -> float:
@@ -141,9 +140,7 @@ def _rhs(truth: RigTruth, i_cmd: float):
         return math.copysign(math.sqrt(abs(dp)), dp)
 
     def beta(p: float) -> float:
-        pa = max(p, 0.0) + p_atm
-        ratio = (p_atm / pa) ** (1.0 / n_poly)
-        return beta0 / (1.0 + a_air * ratio * (beta0 / (n_poly * pa) - 1.0))
+        return effective_bulk_modulus(g, p)
 
     def f(_t, s):
         x, v, p1, p2, xv, xvd = s
@@ -174,6 +171,17 @@ def _rhs(truth: RigTruth, i_cmd: float):
         return [v, dv, dp1, dp2, xvd, acc]
 
     return f
+
+
+def effective_bulk_modulus(truth: RigTruth, p: float) -> float:
+    """Oil with entrained air at gauge pressure ``p`` (Yu, Chen and Lu 1994; Jelali and Kroll eq. 3.14).
+
+    ``beta = beta_oil / (1 + a (p_atm / p_abs)^(1/n) (beta_oil / (n p_abs) - 1))``,
+    ``p_abs = p + p_atm``, ``a`` the air fraction at atmospheric pressure.
+    """
+    pa = max(p, 0.0) + truth.p_atm
+    ratio = (truth.p_atm / pa) ** (1.0 / truth.polytropic_index)
+    return truth.beta_e / (1.0 + truth.air_fraction * ratio * (truth.beta_e / (truth.polytropic_index * pa) - 1.0))
 
 
 def rest_pressures(truth: RigTruth) -> tuple[float, float]:
@@ -271,8 +279,14 @@ def rig_toml(truth: RigTruth = RigTruth(), daq: RigDaq = RigDaq()) -> str:
 
 
 def truth_values(truth: RigTruth = RigTruth()) -> dict[str, float]:
-    """The true values of the quantities ``identify`` estimates, in ehservo's names."""
-    return {"beta_e": truth.beta_e, "mt": truth.mt, "Ksv": truth.Ksv, "Bp": truth.Bp,
+    """The true values of the quantities ``identify`` estimates, in ehservo's names.
+
+    ``beta_e`` is Table 1's *effective* bulk modulus: the rig's oil-and-air modulus at
+    the rest pressure Ps/2 (a model without an air law identifies that; 4 % below the
+    oil's ``beta_oil`` here); ``beta_oil`` is the liquid's, what a model with the
+    ``air`` element calls ``beta_e``.
+    """
+    return {"beta_e": effective_bulk_modulus(truth, 0.5 * truth.Ps), "beta_oil": truth.beta_e, "mt": truth.mt, "Ksv": truth.Ksv, "Bp": truth.Bp,
             "coulomb_force": truth.coulomb_extend, "spool_lap": truth.lap,
             "friction_asymmetry": truth.coulomb_retract / truth.coulomb_extend,
             "omega_sv": truth.omega_sv, "xi_sv": truth.xi_sv,
@@ -282,3 +296,32 @@ def truth_values(truth: RigTruth = RigTruth()) -> dict[str, float]:
 def with_changes(truth: RigTruth = RigTruth(), **changes) -> RigTruth:
     """A copy of ``truth`` with fields changed."""
     return replace(truth, **changes)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python tests/rigplant.py --reference REF.csv --seed N --out rec.csv [--toml rig.toml]``.
+
+    Plays a reference (``ehservo excite``'s CSV: ``t [s], r [m]`` at 1 ms) on the rig
+    and writes the logged record; ``--toml`` also writes what an engineer knows
+    of the rig (``rig_toml``).
+    """
+    import argparse
+
+    ap = argparse.ArgumentParser(description="run the independent test rig on a reference")
+    ap.add_argument("--reference", required=True, help="CSV with columns t [s], r [m] (ehservo excite)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--toml")
+    args = ap.parse_args(argv)
+    ref = np.loadtxt(args.reference, delimiter=",", skiprows=1)
+    if ref.ndim != 2 or ref.shape[1] < 2 or not np.allclose(np.diff(ref[:, 0]), RigDaq().ts, rtol=1e-3):
+        raise SystemExit(f"error: {args.reference}: need columns t, r sampled every {RigDaq().ts} s")
+    rec = simulate_rig(ref[:, 1], seed=args.seed)
+    rec.write_csv(args.out)
+    if args.toml:
+        Path(args.toml).write_text(rig_toml())
+    print(f"rig: wrote {args.out} ({ref.shape[0]} samples)" + (f" and {args.toml}" if args.toml else ""))
+
+
+if __name__ == "__main__":
+    main()

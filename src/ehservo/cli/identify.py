@@ -112,7 +112,7 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     limits = {"stroke": p.stroke, "u0": p.u0, "supply_pressure": p.Ps}
     records = [read_dataset(path, **limits) for path in data_paths]
     val_data = read_dataset(validate_path, **limits) if validate_path is not None else None
-    option_value(check_records, "--data", records) if len(records) > 1 else None
+    check_records(records)
     if ctrl is not None:
         for d in [*records, *filter(None, [val_data])]:
             if d.r is None:

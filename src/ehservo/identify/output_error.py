@@ -261,11 +261,11 @@ def check_records(records: Sequence[Dataset]) -> None:
     cols = sorted(first.channels) + (["r"] if first.r is not None else [])
     for d in records[1:]:
         if not math.isclose(d.ts, first.ts, rel_tol=1e-3):
-            raise ValueError(f"--data: {d.source} is sampled every {d.ts:.6g} s, {first.source} every "
+            raise ValueError(f"estimation records: {d.source} is sampled every {d.ts:.6g} s, {first.source} every "
                              f"{first.ts:.6g} s; estimation records must share the sample rate")
         other = sorted(d.channels) + (["r"] if d.r is not None else [])
         if other != cols:
-            raise ValueError(f"--data: {d.source} has columns {', '.join(['t', 'u', 'y'] + other)}, "
+            raise ValueError(f"estimation records: {d.source} has columns {', '.join(['t', 'u', 'y'] + other)}, "
                              f"{first.source} has {', '.join(['t', 'u', 'y'] + cols)}; estimation records "
                              "must log the same columns")
 
