@@ -96,8 +96,8 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
         if model is None:
             raise UserError(f"--model-params: {model_params} has no [plant] table")
     daq = daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]") if file.get("daq") else None
-    experiment = Experiment(plant=plant_obj, controller=ctrl, estimator=est, daq=daq, model=model,
-                            substeps=file.get("substeps"))
+    # sub-steps: chosen per batch from the stiffness (rk4_substeps), not fixed by the file
+    experiment = Experiment(plant=plant_obj, controller=ctrl, estimator=est, daq=daq, model=model)
     names = [n.strip() for n in free.split(",") if n.strip()]
     box = option_value(parse_bounds, "--bounds", bounds) if bounds else {}
     ladder = option_value(parse_structures, "--structures", structures) if structures else \
@@ -120,17 +120,18 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     options = dict(use_pressures=not no_pressures, global_start="gwo" if iterations else "none",
                    n_agents=agents, n_iter=max(iterations, 1), max_nfev=max_evals, rng=seed)
     outcome = _run_ladder(ladder, records, val_data, experiment, names, box, options,
-                          progress=not quiet and sys.stdout.isatty())
+                          progress=not quiet and sys.stdout.isatty(),
+                          extend=bool(structures) and structures.strip() == "auto")
     result, adequacy, chosen = outcome["result"], outcome["adequacy"], outcome["chosen"]
     validation = outcome["validation"]
     from ehservo.identify.experiment import rk4_substeps
     from ehservo.identify.report import plot_fit, summary_lines, write_fit_json, write_params
 
+    # the sub-steps the identified plant needs (BenchPlant.stiffness with a 10 % margin), written
+    # to identified.toml ([simulation] substeps) when more than the plant's default
     need = rk4_substeps([result.plant], records[0].ts)
     default_sub = getattr(result.plant, "default_substeps", None)
-    substeps = file.get("substeps")
-    if need is not None and default_sub is not None and need > max(default_sub, substeps or 0):
-        substeps = need
+    substeps = need if need is not None and default_sub is not None and need > default_sub else None
 
     words = ["ehservo", "identify"]
     for path in data_paths:
@@ -170,46 +171,72 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
                    f"identified.toml carries them ([simulation] substeps)")
 
 
-def _run_ladder(ladder, records, val_data, experiment, names, box, options, *, progress: bool) -> dict:
-    """Fit every structure, check and rank them; the chosen one's result (internal)."""
-    import time
+def _run_ladder(ladder, records, val_data, experiment, names, box, options, *, progress: bool,
+                extend: bool = False) -> dict:
+    """Fit every structure, check and rank them; the chosen one's result (internal).
 
-    from ehservo.identify.adequacy import assess
-    from ehservo.identify.output_error import fit
-    from ehservo.identify.report import validate
-    from ehservo.identify.structures import Candidate, information_criteria, rank
+    With ``extend`` (``--structures auto``) and nothing adequate, the best structure is
+    extended by each element it lacks (``structures.extensions``), up to
+    ``EXTEND_ROUNDS`` rounds.
+    """
+    from ehservo.identify.structures import EXTEND_ROUNDS, extensions, rank
 
-    fits = {}
-    candidates = []
+    fits: dict = {}
+    candidates: list = []
+    by_name = {}
     for s in ladder:
-        t0 = time.perf_counter()
-        free_names = s.free(names)
-        kwargs = dict(options, bounds=s.bounds(names, box) or None, validation=val_data)
-        if progress:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed} sims"),
-                           TextColumn("cost {task.fields[cost]}"), TimeElapsedColumn())
-            with bar:
-                task = bar.add_task(f"identify {s.name}", total=None, cost="-")
-                result = fit(records, experiment, free_names, **kwargs,
-                             callback=lambda pr: bar.update(task, completed=pr.nsim, cost=f"{pr.cost:.6g}",
-                                                            description=f"identify {s.name} ({pr.stage})"))
-        else:
-            result = fit(records, experiment, free_names, **kwargs)
-        adequacy = assess(result, records, val_data)
-        validation = validate(result, val_data) if val_data is not None else None
-        estimation = [c for c in adequacy.records if c.role == "estimation"]
-        n_total = sum(c.samples for c in estimation)
-        mse = {ch: sum(c.mse[ch] * c.samples for c in estimation) / n_total for ch in estimation[0].mse}
-        ic = information_criteria(mse, n_total, len(free_names))
-        fits[s.name] = (result, adequacy, validation)
-        candidates.append(Candidate(
-            s.name, adequacy.adequate, ic["bic"], ic["aic"],
-            validation.get("y") if validation is not None else None, result.fit_percent.get("y", float("nan")),
-            len(free_names), list(adequacy.failures), time.perf_counter() - t0))
+        by_name[s.name] = s
+        candidates.append(_fit_structure(s, records, val_data, experiment, names, box, options, progress, fits))
+    for _ in range(EXTEND_ROUNDS if extend else 0):
+        ranked = rank(candidates)
+        if ranked[0].adequate:
+            break
+        more = extensions(by_name[ranked[0].name], set(by_name))
+        if not more:
+            break
+        for s in more:
+            by_name[s.name] = s
+            candidates.append(_fit_structure(s, records, val_data, experiment, names, box, options, progress,
+                                             fits))
     ranked = rank(candidates)
     chosen = ranked[0].name
     result, adequacy, validation = fits[chosen]
     return {"result": result, "adequacy": adequacy, "validation": validation, "chosen": chosen,
             "ranked": ranked}
+
+
+def _fit_structure(s, records, val_data, experiment, names, box, options, progress, fits):
+    """Fit one structure, check it; its ranking entry (``fits[name]`` gets the result)."""
+    import time
+
+    from ehservo.identify.adequacy import assess
+    from ehservo.identify.output_error import fit
+    from ehservo.identify.report import validate
+    from ehservo.identify.structures import Candidate, information_criteria
+
+    t0 = time.perf_counter()
+    free_names = s.free(names)
+    kwargs = dict(options, bounds=s.bounds(names, box) or None, validation=val_data)
+    if progress:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed} sims"),
+                       TextColumn("cost {task.fields[cost]}"), TimeElapsedColumn())
+        with bar:
+            task = bar.add_task(f"identify {s.name}", total=None, cost="-")
+            result = fit(records, experiment, free_names, **kwargs,
+                         callback=lambda pr: bar.update(task, completed=pr.nsim, cost=f"{pr.cost:.6g}",
+                                                        description=f"identify {s.name} ({pr.stage})"))
+    else:
+        result = fit(records, experiment, free_names, **kwargs)
+    adequacy = assess(result, records, val_data)
+    validation = validate(result, val_data) if val_data is not None else None
+    estimation = [c for c in adequacy.records if c.role == "estimation"]
+    n_total = sum(c.samples for c in estimation)
+    mse = {ch: sum(c.mse[ch] * c.samples for c in estimation) / n_total for ch in estimation[0].mse}
+    ic = information_criteria(mse, n_total, len(free_names))
+    fits[s.name] = (result, adequacy, validation)
+    return Candidate(
+        s.name, adequacy.adequate, ic["bic"], ic["aic"],
+        validation.get("y") if validation is not None else None, result.fit_percent.get("y", float("nan")),
+        len(free_names), list(adequacy.failures), time.perf_counter() - t0)

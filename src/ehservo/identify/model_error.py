@@ -48,7 +48,6 @@ from typing import Any
 
 import numpy as np
 
-from ehservo.identify.data import Dataset
 from ehservo.identify.uncertainty import FitResult, hac_covariance, noise_covariance, summarise
 
 __all__ = ["finish", "block_covariance", "validation_step", "BLOCK_SECONDS"]
@@ -107,8 +106,12 @@ def _intervals(free, values: np.ndarray, se: np.ndarray) -> tuple[dict, dict, di
 
 
 def finish(joint, ls, lower: np.ndarray, upper: np.ndarray, *, gwo_result, t_start: float,
-           validation: Dataset | None = None, mc_runs: int = 24) -> FitResult:
-    """The ``FitResult`` of a joint fit: summary of the first record, intervals of all (internal)."""
+           validation=None, mc_runs: int = 24) -> FitResult:
+    """The ``FitResult`` of a joint fit: summary of the first record, intervals of all (internal).
+
+    ``validation`` is the validation record's residual problem (``output_error._Problem``)
+    or None.
+    """
     from scipy.optimize import OptimizeResult
 
     theta = ls.x
@@ -157,11 +160,7 @@ def finish(joint, ls, lower: np.ndarray, upper: np.ndarray, *, gwo_result, t_sta
     se_val = np.zeros(k)
     val_step = None
     if validation is not None:
-        from ehservo.identify.output_error import _initial_sigma, _Problem
-
-        channels = [c for c in joint.channels if c == "y" or c in validation.channels]
-        vp = _Problem(parts[0].experiment, validation, list(free), channels,
-                      _initial_sigma(parts[0].experiment, validation, channels))
+        vp = validation
         res_v = vp.fun(theta, lower, upper)
         jac_v = vp._cache["jac"]
         if np.all(np.abs(res_v) < 1e3 - 1):  # the validation run did not fail

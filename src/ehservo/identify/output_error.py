@@ -462,5 +462,10 @@ def fit(
     ls.nfev = nfev
     ls.fun = joint.fun(ls.x, lower, upper)
     ls.cost = 0.5 * float(ls.fun @ ls.fun)
-    return finish(joint, ls, lower, upper, gwo_result=gwo_result, t_start=t_start, validation=validation,
+    val_problem = None
+    if validation is not None:
+        val_channels = [c for c in channels if c == "y" or c in validation.channels]
+        val_problem = _Problem(experiment, validation, free_pars, val_channels,
+                               _initial_sigma(experiment, validation, val_channels))
+    return finish(joint, ls, lower, upper, gwo_result=gwo_result, t_start=t_start, validation=val_problem,
                   mc_runs=mc_runs)

@@ -11,7 +11,13 @@ the fields of zero or more *elements*, each with a search box (SI):
              ``coulomb_force``; free it by name with ``--free`` when wanted)
 ``spool``    ``omega_sv`` 2 pi 20 .. 2 pi 200 rad/s and ``xi_sv`` 0.2 .. 1.5
 ``air``      ``air_fraction`` 1e-4 .. 0.02 (entrained air by volume at atmosphere)
+``supply``   ``supply_drop`` 10 kPa .. 2 MPa (at rated flow), ``supply_time_constant``
+             1 .. 100 ms
 ===========  =====================================================================
+
+``auto`` fits the ladder ``AUTO``; when none of it is adequate, it extends the best
+structure by each element it lacks, one at a time (``extensions``), for up to
+``EXTEND_ROUNDS`` rounds or until one is adequate.
 
 Names join elements with ``+`` (``lap+friction``); ``auto`` is the ladder ``AUTO``.
 
@@ -26,7 +32,8 @@ with thousands of samples AIC's penalty of 2 per parameter is smaller than the
 improvement any extra effect buys on coloured residuals, so AIC keeps adding
 effects; BIC's ``log N`` (9 at 8000 samples) is consistent (it picks the true
 structure as N grows). AIC ``= sum_c N log(mse_c) + 2 k`` is reported beside it. The
-validation fit (percent, position) is reported and breaks ties within 1 BIC unit.
+validation fit (percent, position) is reported and breaks ties of the BIC rounded to an
+integer.
 """
 
 from __future__ import annotations
@@ -35,7 +42,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Sequence
 
-__all__ = ["ELEMENTS", "AUTO", "Structure", "parse_structures", "information_criteria", "rank"]
+__all__ = ["ELEMENTS", "AUTO", "Structure", "parse_structures", "information_criteria", "rank", "extensions",
+           "EXTEND_ROUNDS"]
 
 #: element -> ((field, low, high), ...) in SI
 ELEMENTS: dict[str, tuple[tuple[str, float, float], ...]] = {
@@ -43,6 +51,7 @@ ELEMENTS: dict[str, tuple[tuple[str, float, float], ...]] = {
     "friction": (("friction_asymmetry", 0.5, 2.0), ("stribeck_velocity", 0.002, 0.05)),
     "spool": (("omega_sv", 2 * math.pi * 20.0, 2 * math.pi * 200.0), ("xi_sv", 0.2, 1.5)),
     "air": (("air_fraction", 1e-4, 0.02),),
+    "supply": (("supply_drop", 1e4, 2e6), ("supply_time_constant", 1e-3, 0.1)),
 }
 #: the ladder of ``--structures auto``
 AUTO: tuple[str, ...] = ("default", "lap", "friction", "spool", "air", "lap+friction", "lap+spool",
@@ -72,10 +81,28 @@ class Structure:
         return out
 
 
-def _bench_fields() -> set[str]:
-    from ehservo.model.bench_parameters import BenchParameters
+#: rounds of ``extensions`` that ``auto`` tries after its ladder when nothing is adequate
+EXTEND_ROUNDS = 2
 
-    return {f.name for f in fields(BenchParameters)}
+
+def extensions(best: Structure, tried: set[str]) -> list[Structure]:
+    """``best`` plus one element it lacks, for each such element, not already in ``tried``."""
+    out = []
+    for e in ELEMENTS:
+        if e in best.elements:
+            continue
+        elements = tuple(sorted(best.elements + (e,), key=list(ELEMENTS).index))
+        name = "+".join(elements)
+        if name not in tried and all(f in _model_fields() for f, _, _ in ELEMENTS[e]):
+            out.append(Structure(name, elements))
+    return out
+
+
+def _model_fields() -> set[str]:
+    from ehservo.model.bench_parameters import BenchParameters
+    from ehservo.model.parameters import SystemParameters
+
+    return {f.name for f in fields(BenchParameters)} | {f.name for f in fields(SystemParameters)}
 
 
 def parse_structures(text: str) -> list[Structure]:
@@ -89,7 +116,7 @@ def parse_structures(text: str) -> list[Structure]:
         raise ValueError("structures: name at least one structure, or auto")
     if items == ["auto"]:
         items = list(AUTO)
-    have = _bench_fields()
+    have = _model_fields()
     out, seen = [], set()
     for item in items:
         if item == "default":
@@ -103,7 +130,7 @@ def parse_structures(text: str) -> list[Structure]:
                 missing = [f for f, _, _ in ELEMENTS[e] if f not in have]
                 if missing:
                     raise ValueError(f"structures: {e} needs the bench field(s) {', '.join(missing)}, "
-                                     "which this ehservo's bench does not have")
+                                     "which this ehservo's model does not have")
             if len(set(elements)) != len(elements):
                 raise ValueError(f"structures: {item!r} names an element twice")
         name = "+".join(elements) if elements else "default"
