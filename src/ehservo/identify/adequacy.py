@@ -34,8 +34,9 @@ The verdict ``adequate`` is false when, on any record (estimation or validation)
 
 * the position residual fails the independence test at 1 % (``zeta_i`` above the
   99 % quantile of ``chi^2(M)``), or
-* the measured rest pressures (mean of the leading samples at rest) differ from the
-  model's by more than ``REST_TOLERANCE`` of ``Ps``, or lie outside ``[0, Ps]``.
+* the measured rest pressures (mean of the leading samples at rest, at least
+  ``REST_SAMPLES`` of them, else not checked) differ from the model's by more than
+  ``REST_TOLERANCE`` of ``Ps``, or lie outside ``[0, Ps]``.
 
 A pressure channel that fits below ``PRESSURE_WARN`` % while the position fits
 above ``POSITION_GOOD`` % is a warning (a model can fit the position with wrong
@@ -65,6 +66,8 @@ INDEPENDENCE_SPAN = 0.5
 INDEPENDENCE_LAGS = 21
 #: allowed difference of measured and modelled rest pressure, as a fraction of Ps
 REST_TOLERANCE = 0.05
+#: fewest leading samples at rest for the rest-pressure check
+REST_SAMPLES = 5
 PRESSURE_WARN = 50.0
 POSITION_GOOD = 90.0
 ALPHA = 0.01
@@ -254,7 +257,9 @@ def check_record(result, data: Dataset, role: str) -> RecordCheck:
     plant = result.plant
     ps = plant.params.Ps
     n0 = _rest_samples(data)
-    rest = {c: float(np.mean(data.channels[c][:n0])) for c in ("P1", "P2") if c in data.channels}
+    # at least REST_SAMPLES leading samples at rest, or the record did not start at rest: no check
+    rest = ({c: float(np.mean(data.channels[c][:n0])) for c in ("P1", "P2") if c in data.channels}
+            if n0 >= REST_SAMPLES else {})
     p0 = float(plant.initial_state(float(np.clip(data.y[0], -plant.params.stroke, plant.params.stroke)))[2]) \
         if hasattr(plant, "rest_pressure") else math.nan
     warnings, failures = [], []
