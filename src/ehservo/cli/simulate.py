@@ -31,7 +31,7 @@ _LONG_RUN_SAMPLES = 500_000
 @click.option("--substeps", type=click.IntRange(min=1), help="Integrator sub-steps per period (nonlinear plants).")
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the sensor noise (default 0).")
 @click.option("--load", help="External load force on the bench: '500N', 'step:final=1kN,at=2s', 'sine:amp=200N,omega=2pi'.")
-@click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench].")
+@click.option("--params", type=path_option, help="TOML: [plant] parameters, optional [controller], [estimator], [daq], [bench], [simulation] substeps.")
 @click.option("--config", type=path_option, help="Repeat a run from its run.json (other options override it).")
 @click.option("--out", type=out_option, default="ehservo-run", show_default=True,
               help="Output folder (replaces only a previous 'ehservo simulate' output).")
