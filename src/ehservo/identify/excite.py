@@ -44,11 +44,18 @@ class Excitation:
     band: tuple[float, float]
     column: str
 
-    def to_csv(self, path) -> None:
-        """Write ``t [s],r [m]`` (a reference) or ``t [s],u [V]`` (a command)."""
+    def to_csv(self, path, *, comment: str | None = None) -> None:
+        """Write ``t [s],r [m]`` (a reference) or ``t [s],u [V]`` (a command).
+
+        ``comment``: a first line (``# ...``, e.g. the mark of ``ehservo.core.atomic.file_mark``)
+        written above the header; ehservo's CSV readers skip it.
+        """
         unit = "m" if self.column == "r" else "V"
+        header = f"t [s],{self.column} [{unit}]"
+        if comment is not None:
+            header = comment + "\n" + header
         np.savetxt(path, np.column_stack([self.t, self.values]), delimiter=",",
-                   header=f"t [s],{self.column} [{unit}]", comments="", fmt="%.12g")
+                   header=header, comments="", fmt="%.12g")
 
 
 def _fade(t: np.ndarray, duration: float) -> np.ndarray:
@@ -99,6 +106,15 @@ def design(kind: str, *, amplitude: float, band: tuple[float, float], duration: 
     n = round(duration / ts)
     if n < 10 or abs(n * ts - duration) > 1e-9 * duration:
         raise ValueError(f"duration: must be a whole number (>= 10) of periods ts = {ts:g} s")
+    if f_high * duration < 1.0:  # not one period of even the highest frequency: the band is not in the record
+        raise ValueError(f"band: {f_low:g}..{f_high:g} Hz lies below the resolution 1/duration = {1.0 / duration:g} Hz "
+                         f"of a {duration:g} s record (one period of {f_high:g} Hz takes {1.0 / f_high:g} s); "
+                         f"raise the band or lengthen the duration")
+    if kind == "multisine":
+        lines = int(math.floor((f_high - f_low) * duration + 1e-9)) + 1  # 1/duration apart: resolvable
+        if n_sines > lines:
+            raise ValueError(f"sines: {n_sines} sines do not fit in {f_low:g}..{f_high:g} Hz over {duration:g} s: "
+                             f"at most {lines} lines 1/duration = {1.0 / duration:g} Hz apart")
     t = np.arange(n + 1) * ts
     if kind == "chirp":
         x = signal.chirp(t, f0=f_low, t1=duration, f1=f_high, method="logarithmic", phi=-90)

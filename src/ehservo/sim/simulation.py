@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from ehservo.control.base import Controller
-from ehservo.core.budget import check_run_size
+from ehservo.core.budget import COUNT_LIMITS, check_count, check_run_size
 from ehservo.model.base import Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim._kernels import KERNELS
@@ -276,6 +276,7 @@ def _prepare(
     nsub = plant0.default_substeps if substeps is None else substeps
     if isinstance(nsub, bool) or not isinstance(nsub, (int, np.integer)) or nsub < 1:
         raise ValueError(f"substeps: must be an integer >= 1 (got {nsub!r})")
+    check_count("substeps", int(nsub), COUNT_LIMITS["substeps"], "RK4 sub-steps per period")
     ref = _memo(_reference_table, reference, duration, ts)
     try:
         r = _reference_column(reference, duration, ts)
@@ -431,6 +432,17 @@ class SimulationResult:
         """All columns of ``to_csv`` in order."""
         return {"t": self.t, "r": self.r, "y": self.y, "u": self.u, "e": self.e, **self.signals}
 
+    def to_pandas(self):
+        """The time series as a ``pandas.DataFrame``, one column per CSV column (SI; ``attrs["units"]``
+        maps each column to its unit, as the CSV header states it). Needs the ``pandas`` extra."""
+        from ehservo.core.frames import require_pandas
+        from ehservo.sim.timeseries import header, split_header
+
+        pd = require_pandas("SimulationResult")
+        frame = pd.DataFrame({k: np.asarray(v) for k, v in self.columns.items()})
+        frame.attrs["units"] = dict(split_header(cell) for cell in header(self))
+        return frame
+
     def to_csv(self, path: str | Path) -> Path:
         """Write the time series (SI units, header ``t [s],r [m],y [m],u [V],e [m],...``;
         ``ehservo.sim.timeseries``)."""
@@ -506,6 +518,17 @@ class BatchResult:
 
     def __len__(self) -> int:
         return self.y.shape[0]
+
+    def to_pandas(self):
+        """The batch as a long ``pandas.DataFrame``: columns ``run, t, r, y, u, e, failed``, one row per run
+        and sample (run-major). Needs the ``pandas`` extra."""
+        from ehservo.core.frames import require_pandas
+
+        pd = require_pandas("BatchResult")
+        b, n = self.y.shape
+        return pd.DataFrame({"run": np.repeat(np.arange(b), n), "t": np.tile(self.t, b),
+                             "r": np.tile(self.r, b), "y": self.y.ravel(), "u": self.u.ravel(),
+                             "e": self.e.ravel(), "failed": np.repeat(self.failed, n)})
 
     def __getitem__(self, i: int) -> SimulationResult:
         """The i-th run with all its signals (only when logged)."""
