@@ -50,8 +50,8 @@ class Experiment:
         The nominal parameters the controller and estimator were designed on
         (default: the start plant's; they do not move with the fit).
     substeps : int or None
-        RK4 sub-steps (nonlinear plants); None (default): the adaptive
-        integrator, which needs no setting however stiff a fit makes the plant.
+        RK4 sub-steps (nonlinear plants); None (default): per batch, enough for
+        RK4 to be stable on its stiffest member (``stable_substeps``).
     """
 
     plant: Plant
@@ -147,16 +147,19 @@ def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
 
 
 def stable_substeps(experiment: Experiment, plants: Sequence[Plant], ts: float) -> int | None:
-    """RK4 sub-steps for one batch: the experiment's ``substeps``, or None (the default integrator).
+    """RK4 sub-steps for one batch: the experiment's, or on the bench enough for RK4 to be stable.
 
-    A fit moves ``beta_e``, ``Ksv``, ``mt`` ... far enough to make the bench
-    stiffer than RK4 with its default sub-steps integrates; the default
-    integrator (``"dp54"``, error control) takes any such plant as it comes.
-    ``rk4_substeps`` gives the sub-steps RK4 would need.
+    The bench refuses a sub-step beyond RK4's stability limit (the run turns
+    NaN), and a fit moves ``beta_e``, ``Ksv``, ``mt`` ... far enough to
+    cross it; each batched call takes the plant's default sub-steps or,
+    when its stiffest member needs more, that many with a 10 % margin
+    (``rk4_substeps``). The members of one call (the nominal and its
+    perturbed copies) share it. RK4 is the default integrator
+    (``ehservo.model.integrator``); the adaptive ``"dp54"`` would need no setting.
     """
     if experiment.substeps is not None:
         return experiment.substeps
-    return None
+    return rk4_substeps(plants, ts)
 
 
 def rk4_substeps(plants: Sequence[Plant], ts: float) -> int | None:

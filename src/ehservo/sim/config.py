@@ -19,7 +19,8 @@ Parameter files (``--params FILE.toml``) hold any of these tables (and
     [daq]                   # optional: ehservo.sim.daq.Daq fields; the ones not
     delay_samples = 1       # given keep the plant's own DAQ (daq_for)
     [simulation]            # optional: integrator sub-steps per controller period
-    substeps = 20           # (nonlinear plants; default the plant's own)
+    substeps = 20           # (nonlinear plants; default the plant's own; identify writes it
+                            # for a stiff identified plant)
     [actuator]              # optional: the actuator-path stage (ehservo.sim.actuator),
     deadband = 0.1          # dead-band inverse [V], its band [V], integral gain ki [1/s]
     ki = 5.0                # and clamp integral_limit [V]; off when absent
@@ -134,6 +135,8 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     if "daq" in data:
         Daq.from_dict(data["daq"], source=f"{path} [daq]")  # names and values checked here
         out["daq"] = dict(data["daq"])
+    if "simulation" in data:
+        out["substeps"] = _simulation_substeps(data["simulation"], f"{path} [simulation]")
     tuned_on = data.get("tuning", {}).get("plant")
     if tuned_on is not None:
         if tuned_on not in PLANTS:
@@ -157,6 +160,19 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     if "actuator" in data:
         out["actuator"] = Actuator.from_dict(data["actuator"], source=f"{path} [actuator]")
     return out
+
+
+def _simulation_substeps(table: Mapping[str, Any], source: str) -> int | None:
+    """``[simulation] substeps``: an integer >= 1 (the only key of the table)."""
+    unknown = sorted(set(table) - {"substeps"})
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}; known: substeps")
+    value = table.get("substeps")
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{source}: substeps must be an integer >= 1 (got {value!r})")
+    return int(value)
 
 
 #: a Table 1 parameter this many times larger or smaller than the paper's value is
