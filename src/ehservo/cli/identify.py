@@ -128,6 +128,7 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     result, adequacy, chosen = outcome["result"], outcome["adequacy"], outcome["chosen"]
     validation = outcome["validation"]
     from ehservo.identify.experiment import rk4_substeps
+    from ehservo.identify.handoff import write_uncertainty
     from ehservo.identify.report import plot_fit, summary_lines, write_fit_json, write_params
 
     # the sub-steps the identified plant needs (BenchPlant.stiffness with a 10 % margin), written
@@ -152,7 +153,8 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
                  write_fit_json(result, tmp / "fit.json", validation=validation,
                                 validation_source=val_data.source if val_data else None, adequacy=adequacy,
                                 structure=chosen, structures=[c.to_dict() for c in ranked], substeps=substeps),
-                 plot_fit(result, tmp / "fit.png", adequacy=adequacy)]
+                 plot_fit(result, tmp / "fit.png", adequacy=adequacy),
+                 write_uncertainty(result, tmp / "uncertainty.toml", adequate=adequacy.adequate)]
     loop = f"closed loop ({ctrl.name})" if ctrl is not None else "open loop"
     sources = ", ".join(f"{d.source} ({d.n} samples)" for d in records)
     click.echo(f"{plant} from {sources}, {loop}: {result.nsim} simulations "
