@@ -55,7 +55,8 @@ def applied(res, daq: Daq) -> np.ndarray:
 
 # --------------------------------------------------------------------------- options
 def test_integrator_options_resolve_and_refuse_mismatches():
-    assert Integrator.resolve(None, None, None) == Integrator("dp54")
+    assert Integrator.resolve(None, None, None) == Integrator("rk4")  # the default (DEFAULT_METHOD)
+    assert Integrator.resolve(None, None, 1e-6) == Integrator("dp54", tol=1e-6)  # a tol alone selects dp54
     assert Integrator.resolve(None, 7, None) == Integrator("rk4", 7)
     assert Integrator.resolve("rk4", None, None).substeps_used(10) == 10
     with pytest.raises(ValueError, match="substeps: only with integrator 'rk4'"):
@@ -100,7 +101,7 @@ def test_rk4_refuses_the_stiff_plant_and_dp54_runs_it():
     ref = Step(0.04, at=0.01)
     with pytest.raises(SimulationError):
         simulate(stiff_plant(), PID(kp=5.0), ref, duration=0.05, integrator="rk4")
-    res = simulate(stiff_plant(), PID(kp=5.0), ref, duration=0.3)
+    res = simulate(stiff_plant(), PID(kp=5.0), ref, duration=0.3, integrator="dp54")
     assert np.all(np.isfinite(states(res)))
     assert 0.03 < res.y[-1] < 0.04  # on its way to the step (accuracy: the tests below)
 
@@ -124,7 +125,7 @@ def test_default_integrator_meets_01um_and_1kpa_against_fine_rk4(case):
     kw = dict(duration=0.8, daq=Daq(), load=Step(final=2e3, at=0.5) if loaded else None)
     ref = Step(final=final, at=0.05)
     fine = simulate(plant, controller(name), ref, integrator="rk4", substeps=400 if which == "stiff" else 200, **kw)
-    res = simulate(plant, controller(name), ref, **kw)
+    res = simulate(plant, controller(name), ref, integrator="dp54", **kw)
     a, b = states(res), states(fine)
     assert np.max(np.abs(a[:, 0] - b[:, 0])) < 1e-7
     assert np.max(np.abs(a[:, 2:4] - b[:, 2:4])) < 1e3
@@ -176,9 +177,9 @@ def test_batch_members_equal_single_runs_bit_for_bit():
     plants = [base, stiff_plant(), base.replace(dead_volume=5e-6), BenchPlant(base.params.replace(mt=60.0))]
     ctrls = [PID(kp=k) for k in (5.0, 3.0, 8.0, 4.0)]
     ref = Step(0.03, at=0.05)
-    batch = simulate_batch(plants, ctrls, ref, duration=0.4, load=Step(final=1e3, at=0.2))
+    batch = simulate_batch(plants, ctrls, ref, duration=0.4, load=Step(final=1e3, at=0.2), integrator="dp54")
     for i, (p, c) in enumerate(zip(plants, ctrls)):
-        one = simulate(p, c, ref, duration=0.4, load=Step(final=1e3, at=0.2))
+        one = simulate(p, c, ref, duration=0.4, load=Step(final=1e3, at=0.2), integrator="dp54")
         np.testing.assert_array_equal(batch.y[i], one.y)
         np.testing.assert_array_equal(batch.u[i], one.u)
 
@@ -193,7 +194,8 @@ from ehservo.sim.simulation import simulate_batch
 b = BenchPlant()
 plants = [b, BenchPlant(b.params.replace(beta_e=1.6e9), replace(b.bench, dead_volume=2e-6))] * 3
 res = simulate_batch(plants, [PID(kp=k) for k in (3.0, 4.0, 5.0, 6.0, 7.0, 8.0)], Step(0.03, at=0.05),
-                     duration=0.3)
+                     duration=0.3, integrator="dp54")
+assert not res.failed.any()
 print(hashlib.sha256(res.y.tobytes() + res.u.tobytes()).hexdigest())
 """
 

@@ -104,7 +104,7 @@ def test_simulation_substeps_table(tmp_path, capsys):
     assert json.loads((out / "run.json").read_text())["substeps"] == 17
     bad = tmp_path / "bad.toml"
     bad.write_text("[simulation]\nsubsteps = 0\n")
-    with pytest.raises(ValueError, match=r"\[simulation\]: substeps must be an integer >= 1 \(got 0\)"):
+    with pytest.raises(ValueError, match=r"\[simulation\]: substeps: must be an integer >= 1 \(got 0\)"):
         read_params_file(bad)
     bad.write_text("[simulation]\nsteps = 3\n")
     with pytest.raises(ValueError, match="unknown key"):

@@ -11,7 +11,7 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy.stats import norm, qmc
+from scipy.stats import norm, truncnorm, qmc
 
 from ehservo.model.bench import BenchPlant
 from ehservo.model.bench_parameters import BenchParameters
@@ -24,7 +24,6 @@ from ehservo.robust.uncertainty import (
 
 P0 = SystemParameters()  # Ps 5 MPa, mt 25 kg, Bp 400 N s/m, xi_sv 0.5, Ksv 5.79e-3
 B0 = BenchParameters()   # coulomb_force 100 N, static_force 130 N
-Z_1E12 = 7.034483825301131  # -norm.ppf(1e-12), the clip of Factor.ppf at u = 0
 
 
 def _err(text, params=P0, bench=B0, **kw):
@@ -150,9 +149,10 @@ def test_normal_ppf_at_0_half_and_1_and_its_bounds():
     f = Factor("Bp", "plant", "normal", 300.0, 30.0)
     got = f.ppf(np.array([0.0, 0.5, 0.975, 1.0]))
     assert np.all(np.isfinite(got))
-    np.testing.assert_allclose(got, [300.0 - Z_1E12 * 30.0, 300.0, 300.0 + 1.959963984540054 * 30.0,
-                                     norm.ppf(1.0 - 1e-12, 300.0, 30.0)], rtol=1e-9)
-    np.testing.assert_allclose(f.ppf([0.1, 0.9]), norm.ppf([0.1, 0.9], 300.0, 30.0), rtol=1e-12)
+    # truncated at mean +/- 3 sigma (NORMAL_TRUNCATION): the ends of the unit interval map onto them
+    np.testing.assert_allclose(got, [210.0, 300.0, truncnorm.ppf(0.975, -3.0, 3.0, 300.0, 30.0), 390.0],
+                               rtol=1e-12)
+    np.testing.assert_allclose(f.ppf([0.1, 0.9]), truncnorm.ppf([0.1, 0.9], -3.0, 3.0, 300.0, 30.0), rtol=1e-12)
     assert f.bounds == (210.0, 390.0)
 
 
@@ -238,8 +238,8 @@ def test_apply_plant_bench_and_coupling():
     assert str(exc.value) == "coulomb_force: bench parameters need the bench plant"
     moved = bench_space.apply(BenchPlant(), [80.0])
     assert (moved.bench.coulomb_force, moved.bench.static_force) == (80.0, pytest.approx(104.0))  # 80 * 130/100
-    both = parse_vary("coulomb_force=50..250N,static_force=100..300N", P0, B0).apply(BenchPlant(), [80.0, 200.0])
-    assert (both.bench.coulomb_force, both.bench.static_force) == (80.0, 200.0)
+    both = parse_vary("coulomb_force=50..250N,static_force=260..300N", P0, B0).apply(BenchPlant(), [80.0, 280.0])
+    assert (both.bench.coulomb_force, both.bench.static_force) == (80.0, 280.0)
     no_coulomb = BenchPlant(bench=dataclasses.replace(B0, coulomb_force=0.0, static_force=50.0))
     kept = bench_space.apply(no_coulomb, [20.0])  # no ratio of a zero Coulomb force: static stays
     assert (kept.bench.coulomb_force, kept.bench.static_force) == (20.0, 50.0)
@@ -254,7 +254,7 @@ def test_design_columns_are_scipy_sobol_at_seed_0():
     ref = qmc.Sobol(2, scramble=True, rng=np.random.default_rng(0)).random(8)
     np.testing.assert_array_equal(d.unit, ref)
     np.testing.assert_allclose(d.values[:, 0], 20.0 + 40.0 * ref[:, 0], rtol=1e-14)
-    np.testing.assert_allclose(d.values[:, 1], norm.ppf(ref[:, 1], 300.0, 30.0), rtol=1e-12)
+    np.testing.assert_allclose(d.values[:, 1], truncnorm.ppf(ref[:, 1], -3.0, 3.0, 300.0, 30.0), rtol=1e-12)
     assert (d.method, d.seed, len(d), d.space) == ("sobol", 0, 8, space)
     assert type(d.seed) is int
     seed0 = np.random.SeedSequence([0, 0x5EED]).generate_state(1).astype(np.int64)[0]
@@ -343,7 +343,10 @@ def test_bench_units_are_those_of_the_bench_parameters():
 
     assert BENCH_UNITS == {"rated_current": "A", "spool_max": "1", "dead_volume": "m^3",
                            "transition_pressure": "Pa", "external_leakage_fraction": "1", "coulomb_force": "N",
-                           "static_force": "N", "stribeck_velocity": "m/s", "smoothing_velocity": "m/s"}
+                           "static_force": "N", "stribeck_velocity": "m/s", "smoothing_velocity": "m/s",
+                           "spool_lap": "1", "friction_asymmetry": "1", "air_fraction": "1", "polytropic_index": "1",
+                           "atmospheric_pressure": "Pa", "dead_volume_ratio": "1", "supply_drop": "Pa",
+                           "supply_time_constant": "s"}
     assert FIELD_UNITS["Ksv"] == ("plant", "m^3/(s A)") and FIELD_UNITS["dead_volume"] == ("bench", "m^3")
     f = parse_vary("rated_current=0.03..0.05A,dead_volume=1e-5..3e-5m^3,stribeck_velocity=0.005..0.02m/s,"
                    "transition_pressure=0.5bar..2bar", P0, B0).factors

@@ -421,10 +421,13 @@ def test_to_dict_is_the_documented_json():
     assert kf == {"unit": "V/m", "table": "plant", "start": 40.0, "bounds": [10.0, 100.0],
                   "estimate": res.estimate["Kf"], "std_error": res.std_error["Kf"],
                   "std_error_white_noise": res.std_error_white["Kf"], "std_error_hac": res.std_error_hac["Kf"],
-                  "ci95": [res.ci_low["Kf"], res.ci_high["Kf"]], "at_bound": False}
+                  "ci95": [res.ci_low["Kf"], res.ci_high["Kf"]], "at_bound": False,
+                  # summarise alone: no model-error part (ehservo.identify.model_error adds it in fit)
+                  "std_error_conditional": None, "ci95_conditional": None, "std_error_model": None}
     assert list(d["parameters"]) == ["Kf", "mt"]
     assert {k: v for k, v in d.items() if k != "parameters"} == {
-        "data": "rig.csv", "correlation": {"names": ["Kf", "mt"], "matrix": np.round(res.correlation, 6).tolist()},
+        "data": "rig.csv", "records": ["rig.csv"], "block_seconds": 0.0, "validation_step_theta": {},
+        "correlation": {"names": ["Kf", "mt"], "matrix": np.round(res.correlation, 6).tolist()},
         "flagged_pairs": [], "unidentifiable": [], "jacobian_condition": res.condition,
         "covariance": "newey-west", "hac_bandwidth_samples": res.hac_lag, "channel_sigma": {"y": 0.05},
         "fit_percent": res.fit_percent, "cost": ls.cost, "simulations": 11, "batched_calls": 3,

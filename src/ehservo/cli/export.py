@@ -48,7 +48,10 @@ def _plant(plant: Optional[str], params: Optional[Path]):
     from ehservo.sim.config import build_plant, read_params_file
 
     file = read_params_file(params) if params is not None else {}
-    name = plant or file.get("plant") or "linear3"
+    if file.get("actuator") is not None:
+        raise UserError(f"--params: {params} has an [actuator] table (dead-band inverse / integral action); "
+                        f"the exported code does not implement that stage yet")
+    name = plant or file.get("plant") or ("bench" if file.get("bench") is not None else "linear3")
     check_name("--plant", name, PLANT_NAMES, "plant")
     return build_plant(name, file.get("params"), file.get("bench"), source=f"--params: {params}"), file
 

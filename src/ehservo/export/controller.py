@@ -88,14 +88,20 @@ class ControllerSetup:
                              f"choose one of {', '.join(EXPORTABLE_ESTIMATORS)} (not {self.estimator.name!r})")
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The packed arrays the loop hands the kernels (``cp, cs0, ep, es0, cfg``)."""
+        """The packed arrays the loop hands the kernels (``cp, cs0, ep, es0, cfg``).
+
+        The actuator-path stage (``ehservo.sim.actuator``: dead-band inverse, integral
+        action) is off: the exported C does not implement it.
+        """
+        from ehservo.sim.actuator import Actuator
         from ehservo.sim.simulation import _controller_state, _loop_config
 
         return {"cp": np.asarray(self.controller.pack(self.model, self.ts), dtype=np.float64),
                 "cs0": np.asarray(_controller_state(self.controller, self.model), dtype=np.float64),
                 "ep": np.atleast_1d(np.asarray(self.estimator.pack(self.model, self.ts), dtype=np.float64)),
                 "es0": np.asarray(self.estimator.initial_state(), dtype=np.float64),
-                "cfg": np.asarray(_loop_config(self.plant.params.Kf, self.model.u0, self.daq), dtype=np.float64)}
+                "cfg": np.asarray(_loop_config(self.plant.params.Kf, self.model.u0, self.daq, Actuator()),
+                                  dtype=np.float64)}
 
 
 def float_tolerance(setup: ControllerSetup) -> float:

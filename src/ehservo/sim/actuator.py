@@ -81,7 +81,7 @@ class Actuator:
     --------
     >>> Actuator().is_off
     True
-    >>> Actuator(deadband=0.1).band_used
+    >>> round(Actuator(deadband=0.1).band_used, 12)   # 10 % of the dead band
     0.01
     >>> Actuator(deadband=-0.1)
     Traceback (most recent call last):

@@ -56,7 +56,6 @@ __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_pla
 # [simulation]: the integrator sub-steps; [actuator]: ehservo.sim.actuator.Actuator
 _PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty", "simulation",
                  "actuator"}
-_SIMULATION_KEYS = {"substeps"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "integrator", "tol",
@@ -147,16 +146,6 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         from ehservo.model.bench import BenchParameters
 
         out["bench"] = BenchParameters.from_dict(data["bench"], source=f"{path} [bench]")
-    if "simulation" in data:
-        sim = data["simulation"]
-        unknown = sorted(set(sim) - _SIMULATION_KEYS)
-        if unknown:
-            raise ValueError(f"{path} [simulation]: unknown key(s) {', '.join(unknown)}; "
-                             f"known: {', '.join(sorted(_SIMULATION_KEYS))}")
-        n = sim.get("substeps")
-        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-            raise ValueError(f"{path} [simulation]: substeps: must be an integer >= 1 (got {n!r})")
-        out["substeps"] = n
     if "actuator" in data:
         out["actuator"] = Actuator.from_dict(data["actuator"], source=f"{path} [actuator]")
     return out
@@ -171,7 +160,7 @@ def _simulation_substeps(table: Mapping[str, Any], source: str) -> int | None:
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{source}: substeps must be an integer >= 1 (got {value!r})")
+        raise ValueError(f"{source}: substeps: must be an integer >= 1 (got {value!r})")
     return int(value)
 
 
