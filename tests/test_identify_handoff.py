@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ehservo.cli import main
-from ehservo.identify.handoff import format_range, uncertainty_items
+from ehservo.robust.handoff import format_range, uncertainty_items
 from ehservo.model.bench import BenchPlant
 from ehservo.robust.uncertainty import read_uncertainty_file, uncertainty_table
 

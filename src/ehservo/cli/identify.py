@@ -128,7 +128,7 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     result, adequacy, chosen = outcome["result"], outcome["adequacy"], outcome["chosen"]
     validation = outcome["validation"]
     from ehservo.identify.experiment import rk4_substeps
-    from ehservo.identify.handoff import write_uncertainty
+    from ehservo.robust.handoff import write_uncertainty
     from ehservo.identify.report import plot_fit, summary_lines, write_fit_json, write_params
 
     # the sub-steps the identified plant needs (BenchPlant.stiffness with a 10 % margin), written
