@@ -272,7 +272,7 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
     if missing:
         print(f"note: not there, left out: {' '.join(missing)}", file=sys.stderr)
     rel = str(source.relative_to(ROOT))
-    args = ["-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-p", "no:randomly", *tests, rel]
+    args = ["-q", "-p", "no:cacheprovider", "-n", "0", "-p", "no:randomly", *tests, rel]
     slug = module.replace("/", "__").removesuffix(".py")
     out.mkdir(parents=True, exist_ok=True)
     backup = out / f"{slug}.py.orig"
