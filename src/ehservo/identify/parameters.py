@@ -10,34 +10,13 @@ from typing import Mapping, Sequence
 from ehservo.core.units import parse_quantity
 from ehservo.model.base import Plant
 from ehservo.model.bench import BenchParameters, BenchPlant
+from ehservo.model.fields import BENCH_UNITS
 from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
 
 __all__ = ["FreeParameter", "free_parameters", "parse_bounds", "apply_values", "UNITS"]
 
-#: SI unit of the BenchParameters fields that are numbers (a float field not named here is
-#: dimensionless: the bench's fractions, ratios and indices)
-_KNOWN_BENCH_UNITS: dict[str, str] = {
-    "rated_current": "A", "spool_max": "1", "dead_volume": "m^3", "transition_pressure": "Pa",
-    "external_leakage_fraction": "1", "coulomb_force": "N", "static_force": "N",
-    "stribeck_velocity": "m/s", "smoothing_velocity": "m/s", "spool_lap": "1",
-    "friction_asymmetry": "1", "air_fraction": "1", "polytropic_index": "1",
-    "atmospheric_pressure": "Pa", "dead_volume_ratio": "1", "supply_drop": "Pa",
-    "supply_time_constant": "s",
-}
-
-
-def _bench_units() -> dict[str, str]:
-    """Every float field of ``BenchParameters`` with its SI unit."""
-    out = {}
-    for f in fields(BenchParameters):
-        if isinstance(getattr(BenchParameters(), f.name), bool):
-            continue
-        if isinstance(getattr(BenchParameters(), f.name), (int, float)):
-            out[f.name] = _KNOWN_BENCH_UNITS.get(f.name, "1")
-    return out
-
-
-_BENCH_UNITS: dict[str, str] = _bench_units()
+#: SI unit of every float field of ``BenchParameters`` (the one table: ``ehservo.model.fields``)
+_BENCH_UNITS: dict[str, str] = dict(BENCH_UNITS)
 #: SI unit of every parameter that can be free
 UNITS: dict[str, str] = {**{k: v[0] for k, v in PARAMETER_DOC.items()}, **_BENCH_UNITS}
 #: signed parameters: name -> the open interval they live in. The fit moves them as

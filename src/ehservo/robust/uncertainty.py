@@ -60,6 +60,7 @@ from ehservo.model.base import Plant
 from ehservo.model.bench import BenchPlant
 from ehservo.model.bench_parameters import BENCH_FLAGS, BenchParameters
 from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
+from ehservo.model.fields import BENCH_UNITS as _FIELD_BENCH_UNITS
 
 __all__ = [
     "Factor",
@@ -79,26 +80,8 @@ __all__ = [
 #: a normal factor is truncated at mean +/- this many standard deviations
 NORMAL_TRUNCATION = 3.0
 
-#: SI unit of every variable ``BenchParameters`` field
-BENCH_UNITS: dict[str, str] = {
-    "rated_current": "A",
-    "spool_max": "1",
-    "dead_volume": "m^3",
-    "transition_pressure": "Pa",
-    "external_leakage_fraction": "1",
-    "coulomb_force": "N",
-    "static_force": "N",
-    "stribeck_velocity": "m/s",
-    "smoothing_velocity": "m/s",
-    "spool_lap": "1",
-    "friction_asymmetry": "1",
-    "air_fraction": "1",
-    "polytropic_index": "1",
-    "atmospheric_pressure": "Pa",
-    "dead_volume_ratio": "1",
-    "supply_drop": "Pa",
-    "supply_time_constant": "s",
-}
+#: SI unit of every variable ``BenchParameters`` field (the one table: ``ehservo.model.fields``)
+BENCH_UNITS: dict[str, str] = _FIELD_BENCH_UNITS
 
 #: field name -> (target, SI unit); target "plant" (SystemParameters) or "bench"
 FIELD_UNITS: dict[str, tuple[str, str]] = {
