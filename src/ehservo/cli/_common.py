@@ -21,7 +21,7 @@ __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "che
            "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "count_range",
            "processes_range", "DEADBAND_HELP", "INTEGRAL_HELP", "parse_deadband_option", "parse_integral_option",
            "resolve_actuator", "FMU_PREFIX", "is_fmu_plant", "fmu_plant", "INTEGRATOR_NAMES",
-           "integrator_options", "check_integrator"]
+           "integrator_options", "check_integrator", "with_file_substeps"]
 
 
 class UserError(Exception):
@@ -75,6 +75,15 @@ def check_integrator(integrator: str | None, substeps: int | None, tol: float | 
             raise UserError("--tol: only with --integrator dp54 (rk4 takes --substeps)")
         if not (0.0 < tol <= 0.1):  # NaN fails too
             raise UserError(f"--tol: must be in (0, 0.1] (got {tol!r})")
+
+
+def with_file_substeps(integrator: str | None, substeps: int | None, tol: float | None,
+                       file_substeps: int | None) -> tuple[str | None, int | None, float | None]:
+    """``(integrator, substeps, tol)`` of the options, with a parameter file's ``[simulation]
+    substeps`` (RK4) used only when no integrator option was given."""
+    if (integrator, substeps, tol) == (None, None, None) and file_substeps is not None:
+        return None, file_substeps, None
+    return integrator, substeps, tol
 
 
 def count_range(name: str, min: int = 1) -> click.IntRange:

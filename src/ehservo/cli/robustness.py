@@ -15,7 +15,7 @@ from ehservo.cli._common import (
     count_range, processes_range,
     CONTROLLER_NAMES, DEADBAND_HELP, INTEGRAL_HELP, UserError, app, check_integrator, check_name,
     integrator_options, option_value, out_option, parse_deadband_option, parse_integral_option, path_option,
-    resolve_actuator, resolve_controller,
+    resolve_actuator, resolve_controller, with_file_substeps,
 )
 
 
@@ -185,6 +185,7 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
     dead = parse_deadband_option(deadband) if deadband is not None else None
     integ = parse_integral_option(integral) if integral is not None else None
     file = read_params_file(params) if params is not None else {}
+    integrator, substeps, tol = with_file_substeps(integrator, substeps, tol, file.get("substeps"))
     plant = plant_from_file(plant, params, file)
     plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     file_ctrl = file.get("controller")
@@ -203,8 +204,7 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
         space=space, samples=samples, seed=seed, method=design, noise_seeds=noise_seeds,
         duration=option_value(parse_time_option, "--duration", duration) if duration else 10.0,
         ts=option_value(parse_time_option, "--ts", ts) if ts else 1e-3,
-        substeps=substeps if substeps is not None else (file.get("substeps") if integrator is None else None),
-        integrator=integrator, tol=tol,
+        integrator=integrator, substeps=substeps, tol=tol,
         estimator=(option_value(make_estimator, "--estimator", estimator) if estimator
                    else file.get("estimator")),
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"), load=option_value(parse_load, "--load", load) if load else None,

@@ -181,10 +181,9 @@ def _build_spec(plant, controller, gains, tuned, reference, dur, period, estimat
     force = option_value(parse_load, "--load", load) if load is not None else (base.load if base else None)
     if force is not None and not isinstance(plant_obj, BenchPlant):
         raise UserError(f"--load: the {plant_name} plant has no load input (only the bench models F_L)")
-    file_substeps = file.get("substeps")
-    if integration == (None, None, None) and file_substeps is not None:  # [simulation] substeps: rk4
-        integration = (None, file_substeps, None)
-    integrator, substeps, tol = _integration(integration, base)
+    from ehservo.cli._common import with_file_substeps
+
+    integrator, substeps, tol = _integration(with_file_substeps(*integration, file.get("substeps")), base)
     deadband, deadband_given, integral, integral_given = stage_options
     stage = resolve_actuator(deadband, integral, plant_obj,
                              file.get("actuator") or (base.actuator if base else None),
