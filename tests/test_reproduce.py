@@ -146,11 +146,13 @@ def test_markdown_tables_and_values(report):
     assert len(tables) >= 6  # claims, 2 paper-layout tables, effort, controllers, metrics
     claims = md_table_after(text, "Claims of the paper: verdicts")
     assert claims[0] == ["Claim", "Our runs", "Excluded by construction", "The paper's own numbers",
-                         "Refuted by"] and len(claims) == 13
+                         "Refuted by", "Peak \\|u\\| (V)"] and len(claims) == 13
     for row in claims[1:]:
         for cell in (row[1], row[3]):
             assert re.fullmatch(r"(supported|partly|not supported|not checked) \(\d+/\d+\)", cell), cell
         assert row[2].isdigit() and row[4]
+        # the peak command of the runs a claim counted; none counted: '-'
+        assert (row[5] == "-") == row[1].endswith("(0/0)"), row
     numbers = md_table_after(text, "Section numbers")
     assert numbers[0] == ["Evaluating indicator", "Case", "PID paper", "PID ours", "SMC paper", "SMC ours"]
     rows = {r[0]: r for r in numbers[1:]}
@@ -171,6 +173,16 @@ def test_markdown_tables_and_values(report):
     smc_step = next(r for r in effort if r[0] == "Fig. T(b)" and r[2] == "smc")
     u = data[:, 3]
     assert float(smc_step[3]) == pytest.approx(np.abs(np.diff(u)).sum(), rel=1e-3)
+
+
+def test_every_table_shows_the_peak_command(report):
+    """md, html and json: every table the report writes has a peak |u| column (or, paper layout, row)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from report_tables import assert_every_table_shows_the_peak_command
+
+    assert assert_every_table_shows_the_peak_command(report) >= 9
 
 
 def test_html_is_self_contained(report):
@@ -430,9 +442,8 @@ def test_packaged_paper_study():
     for c in sc.cases:
         kind, size, x = expected[c.id]
         assert c.kind == kind and c.duration == 10.0 and c.ts == 1e-3
-        # the tuned controllers in the paper's roles, then the paper's own designs (issue 21)
-        assert c.controllers == (("smc", "dsvsc") if c.id[:2] in ("g2", "g3")
-                                 else ("smc", "dsvsc", "smc_paper", "dsvsc_paper"))
+        # the tuned controllers in the paper's roles, then the paper's own designs on every case (issue 21)
+        assert c.controllers == ("smc", "dsvsc", "smc_paper", "dsvsc_paper")
         assert c.study == ("bench" if c.id.startswith("g") else "simulation")
         assert (c.plant.name == "bench") == (c.study == "bench")
         # the paper's simulation ran without an actuator limit; the limited steps are extra cases

@@ -1,7 +1,9 @@
 """The robust-tuning case of `ehservo reproduce`: nominal- vs robust-tuned gains on held-out plants."""
 
+import csv
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -175,6 +177,20 @@ def test_report_shows_the_case_table_files_and_claims(tmp_path):
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "Nominal vs robust tuning on held-out plants" in md and "robust-tuned DSVSC" in md
     assert (tmp_path / "rep" / "robust" / "r" / "held_out.csv").is_file()
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from report_tables import assert_every_table_shows_the_peak_command
+
+    assert_every_table_shows_the_peak_command(tmp_path / "rep")  # the robust table too
+    # its held-out peak is the largest per-plant peak |u| of the CSV
+    rows = list(csv.DictReader((tmp_path / "rep" / "robust" / "r" / "held_out.csv").open()))
+    table = report["robust_tables"][0]
+    for row in table["rows"]:
+        kind, variant = row[0].lower(), row[1].split("-")[0]
+        peaks = [float(r["peak_abs_u [V]"]) for r in rows if r["controller"] == kind and r["gains"] == variant
+                 and r["sample"] != "nominal"]
+        assert float(row[-1]) == pytest.approx(max(peaks), rel=1e-3) and 0.0 < max(peaks) < 1e3
 
 
 def test_tuned_variants_round_trip_and_are_checked(tmp_path):

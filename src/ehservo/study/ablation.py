@@ -8,9 +8,10 @@ rerunning the simulation (:func:`run_ablations`):
   (published DSVSC gains, SMC surface by pole placement), the DSVSC without its
   feedforward (the paper's Eq. 26 as printed), the +/-10 V limit, the bench's Kalman
   observer instead of the true state;
-* ``ablation-table3`` / ``ablation-table4`` (the first bench sine / step with published
-  numbers, Group 1): the paper's designs, the DSVSC without feedforward, the true state
-  instead of the observer, no friction, an ideal data-acquisition path (no noise,
+* ``ablation-table3`` / ``ablation-table4`` (every bench sine / step with published
+  numbers, Groups 1-3): the paper's designs (runs of the study, every group), and, rerun on
+  the first group only (the cost of a warm reproduce), the DSVSC without feedforward, the true
+  state instead of the observer, no friction, an ideal data-acquisition path (no noise,
   quantisation or delay).
 
 And the **surface-damping sweep** (:func:`surface_sweep`): Fig. 8(b)'s SMC step with the
@@ -191,7 +192,13 @@ def _variants(study: Study, cases: Sequence[Any], bench: bool) -> list[tuple[str
     return out
 
 
-def _table(study: Study, tid: str, title: str, cases: Sequence[Any], bench: bool) -> Ablation:
+def _table(study: Study, tid: str, title: str, cases: Sequence[Any], bench: bool,
+           rerun: Sequence[Any] | None = None) -> Ablation:
+    """One ablation table over ``cases``; the departures are rerun on ``rerun`` (default: every case).
+
+    The rows of the paper's numbers, ours as run and the paper's designs cost no simulation (they are
+    the study's runs), so they cover every case; the reruns only the cases of ``rerun``.
+    """
     sc = study.scenarios
     roles = (sc.claims.dsvsc, sc.claims.smc)
     keys = {c.id: (_SINE_KEYS if c.kind == "sine" else _STEP_KEYS) for c in cases}
@@ -206,7 +213,7 @@ def _table(study: Study, tid: str, title: str, cases: Sequence[Any], bench: bool
         if all(study.run(c.id, label) is not None for c in cases):
             rows.append(AblationRow("the paper's designs (published DSVSC gains, SMC surface by pole placement)",
                                     label, {c.id: _ours(study, c, label) or {} for c in cases}))
-    variants = _variants(study, cases, bench)
+    variants = _variants(study, cases if rerun is None else rerun, bench)
     results = _simulate([(case, plant, ctrl, est, daq) for _, _, case, plant, ctrl, est, daq in variants])
     merged: dict[tuple[str, str], dict[str, Any]] = {}
     for (change, label, case, *_), m in zip(variants, results):
@@ -257,9 +264,11 @@ def run_ablations(study: Study) -> Ablations:
                              sim, bench=False))
     for kind, tid, name in (("sine", "ablation-table3", "Table 3"), ("step", "ablation-table4", "Table 4")):
         case = _pick(sc.cases, "bench", kind)
-        if case is not None:
-            tables.append(_table(study, tid, f"Ablation, {name} ({short_name(case)}, {case.label}): one departure "
-                                             f"changed at a time", [case], bench=True))
+        if case is not None:  # every group's paper designs; the departures rerun on the first group (cost)
+            groups = [c for c in sc.cases if c.study == "bench" and c.kind == kind and c.paper]
+            tables.append(_table(study, tid, f"Ablation, {name}: one departure changed at a time (the departures "
+                                             f"rerun on {short_name(case)}, {case.label})", groups, bench=True,
+                                 rerun=[case]))
     sweep, sweep_case = surface_sweep(study)
     return Ablations(tuple(tables), sweep, sweep_case)
 
@@ -315,12 +324,17 @@ def gaps_table(gaps: Sequence[Mapping[str, Any]], study: Study):
     for g in gaps:
         key = g["metric"]
         by = "; ".join(f"{c['change']} ({c['controller']}: {_cell(c['value'], key)})" for c in g["explained_by"])
+        run = study.run(g["case"], g["controller"])
+        peak = None if run is None or run.failed else run.metrics.get("peak_command_v")
         rows.append((short_name(sc.case(g["case"])), g["controller"].upper(), METRICS[key].label,
-                     _cell(g["paper"], key), _cell(g["ours"], key), by or "none: no single departure explains it"))
+                     _cell(g["paper"], key), _cell(g["ours"], key), by or "none: no single departure explains it",
+                     _cell(peak, "peak_command_v")))
     return TableData("ablation-gaps", "Which departure explains which gap to the paper",
-                     ("Case", "Controller", "Metric", "Paper", "Ours (as run)", "Departures that halve the gap"),
+                     ("Case", "Controller", "Metric", "Paper", "Ours (as run)", "Departures that halve the gap",
+                      METRICS["peak_command_v"].label),
                      tuple(rows), "A departure explains a gap when changing it alone (ablation tables above) at "
-                                  "least halves the distance between our number and the paper's.")
+                                  "least halves the distance between our number and the paper's; the last column "
+                                  "is the peak command of our run as run.")
 
 
 # --------------------------------------------------------------------------- rendering
@@ -347,7 +361,7 @@ def ablation_tables(ab: Ablations, study: Study) -> list:
                              "Each row changes one departure of ours from the paper (docs/reproduce.md, "
                              "'Ablations') and reruns the case with the same noise seed; 'paper's designs and "
                              "DSVSC feedforward off' changes two (the closest we come to the paper's DSVSC). "
-                             "'-' = not published or not applicable."))
+                             "'-' = not published, not applicable, or not rerun on that case."))
     return out
 
 

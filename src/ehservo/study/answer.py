@@ -79,6 +79,17 @@ def _range(values: Sequence[float], fmt: str = "{:.3g}") -> str:
     return fmt.format(lo) if lo == hi else f"{fmt.format(lo)}-{fmt.format(hi)}"
 
 
+def _paper_designs(study: Study, cases: Sequence[Any], key: str, what: str) -> list[str]:
+    """One line: ``key`` of the paper's own designs (dsvsc_paper, smc_paper) over ``cases``, where they ran."""
+    ran = [c for c in cases if {"dsvsc_paper", "smc_paper"} <= set(c.controllers)]
+    if not ran:
+        return []
+    vals = {label: [our_metrics(study, c, label).get(key) for c in ran] for label in ("dsvsc_paper", "smc_paper")}
+    unit = " %" if key.endswith("_pct") else ""
+    return [f"the paper's own designs on {', '.join(short_name(c) for c in ran)}: {what} dsvsc_paper "
+            f"{_range(vals['dsvsc_paper'])}{unit}, smc_paper {_range(vals['smc_paper'])}{unit}"]
+
+
 def answer(study: Study, claims: Sequence[Any], ab: Any = None) -> list[dict[str, Any]]:
     """One entry per question of the paper: verdict, numbers, cases, and what would change the verdict."""
     sc = study.scenarios
@@ -96,6 +107,7 @@ def answer(study: Study, claims: Sequence[Any], ab: Any = None) -> list[dict[str
         nums.append(f"{short_name(sim)}: the paper-designed SMC surface (smc_paper) overshoots "
                     f"{_pct(our_metrics(study, sim, 'smc_paper').get('overshoot_pct'))} (paper: "
                     f"{_pct(sim.paper.get(smc, {}).get('overshoot_pct'))})")
+    nums += _paper_designs(study, [c for c in steps if c.study == "bench"], "overshoot_pct", "overshoot")
     if ab is not None and ab.sweep:
         gwo = [p for p in ab.sweep if p.family.startswith("GWO")]
         flat = [p.zeta for p in gwo if (p.metrics.get("overshoot_pct") or 0.0) <= 0.1]
@@ -154,6 +166,14 @@ def answer(study: Study, claims: Sequence[Any], ab: Any = None) -> list[dict[str
         if a is not None and b:
             ratios.append(a / b)
     nums = [f"IAE ratio DSVSC / SMC over {len(ratios)} cases: {_range(ratios)}"]
+    paper_ratios = []
+    for c in sc.cases:
+        a, b = our_metrics(study, c, "dsvsc_paper").get("iae"), our_metrics(study, c, "smc_paper").get("iae")
+        if a is not None and b:
+            paper_ratios.append(a / b)
+    if paper_ratios:
+        nums.append(f"the paper's own designs (dsvsc_paper / smc_paper), IAE ratio over {len(paper_ratios)} cases: "
+                    f"{_range(paper_ratios)}")
     if sim is not None:
         rise = our_metrics(study, sim, dsvsc).get("rise_time_s")
         nums.append(f"{short_name(sim)}: DSVSC rise {rise * 1e3:.4g} ms (paper: 10 ms)" if rise else "")

@@ -328,7 +328,7 @@ def _document(study: Study, root: Path, c: _Content) -> Document:
             doc.para(f"Verdict: {a['verdict']}.")
             doc.bullets([*a["numbers"], f"cases: {', '.join(a['cases']) or 'none'}",
                          f"what would change it: {a['would_change']}"])
-    doc.table(claims_table(c.claims), 2)
+    doc.table(claims_table(c.claims, study), 2)
     doc.heading(2, "Tables in the paper's layout: the paper's values beside ours", "tables")
     for t in c.tables:
         doc.table(t)
@@ -430,7 +430,8 @@ def _report_json(study: Study, c: _Content) -> dict[str, Any]:
         "departures": [dict(d) for d in c.departures],
         "guarantee": dict(c.guarantee) if c.guarantee else None,
         "tables": [t.to_dict() for t in (*c.tables, c.regime, c.effort, c.allm, c.gains, *c.ablation,
-                                         *((c.sweep,) if c.sweep is not None else ()))],
+                                         *((c.sweep,) if c.sweep is not None else ()),
+                                         claims_table(c.claims, study))],
         "ablations": ({**c.ablations.to_dict(), "gaps": [dict(g) for g in c.gaps]}
                       if c.ablations is not None else None),
         "claims": [claim.to_dict() for claim in c.claims],

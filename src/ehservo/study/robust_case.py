@@ -191,6 +191,9 @@ class GainSetResult:
     max_e: np.ndarray
     clamp: np.ndarray
     failed: np.ndarray
+    #: the largest |u| [V] over the scenarios, per held-out plant (``inf`` where the run failed), and on the nominal
+    peak_u: np.ndarray | None = None
+    nominal_peak_u: float | None = None
 
     @property
     def name(self) -> str:
@@ -212,6 +215,8 @@ class GainSetResult:
                 "nominal_max_abs_e_m": self.nominal_max_e, "mean_iae_m_s": self.stat("mean"),
                 "p95_iae_m_s": self.stat("p95"), "max_iae_m_s": self.stat("max"),
                 "max_abs_e_m": float(np.max(self.max_e)), "max_clamp_fraction": float(np.max(self.clamp)),
+                "nominal_peak_command_v": self.nominal_peak_u,
+                "max_peak_command_v": None if self.peak_u is None else float(np.max(self.peak_u)),
                 "failed": int(np.sum(self.failed))}
 
 
@@ -318,7 +323,7 @@ def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome
     for variant, entry in entries:
         ctrl = make_controller(entry.kind, dict(entry.gains))
         n = len(members)
-        iae, max_e, clamp = np.zeros(n), np.zeros(n), np.zeros(n)
+        iae, max_e, clamp, peak = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
         failed = np.zeros(n, dtype=bool)
         sines = [s for s in case.scenarios if reference_kind(s.reference) == "sine"] or list(case.scenarios)
         for scen in case.scenarios:
@@ -331,17 +336,21 @@ def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome
                 i_v = np.asarray(_metrics.iae(batch.t, e), dtype=float)
                 m_v = np.max(np.abs(e), axis=-1)
                 c_v = clamp_fraction(np.where(bad[:, None], 0.0, batch.u), u0, dac_step)
+                p_v = np.max(np.abs(np.where(bad[:, None], 0.0, batch.u)), axis=-1)
             bad |= ~np.isfinite(i_v)
             failed |= bad
             iae += scen.weight * i_v
             if scen in sines:  # a step's error starts at its full height: max |e| of the sines only
                 max_e = np.fmax(max_e, m_v)
             clamp = np.fmax(clamp, c_v)
+            peak = np.fmax(peak, p_v)
         iae[failed] = math.inf
         max_e[failed] = math.inf
+        peak[failed] = math.inf
         sets.append(GainSetResult(entry.kind, variant, dict(entry.gains), dict(entry.tuning), entry.source,
                                   float(iae[0]),
-                                  float(max_e[0]), iae[1:], max_e[1:], clamp[1:], failed[1:]))
+                                  float(max_e[0]), iae[1:], max_e[1:], clamp[1:], failed[1:], peak[1:],
+                                  float(peak[0])))
     return RobustOutcome(case, np.asarray(design.values)[index], np.asarray(index), case.held_out - len(plants),
                          tuple(sets), seeds, time.perf_counter() - start)
 
@@ -381,14 +390,14 @@ def write_robust_files(outcomes: Sequence[RobustOutcome], root: Path) -> dict[st
         with open(d / "held_out.csv", "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["controller", "gains", "sample", *[f"{n} [SI]" for n in names], "iae [m s]",
-                        "max_abs_e [m]", "clamp_fraction", "failed"])
+                        "max_abs_e [m]", "clamp_fraction", "failed", "peak_abs_u [V]"])
             for s in oc.sets:
                 w.writerow([s.kind, s.variant, "nominal", *["" for _ in names], repr(s.nominal_iae),
-                            repr(s.nominal_max_e), "", ""])
+                            repr(s.nominal_max_e), "", "", repr(s.nominal_peak_u)])
                 for j in range(len(oc.values)):
                     w.writerow([s.kind, s.variant, int(oc.sample_index[j]), *[repr(float(v)) for v in oc.values[j]],
                                 repr(float(s.iae[j])), repr(float(s.max_e[j])), repr(float(s.clamp[j])),
-                                int(s.failed[j])])
+                                int(s.failed[j]), "" if s.peak_u is None else repr(float(s.peak_u[j]))])
         text = json.dumps(_finite(oc.to_dict()), indent=2, allow_nan=False)
         (d / "summary.json").write_text(text + "\n", encoding="utf-8")
         rel = d.relative_to(root).as_posix()

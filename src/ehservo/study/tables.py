@@ -14,7 +14,10 @@ from ehservo.study.claims import Claim
 from ehservo.study.run import Study, our_metrics, paper_metrics, short_name as _short
 
 __all__ = ["TableData", "paper_tables", "effort_table", "regime_table", "metrics_table", "gains_table", "claims_table",
-           "report_notes", "robust_tables"]
+           "report_notes", "robust_tables", "claim_runs", "PEAK_HEADER"]
+
+#: the header of the peak-command column every table of the report carries (issue 21)
+PEAK_HEADER = METRICS["peak_command_v"].label
 
 
 @dataclass(frozen=True)
@@ -177,29 +180,60 @@ def metrics_table(study: Study) -> TableData:
 def gains_table(study: Study) -> TableData:
     """The controllers simulated: label, kind, gains and their source."""
     rows = []
-    seen: dict[tuple[str, str], list[str]] = {}
+    seen: dict[tuple[str, str, str, str], list] = {}
     for r in study.runs:
         gains = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
                           for k, v in r.controller.gains().items())
-        seen.setdefault((r.label, r.controller.name, gains, r.gains_source), []).append(r.case.id)
-    for (label, kind, gains, source), ids in seen.items():
-        rows.append((label, kind, gains, source, ", ".join(ids)))
-    return TableData("controllers", "Controllers and gains", ("Label", "Kind", "Gains", "Source", "Cases"),
-                     tuple(rows))
+        seen.setdefault((r.label, r.controller.name, gains, r.gains_source), []).append(r)
+    for (label, kind, gains, source), runs in seen.items():
+        rows.append((label, kind, gains, source, ", ".join(r.case.id for r in runs), _peak(runs)))
+    return TableData("controllers", "Controllers and gains",
+                     ("Label", "Kind", "Gains", "Source", "Cases", PEAK_HEADER), tuple(rows),
+                     f"{PEAK_HEADER}: the largest command of the controller over its cases.")
+
+
+def _peak(runs: Sequence[Any]) -> str:
+    """The largest ``peak_command_v`` of some runs, formatted (``-`` if none has one)."""
+    vals = [r.metrics.get("peak_command_v") for r in runs if not r.failed]
+    vals = [v for v in vals if v is not None and math.isfinite(v)]
+    return _cell(max(vals), "peak_command_v", 4) if vals else "-"
+
+
+def claim_runs(claim: Claim, study: Study) -> list[Any]:
+    """The runs the counted comparisons of a claim (on our runs) rest on.
+
+    A comparison names its case (``case``) or cases (``cases``) and, where it is about one
+    controller, its ``label``; otherwise it compares the two controllers in the paper's roles.
+    """
+    sc = study.scenarios
+    out: list[Any] = []
+    for comp in claim.ours.comparisons:
+        v = comp.values
+        ids = [v["case"]] if "case" in v else list(v.get("cases", []))
+        labels = [v["label"]] if "label" in v else [sc.claims.smc, sc.claims.dsvsc]
+        for cid in ids:
+            for label in labels:
+                r = study.run(cid, label)
+                if r is not None and r not in out:
+                    out.append(r)
+    return out
 
 
 
-def claims_table(claims: Sequence[Claim]) -> TableData:
-    """The summary table of the claims' verdicts."""
+def claims_table(claims: Sequence[Claim], study: Study | None = None) -> TableData:
+    """The summary table of the claims' verdicts, with the peak command of the runs each claim counted."""
     rows = tuple((c.statement, f"{c.ours.verdict} ({c.ours.score})", str(len(c.ours.excluded)),
-                  f"{c.paper.verdict} ({c.paper.score})", c.refutation) for c in claims)
+                  f"{c.paper.verdict} ({c.paper.score})", c.refutation,
+                  _peak(claim_runs(c, study)) if study is not None else "-") for c in claims)
     return TableData("claims-summary", "Claims of the paper: verdicts",
                      ("Claim", "Our runs", "Excluded by construction", "The paper's own numbers",
-                      "Refuted by"), rows,
+                      "Refuted by", PEAK_HEADER), rows,
                      "supported: every comparison holds; partly: some do; not supported: none does; "
                      "not checked: no comparison possible (k/n: comparisons that hold / made). A comparison "
                      "whose outcome is fixed by how the run is built (ehservo.study.claim_rules) is not "
-                     "made, for support and refutation alike; 'Claims in detail' lists each with its reason.")
+                     "made, for support and refutation alike; 'Claims in detail' lists each with its reason. "
+                     f"{PEAK_HEADER}: the largest command over the runs the claim's counted comparisons rest on "
+                     "('-': none counted).")
 
 
 def report_notes(study: Study) -> list[str]:
@@ -252,12 +286,15 @@ def robust_tables(outcomes: Sequence[Any]) -> list:
             rows.append((s.kind.upper(), f"{s.variant}-tuned", f"{budget}, {robust}",
                          f"{s.nominal_iae * 1e3:.4f}", f"{s.stat('mean') * 1e3:.4f}", f"{s.stat('p95') * 1e3:.4f}",
                          f"{s.stat('max') * 1e3:.4f}", f"{np.max(s.max_e) * 1e3:.3f}",
-                         f"{100 * np.max(s.clamp):.2f}", str(int(np.sum(s.failed)))))
+                         f"{100 * np.max(s.clamp):.2f}", str(int(np.sum(s.failed))),
+                         "-" if s.nominal_peak_u is None else f"{s.nominal_peak_u:.4g}",
+                         "-" if s.peak_u is None else f"{np.max(s.peak_u):.4g}"))
         durations = ", ".join(f"{s.name} {s.duration:g} s" for s in c.scenarios)
         tables.append(TableData(
             f"robust-{c.id}", c.title,
             ("Controller", "Gains", "Tuned (GWO budget, cost)", "Nominal plant IAE [mm s]", "Held-out mean [mm s]",
-             "Held-out p95 [mm s]", "Held-out max [mm s]", "Held-out max |e|, sine [mm]", "Max clamp [%]", "Failed"),
+             "Held-out p95 [mm s]", "Held-out max [mm s]", "Held-out max |e|, sine [mm]", "Max clamp [%]", "Failed",
+             f"{PEAK_HEADER}, nominal plant", f"{PEAK_HEADER}, held-out max"),
             tuple(rows),
             f"{len(oc.values)} held-out plants ({c.design} design, seed {c.seed}; the robust tuning sample used "
             f"seed {', '.join(f'{k} {v}' for k, v in oc.tuning_seeds.items())}) drawn from {c.vary} around the "
