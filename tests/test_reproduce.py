@@ -521,7 +521,7 @@ def test_packaged_tuned_gains_build_valid_controllers():
         assert entry.tuning["command"].startswith(f"ehservo tune --controller {kind} ")
         assert isinstance(entry.tuning["seed"], int)
     ctrls = resolve_controllers(load_scenarios(), tuned)
-    assert {k for _, k in ctrls} == {"smc", "dsvsc", "smc_paper", "dsvsc_paper"} and len(ctrls) == 48
+    assert {k for _, k in ctrls} == {"smc", "dsvsc", "smc_paper", "dsvsc_paper"} and len(ctrls) == 14 * 4  # every case runs the four
 
 
 def test_cases_option_and_unknown_case(tmp_path, capsys):

@@ -104,6 +104,10 @@ class Ablations:
                            "metrics": dict(p.metrics)} for p in self.sweep]}
 
 
+#: a variant whose run is the study's own run (nothing changes for it): its metrics are reused, not rerun
+REUSE = object()
+
+
 # --------------------------------------------------------------------------- helpers
 def surface_roots(c1: float, c2: float) -> tuple[float, float]:
     """``(omega_n, zeta)`` of ``p^2 + c2 p + c1`` (the SMC surface's roots on ``s = 0``)."""
@@ -166,14 +170,17 @@ def _variants(study: Study, cases: Sequence[Any], bench: bool) -> list[tuple[str
         base = {label: study.run(case.id, label) for label in roles}
         if any(r is None for r in base.values()):
             continue
+        # an ideal step's derivatives are 0, so is the feedforward z / b: the run without it is the run
+        # with it (tests/test_ablation_reuse.py), reused instead of rerun (REUSE)
+        same = getattr(case.reference, "kind", "") == "step"
         dsvsc = base[sc.claims.dsvsc].controller
         if dsvsc.name == "dsvsc":
             out.append(("DSVSC feedforward off (Eq. 26 as printed)", sc.claims.dsvsc, case, case.plant,
-                        replace(dsvsc, feedforward=False), None, None))
+                        REUSE if same else replace(dsvsc, feedforward=False), None, None))
         paper_d = study.run(case.id, "dsvsc_paper")
         if paper_d is not None and paper_d.controller.name == "dsvsc":
             out.append(("paper's designs and DSVSC feedforward off", "dsvsc_paper", case, case.plant,
-                        replace(paper_d.controller, feedforward=False), None, None))
+                        REUSE if same else replace(paper_d.controller, feedforward=False), None, None))
         for label in roles:
             ctrl = base[label].controller
             if bench:
@@ -214,7 +221,10 @@ def _table(study: Study, tid: str, title: str, cases: Sequence[Any], bench: bool
             rows.append(AblationRow("the paper's designs (published DSVSC gains, SMC surface by pole placement)",
                                     label, {c.id: _ours(study, c, label) or {} for c in cases}))
     variants = _variants(study, cases if rerun is None else rerun, bench)
-    results = _simulate([(case, plant, ctrl, est, daq) for _, _, case, plant, ctrl, est, daq in variants])
+    jobs = [(case, plant, ctrl, est, daq) for _, _, case, plant, ctrl, est, daq in variants if ctrl is not REUSE]
+    simulated = iter(_simulate(jobs))
+    results = [(_ours(study, case, label) or {}) if ctrl is REUSE else next(simulated)
+               for _, label, case, _, ctrl, _, _ in variants]
     merged: dict[tuple[str, str], dict[str, Any]] = {}
     for (change, label, case, *_), m in zip(variants, results):
         merged.setdefault((change, label), {})[case.id] = m
