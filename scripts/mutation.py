@@ -76,7 +76,9 @@ TESTS: dict[str, list[str]] = {
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
     "robust/uncertainty.py": _ROBUST,
     "robust/design.py": _ROBUST,
-    "analysis/metrics.py": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"],
+    # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests
+    **{f"analysis/{name}": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"]
+       for name in ("metrics.py", "step.py", "sine.py", "_inputs.py")},
     **{f"control/{name}": _CONTROL for name in (
         "base.py", "defaults.py", "dsvsc.py", "dsvsc_design.py", "ismc.py", "openloop.py", "pid.py",
         "poles.py", "registry.py", "sliding.py", "smc.py", "space.py", "stsmc.py", "tsmc.py")},

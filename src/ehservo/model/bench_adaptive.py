@@ -51,9 +51,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ehservo.model.bench import (
+from ehservo.model.bench import _flush, bench_step
+from ehservo.model.bench_equations import (
     _AP, _F_VALVE, _PS, _QR, _STROKE, _V0, _WSV, _XVMAX,
-    _crossing, _derivs, _flush, _project, _spool_command, _unpack, bench_mech, bench_step,
+    _crossing, _derivs, _project, _spool_command, _unpack, bench_mech,
 )
 from ehservo.model.integrator import I_METHOD, I_SUBSTEPS, I_TOL, RK4
 

@@ -30,6 +30,10 @@ physical dimension must carry a unit (see :mod:`ehservo.core.units`)::
     sine:amp=20mm,omega=0.4pi,phase=0rad,offset=0m
     smoothstep:final=20mm,at=1s,tau=5ms,order=4,initial=0m
 
+The abstract :class:`Reference` and the per-kind parameter table live in
+``sim/reference.py``, :class:`SampledReference` (samples from a CSV file) in
+``sim/sampled_reference.py``; both are re-exported here.
+
 Examples
 --------
 >>> ref = parse_reference("sine:amp=20mm,omega=0.4pi")
@@ -46,18 +50,19 @@ True
 from __future__ import annotations
 
 import math
-import numbers
 import re
-from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar, Mapping, overload
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import gammainc, gammaln, xlogy
 
-from ehservo.core.units import format_quantity, parse_quantity
+from ehservo.core.units import parse_quantity
+from ehservo.sim.reference import (REFERENCE_KINDS, _KEYS, Reference, _as_times, _check_rule, _Key,
+                                   _require_finite_scale)
+from ehservo.sim.sampled_reference import SampledReference
 
 __all__ = [
     "aliasing_error",
@@ -73,163 +78,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class _Key:
-    """One parameter of a reference kind.
-
-    Attributes
-    ----------
-    key : str
-        Name in the spec string (``amp``).
-    field : str
-        Dataclass field and ``to_dict`` key (``amplitude``).
-    quantity : str
-        :mod:`ehservo.core.units` kind, or ``"integer"``.
-    required : bool
-        Whether the spec string must give it (otherwise the dataclass
-        default applies).
-    rule : str
-        ``"finite"``, ``"positive"``, ``"nonnegative"`` or ``"order"``
-        (an integer >= 3).
-    """
-
-    key: str
-    field: str
-    quantity: str
-    required: bool
-    rule: str = "finite"
-
-
-_KEYS: Mapping[str, tuple[_Key, ...]] = MappingProxyType(
-    {
-        "step": (
-            _Key("final", "final", "length", True),
-            _Key("at", "at", "time", False),
-            _Key("initial", "initial", "length", False),
-        ),
-        "sine": (
-            _Key("amp", "amplitude", "length", True, "nonnegative"),
-            _Key("omega", "omega", "angular_frequency", True, "positive"),
-            _Key("phase", "phase", "angle", False),
-            _Key("offset", "offset", "length", False),
-        ),
-        "smoothstep": (
-            _Key("final", "final", "length", True),
-            _Key("at", "at", "time", False),
-            _Key("tau", "tau", "time", False, "positive"),
-            _Key("order", "order", "integer", False, "order"),
-            _Key("initial", "initial", "length", False),
-        ),
-    }
-)
-
-#: Reference kinds understood by :func:`parse_reference` and
-#: :func:`reference_from_dict`.
-REFERENCE_KINDS: tuple[str, ...] = tuple(_KEYS)
-
-_MIN_ORDER = 3
 _INTEGER = re.compile(r"\s*[+-]?\d+\s*")
-
-
-class Reference(ABC):
-    """Common interface of the reference signals.
-
-    Subclasses are frozen dataclasses whose fields are SI floats. Validation
-    runs in ``__post_init__``: every field must be finite, plus the rules of
-    the kind (e.g. ``omega > 0``); a violation raises ``ValueError`` naming
-    the field.
-
-    Attributes
-    ----------
-    kind : str
-        ``"step"``, ``"sine"`` or ``"smoothstep"`` (a class attribute).
-    """
-
-    kind: ClassVar[str]
-
-    def __post_init__(self) -> None:
-        for key in _KEYS[self.kind]:
-            checked = _check_rule(key.rule, key.field, getattr(self, key.field))
-            object.__setattr__(self, key.field, checked)
-        self._check_scale()
-
-    def _check_scale(self) -> None:
-        """Reject parameters whose derivatives would overflow (hook)."""
-
-    @abstractmethod
-    def evaluate(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Evaluate the reference and its first three time derivatives.
-
-        Parameters
-        ----------
-        t : array_like
-            Times in seconds, a scalar or a 1-D array of N finite values.
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N, 4), float64, C-contiguous; columns r, r', r'', r'''.
-
-        Raises
-        ------
-        ValueError
-            If `t` is not 1-D (or scalar) or holds a non-finite value.
-        """
-
-    @property
-    @abstractmethod
-    def final_value(self) -> float | None:
-        """Value the reference settles at (step kinds), None for a sine."""
-
-    @overload
-    def value(self, t: float) -> float: ...
-
-    @overload
-    def value(self, t: ArrayLike) -> float | NDArray[np.float64]: ...
-
-    def value(self, t: ArrayLike) -> float | NDArray[np.float64]:
-        """Return r(t) only.
-
-        Parameters
-        ----------
-        t : float or array_like
-            A time in seconds, or a 1-D array of times.
-
-        Returns
-        -------
-        float or numpy.ndarray
-            A float for scalar `t`, else a 1-D float64 array.
-        """
-        r = self.evaluate(t)[:, 0]
-        if np.ndim(t) == 0:
-            return float(r[0])
-        return np.ascontiguousarray(r)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Return a JSON-able dict: ``kind`` plus the fields in SI units.
-
-        :func:`reference_from_dict` turns it back into an equal object.
-        """
-        out: dict[str, Any] = {"kind": self.kind}
-        for key in _KEYS[self.kind]:
-            out[key.field] = getattr(self, key.field)
-        return out
-
-    def spec(self) -> str:
-        """Return the canonical spec string, all keys written, SI units.
-
-        :func:`parse_reference` turns it back into an equal object; floats
-        are written with ``repr`` so the round trip is bit-exact.
-        """
-        items = []
-        for key in _KEYS[self.kind]:
-            value = getattr(self, key.field)
-            if key.quantity == "integer":
-                text = str(value)
-            else:
-                text = format_quantity(value, key.quantity)
-            items.append(f"{key.key}={text}")
-        return f"{self.kind}:{','.join(items)}"
 
 
 @dataclass(frozen=True)
@@ -410,123 +259,6 @@ class SmoothedStep(Reference):
         out[~after, 0] = self.initial
         out[~after, 1:] = 0.0
         return out
-
-
-@dataclass(frozen=True, eq=False)
-class SampledReference(Reference):
-    """A reference given as samples (``--reference file:cmd.csv``).
-
-    ``r`` is the quintic interpolating spline through the samples
-    (``scipy.interpolate.make_interp_spline``, k = 5), so ``r`` is exact at
-    the sample instants and its first three derivatives are the spline's,
-    continuous up to the fourth. Before the first sample and after the last
-    the end value is held with zero derivatives. The samples should be smooth
-    (``ehservo excite`` writes them so): a jump in ``r`` makes the spline's
-    derivatives ring around it.
-
-    Parameters
-    ----------
-    times, values : array_like
-        Sample instants [s] (strictly increasing, at least 6) and values [m].
-    source : str
-        Where the samples came from (the file name), for ``to_dict`` / ``spec``.
-
-    Examples
-    --------
-    >>> ref = SampledReference(np.arange(10) * 0.1, 0.02 * (np.arange(10) * 0.1))
-    >>> ref.evaluate([0.35]).round(6).tolist()
-    [[0.007, 0.02, 0.0, 0.0]]
-    """
-
-    kind: ClassVar[str] = "file"
-
-    times: Any
-    values: Any
-    source: str = ""
-
-    def __post_init__(self) -> None:
-        from scipy.interpolate import make_interp_spline
-
-        t = np.array(self.times, dtype=np.float64)
-        v = np.array(self.values, dtype=np.float64)
-        if t.ndim != 1 or t.shape != v.shape:
-            raise ValueError("times, values: must be 1-D arrays of one length")
-        if t.size < 6:
-            raise ValueError(f"times: needs at least 6 samples for the quintic spline (got {t.size})")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
-            raise ValueError("times, values: must be finite")
-        if not np.all(np.diff(t) > 0):
-            raise ValueError("times: must be strictly increasing")
-        t.setflags(write=False)
-        v.setflags(write=False)
-        object.__setattr__(self, "times", t)
-        object.__setattr__(self, "values", v)
-        object.__setattr__(self, "_spline", make_interp_spline(t, v, k=5))
-
-    @classmethod
-    def from_csv(cls, path: str, column: str = "r") -> "SampledReference":
-        """Read the columns ``t`` [s] and ``column`` [m] of a CSV file with a header row.
-
-        Header cells may carry their unit (``t [s],r [m]``, as ehservo writes them).
-        """
-        from ehservo.core.csvfile import read_rows
-
-        try:
-            rows = read_rows(path)
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-        except UnicodeDecodeError:
-            raise ValueError(f"{path}: cannot read: not a text (UTF-8) CSV file") from None
-        from ehservo.sim.timeseries import split_header
-
-        try:
-            cells = [split_header(cell) for cell in rows[0]] if rows else []
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-        header = [name for name, _ in cells]
-        units = dict(cells)
-        for name, want in (("t", "s"), (column, "m")):
-            if units.get(name) not in (None, want):
-                raise ValueError(f"{path}: column {name}: unit [{units[name]}]; a reference is read in {want}")
-        for name in ("t", column):
-            if name not in header:
-                raise ValueError(f"{path}: missing column {name!r} (columns: {', '.join(header)})")
-        it, ic = header.index("t"), header.index(column)
-        data = np.empty((len(rows) - 1, 2))
-        for k, row in enumerate(rows[1:], start=1):
-            for j, (index, name) in enumerate(((it, "t"), (ic, column))):
-                try:
-                    data[k - 1, j] = float(row[index])
-                except (ValueError, IndexError):
-                    raise ValueError(f"{path}: column {name}, row {k}: not a number") from None
-        try:
-            return cls(data[:, 0], data[:, 1], source=str(path))
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-
-    def evaluate(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Evaluate the spline and its derivatives; see :class:`Reference`."""
-        times = _as_times(t)
-        inside = (times >= self.times[0]) & (times <= self.times[-1])
-        out = np.zeros((times.size, 4))
-        for order in range(4):
-            out[inside, order] = self._spline(times[inside], nu=order)
-        out[times < self.times[0], 0] = self.values[0]
-        out[times > self.times[-1], 0] = self.values[-1]
-        return out
-
-    @property
-    def final_value(self) -> None:
-        """None: a sampled reference is not a step."""
-        return None
-
-    def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "file", "path": source}``."""
-        return {"kind": self.kind, "path": self.source}
-
-    def spec(self) -> str:
-        """``file:<source>``."""
-        return f"file:{self.source}"
 
 
 _CLASSES: Mapping[str, type[Reference]] = MappingProxyType(
@@ -748,48 +480,6 @@ def _keys_of(kind: object) -> tuple[_Key, ...]:
     raise ValueError(
         f"kind: unknown reference kind {kind!r}; accepted: {', '.join(REFERENCE_KINDS)}"
     )
-
-
-def _check_rule(rule: str, label: str, value: object) -> float | int:
-    """Validate and coerce one parameter; raise ValueError naming `label`."""
-    if rule == "order":
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise ValueError(f"{label}: must be an integer >= {_MIN_ORDER}, got {value!r}")
-        order = int(value)
-        if order < _MIN_ORDER:
-            raise ValueError(
-                f"{label}: must be an integer >= {_MIN_ORDER} (so that r''' is "
-                f"finite), got {order}"
-            )
-        return order
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{label}: must be a real number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{label}: must be finite, got {number!r}")
-    if rule == "positive" and not number > 0.0:
-        raise ValueError(f"{label}: must be > 0, got {number!r}")
-    if rule == "nonnegative" and not number >= 0.0:
-        raise ValueError(f"{label}: must be >= 0, got {number!r}")
-    return number
-
-
-def _require_finite_scale(label: str, scale: float, what: str) -> None:
-    """Raise if a derived scale overflowed."""
-    if not math.isfinite(scale):
-        raise ValueError(f"{label}: {what} overflows; choose smaller values")
-
-
-def _as_times(t: ArrayLike) -> NDArray[np.float64]:
-    """Validate times: scalar or 1-D, finite; return a 1-D float64 array."""
-    times = np.asarray(t, dtype=np.float64)
-    if times.ndim == 0:
-        times = times.reshape(1)
-    if times.ndim != 1:
-        raise ValueError(f"t: must be a scalar or a 1-D array, got shape {times.shape}")
-    if not np.all(np.isfinite(times)):
-        raise ValueError("t: all times must be finite")
-    return times
 
 
 def _gamma_density(m: int, x: NDArray[np.float64]) -> NDArray[np.float64]:

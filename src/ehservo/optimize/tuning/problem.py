@@ -7,6 +7,10 @@ over the scenarios (docs/equations.md §6). :func:`make_problem` builds the stan
 problem of any controller from the search space the controller class declares
 (``search_space``, :mod:`ehservo.control.space`).
 
+The scenarios are ``tuning/scenarios.py``, the cost terms of a batch (error index,
+overshoot, total variation) and :class:`CostBreakdown` ``tuning/cost.py``; both are
+re-exported here.
+
 Cost
 ----
 For a candidate ``x`` and scenarios ``s`` with weights ``w_s``::
@@ -54,11 +58,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ehservo.analysis import metrics as _metrics
-from ehservo.analysis.select import reference_kind
 from ehservo.control import CONTROLLERS, Controller
 from ehservo.control.space import Parameter, class_defaults
 from ehservo.optimize.tuning.constraints import Constraint, clamp_fraction, default_constraints
+from ehservo.optimize.tuning.cost import CostBreakdown, _batch_terms, _overshoot  # noqa: F401
+from ehservo.optimize.tuning.scenarios import (SCENARIO_SETS, Scenario, holdout_scenarios, paper_scenarios,
+                                               validation_scenarios)
 from ehservo.core.checks import check_finite
 from ehservo.model.base import Plant
 from ehservo.model.linear import Linear3Plant
@@ -67,7 +72,6 @@ from ehservo.sim.actuator import Actuator
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator
 from ehservo.sim.simulation import default_daq, default_estimator
-from ehservo.sim.signals import Reference, Sine, Step
 
 __all__ = [
     "INDICES",
@@ -86,146 +90,6 @@ __all__ = [
 INDICES: tuple[str, ...] = ("iae", "itae")
 
 _INFEASIBLE_ERRORS = (ValueError, ArithmeticError)
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One closed-loop run of the cost: a reference, its duration and a weight.
-
-    Parameters
-    ----------
-    reference : Reference
-        Position reference (:mod:`ehservo.sim.signals`), metres.
-    duration : float
-        Run length [s], > 0 (a multiple of the problem's ``ts``).
-    weight : float
-        Factor of this scenario's term in the cost, > 0.
-    name : str, optional
-        Label in tables; default the reference's spec string.
-
-    Examples
-    --------
-    >>> Scenario(Step(0.02, at=1.0), duration=5.0).name
-    'step:final=0.02m,at=1s,initial=0m'
-    """
-
-    reference: Reference
-    duration: float = 10.0
-    weight: float = 1.0
-    name: str = ""
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.reference, Reference):
-            raise ValueError(f"reference: must be an ehservo.sim.signals reference (got {self.reference!r})")
-        duration = check_finite("duration", self.duration)
-        if not duration > 0:
-            raise ValueError(f"duration: must be > 0 (got {duration!r})")
-        weight = check_finite("weight", self.weight)
-        if not weight > 0:
-            raise ValueError(f"weight: must be > 0 (got {weight!r})")
-        object.__setattr__(self, "duration", duration)
-        object.__setattr__(self, "weight", weight)
-        if not self.name:
-            object.__setattr__(self, "name", self.reference.spec())
-
-
-def paper_scenarios(duration: float = 10.0) -> tuple[Scenario, Scenario]:
-    """The paper's two test signals: 20 mm step at 1 s and 20 mm / 0.4 pi rad/s sine.
-
-    Parameters
-    ----------
-    duration : float
-        Length of each run [s]; the paper's is 10 s. Shorter runs make tuning
-        faster (the step at 1 s needs ``duration > 1``).
-    """
-    return (
-        Scenario(Step(0.02, at=1.0), duration=duration, name="step 20 mm"),
-        Scenario(Sine(amplitude=0.02, omega=0.4 * math.pi), duration=duration,
-                 name="sine 20 mm 0.4pi rad/s"),
-    )
-
-
-def validation_scenarios(duration: float = 10.0) -> tuple[Scenario, Scenario]:
-    """Two scenarios outside the tuning set: 30 mm step at 1 s, 20 mm / 0.2 pi rad/s sine."""
-    return (
-        Scenario(Step(0.03, at=1.0), duration=duration, name="step 30 mm"),
-        Scenario(Sine(amplitude=0.02, omega=0.2 * math.pi), duration=duration,
-                 name="sine 20 mm 0.2pi rad/s"),
-    )
-
-
-def holdout_scenarios() -> tuple[Scenario, Scenario]:
-    """Tuning scenarios that are none of the paper's cases (out-of-sample evaluation).
-
-    A 25 mm step at 0.5 s (3 s run) and a 25 mm / 0.5 pi rad/s sine (4 s, one
-    period): the paper's cases are 20 and 30 mm steps and 20 and 30 mm sines at
-    0.2 pi and 0.4 pi rad/s, so every case of the report is outside the tuning set.
-    """
-    return (
-        Scenario(Step(0.025, at=0.5), duration=3.0, name="step 25 mm"),
-        Scenario(Sine(amplitude=0.025, omega=0.5 * math.pi), duration=4.0, name="sine 25 mm 0.5pi rad/s"),
-    )
-
-
-#: named scenario sets of ``ehservo tune --scenarios``
-SCENARIO_SETS: dict[str, Callable[..., tuple[Scenario, ...]]] = {
-    "paper": paper_scenarios, "holdout": lambda duration=None: holdout_scenarios()}
-
-
-@dataclass(frozen=True)
-class CostBreakdown:
-    """The cost of a batch of candidates, term by term.
-
-    Attributes
-    ----------
-    total : ndarray, shape (n,)
-        The cost ``J`` of each candidate (``penalty`` where infeasible).
-    index, overshoot, tv : dict of str to ndarray, shape (n,)
-        Per scenario name: error index, overshoot [m], control total variation
-        [V] (NaN where the candidate was not simulated or the run failed).
-    feasible : ndarray of bool, shape (n,)
-        Controller built and designed without error.
-    failed : ndarray of bool, shape (n,)
-        Feasible but a run failed or gave a non-finite cost.
-    n_runs : int
-        Closed-loop runs executed (feasible candidates times scenarios).
-    sim_time : float
-        Wall time spent inside ``simulate_batch`` [s].
-    margins : dict of str to ndarray, shape (n,)
-        Per constraint name: the relative margin of each candidate (>= 0:
-        satisfied; the smallest over the runs for run constraints; NaN where not
-        evaluated).
-    violated : ndarray of bool, shape (n,)
-        Feasible candidates that violate a constraint (cost between
-        ``penalty / 2`` and ``penalty``).
-    """
-
-    total: NDArray[np.float64]
-    index: dict[str, NDArray[np.float64]]
-    overshoot: dict[str, NDArray[np.float64]]
-    tv: dict[str, NDArray[np.float64]]
-    feasible: NDArray[np.bool_]
-    failed: NDArray[np.bool_]
-    n_runs: int
-    sim_time: float
-    margins: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    violated: NDArray[np.bool_] | None = None
-
-    @property
-    def penalised(self) -> NDArray[np.bool_]:
-        """Candidates that got the penalty."""
-        return ~self.feasible | self.failed
-
-
-def _overshoot(reference: Reference, y: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Overshoot [m] of each row of ``y`` beyond a step-like reference's final value."""
-    if reference_kind(reference) != "step":
-        return np.zeros(y.shape[0])
-    final = reference.final_value
-    initial = float(getattr(reference, "initial", 0.0))
-    direction = 1.0 if final >= initial else -1.0
-    with np.errstate(invalid="ignore"):
-        return np.maximum(np.max((y - final) * direction, axis=-1), 0.0)
 
 
 # --------------------------------------------------------------------------- the problem
@@ -662,27 +526,6 @@ def _fmu_batch(fn, plant, controllers, reference, *, duration, ts, estimator, da
     """``simulate_fmu_batch`` called as ``simulate_batch`` (substeps, u_limit, workspace do not apply)."""
     return fn(plant, controllers, reference, duration=duration, ts=ts, estimator=estimator, daq=daq, model=model,
               rng=rng)
-
-
-def _batch_terms(batch, reference: Reference, index: str, want_os: bool, want_tv: bool):
-    """Error index, overshoot, total variation of a batch's rows, NaN where a run failed; and the failures."""
-    u, y, failed = batch.u, batch.y, batch.failed
-    if failed.any():  # failed rows are NaN from the failure on
-        keep = ~failed[:, None]
-        u, y = np.where(keep, u, 0.0), np.where(keep, y, 0.0)
-    zeros = np.zeros(y.shape[0])
-    # iae / itae of r - y without forming r - y (a 2.4-MB array for 30 ten-second runs): the
-    # values of _metrics.iae(batch.t, batch.e), bit for bit
-    i_v = _metrics.tracking_index(index, batch.t, batch.r, y)
-    os_v = _overshoot(reference, y) if want_os else zeros
-    tv_v = np.asarray(_metrics.total_variation(u), dtype=float) if want_tv else zeros
-    bad = batch.failed | ~np.isfinite(i_v) | ~np.isfinite(os_v) | ~np.isfinite(tv_v)
-    i_v[bad] = np.nan
-    if want_os:
-        os_v[bad] = np.nan
-    if want_tv:
-        tv_v[bad] = np.nan
-    return i_v, os_v, tv_v, bad
 
 
 # --------------------------------------------------------------------------- standard problems
