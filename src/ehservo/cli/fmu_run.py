@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ehservo.cli._common import UserError, option_value, resolve_controller
+from ehservo.cli._common import UserError, fmu_plant, option_value, resolve_controller
 
-__all__ = ["FmuSpec", "fmu_setup", "simulate_fmu"]
+__all__ = ["FmuSpec", "fmu_setup", "simulate_fmu", "fmu_study_plant", "check_fmu_study"]
 
 
 @dataclass(frozen=True)
@@ -79,3 +79,51 @@ def simulate_fmu(fmu, controller, gains, tuned, reference, dur, period, estimato
     except ValueError as exc:
         raise UserError(f"{name} on {fmu.path.name}: {exc}") from None
     return spec, result, name, f"FMU {fmu.path.name}"
+
+
+def fmu_study_plant(plant: str, fmu_io, file: dict, params, vary, uncertainty_file):
+    """The plant and the uncertainty of ``robustness --plant fmu:PATH`` (``ehservo.robust.fmu``).
+
+    The design model is ``--params [plant]`` (Table 1 by default). An FMU ehservo exported
+    from its bench maps ehservo's parameter names through the bench of ``--params``; any other
+    FMU takes its own parameter names. One-line ``UserError`` for every refusal.
+    """
+    from dataclasses import replace
+
+    from ehservo.model.parameters import SystemParameters
+    from ehservo.robust.fmu import FmuStudyPlant, fmu_space
+    from ehservo.sim.config import build_plant
+
+    fmu = fmu_plant(plant, fmu_io)
+    fmu = replace(fmu, params=file.get("params") or SystemParameters())
+    bench = build_plant("bench", file.get("params"), file.get("bench"), source=f"--params: {params}") \
+        if fmu.is_ehservo_bench else None
+    try:
+        study_plant = FmuStudyPlant.from_fmu(fmu, bench)
+    except ValueError as exc:
+        raise UserError(f"--plant fmu: {exc}") from None
+    try:
+        space = fmu_space(fmu, bench, table=file.get("uncertainty"), table_source=f"--params: {params} [uncertainty]",
+                          file=uncertainty_file, vary=vary)
+    except ValueError as exc:
+        message = str(exc)
+        if uncertainty_file is not None and message.startswith(str(uncertainty_file)):
+            message = f"--uncertainty: {message}"
+        raise UserError(message) from None
+    return fmu, study_plant, space
+
+
+def check_fmu_study(fmu, study_plant, ctrl, ts: float) -> None:
+    """Before any cluster starts: the FMU steps at ``ts`` and runs a few periods in this process
+    (a binary that fails to load or to initialise is one ``error:`` line here, not a failed task)."""
+    from ehservo.export.fmu_plant import check_period
+
+    try:
+        check_period(fmu, ts)
+    except ValueError as exc:  # "ts: ..."
+        raise UserError(f"--{exc}") from None
+    try:
+        study_plant.warm_up(ctrl, ts)
+    except Exception as exc:  # noqa: BLE001 - whatever the binary does, one line before any work
+        raise UserError(f"--plant fmu: {fmu.path.name} does not run ({type(exc).__name__}: "
+                        f"{' '.join(str(exc).split())})") from None

@@ -110,7 +110,9 @@ def _check_before_start(spec, plant_obj, ctrl, rank_metric: str) -> None:
 
 @app.command()
 @click.option("--plant", help="Plant model: linear3, linear5, bench (default: the one --params was tuned on, bench "
-                             "when --params has a [bench] table, else linear3).")
+                             "when --params has a [bench] table, else linear3); fmu:PATH.fmu, any co-simulation "
+                             "FMU (--vary names its parameters; docs/fmi.md).")
+@click.option("--fmu-io", help="With --plant fmu:PATH: 'u=NAME,y=NAME' (default u=u,y=x_pos).")
 @click.option("--controller", help="pid (default), smc, stsmc, ismc, tsmc, dsvsc; or the one in --params.")
 @click.option("--gains", help="Controller gains, e.g. 'kp=5,ki=0.5'.")
 @click.option("--tuned", is_flag=True, help="Start from the GWO-tuned gains shipped with ehservo (smc, dsvsc).")
@@ -147,7 +149,8 @@ def _check_before_start(spec, plant_obj, ctrl, rank_metric: str) -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar (also off when stdout is not a terminal).")
 @click.option("--out", type=out_option, default="ehservo-robustness", show_default=True,
               help="Output folder (replaces only a previous 'ehservo robustness' output).")
-def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[str], tuned: bool, reference: str,
+def robustness(plant: Optional[str], fmu_io: Optional[str], controller: Optional[str], gains: Optional[str],
+               tuned: bool, reference: str,
                vary: Optional[str], samples: int, seed: int, design: str, noise_seeds: int,
                duration: Optional[str], ts: Optional[str], estimator: Optional[str],
                integrator: Optional[str], substeps: Optional[int], tol: Optional[float],
@@ -170,9 +173,16 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
     from ehservo.sim.signals import parse_load, parse_reference
 
     command = _command_line(click.get_current_context())
-    from ehservo.cli._common import plant_from_file
+    from ehservo.cli._common import is_fmu_plant, plant_from_file
 
-    if plant is not None and plant not in PLANTS:
+    fmu = is_fmu_plant(plant)
+    if fmu_io is not None and not fmu:
+        raise UserError("--fmu-io: only with --plant fmu:PATH.fmu")
+    if fmu and (load is not None or integrator is not None or substeps is not None or tol is not None
+                or deadband is not None or integral is not None):
+        raise UserError("--plant fmu: --load, --integrator, --substeps, --tol, --deadband-inverse and --integral "
+                        "do not apply to an FMU plant")
+    if plant is not None and plant not in PLANTS and not fmu:
         raise UserError(f"--plant: unknown plant {plant!r}; known: {', '.join(sorted(PLANTS))}")
     if scheduler is not None:
         option_value(check_address, "--scheduler", scheduler)
@@ -185,18 +195,27 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
     dead = parse_deadband_option(deadband) if deadband is not None else None
     integ = parse_integral_option(integral) if integral is not None else None
     file = read_params_file(params) if params is not None else {}
-    integrator, substeps, tol = with_file_substeps(integrator, substeps, tol, file.get("substeps"))
-    plant = plant_from_file(plant, params, file)
-    plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
+    if fmu:  # the FMU is the plant; --vary names its parameters (ehservo.robust.fmu)
+        from ehservo.cli.fmu_run import fmu_study_plant
+
+        if file.get("actuator") is not None:
+            raise UserError(f"--params: {params} has an [actuator] table; the actuator stage does not apply to "
+                            f"an FMU plant")
+        fmu_obj, plant_obj, space = fmu_study_plant(plant, fmu_io, file, params, vary, uncertainty_file)
+    else:
+        integrator, substeps, tol = with_file_substeps(integrator, substeps, tol, file.get("substeps"))
+        plant = plant_from_file(plant, params, file)
+        plant_obj = build_plant(plant, file.get("params"), file.get("bench"), source=f"--params: {params}")
     file_ctrl = file.get("controller")
     try:
         ctrl = resolve_controller(controller or (file_ctrl.name if file_ctrl else "pid"), file_ctrl=file_ctrl,
                                   tuned=tuned, gains=gains, source=str(params))
     except (TypeError, ValueError) as exc:
         raise UserError(f"--gains: {exc}") from None
-    space = uncertainty_space(vary, file, params, plant_obj, uncertainty_file)
-    stage = resolve_actuator(dead, integ, plant_obj, file.get("actuator"), deadband_given=deadband is not None,
-                             integral_given=integral is not None)
+    if not fmu:
+        space = uncertainty_space(vary, file, params, plant_obj, uncertainty_file)
+    stage = None if fmu else resolve_actuator(dead, integ, plant_obj, file.get("actuator"),
+                                              deadband_given=deadband is not None, integral_given=integral is not None)
     if space.dim == 0 and noise_seeds == 1:
         raise UserError("--vary: nothing varies; give --vary, an [uncertainty] table or --noise-seeds > 1")
     spec = StudySpec(
@@ -210,8 +229,14 @@ def robustness(plant: Optional[str], controller: Optional[str], gains: Optional[
         daq=daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]"), load=option_value(parse_load, "--load", load) if load else None,
         chunk_size=chunk_size, actuator=stage,
     )
+    if fmu and spec.estimator_used.name == "full":
+        raise UserError("--estimator: an FMU plant gives only its position output; use observer, fd or levant")
     ctrl.pack(spec.nominal, spec.ts)  # an infeasible design fails here, before any cluster starts
     _check_before_start(spec, plant_obj, ctrl, rank_metric)
+    if fmu:
+        from ehservo.cli.fmu_run import check_fmu_study
+
+        check_fmu_study(fmu_obj, plant_obj, ctrl, spec.ts)
 
     bar = progress_bar(quiet, f"{ctrl.name}/{plant}")
     with DaskExecutor(workers=workers, scheduler=scheduler, warm_with=[(plant_obj, ctrl)]) as ex:

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FmuIO", "FmuPlant", "check_period", "parse_fmu_io", "simulate_fmu_plant", "simulate_fmu_batch"]
+__all__ = ["FmuIO", "FmuPlant", "check_period", "parse_fmu_io", "simulate_fmu_plant", "simulate_fmu_batch",
+           "unzipped"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,9 @@ class FmuPlant:
     #: the nominal design model of the controllers run on it (Table 1 by default)
     params: object = None
     name: str = "fmu"
+    #: ``(name, value)`` start values set before the FMU's initialisation (a robustness sample);
+    #: each must be a real parameter (``tunable_parameters``)
+    starts: tuple = ()
     _md: object = field(default=None, repr=False, compare=False)
 
     #: the state source and DAQ of runs that name none (the FMU gives only its position)
@@ -99,6 +103,12 @@ class FmuPlant:
         if md.coSimulation is None:
             raise ValueError(f"--plant fmu:{path}: a model-exchange-only FMU; ehservo steps co-simulation FMUs "
                              f"(export it for co-simulation)")
+        import fmpy
+
+        platforms = fmpy.supported_platforms(str(path))
+        if fmpy.platform not in platforms:
+            raise ValueError(f"--plant fmu:{path}: no binary for this platform ({fmpy.platform}; it has: "
+                             f"{', '.join(platforms) or 'none'}); rebuild it here from its sources")
         by_name = {v.name: v for v in md.modelVariables}
         for role, name, causality in (("u", self.io.u, "input"), ("y", self.io.y, "output")):
             var = by_name.get(name)
@@ -107,6 +117,27 @@ class FmuPlant:
                 raise ValueError(f"--fmu-io: {path.name} has no real {causality} {name!r} for {role} "
                                  f"(its real {causality}s: {have or 'none'})")
         object.__setattr__(self, "_md", md)
+        object.__setattr__(self, "starts", tuple((str(n), float(v)) for n, v in self.starts))
+        known = self.tunable_parameters()
+        for n, _ in self.starts:
+            if n not in known:
+                raise ValueError(f"{n}: not a real parameter of {path.name} (its real parameters: "
+                                 f"{', '.join(known) or 'none'})")
+
+    def tunable_parameters(self) -> dict[str, tuple[float, str]]:
+        """The FMU's real parameters whose start value can be set before initialisation
+        (causality ``parameter``, variability ``fixed`` or ``tunable``): name -> (start, unit)."""
+        out = {}
+        for v in self._md.modelVariables:
+            if v.type == "Real" and v.causality == "parameter" and v.variability in ("fixed", "tunable"):
+                unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
+                out[v.name] = (float(v.start) if v.start is not None else math.nan, unit)
+        return out
+
+    @property
+    def is_ehservo_bench(self) -> bool:
+        """Whether ehservo exported it from its bench (``ehservo export fmu --plant bench``)."""
+        return (self._md.generationTool or "").startswith("ehservo") and self._md.modelName == "ehservo_bench"
 
     @property
     def model_description(self):
@@ -118,8 +149,34 @@ class FmuPlant:
         return next(v.valueReference for v in self._md.modelVariables if v.name == name)
 
     def to_dict(self) -> dict:
-        return {"kind": "fmu", "path": str(self.path), "io": {"u": self.io.u, "y": self.io.y},
-                "model": self._md.modelName}
+        out = {"kind": "fmu", "path": str(self.path), "io": {"u": self.io.u, "y": self.io.y},
+               "model": self._md.modelName}
+        if self.starts:
+            out["starts"] = dict(self.starts)
+        return out
+
+
+_UNZIPPED: dict[tuple, str] = {}
+
+
+def unzipped(path: Path) -> str:
+    """The FMU extracted once per process (and file version), removed at the process's exit.
+
+    fmpy's ``extract`` makes a new temporary folder per call and never removes it; a study or a
+    tuning runs the FMU thousands of times.
+    """
+    import atexit
+    import shutil
+
+    from fmpy import extract
+
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _UNZIPPED:
+        folder = extract(str(path))
+        atexit.register(shutil.rmtree, folder, True)
+        _UNZIPPED[key] = folder
+    return _UNZIPPED[key]
 
 
 def _callbacks(messages: list[str]):
@@ -162,7 +219,6 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
         y_meas = Q_adc(Kf y_fmu + noise);  xh = update(y_meas);  u = Q_dac(clip(controller))
         ua = u delayed;  predict(ua);  FMU: set u = ua, doStep(t, ts)
     """
-    from fmpy import extract
     from fmpy.fmi2 import FMU2Slave
 
     from ehservo.model.parameters import SystemParameters
@@ -199,13 +255,15 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
 
     md = plant.model_description
     check_period(plant, ts)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(plant.path)),
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped(plant.path),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="ehservo_plant")
     vr_u, vr_y = [plant.vr(plant.io.u)], [plant.vr(plant.io.y)]
     messages: list[str] = []
     callbacks = _callbacks(messages)
     try:
         slave.instantiate(callbacks=callbacks)
+        if plant.starts:
+            slave.setReal([plant.vr(n) for n, _ in plant.starts], [v for _, v in plant.starts])
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
         slave.exitInitializationMode()
@@ -250,7 +308,9 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
     finally:
         slave.freeInstance()
     if fail is not None:
-        raise SimulationError(f"simulation: the loop became non-finite at t = {t[fail]:.6g} s")
+        err = SimulationError(f"simulation: the loop became non-finite at t = {t[fail]:.6g} s")
+        err.time = float(t[fail])  # where it failed (simulate_fmu_batch, the robustness study)
+        raise err
     signals = {name: out_log[:, j] for j, name in enumerate(controller.signal_names)}
     signals["clamped"] = out_clamp
     if not daq.is_ideal:
@@ -279,9 +339,9 @@ def simulate_fmu_batch(plant: FmuPlant, controllers, reference, *, duration: flo
         try:
             res = simulate_fmu_plant(plant, ctrl, reference, duration=duration, ts=ts, estimator=estimator,
                                      daq=daq, model=model, rng=rng)
-        except SimulationError:
+        except SimulationError as exc:
             failed[i] = True
-            fail_time[i] = t[0]
+            fail_time[i] = getattr(exc, "time", t[0])
             continue
         y[i], u[i] = res.y, res.u
     return BatchResult(t=t, r=_reference_column(reference, duration, ts), y=y, u=u, failed=failed,

@@ -74,7 +74,8 @@ def set_numba_threads(n: int | None) -> int:
 
 def warm_up(numba_threads: int | None = None, pairs: Sequence[tuple[Any, Any]] | None = None) -> float:
     """Run a two-member batch of each (plant, controller) pair, loading or compiling its
-    kernel (default: linear3 with PID); seconds taken."""
+    kernel (default: linear3 with PID); a plant with a ``warm_up(controller)`` method (a plant
+    factory of ``ehservo.robust.study``, e.g. an FMU) warms itself. Seconds taken."""
     from ehservo.control import PID
     from ehservo.model.linear import Linear3Plant
     from ehservo.sim.signals import Step
@@ -83,6 +84,9 @@ def warm_up(numba_threads: int | None = None, pairs: Sequence[tuple[Any, Any]] |
     t0 = time.perf_counter()
     set_numba_threads(numba_threads)
     for plant, controller in pairs or [(Linear3Plant(), PID(kp=1.0))]:
+        if hasattr(plant, "warm_up"):
+            plant.warm_up(controller)
+            continue
         simulate_batch([plant, plant], controller, Step(0.001), duration=0.004, ts=1e-3)
     return time.perf_counter() - t0
 

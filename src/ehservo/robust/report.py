@@ -91,6 +91,8 @@ def worst_samples(result: StudyResult, metric: str, k: int) -> list[int]:
 def run_config(result: StudyResult, i: int) -> dict[str, Any]:
     """The ``run.json`` of sample ``i`` (what ``simulate --config`` replays)."""
     spec = result.spec
+    if hasattr(spec.plant, "run_config"):  # a plant factory (ehservo.robust.study), e.g. an FMU
+        return spec.plant.run_config(spec, result.design.values[i], int(result.design.noise_seeds[i]))
     run = RunSpec(plant=sample_plant(spec, result.design.values[i]), controller=spec.controller,
                   reference=spec.reference, duration=spec.duration, ts=spec.ts,
                   substeps=spec.integrator_used.substeps_used(spec.plant.default_substeps),

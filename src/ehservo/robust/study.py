@@ -24,6 +24,13 @@ A sample fails, and its row says why (``reason``) with its parameters kept, when
 * its Dask task failed as a whole (a worker died repeatedly, ``KilledWorker``):
   ``task error: <exception>`` for every sample of that chunk.
 
+A plant that is not one of ehservo's compiled models (an FMU, ``ehservo.robust.fmu``) is a
+*plant factory*: it makes its samples itself, ``plant.sample(space, values, spec)``, and runs
+them, ``plant.simulate_samples(plants, spec, seed)`` returning a ``BatchResult`` (failed runs
+marked), in place of ``space.apply`` and ``simulate_batch``; ``plant.run_config(spec, values,
+seed)`` gives a worst case's ``run.json`` and ``plant.warm_up(controller)`` warms a worker
+(``executor.warm_up``). A plant has these methods or none.
+
 Failed rows have NaN metrics. Every row is computed independently of the
 others (one noise sequence per seed, the batch members do not interact), so
 the table is bit-identical whatever the chunk size and the number of workers.
@@ -166,6 +173,8 @@ class ChunkResult:
 
 def sample_plant(spec: StudySpec, values: Sequence[float]) -> Plant:
     """The plant of one sample (``ValueError`` if its parameters are invalid)."""
+    if hasattr(spec.plant, "sample"):  # a plant factory (module docstring)
+        return spec.plant.sample(spec.space, values, spec)
     plant = spec.space.apply(spec.plant, values)
     plant.pack(spec.nominal, spec.ts)  # derived quantities (orifice, stiffness) are checked here
     return plant
@@ -189,6 +198,8 @@ def metric_names(spec: StudySpec) -> tuple[str, ...]:
 
 
 def _simulate(spec: StudySpec, plants: list[Plant], seed: int):
+    if hasattr(spec.plant, "simulate_samples"):  # a plant factory (module docstring)
+        return spec.plant.simulate_samples(plants, spec, seed)
     return simulate_batch(
         plants, spec.controller, spec.reference, duration=spec.duration, ts=spec.ts,
         integrator=spec.integrator_used, estimator=spec.estimator, daq=spec.daq, model=spec.nominal,

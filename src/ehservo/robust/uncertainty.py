@@ -116,6 +116,9 @@ class Factor:
         standard deviation (SI, ``b > 0``).
     text : str
         The item as typed (for reports).
+    unit : str
+        The SI unit of a parameter outside ``FIELD_UNITS`` (an FMU's, target ``"fmu"``);
+        empty for ehservo's own fields, whose unit is ``FIELD_UNITS``'.
     """
 
     name: str
@@ -124,6 +127,7 @@ class Factor:
     a: float
     b: float
     text: str = ""
+    unit: str = ""
 
     def __post_init__(self) -> None:
         if self.dist not in ("uniform", "normal"):
@@ -166,7 +170,8 @@ class Factor:
         """JSON form (SI)."""
         keys = ("low", "high") if self.dist == "uniform" else ("mean", "sigma")
         return {"name": self.name, "target": self.target, "dist": self.dist,
-                keys[0]: self.a, keys[1]: self.b, "unit": FIELD_UNITS[self.name][1], "text": self.text}
+                keys[0]: self.a, keys[1]: self.b,
+                "unit": self.unit or FIELD_UNITS.get(self.name, ("", ""))[1], "text": self.text}
 
 
 @dataclass(frozen=True)
@@ -293,12 +298,38 @@ def _percent(name: str, text: str) -> float:
     return value / 100.0
 
 
-def parse_factor(name: str, text: str, nominal: float) -> Factor:
-    """One item ``name=text`` of the grammar (module docstring), ``nominal`` its base value."""
-    if name not in FIELD_UNITS:
-        flag = " (a switch, not a number)" if name in BENCH_FLAGS else ""
-        raise ValueError(f"{name}: not a variable parameter{flag}; known: {', '.join(sorted(FIELD_UNITS))}")
-    target = FIELD_UNITS[name][0]
+def _declared_value(name: str, text: str, unit: str, default_unit: str = "") -> float:
+    """A value of a parameter declared outside ehservo (an FMU's) in its own unit ``unit``:
+    a bare number or the number followed by exactly that unit."""
+    match = _SPLIT_NUMBER.fullmatch(text)
+    if match is None:
+        raise ValueError(f"{name}: {text!r} is not a number")
+    number, given = match.group(1), match.group(2) or default_unit
+    if given and given != unit:
+        raise ValueError(f"{name}: write the value as a bare number in {unit or 'its unit'}"
+                         f"{f' or as {number}{unit}' if unit else ''} (got {text!r})")
+    return parse_quantity(number, "dimensionless", name=name)
+
+
+def parse_factor(name: str, text: str, nominal: float, *, target: str | None = None, unit: str = "") -> Factor:
+    """One item ``name=text`` of the grammar (module docstring), ``nominal`` its base value.
+
+    ``target`` None: ``name`` is a field of ``FIELD_UNITS`` with its units. Any other target
+    (``"fmu"``: an FMU's parameter, ``ehservo.robust.fmu``) takes the name as given, values as
+    bare numbers in ``unit`` (or followed by exactly ``unit``), ranges and percentages as for
+    the fields.
+    """
+    if target is None:
+        if name not in FIELD_UNITS:
+            flag = " (a switch, not a number)" if name in BENCH_FLAGS else ""
+            raise ValueError(f"{name}: not a variable parameter{flag}; known: {', '.join(sorted(FIELD_UNITS))}")
+        target = FIELD_UNITS[name][0]
+
+        def value(t: str, default_unit: str = "") -> float:
+            return _value(name, t, default_unit)
+    else:
+        def value(t: str, default_unit: str = "") -> float:
+            return _declared_value(name, t, unit, default_unit)
     item = f"{name}={text}"
     pct = _PERCENT.fullmatch(text)
     if pct:
@@ -308,24 +339,24 @@ def parse_factor(name: str, text: str, nominal: float) -> Factor:
         lo, hi = sorted((nominal * (1.0 - rel), nominal * (1.0 + rel)))
         if lo == hi:
             raise ValueError(f"{name}: ±% of a zero nominal value is no range; give a..b")
-        return Factor(name, target, "uniform", lo, hi, item)
+        return Factor(name, target, "uniform", lo, hi, item, unit)
     normal = _NORMAL.fullmatch(text)
     if normal:
         args = [a.strip() for a in normal.group(1).split(",")]
         if len(args) == 1 and args[0].endswith("%"):
             mean, sigma_text = nominal, args[0]
         elif len(args) == 2:
-            mean, sigma_text = _value(name, args[0]), args[1]
+            mean, sigma_text = value(args[0]), args[1]
         else:
             raise ValueError(f"{name}: write normal(MEAN, SIGMA), normal(MEAN, N%) or normal(N%) (got {text!r})")
         sigma = (_percent(name, sigma_text[:-1]) * abs(mean) if sigma_text.endswith("%")
-                 else _value(name, sigma_text))
-        return Factor(name, target, "normal", mean, sigma, item)
+                 else value(sigma_text))
+        return Factor(name, target, "normal", mean, sigma, item, unit)
     if ".." in text:
         left, _, right = text.partition("..")
         right_match = _SPLIT_NUMBER.fullmatch(right)
-        unit = right_match.group(2) if right_match else ""
-        return Factor(name, target, "uniform", _value(name, left, unit), _value(name, right), item)
+        right_unit = right_match.group(2) if right_match else ""
+        return Factor(name, target, "uniform", value(left, right_unit), value(right), item, unit)
     raise ValueError(f"{name}: {text!r} is not a range; write ±N%, A..B with units, "
                      f"normal(MEAN, SIGMA) or normal(N%)")
 
