@@ -8,7 +8,8 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import (
-    PLANT_NAMES, UserError, app, check_name, gains_text, option_value, out_option, path_option, resolve_controller,
+    DEADBAND_HELP, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_name, gains_text, option_value, out_option,
+    parse_deadband_option, parse_integral_option, path_option, resolve_actuator, resolve_controller,
 )
 
 GENERATOR = "ehservo export controller"
@@ -48,9 +49,6 @@ def _plant(plant: Optional[str], params: Optional[Path]):
     from ehservo.sim.config import build_plant, read_params_file
 
     file = read_params_file(params) if params is not None else {}
-    if file.get("actuator") is not None:
-        raise UserError(f"--params: {params} has an [actuator] table (dead-band inverse / integral action); "
-                        f"the exported code does not implement that stage yet")
     name = plant or file.get("plant") or ("bench" if file.get("bench") is not None else "linear3")
     check_name("--plant", name, PLANT_NAMES, "plant")
     return build_plant(name, file.get("params"), file.get("bench"), source=f"--params: {params}"), file
@@ -112,10 +110,12 @@ def export_fmu(plant: Optional[str], params: Optional[Path], ts: Optional[str], 
 @click.option("--ts", help="Controller period (default 1ms).")
 @click.option("--target", type=click.Choice(["c", "fmu"]), default="c", show_default=True,
               help="c: C99 sources, golden vectors and Makefile; fmu: the same plus a co-simulation FMU.")
+@click.option("--deadband-inverse", "deadband", help=DEADBAND_HELP)
+@click.option("--integral", help=INTEGRAL_HELP)
 @click.option("--out", required=True, type=out_option, help="Output folder.")
 def export_controller(controller: Optional[str], gains: Optional[str], tuned: bool, params: Optional[Path],
                       plant: Optional[str], estimator: Optional[str], ts: Optional[str], target: str,
-                      out: str) -> None:
+                      deadband: Optional[str], integral: Optional[str], out: str) -> None:
     """Write the controller with its state source and DAQ as C99 (ehservo_controller.h)."""
     from ehservo.core.atomic import atomic_output, check_output_dir
 
@@ -129,8 +129,11 @@ def export_controller(controller: Optional[str], gains: Optional[str], tuned: bo
     if gains is not None:
         gains_text("--gains", gains)
     period = _period(ts)
+    stage = (parse_deadband_option(deadband) if deadband is not None else None,
+             parse_integral_option(integral) if integral is not None else None, deadband is not None,
+             integral is not None)
     _need_tools(fmu=target == "fmu")
-    setup = _setup(controller, gains, tuned, params, plant, estimator, period)
+    setup = _setup(controller, gains, tuned, params, plant, estimator, period, stage)
     from ehservo.export.controller import export_controller as write_c
 
     with atomic_output(out, generator=GENERATOR) as tmp:
@@ -147,11 +150,13 @@ def export_controller(controller: Optional[str], gains: Optional[str], tuned: bo
                 raise UserError(f"export: {str(exc).splitlines()[0]}") from None
             _validated(fmu)
     what = f"{setup.controller.name} with the {setup.estimator.name} state source on the {setup.plant.name} DAQ"
+    if setup.actuator is not None:
+        what += " and the actuator stage"
     click.echo(f"{what}: golden vectors replayed by the compiled C, {worst}")
     click.echo(f"wrote {out}{' (C sources, golden.txt, Makefile, FMU)' if target == 'fmu' else ''}")
 
 
-def _setup(controller, gains, tuned, params, plant, estimator, period):
+def _setup(controller, gains, tuned, params, plant, estimator, period, stage=(None, None, False, False)):
     from ehservo.control.defaults import plant_defaults
     from ehservo.export.controller import ControllerSetup
     from ehservo.sim.config import daq_for
@@ -174,8 +179,11 @@ def _setup(controller, gains, tuned, params, plant, estimator, period):
         raise UserError(f"--params: the state source {est.name!r} reads the plant's true state; an exported "
                         f"controller needs one of {', '.join(EXPORT_ESTIMATORS)}")
     daq = daq_for(plant_obj, file.get("daq"), source=f"--params: {params} [daq]") or default_daq(plant_obj)
+    dead, integ, dead_given, integ_given = stage
+    actuator = resolve_actuator(dead, integ, plant_obj, file.get("actuator"), deadband_given=dead_given,
+                                integral_given=integ_given)
     try:
-        return ControllerSetup(ctrl, plant_obj, est, daq, plant_obj.params, period)
+        return ControllerSetup(ctrl, plant_obj, est, daq, plant_obj.params, period, actuator)
     except ValueError as exc:
         raise UserError(str(exc)) from None
 

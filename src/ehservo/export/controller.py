@@ -17,7 +17,11 @@ One period of ``ehs_controller_step`` (``ehservo.sim.loop``)::
     y  = Q_adc(Kf y_meas)                  (an ADC reading stays on its grid)
     xh = state source update(y)            (observer, fd or levant)
     u  = controller(Kf [r, r', r'', r'''], xh)
-    u  = Q_dac(clip(u, -u_limit, u_limit)) (returned: ehservo's logged ``u``)
+    u  = inverse(u + z)                    (the actuator-path stage, ehservo.sim.actuator: integral
+                                            action z of Kf r - y and the dead-band inverse; off by default)
+    u  = clip(u, -u_limit, u_limit);  z += ki ts (Kf r - y) unless the limit holds u in the
+                                           error's direction (anti-windup), |z| <= z_max
+    u  = Q_dac(u)                          (returned: ehservo's logged ``u``)
     ua = u of delay_samples periods ago    (what the plant gets)
     state source predict(ua)
 """
@@ -70,6 +74,9 @@ class ControllerSetup:
         The design model (gains, observer, actuator limit ``u0``).
     ts : float
         Controller period [s].
+    actuator : Actuator, optional
+        The actuator-path stage (``ehservo.sim.actuator``: dead-band inverse, integral action);
+        None or ``Actuator()``: off.
     """
 
     controller: object
@@ -78,6 +85,7 @@ class ControllerSetup:
     daq: object
     model: object
     ts: float
+    actuator: object = None
 
     def __post_init__(self) -> None:
         if self.controller.name not in EXPORTABLE_CONTROLLERS:
@@ -88,11 +96,8 @@ class ControllerSetup:
                              f"choose one of {', '.join(EXPORTABLE_ESTIMATORS)} (not {self.estimator.name!r})")
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The packed arrays the loop hands the kernels (``cp, cs0, ep, es0, cfg``).
-
-        The actuator-path stage (``ehservo.sim.actuator``: dead-band inverse, integral
-        action) is off: the exported C does not implement it.
-        """
+        """The packed arrays the loop hands the kernels (``cp, cs0, ep, es0, cfg``); ``cfg``
+        carries the actuator-path stage as the loop packs it (``sim.simulation._loop_config``)."""
         from ehservo.sim.actuator import Actuator
         from ehservo.sim.simulation import _controller_state, _loop_config
 
@@ -100,8 +105,8 @@ class ControllerSetup:
                 "cs0": np.asarray(_controller_state(self.controller, self.model), dtype=np.float64),
                 "ep": np.atleast_1d(np.asarray(self.estimator.pack(self.model, self.ts), dtype=np.float64)),
                 "es0": np.asarray(self.estimator.initial_state(), dtype=np.float64),
-                "cfg": np.asarray(_loop_config(self.plant.params.Kf, self.model.u0, self.daq, Actuator()),
-                                  dtype=np.float64)}
+                "cfg": np.asarray(_loop_config(self.plant.params.Kf, self.model.u0, self.daq,
+                                               self.actuator or Actuator()), dtype=np.float64)}
 
 
 def float_tolerance(setup: ControllerSetup) -> float:
@@ -124,6 +129,19 @@ def _gain_comment(setup: ControllerSetup, cp: np.ndarray) -> list[str]:
     return lines
 
 
+def _stage_comment(setup: ControllerSetup) -> str:
+    a = setup.actuator
+    if a is None or a.is_off:
+        return "off"
+    parts = []
+    if a.deadband:
+        parts.append(f"dead-band inverse u_lap = {a.deadband!r} V, band {a.band_used!r} V")
+    if a.ki:
+        limit = a.integral_limit if a.integral_limit is not None else setup.model.u0
+        parts.append(f"integral action ki = {a.ki!r} 1/s, |z| <= {limit!r} V")
+    return "; ".join(parts) + " (ehservo.sim.actuator)"
+
+
 def _header(setup: ControllerSetup, a: dict[str, np.ndarray]) -> str:
     from ehservo import __version__
 
@@ -138,6 +156,7 @@ def _header(setup: ControllerSetup, a: dict[str, np.ndarray]) -> str:
  * DAQ             ADC {d.adc_bits} bits over +/-{d.adc_range!r} V, DAC {d.dac_bits} bits over +/-{d.dac_range!r} V
  *                 (0 bits = ideal), computation delay {d.delay_samples} sample(s)
  * State source    {setup.estimator.name} {setup.estimator.to_dict()["options"]}
+ * Actuator stage  {_stage_comment(setup)}
  * Gains (packed as the simulation loop reads them; volt scale, docs/equations.md):
 {gains}
  *
@@ -164,9 +183,10 @@ typedef struct {{
     ehs_real cs[EHS_N_CS];       /* controller state */
     ehs_real ep[EHS_N_EP];       /* state source parameters (packed) */
     ehs_real es[EHS_N_ES];       /* state source state */
-    ehs_real cfg[EHS_LOOP_SIZE]; /* Kf, u_limit, delay, noise, ADC, DAC (ehservo.sim.loop.LOOP_LAYOUT) */
+    ehs_real cfg[EHS_LOOP_SIZE]; /* Kf, u_limit, delay, noise, ADC, DAC, actuator stage (sim.loop.LOOP_LAYOUT) */
     ehs_real queue[EHS_N_QUEUE]; /* commands on their way through the delay */
     int head;
+    ehs_real zi;                 /* integral term of the actuator stage [V] (0 when off) */
     ehs_real ua;                 /* the command the plant got this period (after the delay) */
     ehs_real xh[3];              /* last estimate [y, y', y''] in V, V/s, V/s^2 */
     ehs_real log[EHS_N_LOG];     /* controller signals ({", ".join(c.signal_names) or "none"}) */
@@ -230,7 +250,8 @@ def record_golden(setup: ControllerSetup, reference, *, duration: float = 1.5, s
     from ehservo.sim.simulation import _reference_table, simulate
 
     res = simulate(setup.plant, setup.controller, reference, duration=duration, ts=setup.ts,
-                   estimator=setup.estimator, daq=setup.daq, model=setup.model, rng=seed)
+                   estimator=setup.estimator, daq=setup.daq, model=setup.model, rng=seed,
+                   actuator=setup.actuator)
     ref = _reference_table(reference, duration, setup.ts)
     y_meas = res.signals.get("y_meas", res.y)
     return np.column_stack([ref, y_meas, res.u])

@@ -67,6 +67,17 @@ static inline ehs_real ehs_quantize(ehs_real v, ehs_real bits, ehs_real full_sca
     return v;
 }
 
+/* ehservo.sim.actuator.deadband_inverse: u + u_lap sat(u / band) */
+static inline ehs_real ehs_deadband_inverse(ehs_real u, ehs_real u_lap, ehs_real band)
+{
+    ehs_real w = u / band;
+    if (w > EHS_R(1.0))
+        w = EHS_R(1.0);
+    else if (w < EHS_R(-1.0))
+        w = EHS_R(-1.0);
+    return u + u_lap * w;
+}
+
 /* ------------------------------------------------------------------ controllers */
 /* ehservo.control.pid.pid_step; cs[0] is the error integral [V s] */
 static inline ehs_real ehs_pid_step(const ehs_real *cp, ehs_real *cs, const ehs_real *rd,

@@ -26,6 +26,7 @@ void ehs_controller_init(ehs_controller *c)
     for (int i = 0; i < EHS_N_QUEUE; i++)
         c->queue[i] = EHS_R(0.0);
     c->head = 0;
+    c->zi = EHS_R(0.0);
     c->ua = EHS_R(0.0);
     for (int i = 0; i < 3; i++)
         c->xh[i] = EHS_R(0.0);
@@ -50,11 +51,35 @@ double ehs_controller_step(ehs_controller *c, const double ref[4], double y_meas
     ehs_real uc = @STEP@(c->cp, c->cs, rd, c->xh, ts, c->log);
     if (!isfinite(uc))
         return NAN;
-    /* limit and DAC */
-    if (uc > u0)
+    /* the actuator-path stage (ehservo.sim.actuator): integral action, dead-band inverse; off when 0 */
+    const ehs_real ki = c->cfg[EHS_LOOP_KI];
+    const ehs_real u_lap = c->cfg[EHS_LOOP_U_LAP];
+    if (ki != EHS_R(0.0))
+        uc += c->zi;
+    if (u_lap != EHS_R(0.0))
+        uc = ehs_deadband_inverse(uc, u_lap, c->cfg[EHS_LOOP_LAP_BAND]);
+    /* limit */
+    int clamped = 0;
+    if (uc > u0) {
         uc = u0;
-    else if (uc < -u0)
+        clamped = 1;
+    } else if (uc < -u0) {
         uc = -u0;
+        clamped = 1;
+    }
+    /* integral of the error on the volt scale, anti-windup by conditional integration */
+    if (ki != EHS_R(0.0)) {
+        const ehs_real ev = rd[0] - ym;
+        const ehs_real i_limit = c->cfg[EHS_LOOP_I_LIMIT];
+        if (!clamped || (uc > EHS_R(0.0)) != (ev > EHS_R(0.0))) {
+            c->zi += ki * ts * ev;
+            if (c->zi > i_limit)
+                c->zi = i_limit;
+            else if (c->zi < -i_limit)
+                c->zi = -i_limit;
+        }
+    }
+    /* DAC */
     uc = ehs_quantize(uc, c->cfg[EHS_LOOP_DAC_BITS], c->cfg[EHS_LOOP_DAC_RANGE]);
     /* delay: the plant gets the command of `delay` periods ago */
     ehs_real ua;
