@@ -92,23 +92,25 @@ class FmuPlant:
         object.__setattr__(self, "path", path)
         if self.params is None:
             object.__setattr__(self, "params", SystemParameters())
-        if not path.is_file():
-            raise ValueError(f"--plant fmu:{path}: no such file")
-        if not zipfile.is_zipfile(path):
-            raise ValueError(f"--plant fmu:{path}: not an FMU (an FMU is a zip file with a modelDescription.xml)")
-        try:
-            md = read_model_description(str(path), validate=False)
-        except Exception as exc:  # fmpy's own error for a broken archive or description
-            raise ValueError(f"--plant fmu:{path}: not a readable FMU ({' '.join(str(exc).split())})") from None
-        if md.coSimulation is None:
-            raise ValueError(f"--plant fmu:{path}: a model-exchange-only FMU; ehservo steps co-simulation FMUs "
-                             f"(export it for co-simulation)")
-        import fmpy
+        md = self._md  # a copy (dataclasses.replace) keeps the description read and checked once
+        if md is None:
+            if not path.is_file():
+                raise ValueError(f"--plant fmu:{path}: no such file")
+            if not zipfile.is_zipfile(path):
+                raise ValueError(f"--plant fmu:{path}: not an FMU (an FMU is a zip file with a modelDescription.xml)")
+            try:
+                md = read_model_description(str(path), validate=False)
+            except Exception as exc:  # fmpy's own error for a broken archive or description
+                raise ValueError(f"--plant fmu:{path}: not a readable FMU ({' '.join(str(exc).split())})") from None
+            if md.coSimulation is None:
+                raise ValueError(f"--plant fmu:{path}: a model-exchange-only FMU; ehservo steps co-simulation FMUs "
+                                 f"(export it for co-simulation)")
+            import fmpy
 
-        platforms = fmpy.supported_platforms(str(path))
-        if fmpy.platform not in platforms:
-            raise ValueError(f"--plant fmu:{path}: no binary for this platform ({fmpy.platform}; it has: "
-                             f"{', '.join(platforms) or 'none'}); rebuild it here from its sources")
+            platforms = fmpy.supported_platforms(str(path))
+            if fmpy.platform not in platforms:
+                raise ValueError(f"--plant fmu:{path}: no binary for this platform ({fmpy.platform}; it has: "
+                                 f"{', '.join(platforms) or 'none'}); rebuild it here from its sources")
         by_name = {v.name: v for v in md.modelVariables}
         for role, name, causality in (("u", self.io.u, "input"), ("y", self.io.y, "output")):
             var = by_name.get(name)
