@@ -17,9 +17,12 @@ import zipfile
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from test_fmu_plant import CS, IO, ME, TOY_XML, _toy, _toy_loop, cli
 from ehservo.export.fmu import plant_fmu_model, write_fmu
+from ehservo.export.fmu_plant import FmuIO, FmuPlant
+from ehservo.robust.fmu import fmu_space
 from ehservo.model.bench import BenchPlant
 from ehservo.model.parameters import SystemParameters
 from ehservo.sim.daq import Daq
@@ -128,3 +131,21 @@ def test_bad_fmu_robustness_input_is_one_error_line(fmus, tmp_path, capsys, case
                          "--out", str(tmp_path / "o"))
     assert code == 2 and err.count("\n") == 1 and err.startswith("error: ") and words in err, err
     assert not (tmp_path / "o").exists()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(lo=st.floats(1e-3, 1.0), width=st.floats(1e-3, 1.0), pct=st.integers(1, 99))
+def test_fmu_space_grammar_on_the_fmus_own_parameters(fmus, lo, width, pct):
+    """A..B is uniform on [A, B] in the FMU's unit; ±N% is around the FMU's start value
+    (tau = 0.01 s in the toy's description); normal(N%) has sigma N % of it."""
+    fmu = FmuPlant(fmus["toy"], FmuIO(u="valve_cmd", y="rod_pos"))
+    hi = lo + width
+    space = fmu_space(fmu, vary=f"kv={lo!r}..{hi!r},tau=±{pct}%", table={"kv": "±5%"})
+    kv, tau = space.factors  # --vary's kv replaces the table's
+    assert (kv.name, kv.dist, kv.a, kv.b, kv.target) == ("kv", "uniform", lo, hi, "fmu")
+    assert tau.a == pytest.approx(0.01 * (1 - pct / 100), rel=1e-12)
+    assert tau.b == pytest.approx(0.01 * (1 + pct / 100), rel=1e-12)
+    normal = fmu_space(fmu, vary=f"tau=normal({pct}%)").factors[0]
+    assert (normal.dist, normal.a) == ("normal", 0.01) and normal.b == pytest.approx(0.01 * pct / 100, rel=1e-12)
+    values = space.ppf(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    assert values[0, 0] == lo and values[1, 0] == pytest.approx(hi, rel=1e-15)
