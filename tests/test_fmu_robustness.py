@@ -149,3 +149,27 @@ def test_fmu_space_grammar_on_the_fmus_own_parameters(fmus, lo, width, pct):
     assert (normal.dist, normal.a) == ("normal", 0.01) and normal.b == pytest.approx(0.01 * pct / 100, rel=1e-12)
     values = space.ppf(np.array([[0.0, 1.0], [1.0, 0.0]]))
     assert values[0, 0] == lo and values[1, 0] == pytest.approx(hi, rel=1e-15)
+
+
+def test_bench_fmu_failures_are_the_native_failures(fmus):
+    """Light masses put RK4 beyond its step limit on some samples: the FMU's error status at the
+    end of a step is the compiled loop's non-finite state there, same samples, same time, same
+    reason; the other samples' metrics agree (run_chunk in this process)."""
+    from ehservo.control import PID
+    from ehservo.robust.design import sample_design
+    from ehservo.robust.fmu import FmuStudyPlant
+    from ehservo.robust.study import StudySpec, make_jobs, run_chunk
+
+    bench = BenchPlant()
+    fmu = FmuPlant(fmus["bench"], params=bench.params)
+    space = fmu_space(fmu, bench, vary="mt=1..20kg")
+    kw = dict(reference=Step(final=0.02, at=0.1), space=space, samples=8, duration=0.3, controller=PID(kp=20),
+              chunk_size=8, daq=Daq.bench())  # the FMU's default DAQ is ideal, the bench's its own
+    design = sample_design(space, 8, seed=1)
+    native, other = (run_chunk(make_jobs(StudySpec(plant=p, **kw), design)[0])
+                     for p in (bench, FmuStudyPlant.from_fmu(fmu, bench)))
+    assert 0 < native.failed.sum() < 8
+    assert list(native.failed) == list(other.failed) and native.reason == other.reason
+    assert np.array_equal(native.fail_time, other.fail_time, equal_nan=True)
+    for k, v in native.metrics.items():
+        assert np.allclose(v, other.metrics[k], rtol=1e-9, atol=1e-15, equal_nan=True), k

@@ -304,8 +304,11 @@ def simulate_fmu_plant(plant: FmuPlant, controller, reference, *, duration: floa
     except Exception as exc:  # fmpy raises on an FMU error status
         if type(exc).__name__ == "FMICallException":
             said = f": {messages[-1]}" if messages else ""
-            raise SimulationError(f"simulation: the FMU reported an error ({' '.join(str(exc).split())}){said}") \
-                from None
+            err = SimulationError(f"simulation: the FMU reported an error ({' '.join(str(exc).split())}){said}")
+            err.fmu_message = messages[-1] if messages else ""  # for a caller that tells errors apart
+            if "dostep" in str(exc).lower():
+                err.step_end = float(t[min(k + 1, n - 1)])  # the end of the step the FMU refused
+            raise err from None
         raise
     finally:
         slave.freeInstance()

@@ -120,7 +120,9 @@ class FmuStudyPlant:
 
     def simulate_samples(self, plants: Sequence["FmuStudyPlant"], spec, seed: int):
         """The runs of ``plants`` (samples of this plant) one after the other: a ``BatchResult``
-        like ``simulate_batch(..., log=False)``; a run the FMU refuses fails alone."""
+        like ``simulate_batch(..., log=False)``, non-finite runs marked failed; a run the FMU
+        refuses (an error status) raises ``ValueError``, and ``run_chunk`` then runs the samples
+        one by one so that only that sample fails, with the FMU's message as its reason."""
         from ehservo.export.fmu_plant import simulate_fmu_plant
         from ehservo.sim.simulation import BatchResult, SimulationError, _grid, _reference_column
 
@@ -134,7 +136,13 @@ class FmuStudyPlant:
                                          ts=spec.ts, estimator=spec.estimator_used, daq=spec.daq_used,
                                          model=spec.nominal, rng=int(seed))
             except SimulationError as exc:
-                failed[i], fail_time[i] = True, float(getattr(exc, "time", t[0]))
+                when = getattr(exc, "time", None)
+                if when is None and self.bench is not None and "non-finite" in getattr(exc, "fmu_message", ""):
+                    when = getattr(exc, "step_end", None)  # the bench FMU's state left the finite numbers:
+                    # the compiled loop's failure at the end of that step (ehservo.sim.loop)
+                if when is None:  # the FMU answered with an error status: the study's run_chunk
+                    raise ValueError(str(exc)) from None  # isolates the sample, the FMU's message its reason
+                failed[i], fail_time[i] = True, float(when)
                 continue
             y[i], u[i] = res.y, res.u
         return BatchResult(t=t, r=_reference_column(spec.reference, spec.duration, spec.ts), y=y, u=u,
