@@ -129,7 +129,7 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     validation = outcome["validation"]
     from ehservo.identify.experiment import rk4_substeps
     from ehservo.robust.handoff import write_uncertainty
-    from ehservo.identify.report import plot_fit, summary_lines, write_fit_json, write_params
+    from ehservo.identify.report import plot_fit, summary_lines, write_fit_html, write_fit_json, write_params
 
     # the sub-steps the identified plant needs (BenchPlant.stiffness with a 10 % margin), written
     # to identified.toml ([simulation] substeps) when more than the plant's default
@@ -154,6 +154,7 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
                                 validation_source=val_data.source if val_data else None, adequacy=adequacy,
                                 structure=chosen, structures=[c.to_dict() for c in ranked], substeps=substeps),
                  plot_fit(result, tmp / "fit.png", adequacy=adequacy),
+                 write_fit_html(result, tmp / "fit.html", command=shlex.join(words)),
                  write_uncertainty(result, tmp / "uncertainty.toml", adequate=adequacy.adequate)]
     loop = f"closed loop ({ctrl.name})" if ctrl is not None else "open loop"
     sources = ", ".join(f"{d.source} ({d.n} samples)" for d in records)

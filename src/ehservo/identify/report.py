@@ -1,4 +1,4 @@
-"""Outputs of ``ehservo identify``: validation, identified.toml, fit.json, fit.png."""
+"""Outputs of ``ehservo identify``: validation, identified.toml, fit.json, fit.png, fit.html."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from ehservo.identify.experiment import fit_percent, simulate_experiment
 from ehservo.identify.uncertainty import FitResult
 from ehservo.model.bench import BenchPlant
 
-__all__ = ["validate", "write_params", "write_fit_json", "plot_fit", "summary_lines"]
+__all__ = ["validate", "write_params", "write_fit_json", "plot_fit", "write_fit_html", "summary_lines"]
 
 
 def validate(result: FitResult, data: Dataset) -> dict[str, float]:
@@ -135,6 +135,35 @@ def plot_fit(result: FitResult, path: Path, adequacy=None) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
+
+
+#: display unit and factor from SI of a fitted channel (the position; the others are pressures)
+_CHANNEL_UNITS = {"y": ("mm", 1e3)}
+
+
+def write_fit_html(result: FitResult, path: Path, *, command: str = "") -> Path:
+    """``fit.html``: the estimates with their intervals and the interactive fit, measured against simulated
+    and the residual per channel, with units in every hover (``ehservo.core.interactive``; offline)."""
+    import html
+
+    from ehservo.core.interactive import Channel, figure_html, fit_figure, page
+
+    data = result.data
+    channels = [Channel(c, *_CHANNEL_UNITS.get(c, ("MPa", 1e-6)), data.y if c == "y" else data.channels[c],
+                        result.simulated[c], result.fit_percent[c]) for c in result.simulated]
+    rows = "".join(f"<tr><td>{html.escape(p.name)}</td><td>{result.estimate[p.name]:.6g}</td>"
+                   f"<td>{result.ci_low[p.name]:.6g} .. {result.ci_high[p.name]:.6g}</td>"
+                   f"<td>{html.escape(p.unit)}</td></tr>" for p in result.free)
+    body = [f"<h1>Identification of {html.escape(type(result.plant).__name__)} from "
+            f"{html.escape(str(getattr(data, 'source', '?')))}</h1>",
+            *([f"<pre>{html.escape(command)}</pre>"] if command else []),
+            "<table><thead><tr><th>parameter</th><th>estimate</th><th>95 % interval</th><th>unit</th></tr>"
+            f"</thead><tbody>{rows}</tbody></table>",
+            figure_html(fit_figure("Measured vs simulated, and the residual (drag to zoom, double-click to reset)",
+                                   data.t, channels), "fit"),
+            '<p class="note">fit.png holds the same with the residual tests; fit.json every number.</p>']
+    path.write_text(page("ehservo identify: fit", body), encoding="utf-8")
     return path
 
 

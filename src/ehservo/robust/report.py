@@ -10,6 +10,7 @@ a hidden partial folder next to ``out`` and moved into place; an existing
     worst/NN-sample-I/run.json   replay with ``ehservo simulate --config``
     metrics.png          histogram and ECDF of the key metrics
     influence.png        the most influential parameter against the rank metric
+    report.html          interactive figures; replay/sample-I.json per sample shown (robust/interactive.py)
 
 Sensitivity: the study's sample is a Sobol'/LHS design, not a Saltelli
 design, so Sobol' indices proper would need a second, dedicated sample.
@@ -271,6 +272,8 @@ def write_study(result: StudyResult, out: str | Path, *, rank_metric: str = "iae
     """Write the study folder (module docstring); return the summary written."""
     import pyarrow.parquet as pq
 
+    from ehservo.robust.interactive import write_interactive
+
     out = Path(out)
     summary = summarize(result, rank_metric=rank_metric, worst=worst)
     try:
@@ -301,6 +304,8 @@ def write_study(result: StudyResult, out: str | Path, *, rank_metric: str = "iae
             plot_influence(result, tmp / "influence.png", param, rank_metric)
             summary["most_influential"] = {"metric": rank_metric, "parameter": param}
             files.append("influence.png")
+        files += write_interactive(result, summary, tmp, out, names=names, config=lambda r, i: _finite(run_config(r, i)),
+                                   influential=summary.get("most_influential", {}).get("parameter"))
         summary["files"] = files + [c["run_json"] for c in summary["worst_cases"]]
         (tmp / "summary.json").write_text(json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n",
                                           encoding="utf-8")

@@ -36,6 +36,7 @@ class Document:
         self.root = root
         self.md: list[str] = []
         self.html: list[str] = []
+        self.plotly = False  # an interactive figure was added: the page carries plotly.js once
 
     def heading(self, level: int, text: str, anchor: str = "") -> None:
         self.md.append(f"{'#' * level} {text}")
@@ -70,6 +71,19 @@ class Document:
         self.html.append(f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
                          f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
+    def interactive(self, level: int, text: str, anchor: str, figures: Sequence[tuple[str, str]]) -> None:
+        """A section of interactive figures, ``(caption, fragment)`` each
+        (``ehservo.core.interactive.figure_html``): in the HTML; the Markdown names the page."""
+        if not figures:
+            return
+        self.plotly = True
+        self.md.append(f"{'#' * level} {text}")
+        self.md.append(f"*{len(figures)} interactive figure(s) in report.html (zoom, hover); the static ones follow.*")
+        aid = f' id="{html.escape(anchor)}"' if anchor else ""
+        self.html.append(f"<h{level}{aid}>{html.escape(text)}</h{level}>")
+        self.html += [f"<figure>{fragment}<figcaption>{html.escape(caption)}</figcaption></figure>"
+                      for caption, fragment in figures]
+
     def render_md(self) -> str:
         return "\n\n".join(self.md) + "\n"
 
@@ -80,6 +94,11 @@ class Document:
                  "th{background:#eee}th:first-child,th:nth-child(2),td:first-child,td:nth-child(2){text-align:left}"
                  "img{max-width:100%}figure{margin:1em 0}figcaption{font-size:0.85em;color:#555}"
                  "pre{background:#f6f6f6;padding:0.6em;overflow-x:auto}.note{font-size:0.85em;color:#555}")
+        script = ""
+        if self.plotly:
+            from ehservo.core.interactive import plotly_script
+
+            script = plotly_script()
         return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-                f"<title>{html.escape(title)}</title><style>{style}</style></head><body>\n"
+                f"<title>{html.escape(title)}</title><style>{style}</style>{script}</head><body>\n"
                 + "\n".join(self.html) + "\n</body></html>\n")

@@ -29,6 +29,7 @@ from ehservo.core import atomic
 from ehservo.sim.timeseries import timeseries_table, write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
+from ehservo.study.interactive import case_figures
 from ehservo.study.figures import case_figure, draw_case, draw_overview, overview_figure
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
@@ -380,6 +381,7 @@ def _document(study: Study, root: Path, c: _Content) -> Document:
     doc.heading(2, "Setup", "setup")
     doc.table(c.gains)
     doc.table(c.allm)
+    doc.interactive(2, "Interactive figures", "interactive", case_figures(study))
     doc.heading(2, "Figures", "figures")
     for stud, rel in c.overviews.items():
         doc.image(rel, f"Responses of the {stud} cases")
