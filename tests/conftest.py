@@ -26,3 +26,16 @@ def probe_lib(tmp_path_factory):
     from export_support import build_probe
 
     return build_probe(tmp_path_factory.mktemp("probe"))
+
+
+# the browser of tests/test_interactive_browser.py (pytest-playwright): Debian's chromium, which
+# .ci/run installs (playwright does not download a browser of its own here); nothing it would
+# fetch by itself (updates, sync, field trials) is started
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    return {**browser_type_launch_args, "executable_path": CHROMIUM, "args": CHROMIUM_ARGS}

@@ -139,7 +139,7 @@ def page(title: str, body: Sequence[str], *, style: str = "") -> str:
 
 
 def _t_hover(unit: str) -> str:
-    return "t = %{x:.5g} s<br>%{fullData.name}: %{y:.5g} " + unit + "<extra></extra>"
+    return "t = %{x:.6~g} s<br>%{fullData.name}: %{y:.5~g} " + unit + "<extra></extra>"
 
 
 def timeseries_figure(title: str, t: np.ndarray, panels: Sequence[Panel], *, buckets: int = BUCKETS,
