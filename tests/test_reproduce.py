@@ -184,6 +184,17 @@ def test_html_is_self_contained(report):
     assert page.count("<table>") == len(md_tables((report / "report.md").read_text()))
 
 
+def test_html_has_one_interactive_figure_per_case_and_one_plotly_js(report):
+    from plotly.offline import get_plotlyjs
+
+    page = (report / "report.html").read_text()
+    assert page.count(get_plotlyjs()) == 1
+    ids = re.findall(r'<div id="case-([^"]+)" class="plotly-graph-div"', page)
+    assert ids == list(CASES)
+    md = (report / "report.md").read_text()
+    assert f"*{len(CASES)} interactive figure(s) in report.html" in md and "<script" not in md
+
+
 # --------------------------------------------------------------------------- claims are computed
 def _reproduce_json(capsys, tmp_path, text, name):
     scen = tmp_path / f"{name}.toml"

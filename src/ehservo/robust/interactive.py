@@ -136,12 +136,15 @@ def _worst_table(summary: Mapping[str, Any], out: str | Path) -> str:
 
 
 def write_interactive(result, summary: Mapping[str, Any], root: Path, out: str | Path, *, names: Sequence[str],
-                      influential: str | None, config: Callable[[Any, int], dict]) -> list[str]:
-    """Write ``replay/sample-I.json`` for the samples shown and ``report.html`` into ``root`` (the folder being
-    built for ``out``); ``config(result, i)`` is sample ``i``'s run.json content. Returns the files written."""
+                      influential: str | None, config: Callable[[Any, int], dict],
+                      limit: int | None = None) -> list[str]:
+    """Write ``replay/sample-I.json`` for the samples shown (:func:`shown_samples`, at most ``limit``, default
+    :data:`MAX_SHOWN`, plus the worst cases) and ``report.html`` into ``root`` (the folder being built for
+    ``out``); ``config(result, i)`` is sample ``i``'s run.json content. Returns the files written."""
     spec = result.spec
     rm = summary["rank_metric"]
-    shown = shown_samples(spec.samples, [c["sample"] for c in summary["worst_cases"]])
+    shown = shown_samples(spec.samples, [c["sample"] for c in summary["worst_cases"]],
+                          MAX_SHOWN if limit is None else limit)
     (root / "replay").mkdir()
     for i in shown:
         (root / replay_file(int(i))).write_text(json.dumps(config(result, int(i)), indent=1) + "\n",
