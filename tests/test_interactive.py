@@ -64,8 +64,10 @@ def test_timeseries_figure_scales_labels_and_shares_time():
                                               scale=1e3),
                                         Panel("command u", "V", [Line("smc", u)])])
     assert [tr.name for tr in fig.data] == ["ref", "smc", "smc"]
-    np.testing.assert_allclose(_trace_y(fig.data[0]), y1 * 1000.0, rtol=1e-15)
-    np.testing.assert_allclose(_trace_y(fig.data[2]), u, rtol=0)
+    # float32 on the page: 7 significant digits
+    np.testing.assert_allclose(_trace_y(fig.data[0]), [v * 1000.0 for v in y1.tolist()], rtol=1e-7, atol=1e-30)
+    np.testing.assert_allclose(_trace_y(fig.data[2]), u, rtol=1e-7)
+    assert np.asarray(fig.data[2].x).dtype == np.float32
     assert "mm" in fig.data[1].hovertemplate and fig.data[2].hovertemplate.endswith(" V<extra></extra>")
     assert [tr.showlegend for tr in fig.data] == [True, True, False]  # one legend entry per name
     assert fig.data[1].line.color == fig.data[2].line.color
@@ -83,8 +85,8 @@ def test_fit_figure_residual_is_measured_minus_simulated():
     names = [tr.name for tr in fig.data]
     assert names == ["measured", "simulated", "residual"] * 2
     residual_mm = [(m - s) * 1e3 for m, s in zip(meas.tolist(), sim.tolist())]  # element by element
-    np.testing.assert_allclose(_trace_y(fig.data[2]), residual_mm, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(_trace_y(fig.data[5]), (p_meas - p_sim) / 1e6, rtol=1e-12)
+    np.testing.assert_allclose(_trace_y(fig.data[2]), residual_mm, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(_trace_y(fig.data[5]), (p_meas - p_sim) / 1e6, rtol=1e-6)
     assert all(" mm<extra>" in tr.hovertemplate for tr in fig.data[:3])
     assert all(" MPa<extra>" in tr.hovertemplate for tr in fig.data[3:])
     assert fig.layout.annotations[0].text == "y: fit 97.5 %"

@@ -108,13 +108,16 @@ def test_reproduce_report_in_the_browser(tmp_path, page):
     assert html.count("<script") == 1 + 2 and not re.search(r"<(script|link)\b[^>]*\b(src|href)=", html)
     opened = Opened(page, out / "report.html")
     assert opened.figures() == 2  # one per case
-    lines = opened.hover("case-step", 1, 600)  # trace 1: the first controller's position, at t = 0.6 s
+    lines = opened.hover("case-step", 1, 400)  # trace 1: the first controller's position (after the step)
     from ehservo.sim.timeseries import read_timeseries_csv
 
     cols, units = read_timeseries_csv(out / "runs" / "step" / "smc" / "timeseries.csv")
-    assert units["y"] == "m" and cols["t"][600] == pytest.approx(0.6)
-    y_mm = float(f"{cols['y'][600] * 1e3:.5g}")  # the CSV's value in mm, to the hover's 5 digits
-    assert lines == ["t = 0.6 s", f"smc: {y_mm:g} mm"]
+    assert units["y"] == "m" and len(lines) == 2, lines
+    t_hover = float(re.fullmatch(r"t = ([0-9.e+-]+) s", lines[0]).group(1))
+    y_hover = float(re.fullmatch(r"smc: (-?[0-9.e+-]+) mm", lines[1]).group(1))
+    i = int(np.argmin(np.abs(cols["t"] - t_hover)))
+    assert abs(cols["t"][i] - t_hover) < 1e-6 and t_hover > 0.5  # a sample of the run, after the step at 0.5 s
+    assert y_hover == pytest.approx(cols["y"][i] * 1e3, rel=1e-4)  # the CSV's value in mm, to 5 digits
     lines = opened.hover("case-step", 5, 550)  # the command panel (reference, 2 positions, 2 errors, then u)
     assert any(re.fullmatch(r"smc: -?[0-9.e+-]+ V", ln) for ln in lines), lines
     opened.not_blank("case-step")

@@ -19,7 +19,9 @@ out, stated in every axis title and hover label):
 
 Long signals are reduced to the min/max envelope of :data:`BUCKETS` buckets
 (:func:`envelope`): what a line of 10^4 samples looks like at page size, with
-its extremes kept (a chattering command still draws as a band).
+its extremes kept (a chattering command still draws as a band). The lines go
+to the page as float32 (:func:`_f32`: 7 significant digits, the hover shows 5),
+half the bytes of float64 in plotly's base64 arrays.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ __all__ = ["BUCKETS", "CONFIG", "Channel", "Line", "Panel", "envelope", "plotly_
            "timeseries_figure", "scatter_figure", "click_to_show", "histogram_figure", "fit_figure"]
 
 #: buckets of the min/max envelope of a long signal (2 points each)
-BUCKETS = 1500
+BUCKETS = 1000
 #: plotly's config for every figure: no plotly logo or cloud link, nothing that loads from the network
 CONFIG = {"displaylogo": False, "showSendToCloud": False,
           "responsive": True, "scrollZoom": False}
@@ -138,6 +140,12 @@ def page(title: str, body: Sequence[str], *, style: str = "") -> str:
             + "\n".join(body) + "\n</body></html>\n")
 
 
+def _f32(t: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
+    """The envelope of a line as float32 arrays, for the page."""
+    tt, yy = envelope(t, y, buckets)
+    return tt.astype(np.float32), yy.astype(np.float32)
+
+
 def _t_hover(unit: str) -> str:
     return "t = %{x:.6~g} s<br>%{fullData.name}: %{y:.5~g} " + unit + "<extra></extra>"
 
@@ -157,7 +165,7 @@ def timeseries_figure(title: str, t: np.ndarray, panels: Sequence[Panel], *, buc
         for line in p.lines:
             first = line.name not in colors
             color = colors.setdefault(line.name, _COLORS[len(colors) % len(_COLORS)])
-            x, y = envelope(np.asarray(t, float), np.asarray(line.y, float) * p.scale, buckets)
+            x, y = _f32(np.asarray(t, float), np.asarray(line.y, float) * p.scale, buckets)
             fig.add_trace(go.Scatter(x=x, y=y, name=line.name, mode="lines", legendgroup=line.name,
                                      showlegend=first, line={"color": color, "width": 1.2, "dash": line.dash},
                                      hovertemplate=_t_hover(p.unit)), row=row, col=1)
@@ -250,7 +258,7 @@ def fit_figure(title: str, t: np.ndarray, channels: Sequence[Channel], *, bucket
         meas, sim = np.asarray(c.measured, float) * c.scale, np.asarray(c.simulated, float) * c.scale
         for name, y, color, col in (("measured", meas, "#1f77b4", 1), ("simulated", sim, "#ff7f0e", 1),
                                     ("residual", meas - sim, "#d62728", 2)):
-            xx, yy = envelope(t, y, buckets)
+            xx, yy = _f32(t, y, buckets)
             fig.add_trace(go.Scatter(x=xx, y=yy, name=name, mode="lines", legendgroup=name,
                                      showlegend=row == 1, line={"color": color, "width": 1.0},
                                      hovertemplate=_t_hover(c.unit)), row=row, col=col)
