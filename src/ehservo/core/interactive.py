@@ -95,7 +95,7 @@ def envelope(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS) -> tuple[np.n
     >>> t = np.arange(10.0); y = np.array([0, 5, 1, 2, -3, 4, 0, 0, 1, 9.0])
     >>> tt, yy = envelope(t, y, buckets=2)
     >>> tt.tolist(), yy.tolist()
-    ([1.0, 4.0, 7.0, 9.0], [5.0, -3.0, 0.0, 9.0])
+    ([1.0, 4.0, 6.0, 9.0], [5.0, -3.0, 0.0, 9.0])
     """
     t, y = np.asarray(t), np.asarray(y)
     if buckets < 1:
