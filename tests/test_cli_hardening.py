@@ -484,3 +484,41 @@ def test_an_interrupt_inside_a_finaliser_is_delivered_after_it_without_a_traceba
     assert proc.stdout.strip() == "delivered", proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
     assert proc.returncode == 0
+
+
+def test_error_raised_while_unwinding_from_an_interrupt_ends_as_the_interrupt(monkeypatch, capsys):
+    """A signal can cut an import short; a ``finally`` that then needs the module raises an
+    ImportError whose context is the interrupt: the command must still exit 130 with one
+    line, not with the ImportError's traceback (seen once in the SIGINT test above)."""
+    import ehservo.cli as cli
+
+    def interrupted_then_import_error(*args, **kwargs):
+        try:
+            raise cli._Interrupted
+        finally:
+            raise ImportError("cannot import name 'pyplot' from partially initialized module 'matplotlib'")
+
+    monkeypatch.setattr(cli.app, "main", interrupted_then_import_error)
+    with pytest.raises(SystemExit) as exc:
+        cli._main(["simulate"])
+    assert exc.value.code == 130
+    assert capsys.readouterr().err == "error: interrupted\n"
+
+    def terminated_then_error(*args, **kwargs):
+        try:
+            raise cli._Terminated
+        except cli._Terminated as term:
+            raise RuntimeError("cleanup failed") from term
+
+    monkeypatch.setattr(cli.app, "main", terminated_then_error)
+    with pytest.raises(SystemExit) as exc:
+        cli._main(["simulate"])
+    assert exc.value.code == 143
+    assert capsys.readouterr().err == "error: terminated\n"
+
+    def plain_error(*args, **kwargs):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(cli.app, "main", plain_error)
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli._main(["simulate"])

@@ -107,9 +107,29 @@ def main(argv: list[str] | None = None) -> None:
             gc.freeze()
 
 
+def _interrupt_behind(exc: BaseException) -> _Interrupted | None:
+    """The interrupt an exception was raised while handling, if any: code unwinding from
+    Ctrl-C or SIGTERM (a ``finally`` re-importing a module whose import the signal cut
+    short, say) must still end as the interrupt, not as a traceback."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, _Interrupted):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
 def _main(argv: list[str] | None) -> None:
     try:
-        code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
+        try:
+            code = app.main(args=argv, prog_name="ehservo", standalone_mode=False)
+        except Exception as exc:
+            interrupt = _interrupt_behind(exc)
+            if interrupt is None:
+                raise
+            raise interrupt from None
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except _Terminated:
