@@ -637,3 +637,41 @@ def test_every_command_refuses_bad_options_in_one_line_before_any_work(tmp_path_
     assert "Traceback" not in err, (args, err)
     assert code == 2 and len(err.splitlines()) == 1 and err.startswith("error: "), (args, err)
     assert sorted(p.name for p in tmp.iterdir()) == before, args  # nothing written, nothing started
+
+
+# --------------------------------------------------------------------------- simulate's early size check
+def test_the_early_size_tables_match_the_classes():
+    """cli/_common's state and signal counts (read before numba loads) are the classes' own."""
+    from ehservo.cli._common import CONTROLLER_SIGNALS, PLANT_STATES
+    from ehservo.control import CONTROLLERS
+    from ehservo.model.registry import PLANTS
+
+    assert PLANT_STATES == {name: len(cls.state_names) for name, cls in PLANTS.items()}
+    assert CONTROLLER_SIGNALS == {name: len(cls.signal_names) for name, cls in CONTROLLERS.items()}
+
+
+@pytest.mark.parametrize("controller", ["pid", "dsvsc"])
+def test_simulate_counts_the_bench_states_before_numba(controller, tmp_path, monkeypatch):
+    """A bench run (7 states, P_supply included) one byte over the memory limit is refused by the
+    check made before the plant is built; at the limit it runs (the early check counted 6 states
+    and 4 signals: too few for the DSVSC, too many for the PID)."""
+    import ehservo.cli.simulate as sim_cli
+    from ehservo.control import CONTROLLERS
+    from ehservo.core.budget import estimate_run_size
+
+    need = estimate_run_size(0.5, 1e-3, states=7, signals=len(CONTROLLERS[controller].signal_names)).memory_bytes
+    args = ["simulate", "--plant", "bench", "--controller", controller, "--duration", "0.5"]
+
+    def not_reached(*_a, **_k):
+        raise AssertionError("the early check let the run through")
+
+    with monkeypatch.context() as m:
+        m.setenv("EHSERVO_MEMORY_LIMIT", str(need - 1))
+        m.setattr(sim_cli, "_build_spec", not_reached)
+        code, _, err = cli(*args, "--out", str(tmp_path / "over"))
+    assert code == 2 and "above the limit" in err, err
+    assert not (tmp_path / "over").exists()
+    monkeypatch.setenv("EHSERVO_MEMORY_LIMIT", str(need))
+    code, _, err = cli(*args, "--out", str(tmp_path / "at"))
+    assert code == 0, err
+    assert (tmp_path / "at" / "run.json").is_file()

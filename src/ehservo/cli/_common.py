@@ -17,7 +17,7 @@ from typing import Iterator
 import click
 
 __all__ = ["UserError", "app", "option_value", "path_option", "out_option", "check_name", "PLANT_NAMES",
-           "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
+           "PLANT_STATES", "CONTROLLER_SIGNALS", "CONTROLLER_NAMES", "ESTIMATOR_NAMES", "gains_text", "loop_cache_warm",
            "compiling_notice", "COMPILE_SECONDS", "working", "resolve_controller", "count_range",
            "processes_range", "DEADBAND_HELP", "INTEGRAL_HELP", "parse_deadband_option", "parse_integral_option",
            "resolve_actuator", "FMU_PREFIX", "is_fmu_plant", "fmu_plant", "INTEGRATOR_NAMES",
@@ -46,6 +46,11 @@ out_option = click.STRING
 PLANT_NAMES = ("bench", "linear3", "linear5")
 CONTROLLER_NAMES = ("dsvsc", "ismc", "pid", "smc", "stsmc", "tsmc")
 ESTIMATOR_NAMES = ("fd", "full", "levant", "observer")
+#: states of each plant (``len(Plant.state_names)``) and logged signals of each controller
+#: (``len(Controller.signal_names)``), for the size checks made before numba loads;
+#: tests/test_cli_hostile2.py checks them against the classes
+PLANT_STATES = {"bench": 7, "linear3": 3, "linear5": 5}
+CONTROLLER_SIGNALS = {"dsvsc": 4, "ismc": 4, "pid": 1, "smc": 3, "stsmc": 4, "tsmc": 4}
 #: ehservo.model.integrator.INTEGRATORS (sorted)
 INTEGRATOR_NAMES = ("dp54", "rk4")
 

@@ -10,9 +10,9 @@ import click
 
 from ehservo.cli._common import (
     count_range,
-    CONTROLLER_NAMES, DEADBAND_HELP, ESTIMATOR_NAMES, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_integrator,
+    CONTROLLER_NAMES, CONTROLLER_SIGNALS, DEADBAND_HELP, ESTIMATOR_NAMES, INTEGRAL_HELP, PLANT_NAMES, UserError, app, check_integrator,
     check_name, compiling_notice, fmu_plant, gains_text, integrator_options, is_fmu_plant, option_value, out_option,
-    parse_deadband_option, parse_integral_option, path_option, resolve_actuator, resolve_controller, working,
+    parse_deadband_option, parse_integral_option, path_option, PLANT_STATES, resolve_actuator, resolve_controller, working,
 )
 
 GENERATOR = "ehservo simulate"
@@ -87,10 +87,15 @@ def simulate(
     dur = option_value(lambda s: parse_time_option(s, name="--duration"), "--duration", duration) \
         if duration is not None else None
     period = option_value(lambda s: parse_time_option(s, name="--ts"), "--ts", ts) if ts is not None else None
-    if config is None:  # the size is known already: refuse a huge run before numpy loads
+    if config is None and not is_fmu_plant(plant):  # refuse a huge run before numpy loads
         from ehservo.core.budget import check_run_size
 
-        check_run_size(dur or 10.0, period or 1e-3, states=6, signals=4)
+        # the named plant's states and controller's signals; one named in --params only (or the
+        # default) counts as the smallest, so this never refuses what the exact check of _run,
+        # on the plant and controller built, accepts
+        states = PLANT_STATES[plant] if plant is not None else min(PLANT_STATES.values())
+        signals = CONTROLLER_SIGNALS[controller] if controller is not None else min(CONTROLLER_SIGNALS.values())
+        check_run_size(dur or 10.0, period or 1e-3, states=states, signals=signals)
 
     if is_fmu_plant(plant):
         if (config is not None or load is not None or substeps is not None or integrator is not None
