@@ -313,7 +313,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--toml")
     args = ap.parse_args(argv)
-    ref = np.loadtxt(args.reference, delimiter=",", skiprows=1)
+    with open(args.reference, encoding="utf-8") as fh:  # excite's first line is a '# written by' mark
+        rows = [line for line in fh if not line.startswith("#")]
+    ref = np.loadtxt(rows[1:], delimiter=",", ndmin=2)  # below the header t [s],r [m]
     if ref.ndim != 2 or ref.shape[1] < 2 or not np.allclose(np.diff(ref[:, 0]), RigDaq().ts, rtol=1e-3):
         raise SystemExit(f"error: {args.reference}: need columns t, r sampled every {RigDaq().ts} s")
     rec = simulate_rig(ref[:, 1], seed=args.seed)
