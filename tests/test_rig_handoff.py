@@ -78,3 +78,36 @@ def test_harness_refuses_the_true_state(tmp_path):
     ref = _reference(11)
     with pytest.raises(ValueError, match="only its position"):
         righarness.run_on_rig(_spec(tmp_path, ref, 1e-3, estimator=make_estimator("full")))
+
+
+def test_identified_toml_carries_the_rigs_daq_into_simulate(tmp_path, capsys):
+    """identify --params with a [daq] table writes that DAQ (complete) into identified.toml, and a
+    run on the identified plant uses it, not the bench's default DAQ (issue 20: "the DAQ as
+    identified" for the controllers designed on the fit)."""
+    import json
+
+    from ehservo.cli import main
+    from ehservo.model.bench import BenchPlant
+    from ehservo.sim.simulation import default_daq
+
+    t = np.arange(801) * 1e-3
+    rec = rigplant.simulate_rig(rigplant.multisine(t, seed=4, amp=0.006), seed=9)
+    data = rec.write_csv(tmp_path / "est.csv")
+    toml = tmp_path / "rig.toml"
+    toml.write_text(rigplant.rig_toml())
+    rig_daq = read_params_file(toml)["daq"]
+    with pytest.raises(SystemExit) as exc:
+        main(["identify", "--data", str(data), "--params", str(toml), "--free", "Ksv", "--controller", "pid",
+              "--gains", "kp=4,ki=0.5", "--estimator", "fd", "--iterations", "0", "--max-evals", "3",
+              "--no-pressures", "--quiet", "--out", str(tmp_path / "fit")])
+    assert exc.value.code == 0, capsys.readouterr().err
+    identified = read_params_file(tmp_path / "fit" / "identified.toml")
+    expected = daq_for(BenchPlant(), rig_daq)
+    assert identified["daq"] == expected.to_dict()
+    assert expected != default_daq(BenchPlant())  # the rig's DAQ is not the bench's (1 mV noise)
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--params", str(tmp_path / "fit" / "identified.toml"), "--duration", "0.05",
+              "--out", str(tmp_path / "S")])
+    assert exc.value.code == 0
+    run = json.loads((tmp_path / "S" / "run.json").read_text())
+    assert run["daq"] == expected.to_dict()

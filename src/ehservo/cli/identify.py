@@ -149,7 +149,7 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     ranked = outcome["ranked"]
     with atomic_output(out, generator=GENERATOR) as tmp:
         files = [write_params(result, tmp / "identified.toml", command=shlex.join(words), substeps=substeps,
-                              structure=chosen, adequate=adequacy.adequate),
+                              structure=chosen, adequate=adequacy.adequate, daq=daq),
                  write_fit_json(result, tmp / "fit.json", validation=validation,
                                 validation_source=val_data.source if val_data else None, adequacy=adequacy,
                                 structure=chosen, structures=[c.to_dict() for c in ranked], substeps=substeps),

@@ -32,19 +32,25 @@ def validate(result: FitResult, data: Dataset) -> dict[str, float]:
 
 
 def write_params(result: FitResult, path: Path, *, command: str = "", substeps: int | None = None,
-                 structure: str | None = None, adequate: bool | None = None) -> Path:
+                 structure: str | None = None, adequate: bool | None = None, daq=None) -> Path:
     """``identified.toml``: ``[plant]`` (all Table 1 fields), ``[bench]`` on the bench.
 
     With ``substeps`` (the RK4 sub-steps the identified plant needs, more than
     the plant's default) a ``[simulation] substeps`` table, which ``simulate
-    --params`` applies. ``ehservo simulate --params`` and ``ehservo tune
-    --params`` read it as it is.
+    --params`` applies. With ``daq`` (``ehservo.sim.daq.Daq``: the rig's data
+    acquisition the fit was told of, ``identify --params [daq]``) a complete
+    ``[daq]`` table, so that a controller tuned, simulated or studied on the
+    identified plant sees the rig's noise, converters and delay, not the plant's
+    default ones. ``ehservo simulate --params`` and ``ehservo tune --params``
+    read it as it is.
     """
     import tomli_w
 
     tables: dict[str, Any] = {"plant": result.plant.params.to_dict()}
     if isinstance(result.plant, BenchPlant):
         tables["bench"] = result.plant.bench.to_dict()
+    if daq is not None:
+        tables["daq"] = daq.to_dict()
     if substeps is not None:
         tables["simulation"] = {"substeps": int(substeps)}
     sources = [getattr(d, "source", "?") for d in (result.records or [result.data])]
