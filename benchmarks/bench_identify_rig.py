@@ -160,7 +160,7 @@ def handoff(folder: Path, draw: int, *, agents: int, iterations: int, samples: i
                 rig_iae, rig_final = rig.iae, float(rig.r[-1] - rig.y[-1])
                 rig_file.write_text(json.dumps([rig_iae, rig_final]))
             row = {"controller": name, "reference": label, "rig_iae": rig_iae, "predicted_iae": predicted,
-                   "ratio": rig.iae / predicted, "robust_min": float(ok["iae"].min()),
+                   "ratio": rig_iae / predicted, "robust_min": float(ok["iae"].min()),
                    "robust_max": float(ok["iae"].max()), "robust_failed": int(len(frame) - len(ok)),
                    "samples": int(len(frame)), "rig_final_error_mm": 1e3 * rig_final}
             row["within_25"] = abs(row["ratio"] - 1.0) <= 0.25
