@@ -80,6 +80,7 @@ def test_harness_refuses_the_true_state(tmp_path):
         righarness.run_on_rig(_spec(tmp_path, ref, 1e-3, estimator=make_estimator("full")))
 
 
+@pytest.mark.slow
 def test_identified_toml_carries_the_rigs_daq_into_simulate(tmp_path, capsys):
     """identify --params with a [daq] table writes that DAQ (complete) into identified.toml, and a
     run on the identified plant uses it, not the bench's default DAQ (issue 20: "the DAQ as
