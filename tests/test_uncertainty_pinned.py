@@ -497,3 +497,126 @@ def test_flag_edges_singular_value_correlation_and_bound(monkeypatch):
     res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=0)
     near = dataclasses.replace(res, estimate={"Kf": 10.0 * (1 + 1.5e-6), "mt": 30.0})  # 1.5e-5 > 1e-8 + 1e-6 * 10
     assert near.to_dict()["parameters"]["Kf"]["at_bound"] is False
+
+
+# --------------------------------------------------------------------------- second mutation run (issue 25)
+#: an integer series whose autocorrelation (direct sums) is exactly 0.1 at lag 4 and below it
+#: first at lag 5: "first falls below 0.1" is strict, so the bandwidth is 2 x 5 = 10 (= N/4), not 2 x 4 = 8
+#: (one of the few such series whose FFT autocorrelation also comes out at exactly 0.1: found by a search)
+_ACF_EDGE = [0.0, 0.0, -2.0, -4.0, -2.0, -2.0, -2.0, -2.0, -2.0, -2.0, 0.0, 0.0, 0.0, 0.0, -2.0, -2.0, 0.0, 0.0,
+             0.0, 0.0, -2.0, -2.0, -2.0, 0.0, 2.0, 4.0, 2.0, 2.0, 2.0, 0.0, -2.0, 0.0, 0.0, 0.0, 2.0, 2.0, 2.0, 4.0,
+             4.0, 4.0]
+
+
+def test_bandwidth_at_an_autocorrelation_of_exactly_a_tenth():
+    x = np.array(_ACF_EDGE)
+    assert x.sum() == 0.0  # integer sums: exact in floating point
+    sums = np.array([x[:x.size - lag] @ x[lag:] for lag in range(6)])
+    assert sums[0] == 10 * sums[4] and np.all(10 * sums[:4] > sums[0]) and 10 * sums[5] < sums[0]
+    assert unc._bandwidth(x) == 10  # the first lag strictly below 0.1 is 5
+
+
+def test_singular_value_exactly_at_the_flag_is_not_flagged(monkeypatch):
+    """"below 1e-2 of the largest": a relative singular value of exactly 1e-2 is seen (SVD injected)."""
+    def svd(a, full_matrices=True):
+        return np.eye(2), np.array([2.0, 0.02]), np.eye(2)
+
+    monkeypatch.setattr(np.linalg, "svd", svd)
+    assert unc._unidentifiable(np.eye(2), ["a", "b"]) == ([], 100.0)
+
+
+def test_one_nonzero_singular_value_names_the_dead_direction_only():
+    out, cond = unc._unidentifiable(np.array([[1.0, 0.0], [2.0, 0.0]]), ["a", "b"])
+    assert out == ["b^1 (relative singular value 0.0e+00)"] and cond == math.inf
+
+
+def test_one_monte_carlo_run_is_asked_for(monkeypatch):
+    problem, ls = _fit()
+    calls = []
+
+    def fake(*a, **k):
+        calls.append(k)
+        return np.array([[1.0, 0.0], [0.0, 1.0]]) * 1e-2
+
+    monkeypatch.setattr(unc, "noise_covariance", fake)
+    res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=1)
+    assert calls == [{"n_runs": 1}] and res.covariance == "max(newey-west, monte-carlo noise)"
+
+
+def test_noise_covariance_white_level_of_a_pressure_channel_before_another(monkeypatch):
+    """The white level of each pressure channel comes from that channel's residual slice alone."""
+    import ehservo.identify.experiment as experiment
+
+    n = 30
+    problem = _mc_problem(n, channels=("pA", "pB"))  # sigma pA 0.1, pB 0.2
+    monkeypatch.setattr(experiment, "simulate_experiment", _fake_simulation(n, ["pA", "pB"]))
+    jac = np.random.default_rng(6).standard_normal((2 * n, 2))
+    residual = np.concatenate([np.full(n, 1.0), np.full(n, 3.0)])  # pA 0.1 SI, pB 0.6 SI
+    cov = unc.noise_covariance(problem, np.zeros(2), jac, residual, n_runs=4, seed=3)
+    gen = np.random.default_rng(3)
+    white, scores = {}, []
+    for k in range(4):
+        noise = np.random.default_rng(1000 + 3 + k)
+        parts = []
+        for c, sigma, level in (("pA", 0.1, 0.1), ("pB", 0.2, 0.6)):
+            d = -noise.standard_normal((1, n))[0] * 0.01
+            white.setdefault(c, math.sqrt(level**2 - np.mean(d**2)))
+            parts.append((d - white[c] * gen.standard_normal(n)) / sigma)
+        scores.append(jac.T @ np.concatenate(parts))
+    g = np.array(scores)
+    inv = np.linalg.inv(jac.T @ jac)
+    np.testing.assert_allclose(cov, inv @ (g.T @ g / 4) @ inv, rtol=1e-10)
+
+
+def test_to_dict_records_conditional_and_model_parts_and_the_high_bound():
+    import dataclasses
+
+    class _Record:
+        def __init__(self, source):
+            self.source = source
+
+    problem, ls = _fit()
+    res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=0)
+    full = dataclasses.replace(res, records=[_Record("a.csv"), _Record("b.csv")],
+                               std_error_conditional={"Kf": 0.5}, ci_conditional={"Kf": (39.0, 41.0)},
+                               std_error_model={"Kf": 0.25}, block_seconds=0.5,
+                               validation_step={"Kf": 0.01},
+                               estimate={"Kf": 40.0, "mt": 80.0 * (1 - 1.5e-6)})
+    d = full.to_dict()
+    assert d["records"] == ["a.csv", "b.csv"] and d["block_seconds"] == 0.5
+    assert d["validation_step_theta"] == {"Kf": 0.01}
+    kf, mt = d["parameters"]["Kf"], d["parameters"]["mt"]
+    assert (kf["std_error_conditional"], kf["ci95_conditional"], kf["std_error_model"]) == (0.5, [39.0, 41.0], 0.25)
+    assert (mt["std_error_conditional"], mt["ci95_conditional"], mt["std_error_model"]) == (None, None, None)
+    # 80 (1 - 1.5e-6) is 1.2e-4 from the upper bound: more than 1e-8 + 1e-6 * 80 = 8.001e-5
+    assert mt["at_bound"] is False
+    assert "records=" not in repr(full)
+
+
+def test_an_exponent_of_exactly_0_05_is_dropped(monkeypatch):
+    """Exponents "> 0.05" are printed: with the weak direction (1, 0.05) injected only a^1 remains."""
+    def svd(a, full_matrices=True):
+        return np.eye(2), np.array([1.0, 1e-3]), np.array([[0.0, 1.0], [1.0, 0.05]])
+
+    monkeypatch.setattr(np.linalg, "svd", svd)
+    out, cond = unc._unidentifiable(np.eye(2), ["a", "b"])
+    assert out == ["a^1 (relative singular value 1.0e-03)"] and cond == pytest.approx(1e3)
+
+
+def test_condition_number_of_three_columns_is_numpys():
+    jac = np.random.default_rng(2).standard_normal((30, 3)) * np.array([1.0, 10.0, 0.1])
+    jac[:, 2] += 0.3 * jac[:, 0] / 1.0  # three distinct singular values
+    normalised = jac / np.linalg.norm(jac, axis=0)
+    out, cond = unc._unidentifiable(jac, ["a", "b", "c"])
+    sv = np.linalg.svd(normalised, compute_uv=False)
+    assert out == [] and sv[1] != sv[2]
+    assert cond == pytest.approx(np.linalg.cond(normalised), rel=1e-12)
+
+
+def test_an_infinite_correlation_of_a_zero_variance_is_zero(monkeypatch):
+    """A positive covariance next to a zero standard deviation divides to +inf: reported as 0 too."""
+    problem, ls = _fit()
+    monkeypatch.setattr(unc, "noise_covariance", lambda *a, **k: np.array([[-1.0, 1e-7], [1e-7, 1e-6]]))
+    res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=24)
+    np.testing.assert_array_equal(res.correlation, [[0.0, 0.0], [0.0, 1.0]])
+    assert res.flagged_pairs == []
