@@ -19,7 +19,7 @@ from ehservo.model.linear import Linear3Plant
 from ehservo.model.parameters import SystemParameters
 from ehservo.robust.design import DESIGNS, sample_design
 from ehservo.robust.uncertainty import (
-    Factor, UncertaintySpace, parse_factor, parse_vary, uncertainty_table,
+    Factor, UncertaintySpace, combined_space, parse_factor, parse_vary, uncertainty_table,
 )
 
 P0 = SystemParameters()  # Ps 5 MPa, mt 25 kg, Bp 400 N s/m, xi_sv 0.5, Ksv 5.79e-3
@@ -363,3 +363,142 @@ def test_coupling_for_a_small_coulomb_force():
     base = BenchPlant(bench=dataclasses.replace(B0, coulomb_force=0.5, static_force=0.65))
     moved = parse_vary("coulomb_force=0.1..2N", P0, base.bench).apply(base, [1.0])
     assert (moved.bench.coulomb_force, moved.bench.static_force) == (1.0, pytest.approx(1.3))
+
+
+# --------------------------------------------------------------------------- second mutation run (issue 25)
+def test_normal_ppf_outside_the_unit_interval_stays_at_the_truncation_ends():
+    f = Factor("Bp", "plant", "normal", 300.0, 30.0)
+    np.testing.assert_allclose(f.ppf([-0.5, 1.5]), [210.0, 390.0], rtol=1e-12)  # mean -/+ 3 sigma
+
+
+def test_the_left_end_of_a_range_borrows_the_right_unit_only_when_the_right_parses():
+    assert _err("mt=20..abc") == "--vary: mt: '20' has no unit; write e.g. 25kg"
+    f = parse_vary("mt=20..60kg", P0).factors[0]
+    assert (f.a, f.b) == (20.0, 60.0)
+
+
+def test_bench_factors_on_a_linear_plant_are_refused_before_any_value_is_set():
+    space = parse_vary("mt=20..60kg,coulomb_force=50..250N,static_force=260..300N", P0, B0)
+    with pytest.raises(ValueError) as exc:  # mt = -1 would fail too: the plant check comes first
+        space.apply(Linear3Plant(), [-1.0, 80.0, 280.0])
+    assert str(exc.value) == "coulomb_force, static_force: bench parameters need the bench plant"
+    with pytest.raises(ValueError) as exc:
+        space.changed(P0, None, [30.0, 80.0, 280.0])
+    assert str(exc.value) == "coulomb_force, static_force: bench parameters need the bench plant"
+
+
+@pytest.mark.parametrize("text, message", [
+    ("mt=-5..10kg", "--vary: mt=-5..10kg: its range -5 kg..10 kg reaches -5 kg, an invalid value "
+                    "(mt: must be > 0 (got -5.0))"),
+    ("mt=normal(25kg, 10kg)", "--vary: mt=normal(25kg, 10kg): its support (mean ± 3 sigma) -5 kg..55 kg reaches "
+                              "-5 kg, an invalid value (mt: must be > 0 (got -5.0))"),
+    ("xi_sv=-0.1..0.6", "--vary: xi_sv=-0.1..0.6: its range -0.1..0.6 reaches -0.1, an invalid value "
+                        "(xi_sv: must be > 0 (got -0.1))"),  # dimensionless: no unit printed
+    ("static_force=50..300N", "--vary: static_force=50..300N: its range 50 N..300 N reaches 50 N, an invalid "
+                              "value (static_force: must be >= coulomb_force (100.0) (got 50.0))"),
+])
+def test_support_messages_name_the_item_the_support_and_the_end(text, message):
+    assert _err(text) == message
+
+
+def test_two_valid_factors_with_an_invalid_corner_are_refused():
+    # corners in itertools.product order: (50, 120), (50, 300), (250, 120) is the first invalid one
+    assert _err("coulomb_force=50..250N,static_force=120..300N") == (
+        "--vary: the combination coulomb_force=250 N, static_force=120 N is invalid (static_force: must be "
+        ">= coulomb_force (250.0) (got 120.0)); narrow the ranges")
+
+
+_TEN = "Ps=4..6MPa,beta_e=±10%,mt=20..30kg,Bp=±10%,Kf=±10%,Ka=±10%,u0=9..11V,omega_sv=±10%,xi_sv=0.4..0.6,Ksv=±10%"
+
+
+def test_corners_are_checked_up_to_twelve_factors():
+    """docs: every corner of the box is checked for up to 12 factors (4096 corners), not beyond."""
+    clash = "coulomb_force=50..250N,static_force=120..300N"
+    assert len(_TEN.split(",")) == 10
+    with pytest.raises(ValueError, match=r"^--vary: the combination .* is invalid"):
+        parse_vary(f"{_TEN},{clash}", P0, B0)  # 12 factors: checked
+    space = parse_vary(f"{_TEN},Kc=±10%,{clash}", P0, B0)  # 13: only each factor's own ends
+    assert space.dim == 13
+
+
+def test_combined_space_sources_their_precedence_and_messages(tmp_path):
+    unc = tmp_path / "u.toml"
+    unc.write_text('[uncertainty]\nmt = "20..40kg"\nPs = "4..6MPa"\n')
+    table = {"mt": "±10%", "Bp": "±20%"}
+    assert combined_space(P0, table=None).factors == ()
+    only_table = combined_space(P0, table=table)
+    assert only_table.names == ("mt", "Bp") and only_table.factors[0].a == pytest.approx(22.5)
+    for space in (combined_space(P0, table=table, file=unc), combined_space(P0, table=table, vary=f"@{unc}"),
+                  combined_space(P0, table=table, vary=f" @ {unc} ")):
+        f = {x.name: x for x in space.factors}
+        assert space.names == ("mt", "Bp", "Ps") and (f["mt"].a, f["mt"].b) == (20.0, 40.0)
+    space = combined_space(P0, table=table, file=unc, vary="mt=25..26kg,Kf=±1%")
+    f = {x.name: x for x in space.factors}
+    assert space.names == ("mt", "Bp", "Ps", "Kf") and (f["mt"].a, f["mt"].b) == (25.0, 26.0)
+    with pytest.raises(ValueError) as exc:
+        combined_space(P0, file=unc, vary=f"@{unc}", vary_source="--tune-vary")
+    assert str(exc.value) == (f"--tune-vary: one uncertainty file only (got {unc}, {unc}: --uncertainty and "
+                              f"--vary @FILE name the same thing)")
+    with pytest.raises(ValueError) as exc:
+        combined_space(P0, table={"mt": 3}, table_source="p.toml [uncertainty]")
+    assert str(exc.value) == "p.toml [uncertainty]: mt: must be a string such as \"±30%\" (got 3)"
+    with pytest.raises(ValueError) as exc:
+        combined_space(P0, file=unc, vary="mt=-1..2kg")
+    assert str(exc.value).startswith("--vary: mt=-1..2kg: its range")
+    with pytest.raises(ValueError) as exc:
+        combined_space(P0, file=tmp_path / "missing.toml")
+    assert "missing.toml" in str(exc.value)
+
+
+def test_combined_sources_are_checked_together_under_the_vary_source(tmp_path):
+    clash = tmp_path / "c.toml"
+    clash.write_text('[uncertainty]\nstatic_force = "120..300N"\n')
+    for kw in (dict(file=clash), dict(vary="static_force=120..300N"), dict(vary=f"@{clash}")):
+        with pytest.raises(ValueError) as exc:  # each source valid alone
+            combined_space(P0, B0, table={"coulomb_force": "100..200N"}, table_source="T", vary_source="V", **kw)
+        assert str(exc.value).startswith("V: the combination coulomb_force=200 N, static_force=120 N is invalid")
+
+
+def test_read_uncertainty_file_messages(tmp_path):
+    from ehservo.robust.uncertainty import read_uncertainty_file
+
+    cases = {"both.toml": '[plant]\nmt = 3.0\n[uncertainty]\nmt = "1..2kg"\n[x]\na = 1\n',
+             "none.toml": "[plant]\nmt = 3.0\n", "scalar.toml": "uncertainty = 3\n"}
+    for name, text in cases.items():
+        (tmp_path / name).write_text(text)
+    good = tmp_path / "good.toml"
+    good.write_text('[uncertainty]\nmt = "1..2kg"\nBp = "±5%"\n')
+    assert read_uncertainty_file(good) == {"mt": "1..2kg", "Bp": "±5%"}
+    assert type(read_uncertainty_file(str(good))) is dict
+    for name, message in [("both.toml", "holds [plant], [x] besides [uncertainty]; only the [uncertainty] table "
+                                        "is read here (give a plant with --params)"),
+                          ("none.toml", "has no [uncertainty] table"), ("scalar.toml", "has no [uncertainty] table")]:
+        with pytest.raises(ValueError) as exc:
+            read_uncertainty_file(tmp_path / name)
+        assert str(exc.value) == f"{tmp_path / name}: {message}"
+
+
+def test_split_files_and_items():
+    from ehservo.robust.uncertainty import split_files
+
+    assert split_files("@ a.toml ,mt=1..2kg, Bp=normal(400N s/m, 10%),@b.toml") == (
+        ["a.toml", "b.toml"], "mt=1..2kg,Bp=normal(400N s/m, 10%)")
+    assert split_files("mt=1..2kg") == ([], "mt=1..2kg")
+    space = parse_vary("Bp=normal(400N s/m, 10%),mt=normal(20%),Ps=normal(4MPa, 0.5MPa)", P0)
+    assert space.names == ("Bp", "mt", "Ps")  # the depth goes back to 0 after each ")"
+
+
+def test_a_time_constant_takes_time_units_and_nothing_varied_is_the_same_plant():
+    f = parse_vary("supply_time_constant=5ms..0.02s", P0, B0).factors[0]
+    assert (f.target, f.a, f.b) == ("bench", pytest.approx(0.005), 0.02)
+    bench = BenchPlant()
+    assert UncertaintySpace(()).apply(bench, []) is bench  # neither params nor bench replaced
+    moved = parse_vary("mt=20..60kg", P0, B0).apply(bench, [30.0])
+    assert moved.params.mt == 30.0 and moved.bench is bench.bench
+
+
+def test_a_parameter_given_twice_in_a_space_is_one_exact_message():
+    a = Factor("mt", "plant", "uniform", 20.0, 60.0)
+    with pytest.raises(ValueError) as exc:
+        UncertaintySpace((a, a))
+    assert str(exc.value) == "uncertainty: a parameter is given twice (['mt', 'mt'])"
