@@ -36,9 +36,13 @@ when ``scripts/mutation_equivalent.json`` lists them, with the reason) and
 
     kill rate = killed / (mutants - equivalent)
 
-None of the listed modules holds a numba kernel; a mutant of a
-``@njit(cache=True)`` kernel would recompile in every child (tens of
-seconds): run such a module with ``NUMBA_DISABLE_JIT=1`` in the environment.
+A module that holds ``@njit`` kernels (``control/smc.py``, ``sliding.py``,
+``pid.py``, ``analysis/metrics.py`` ...) is refused unless ``NUMBA_DISABLE_JIT=1``
+is in the environment: the kernels then run as Python. With the JIT on, the
+children would keep the parent's numba cache folder (``core/cache.py`` names
+it by a hash of the kernel sources taken once, at import), load the loop
+compiled around the *original* kernel from it, and report mutants that never
+ran as survivors.
 """
 
 from __future__ import annotations
@@ -65,7 +69,33 @@ _ROBUST = ["tests/test_mutation_robust.py",
                "test_uniform_range_round_trips", "test_uncertainty_table_and_vary_override",
                "test_static_force_follows_coulomb_force", "test_design_is_the_scipy_sobol_sample_and_repeatable",
                "test_noise_seeds_are_a_design_factor"))]
+#: the grammar's older tests in test_handoff.py (the sources combined, the supports checked)
+_GRAMMAR = [*_ROBUST, *(f"tests/test_handoff.py::{t}" for t in (
+    "test_uncertainty_sources_combine_the_explicit_one_wins", "test_merged_sources_are_checked_together",
+    "test_a_mass_range_parses_exactly_when_every_value_is_positive",
+    "test_a_normal_parses_exactly_when_its_truncated_support_is_valid", "test_valid_ranges_still_give_no_failed_rows"))]
 _CONTROL = ["tests/test_smc.py", "tests/test_dsvsc.py"]
+# the control kernels run as Python under NUMBA_DISABLE_JIT=1 (module docstring): the closed-loop runs of
+# seconds of simulated time are left out, the laws (each compiled step called on hand-made states), the
+# checks and the short loops stay
+_SMC_LAWS = ["tests/test_mutation_control.py",
+             *(f"tests/test_smc.py::{t}" for t in (
+                 "test_hurwitz_check_matches_numpy_roots", "test_invalid_gains_raise_naming_the_gain",
+                 "test_registry_cli_gains_and_toml", "test_smc_law_gives_the_reaching_law",
+                 "test_pack_uses_the_design_model_not_the_plant",
+                 "test_finite_time_reaching_then_sliding_dynamics[0.001-None]"))]
+_SLIDING = [*_SMC_LAWS, *(f"tests/test_smc.py::{t}" for t in (
+    "test_super_twisting_law_and_integrator", "test_integral_smc_starts_on_its_surface", "test_terminal_smc_law"))]
+_DSVSC_DESIGN = ["tests/test_mutation_control.py", *(f"tests/test_dsvsc.py::{t}" for t in (
+    "test_default_gains_are_the_documented_pole_placement", "test_design_lyapunov_solution_and_ellipsoid_level",
+    "test_contains_and_warning_for_steps_inside_and_outside", "test_bad_designs_name_the_violated_condition",
+    "test_design_on_random_stable_placements", "test_guaranteed_level_is_the_largest_ellipsoid_inside_the_enforced_slab",
+    "test_frozen_hurwitz_interval_matches_an_eigenvalue_scan"))]
+_POLES = [*_DSVSC_DESIGN, *(f"tests/test_tuning.py::{t}" for t in (
+    "test_dsvsc_parameters_place_the_closed_loop_poles", "test_dsvsc_default_lies_in_the_search_box_and_fixed_parameters"))]
+_PID = ["tests/test_mutation_control.py", "tests/test_simulation.py::test_p_loop_matches_python_control_closed_loop",
+        "tests/test_simulation.py::test_p_stability_limit_is_routh_bound",
+        "tests/test_simulation.py::test_compiled_loop_equals_plain_python"]
 
 #: module (under src/ehservo) -> the test files or node ids that guard it
 TESTS: dict[str, list[str]] = {
@@ -74,12 +104,17 @@ TESTS: dict[str, list[str]] = {
                        "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix"],
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
-    "robust/uncertainty.py": _ROBUST,
+    "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
     "analysis/metrics.py": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"],
     **{f"control/{name}": _CONTROL for name in (
-        "base.py", "defaults.py", "dsvsc.py", "dsvsc_design.py", "ismc.py", "openloop.py", "pid.py",
-        "poles.py", "registry.py", "sliding.py", "smc.py", "space.py", "stsmc.py", "tsmc.py")},
+        "base.py", "defaults.py", "dsvsc.py", "ismc.py", "openloop.py", "registry.py", "space.py", "stsmc.py",
+        "tsmc.py")},
+    "control/dsvsc_design.py": _DSVSC_DESIGN,
+    "control/poles.py": _POLES,
+    "control/smc.py": _SMC_LAWS,
+    "control/sliding.py": _SLIDING,
+    "control/pid.py": _PID,
 }
 
 #: test files added by issue 25: a mutant only they kill counts as a survivor of the "before" tests
@@ -192,6 +227,23 @@ def _dependents(target: str) -> set[str]:
     return gone | {n for n in sys.modules if n.startswith(target + ".")}
 
 
+def _quiet_hypothesis() -> None:
+    """Hypothesis in a child: no shrinking and no example database.
+
+    A mutant that fails a property test would otherwise be shrunk to a minimal
+    example (seconds to minutes; only the failure matters here), and the failing
+    examples of mutants would be saved to ``.hypothesis`` and replayed by every
+    later run. ``derandomize``: each mutant meets the same examples.
+    """
+    try:
+        from hypothesis import Phase, settings
+    except ImportError:
+        return
+    settings.register_profile("mutation", database=None, derandomize=True,
+                              phases=(Phase.explicit, Phase.generate))
+    settings.load_profile("mutation")
+
+
 def _run_tests(args: list[str], timeout: float, forget: set[str]) -> tuple[str, float, list[str]]:
     """Run pytest on ``args`` in a forked child: (status, seconds, failed node ids).
 
@@ -204,6 +256,7 @@ def _run_tests(args: list[str], timeout: float, forget: set[str]) -> tuple[str, 
     start = time.perf_counter()
     pid = os.fork()
     if pid == 0:  # child
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         try:
             for name in forget:
                 sys.modules.pop(name, None)
@@ -212,10 +265,12 @@ def _run_tests(args: list[str], timeout: float, forget: set[str]) -> tuple[str, 
             os.dup2(devnull, 2)
             import pytest
 
+            _quiet_hypothesis()
             pytest.main(args, plugins=[_Failures(report)])
         finally:
             os._exit(3)  # only reached when the session did not finish
     deadline = start + timeout
+    done = 0
     try:
         while True:
             done, _ = os.waitpid(pid, os.WNOHANG)
@@ -229,9 +284,14 @@ def _run_tests(args: list[str], timeout: float, forget: set[str]) -> tuple[str, 
                 return ("killed" if failed else "survived"), time.perf_counter() - start, failed
             if time.perf_counter() > deadline:
                 os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
+                done, _ = os.waitpid(pid, 0)
                 return "timeout", time.perf_counter() - start, ["timeout"]
             time.sleep(0.05)
+    except BaseException:  # interrupted (SIGTERM, Ctrl-C): the child must not go on testing the restored source
+        if not done:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        raise
     finally:
         os.unlink(report)
 
@@ -267,12 +327,17 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
     if module not in TESTS:
         raise SystemExit(f"error: module: no tests mapped for {module!r}; known: {', '.join(TESTS)}")
     source = SRC / module
+    if "@njit" in source.read_text(encoding="utf-8") and os.environ.get("NUMBA_DISABLE_JIT") != "1":
+        # the forked children keep the parent's numba cache folder (core/cache.py hashes the kernel
+        # sources once, at import): a loop compiled around the original kernel would be loaded
+        # from it and the mutant never run, and each mutant would rewrite the cache's index
+        raise SystemExit(f"error: {module} holds @njit kernels: run it with NUMBA_DISABLE_JIT=1")
     missing = [t for t in TESTS[module] if not (ROOT / t.split("::")[0]).exists()]
     tests = [t for t in TESTS[module] + list(extra_tests or []) if t not in missing]
     if missing:
         print(f"note: not there, left out: {' '.join(missing)}", file=sys.stderr)
     rel = str(source.relative_to(ROOT))
-    args = ["-q", "-p", "no:cacheprovider", "-n", "0", "-p", "no:randomly", *tests, rel]
+    args = ["-q", "--tb=no", "-p", "no:cacheprovider", "-n", "0", "-p", "no:randomly", *tests, rel]
     slug = module.replace("/", "__").removesuffix(".py")
     out.mkdir(parents=True, exist_ok=True)
     backup = out / f"{slug}.py.orig"
@@ -301,6 +366,9 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
         if old.is_file():
             previous = {m["id"]: Mutant(**{**m, "failed": tuple(m["failed"])})
                         for m in json.loads(old.read_text())["results"]}
+    # a SIGTERM (or a Ctrl-C of a run started in the background, where SIGINT is ignored) still puts
+    # the source back: the handler turns it into SystemExit, so the ``finally`` below runs
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     try:
         order = list(enumerate(ids, start=1))
         if shuffle is not None:  # a partial run is then a uniform sample of the mutants
@@ -344,7 +412,8 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
                           kill_rate_before=killed_before / counted if counted else 1.0,
                           clean_run_s=round(clean, 1), wall_time_s=round(time.perf_counter() - start, 1),
                           results=results)
-    (out / f"{slug}.json").write_text(json.dumps(asdict(result), indent=1) + "\n", encoding="utf-8")
+    record = {**asdict(result), "partial": len(results) < len(ids), "mutants_total": len(ids)}
+    (out / f"{slug}.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
     (out / f"{slug}.txt").write_text(_text(result), encoding="utf-8")
     return result
 
@@ -376,7 +445,8 @@ def summary(out: Path) -> str:
         ka = sum(m["status"] in ("killed", "timeout") for m in res)
         sv = sum(m["status"] == "survived" for m in res)
         n = len(res) - eq
-        part = " (partial)" if d.get("partial") else ""
+        part = f" (sample of {d['mutants_total']})" if d.get("partial") and "mutants_total" in d else \
+            (" (partial)" if d.get("partial") else "")
         rows.append(f"| `{d['module']}`{part} | {len(res)} | {kb} | {ka} | {eq} | {sv} | "
                     f"{100 * kb / n:.1f} % | {100 * ka / n:.1f} % |")
         for m in res:
