@@ -182,3 +182,9 @@ def test_controllers_are_frozen(ctrl, gain):
 
     with pytest.raises(dataclasses.FrozenInstanceError):
         setattr(ctrl, gain, 1.0)
+
+
+def test_an_unknown_switching_function_is_one_exact_message():
+    with pytest.raises(ValueError) as exc:
+        SMC(switching="sigmoid")
+    assert str(exc.value) == "switching: must be one of sign, sat, tanh (got 'sigmoid')"
