@@ -158,8 +158,21 @@ def doc_commands(path: Path) -> list[DocCommand]:
 
 
 # --------------------------------------------------------------------------- parsing against click
+_ASSIGNMENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*=")
+
+
+def _program(words: list[str]) -> list[str]:
+    """The words from the program on: leading ``NAME=value`` environment assignments dropped
+    (``NUMBA_DISABLE_JIT=1 python scripts/mutation.py ...`` runs python, not a one-liner)."""
+    k = 0
+    while k < len(words) and _ASSIGNMENT.match(words[k]):
+        k += 1
+    return words[k:]
+
+
 def _ehservo_args(words: list[str]) -> list[str] | None:
     """The arguments of an ``ehservo`` invocation, or None for another program."""
+    words = _program(words)
     if words and Path(words[0]).name == "ehservo":
         return words[1:]
     return None
@@ -288,12 +301,14 @@ def _allowed(words: list[str]) -> str | None:
 
 def _script(words: list[str]) -> tuple[str, str | None] | None:
     """``(script, first argument)`` of ``python SCRIPT ...``, else None."""
+    words = _program(words)
     if words and re.fullmatch(r"python3?", Path(words[0]).name) and len(words) > 1 and words[1].endswith(".py"):
         return words[1], (words[2] if len(words) > 2 else None)
     return None
 
 
 def _check_script(words: list[str], where: str) -> None:
+    words = _program(words)
     script = ROOT / words[1]
     assert script.is_file(), f"{where}: {words[1]} does not exist"
     done = subprocess.run([sys.executable, str(script), "--help"], cwd=ROOT, env=_env(), capture_output=True,
@@ -331,6 +346,16 @@ def _cheap(words: list[str], ctx: click.Context | None) -> bool:
 # --------------------------------------------------------------------------- the tests
 def _commands() -> list[DocCommand]:
     return [c for path in DOCS for c in doc_commands(path)]
+
+
+def test_a_script_behind_environment_assignments_is_not_run_as_a_one_liner():
+    """docs/testing.md's ``NUMBA_DISABLE_JIT=1 python scripts/mutation.py control/smc.py``
+    mutates the sources in place for minutes: it must be checked (``--help``), never run."""
+    words = ["NUMBA_DISABLE_JIT=1", "python", "scripts/mutation.py", "control/smc.py", "--only", "60"]
+    assert _script(words) == ("scripts/mutation.py", "control/smc.py")
+    assert not _cheap(words, None)
+    assert _ehservo_args(["EHSERVO_CACHE_DIR=/tmp/x", "ehservo", "params"]) == ["params"]
+    assert _cheap(["printf", "x"], None)
 
 
 def test_the_extraction_finds_the_documented_commands():
