@@ -522,3 +522,13 @@ def test_error_raised_while_unwinding_from_an_interrupt_ends_as_the_interrupt(mo
     monkeypatch.setattr(cli.app, "main", plain_error)
     with pytest.raises(RuntimeError, match="a bug"):
         cli._main(["simulate"])
+
+
+def test_an_option_error_names_the_option_once(capsys):
+    """``--duration 20mm``: the time parser already names the option; the message must not
+    repeat it ("--duration: --duration: unknown time unit")."""
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--duration", "20mm", "--out", "unused-out"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --duration: unknown time unit 'mm'") and err.count("--duration") == 1, err

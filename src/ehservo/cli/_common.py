@@ -111,7 +111,8 @@ def option_value(parse, option: str, text: str):
     try:
         return parse(text)
     except ValueError as exc:
-        raise UserError(f"{option}: {exc}") from None
+        message = str(exc)  # a parser told the option's name says it already: once is enough
+        raise UserError(message if message.startswith(f"{option}:") else f"{option}: {message}") from None
 
 
 def resolve_controller(name: str, *, file_ctrl=None, start=None, tuned: bool = False, gains: str | None = None,
