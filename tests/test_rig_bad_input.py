@@ -53,6 +53,12 @@ CASES = {
     "records-columns": (lambda d: [*ID, "--data", _record(d / "a.csv"), "--data",
                                    _record(d / "b.csv", pressures=False), "--free", "mt"],
                         "estimation records", "must log the same columns"),
+    # a validation record that does not run the same loop (it used to run on, unchecked)
+    "validate-rate": (lambda d: [*ID, "--data", _record(d / "a.csv"), "--validate", _record(d / "v.csv", ts=2e-3),
+                                 "--free", "mt"], "--validate", "the validation record must share the sample rate"),
+    "validate-columns": (lambda d: [*ID, "--data", _record(d / "a.csv"), "--validate",
+                                    _record(d / "v.csv", pressures=False), "--free", "mt"],
+                         "--validate", "the validation record must log the same columns"),
     # an overlap outside (-1, 1): in a parameter file, for every command that reads one
     "lap-file-identify": (lambda d: [*ID, "--data", _record(d / "a.csv"), "--free", "mt", "--params",
                                      _file(d / "p.toml", "[bench]\nspool_lap = 1.5\n")],

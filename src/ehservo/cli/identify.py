@@ -116,6 +116,12 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
     records = [require_information(read_dataset(path, **limits)) for path in data_paths]
     val_data = read_dataset(validate_path, **limits) if validate_path is not None else None
     check_records(records)
+    if val_data is not None:  # the validation record runs the same loop: same period, same columns
+        try:
+            check_records([records[0], val_data])
+        except ValueError as exc:
+            raise UserError("--validate: " + str(exc).removeprefix("estimation records: ")
+                            .replace("estimation records must", "the validation record must")) from None
     if ctrl is not None:
         for d in [*records, *filter(None, [val_data])]:
             if d.r is None:
