@@ -173,9 +173,12 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
                        f"validation fit {val:>8s}  BIC {c.bic:.1f}  ({c.n_free} free, {c.wall_time:.0f} s)")
         click.echo(f"chosen structure: {chosen}")
     for line in summary_lines(result, validation):
-        click.echo(line)
+        if line.lstrip().startswith("warning:"):  # diagnostics on stderr, results on stdout
+            click.echo(line.lstrip(), err=True)
+        else:
+            click.echo(line)
     for line in adequacy.warnings:
-        click.echo(f"  warning: {line}")
+        click.echo(f"warning: {line}", err=True)  # diagnostics on stderr, results on stdout
     click.echo(adequacy.verdict())
     click.echo(f"wrote {', '.join(str(out / f.name) for f in files)}")
     if substeps is not None and default_sub is not None and substeps > default_sub:

@@ -45,7 +45,7 @@ from ehservo.core.atomic import atomic_output
 from ehservo.robust.study import StudyResult, sample_plant
 from ehservo.sim.config import RunSpec, spec_to_dict
 
-__all__ = ["summarize", "sensitivity", "worst_samples", "run_config", "write_study", "GENERATOR",
+__all__ = ["summarize", "sensitivity", "worst_samples", "run_config", "write_study", "GENERATOR", "metric_label",
            "KEY_METRICS"]
 
 #: the generator named in the output folder's marker (``core/atomic.py``)
@@ -214,6 +214,39 @@ def _pyplot():
     return plt
 
 
+#: display unit of a metric key's SI suffix, for keys the report's vocabulary does not list
+_SUFFIX_UNITS = {"_m": ("mm", 1e3), "_s": ("s", 1.0), "_v": ("V", 1.0), "_pct": ("%", 1.0), "_deg": ("deg", 1.0)}
+
+
+def metric_label(name: str) -> tuple[str, float]:
+    """A metric column's axis label with its display unit, and the factor from its SI value.
+
+    The report's vocabulary (``ehservo.analysis.vocabulary.METRICS``) where it lists the key,
+    else words from the key with the unit its suffix names.
+
+    Examples
+    --------
+    >>> metric_label("iae")
+    ('IAE (mm s)', 1000.0)
+    >>> metric_label("final_error_m")
+    ('final error (mm)', 1000.0)
+    """
+    from ehservo.analysis.vocabulary import METRICS
+
+    known = METRICS.get(name)
+    if known is not None:
+        return known.label, float(known.scale)
+    for suffix, (unit, scale) in _SUFFIX_UNITS.items():
+        if name.endswith(suffix):
+            return f"{name[:-len(suffix)].replace('_', ' ')} ({unit})", scale
+    return name.replace("_", " "), 1.0
+
+
+def _plain_ticks(ax) -> None:
+    """Tick labels as plain numbers: no offset ("1e-7+2e-2") and no exponent above the axis."""
+    ax.ticklabel_format(axis="both", style="plain", useOffset=False)
+
+
 def plot_metrics(result: StudyResult, path: Path, names: list[str], *, per_row: int = 4) -> Path:
     """Histogram (upper panel) and empirical CDF (lower panel) of each metric of ``names``."""
     plt = _pyplot()
@@ -227,14 +260,17 @@ def plot_metrics(result: StudyResult, path: Path, names: list[str], *, per_row: 
             hist.axis("off")
             ecdf.axis("off")
             continue
-        y = result.columns[names[j]][ok]
+        label, scale = metric_label(names[j])
+        y = result.columns[names[j]][ok] * scale
         y = np.sort(y[np.isfinite(y)])
         hist.hist(y, bins=min(50, max(5, y.size // 10)), color="tab:blue")
-        hist.set_title(names[j], fontsize=9)
+        hist.set_title(label, fontsize=9)
+        ecdf.set_xlabel(label, fontsize=8)
         ecdf.step(y, np.arange(1, y.size + 1) / max(y.size, 1), where="post", color="tab:blue")
         ecdf.set_ylim(0, 1)
         for ax in (hist, ecdf):
             ax.locator_params(axis="x", nbins=4)
+            _plain_ticks(ax)
         if j % cols == 0:
             hist.set_ylabel("samples")
             ecdf.set_ylabel("ECDF")
@@ -251,7 +287,8 @@ def plot_influence(result: StudyResult, path: Path, param: str, metric: str) -> 
     plt = _pyplot()
     j = result.spec.space.names.index(param)
     x = result.design.values[:, j]
-    y = result.columns[metric]
+    label, scale = metric_label(metric)
+    y = result.columns[metric] * scale
     failed = result.columns["failed"]
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.scatter(x[~failed], y[~failed], s=6, alpha=0.6, label="runs")
@@ -261,8 +298,9 @@ def plot_influence(result: StudyResult, path: Path, param: str, metric: str) -> 
         ax.legend()
     unit = result.spec.space.factors[j].to_dict()["unit"]
     ax.set_xlabel(f"{param} [{unit}]")
-    ax.set_ylabel(metric)
-    ax.set_title(f"most influential parameter on {metric}")
+    ax.set_ylabel(label)
+    ax.set_title(f"most influential parameter on {label}")
+    _plain_ticks(ax)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

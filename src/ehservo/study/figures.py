@@ -56,6 +56,33 @@ class FigureCase:
     reference: Mapping[str, float | None]  # at, initial, final_value (step); omega, amplitude (sine)
 
 _INTERNAL = ("s", "p")  # the sliding variable (SMC family) and the DSVSC selection parameter
+#: their units: s = c1 e1 + c2 e2 + e3 on the volt scale (Eq. 19; e3 in V/s^2), p dimensionless
+_INTERNAL_UNITS = {"s": "V/s²", "p": "-"}
+
+
+def internal_limits(values: np.ndarray, *, share: float = 0.5) -> tuple[float, float] | None:
+    """The y range of an internal signal's panel: the central ``100 - 2 share`` % of its values
+    with a 10 % margin, when the rest (a spike at the step, say) would flatten the panel;
+    ``None`` when all of it fits in that range.
+
+    Examples
+    --------
+    >>> v = np.r_[np.zeros(999), 4e5]; v[::2] = 1.0
+    >>> internal_limits(v)
+    (-0.1, 1.1)
+    >>> internal_limits(np.linspace(0, 1, 11)) is None
+    True
+    """
+    finite = np.asarray(values, float)
+    finite = finite[np.isfinite(finite)]
+    if finite.size == 0:
+        return None
+    lo, hi = np.percentile(finite, [share, 100.0 - share])
+    pad = 0.1 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+    lo, hi = float(lo - pad), float(hi + pad)
+    if finite.min() >= lo and finite.max() <= hi:
+        return None
+    return lo, hi
 
 
 def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = 1200) -> tuple[np.ndarray, np.ndarray]:
@@ -275,8 +302,11 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
         name, values = run.internal
         color = _COLORS[i % len(_COLORS)]
         _line(ax, t, values, color=color, lw=0.7)
-        _title(ax, f"{name} ({run.label.upper()})")
-        ax.set_ylabel(name)
+        limits = internal_limits(values)
+        _title(ax, f"{name} ({run.label.upper()})" + (", spikes clipped" if limits else ""))
+        ax.set_ylabel(f"{name} [{_INTERNAL_UNITS.get(name, '-')}]")
+        if limits is not None:
+            ax.set_ylim(*limits)
     for ax in slots[len(internal):]:
         ax.set_visible(False)
     # the time panels of a column share their time axis: only the lowest one labels it (the

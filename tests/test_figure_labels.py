@@ -1,0 +1,85 @@
+"""Figures a reader can read (issue 24 item 9): metric axes with words and units, no offset
+tick labels, the internal-signal panels with a unit and not flattened by a spike."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+from matplotlib.figure import Figure  # noqa: E402
+
+from ehservo.analysis.vocabulary import METRICS  # noqa: E402
+from ehservo.robust.report import metric_label, plot_influence, plot_metrics  # noqa: E402
+from ehservo.study.figures import internal_limits  # noqa: E402
+
+
+@pytest.mark.parametrize("key", ["iae", "max_abs_error_m", "overshoot_pct", "settling_time_s"])
+def test_metric_label_is_the_reports_vocabulary(key):
+    label, scale = metric_label(key)
+    assert label == METRICS[key].label and scale == METRICS[key].scale
+    assert "_" not in label and "(" in label
+
+
+def test_metric_label_of_an_unlisted_key_reads_its_suffix():
+    assert metric_label("final_error_m") == ("final error (mm)", 1e3)
+    assert metric_label("lag_s") == ("lag (s)", 1.0)
+    assert metric_label("score") == ("score", 1.0)
+
+
+def _fake_study(n=60):
+    gen = np.random.default_rng(3)
+    cols = {"iae": 0.02 + 1e-7 * gen.random(n), "max_abs_error_m": 1e-3 + 1e-9 * gen.random(n),
+            "failed": np.zeros(n, bool)}
+    factor = SimpleNamespace(to_dict=lambda: {"unit": "kg"})
+    spec = SimpleNamespace(controller=SimpleNamespace(name="smc"), plant=SimpleNamespace(name="bench"), samples=n,
+                           space=SimpleNamespace(names=("mt",), factors=(factor,)))
+    return SimpleNamespace(columns=cols, spec=spec, n_failed=0,
+                           design=SimpleNamespace(values=(25 + gen.random(n))[:, None]))
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figures the plot functions save, drawn (offset texts are computed at draw time)."""
+    figures = []
+
+    def keep(self, *args, **kwargs):
+        self.canvas.draw()
+        figures.append(self)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return figures
+
+
+def test_metrics_figure_titles_units_and_plain_ticks(tmp_path, drawn):
+    plot_metrics(_fake_study(), tmp_path / "m.png", ["iae", "max_abs_error_m"])
+    (fig,) = drawn
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert titles == ["IAE (mm s)", "Max |error| (mm)"]
+    for ax in fig.axes:
+        assert ax.xaxis.get_offset_text().get_text() == "", ax.get_title()
+        assert ax.yaxis.get_offset_text().get_text() == ""
+    # the values are shown in the display unit: IAE 0.02 m s -> about 20 mm s
+    hist = fig.axes[0]
+    assert 19.9 < hist.get_xlim()[0] < 20.0001 < hist.get_xlim()[1] < 20.1
+
+
+def test_influence_figure_labels_its_metric_with_unit(tmp_path, drawn):
+    plot_influence(_fake_study(), tmp_path / "i.png", "mt", "iae")
+    (fig,) = drawn
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "IAE (mm s)" and ax.get_xlabel() == "mt [kg]"
+    assert ax.get_title() == "most influential parameter on IAE (mm s)"
+    assert ax.yaxis.get_offset_text().get_text() == ""
+
+
+def test_internal_panel_limits_clip_a_spike_and_keep_a_plain_signal():
+    t = np.linspace(0, 1, 2001)
+    s = np.sin(2 * np.pi * 5 * t)
+    assert internal_limits(s) is None  # nothing to clip
+    s[1000] = 4e5  # the sliding variable's spike at the step
+    lo, hi = internal_limits(s)
+    assert -1.3 < lo < -0.9 and 0.9 < hi < 1.3
