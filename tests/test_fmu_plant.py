@@ -170,3 +170,16 @@ def test_export_cli_writes_valid_fmus_and_checked_c(tmp_path, capsys):
     names = zipfile.ZipFile(tmp_path / "c" / "ehservo_pid_controller.fmu").namelist()
     assert {f"sources/{h}" for h in FMI_HEADERS} <= set(names) and "sources/ehservo_controller.c" in names
     assert "binaries/linux64/ehservo_pid_controller.so" in names
+
+
+def test_substeps_in_params_are_not_silently_ignored_on_an_fmu(fmus, tmp_path, capsys):
+    """The FMU integrates with its exported sub-steps; a params file's [simulation] substeps
+    cannot reach it: one warning line, and the run goes on."""
+    params = tmp_path / "p.toml"
+    params.write_text("[simulation]\nsubsteps = 40\n")
+    code, out, err = cli(capsys, "simulate", "--plant", f"fmu:{fmus['toy']}", "--fmu-io", IO, "--controller", "pid",
+                         "--gains", "kp=2", "--duration", "0.2", "--params", str(params),
+                         "--out", str(tmp_path / "sim"))
+    assert code == 0, err
+    assert err.startswith(f"warning: --params: {params} [simulation] substeps is ignored on an FMU plant"), err
+    assert err.count("\n") == 1

@@ -33,6 +33,16 @@ class FmuSpec:
                                   model=self.model, rng=self.seed)
 
 
+def warn_fmu_substeps(file: dict, params) -> None:
+    """A ``[simulation] substeps`` in ``--params`` cannot reach an FMU (it integrates as it was
+    exported: ``ehservo export fmu --substeps``): say so rather than ignore it silently."""
+    if file.get("substeps") is not None:
+        from ehservo.core.warn import warn
+
+        warn(f"--params: {params} [simulation] substeps is ignored on an FMU plant (the FMU integrates "
+             f"with the sub-steps it was exported with)")
+
+
 def fmu_setup(fmu, params):
     """Design model, state source and DAQ of an FMU plant from a ``--params`` file.
 
@@ -46,6 +56,7 @@ def fmu_setup(fmu, params):
     from ehservo.sim.estimators import Observer
 
     file = read_params_file(params) if params is not None else {}
+    warn_fmu_substeps(file, params)
     model = file.get("params") or SystemParameters()
     est = file.get("estimator") or Observer()
     daq = Daq(**{**Daq().to_dict(), **(file.get("daq") or {})})
@@ -95,6 +106,7 @@ def fmu_study_plant(plant: str, fmu_io, file: dict, params, vary, uncertainty_fi
     from ehservo.sim.config import build_plant
 
     fmu = fmu_plant(plant, fmu_io)
+    warn_fmu_substeps(file, params)
     fmu = replace(fmu, params=file.get("params") or SystemParameters())
     bench = build_plant("bench", file.get("params"), file.get("bench"), source=f"--params: {params}") \
         if fmu.is_ehservo_bench else None
