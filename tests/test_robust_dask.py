@@ -100,3 +100,19 @@ def test_scheduler_path_matches_the_in_process_cluster(tmp_path, capsys, two_wor
     assert summary["samples"] == SAMPLES and summary["failed"] == two_workers.n_failed > 0
     assert "--scheduler tcp://127.0.0.1:" in summary["command"] and " --quiet " in summary["command"]
     assert "False" not in summary["command"]
+
+
+def _worker_log_level() -> int:
+    import logging
+
+    return logging.getLogger("distributed.worker").getEffectiveLevel()
+
+
+def test_local_workers_log_only_critical_events():
+    """A SIGTERM'd robustness left a worker's heartbeat traceback on the terminal (its
+    scheduler had gone): the local workers' distributed loggers are set to CRITICAL."""
+    import logging
+
+    with DaskExecutor(workers=1, warm=False) as ex:
+        levels = ex.client.run(_worker_log_level)
+    assert list(levels.values()) == [logging.CRITICAL]

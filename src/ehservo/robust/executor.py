@@ -110,6 +110,14 @@ class ExecutorInfo:
                 "startup_s": self.startup_s, "warmup_s": self.warmup_s}
 
 
+def quiet_worker_logs() -> None:
+    """In a local cluster's worker: its ``distributed`` loggers report only critical events
+    (not the heartbeat tracebacks of a worker outliving its terminated scheduler)."""
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+
 class DaskExecutor:
     """Run tasks on a Dask cluster (module docstring). Use as a context manager.
 
@@ -162,6 +170,10 @@ class DaskExecutor:
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                         host="127.0.0.1", dashboard_address="127.0.0.1:0", env=env)
             self.client = Client(self.cluster)
+            # the workers' own logs: when this process ends on a signal, a worker whose scheduler
+            # vanished logs a heartbeat traceback on the terminal before it dies; task errors
+            # reach this process through their futures, so the workers log only critical events
+            self.client.run(quiet_worker_logs)
             kind, address = "local", self.cluster.scheduler_address
         else:
             self.client = Client(self.scheduler, timeout="30s")
