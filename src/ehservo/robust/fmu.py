@@ -39,7 +39,7 @@ import numpy as np
 
 from ehservo.export.fmu_plant import FmuIO, FmuPlant
 from ehservo.robust.uncertainty import (UncertaintySpace, combined_space, parse_factor, read_uncertainty_file,
-                                        split_files)
+                                        split_files, vary_items)
 
 __all__ = ["FmuStudyPlant", "fmu_space"]
 
@@ -240,21 +240,6 @@ def fmu_space(fmu: FmuPlant, bench=None, *, table: Mapping[str, Any] | None = No
     if files:
         result = result.merged(space(read_uncertainty_file(files[0]), f"{files[0]} [uncertainty]"))
     if rest:
-        items: dict[str, str] = {}
-        for item in _items(rest):
-            name, sep, value = item.partition("=")
-            name = name.strip()
-            if not sep or not name or not value.strip():
-                raise ValueError(f"{vary_source}: malformed item {item!r}; write name=range, e.g. kv=0.08..0.12")
-            if name in items:
-                raise ValueError(f"{vary_source}: {name} given twice")
-            items[name] = value.strip()
-        result = result.merged(space(items, vary_source))
+        result = result.merged(space(vary_items(rest, vary_source, example="kv=0.08..0.12"), vary_source))
     return result
 
-
-def _items(text: str) -> list[str]:
-    """The comma-separated items of a ``--vary`` text (commas inside parentheses kept)."""
-    from ehservo.robust.uncertainty import _split_items
-
-    return _split_items(text)

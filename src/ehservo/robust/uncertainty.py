@@ -63,6 +63,7 @@ from ehservo.model.parameters import PARAMETER_DOC, SystemParameters
 from ehservo.model.fields import BENCH_UNITS as _FIELD_BENCH_UNITS
 
 __all__ = [
+    "vary_items",
     "Factor",
     "UncertaintySpace",
     "parse_vary",
@@ -254,6 +255,29 @@ class UncertaintySpace:
     def spec(self) -> str:
         """The items as typed, comma separated."""
         return ",".join(f.text for f in self.factors)
+
+
+def vary_items(text: str, source: str, *, example: str = "mt=20..60kg") -> dict[str, str]:
+    """The ``name=range`` items of a ``--vary`` text, by name (commas inside parentheses kept).
+
+    Raises ``ValueError`` starting with ``source`` for a malformed item (quoting ``example``)
+    or a name given twice.
+
+    Examples
+    --------
+    >>> vary_items("mt=20..60kg, beta_e=normal(0.7GPa, 5%)", "--vary")
+    {'mt': '20..60kg', 'beta_e': 'normal(0.7GPa, 5%)'}
+    """
+    items: dict[str, str] = {}
+    for item in _split_items(text):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name or not value.strip():
+            raise ValueError(f"{source}: malformed item {item!r}; write name=range, e.g. {example}")
+        if name in items:
+            raise ValueError(f"{source}: {name} given twice")
+        items[name] = value.strip()
+    return items
 
 
 def _split_items(text: str) -> list[str]:
@@ -506,15 +530,7 @@ def parse_vary(text: str, params: SystemParameters, bench: BenchParameters | Non
 
     Raises ``ValueError`` starting with ``source`` and naming the parameter.
     """
-    items: dict[str, str] = {}
-    for item in _split_items(text):
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        if not sep or not name or not value.strip():
-            raise ValueError(f"{source}: malformed item {item!r}; write name=range, e.g. mt=20..60kg")
-        if name in items:
-            raise ValueError(f"{source}: {name} given twice")
-        items[name] = value.strip()
+    items = vary_items(text, source)
     if not items:
         raise ValueError(f"{source}: no parameter given")
     return _space(items, params, bench, source)
