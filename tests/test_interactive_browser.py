@@ -11,7 +11,6 @@ no network services). One test per page, each with its own folders: xdist-safe.
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import re
@@ -21,21 +20,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehservo.cli import main
+from test_cli_hardening import cli as run_cli
 
 SMALL = Path(__file__).parent / "data" / "reproduce_small.toml"
 
 
 def cli(*args: str) -> None:
-    """``ehservo ARGS`` in-process; fails the test on a non-zero exit."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            main(list(args))
-            code = 0
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-    assert code == 0, err.getvalue()
+    """``ehservo ARGS`` in-process (the hostile tests' runner); fails the test on a non-zero exit."""
+    code, _, err = run_cli(*args)
+    assert code == 0, err
 
 
 class Opened:
