@@ -102,16 +102,17 @@ def test_scheduler_path_matches_the_in_process_cluster(tmp_path, capsys, two_wor
     assert "False" not in summary["command"]
 
 
-def _worker_log_level() -> int:
-    import logging
-
-    return logging.getLogger("distributed.worker").getEffectiveLevel()
-
-
 def test_local_workers_log_only_critical_events():
     """A SIGTERM'd robustness left a worker's heartbeat traceback on the terminal (its
     scheduler had gone): the local workers' distributed loggers are set to CRITICAL."""
     import logging
+
+    def _worker_log_level() -> int:
+        # defined here so cloudpickle ships it by value: a worker cannot import the
+        # ``tests`` package when the suite runs from a fresh checkout (CI failed on it)
+        import logging
+
+        return logging.getLogger("distributed.worker").getEffectiveLevel()
 
     with DaskExecutor(workers=1, warm=False) as ex:
         levels = ex.client.run(_worker_log_level)
