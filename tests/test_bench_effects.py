@@ -64,6 +64,8 @@ def chamber_flows(plant: BenchPlant, x, u=0.0):
     (dict(supply_drop=-1.0), "supply_drop: must be >= 0"),
     (dict(supply_time_constant=0.0), "supply_time_constant: must be > 0"),
     (dict(spool_lap="0.1"), "spool_lap: must be a real number"),
+    (dict(spool_rate_limit=-1.0), "spool_rate_limit: must be >= 0"),
+    (dict(spool_rate_limit=math.inf), "spool_rate_limit: must be finite"),
 ])
 def test_invalid_effect_parameters_name_the_field_and_the_rule(changes, match):
     with pytest.raises(ValueError, match=match):
@@ -299,6 +301,67 @@ def test_underlap_with_droop_rest_state_is_the_nested_balance():
 
 
 # --------------------------------------------------------------------------- spool and stiffness
+def _rate_limited_spool(w, xi, vr, xc, t_end):
+    """The spool ODE with a speed limit by event location (scipy), written here.
+
+    Free: xv'' = w^2 (xc - xv) - 2 xi w xv'. On the limit (xv' = vr, the free
+    acceleration still pushing outward) xv' = vr held, until the free acceleration
+    turns inward, i.e. w^2 (xc - xv) - 2 xi w vr = 0: the hold ends at
+    xv = xc - 2 xi vr / w exactly.
+    """
+    def free(_t, z):
+        return [z[1], w * w * (xc - z[0]) - 2 * xi * w * z[1]]
+
+    def hit(_t, z):
+        return z[1] - vr
+    hit.terminal, hit.direction = True, 1
+    out_t, out_x = [], []
+    a = solve_ivp(free, (0.0, t_end), [0.0, 0.0], events=hit, rtol=1e-12, atol=1e-14, dense_output=True)
+    t_hit = a.t_events[0][0]
+    xv_hit = a.y_events[0][0][0]
+    t_leave = t_hit + (xc - 2 * xi * vr / w - xv_hit) / vr
+    b = solve_ivp(free, (t_leave, t_end), [xc - 2 * xi * vr / w, vr], rtol=1e-12, atol=1e-14,
+                  dense_output=True)
+
+    def xv(t):
+        if t <= t_hit:
+            return a.sol(t)[0]
+        if t <= t_leave:
+            return xv_hit + vr * (t - t_hit)
+        return b.sol(t)[0]
+    return xv, t_hit, t_leave
+
+
+@pytest.mark.parametrize("vr", [8.0, 20.0, 60.0])
+def test_spool_rate_limit_matches_the_event_located_hybrid_ode(vr):
+    """A full command from rest: the spool accelerates, moves at exactly ``vr`` rated
+    openings per s, and leaves the limit where the free acceleration turns inward."""
+    bp = BenchParameters(spool_rate_limit=vr, spool_limit=False)
+    plant = BenchPlant(P, bp)
+    w, xi = P.omega_sv, P.xi_sv
+    ts, n = 1e-3, int(0.25 * vr ** -1 / 1e-3) + 60
+    xv_ref, t_hit, t_leave = _rate_limited_spool(w, xi, vr, 1.0, n * ts)
+    x = plant.initial_state()
+    speeds = []
+    for k in range(n):
+        x = plant.step(x, P.u0, ts)
+        speeds.append(x[5])
+        assert x[4] == pytest.approx(xv_ref((k + 1) * ts), abs=5e-5), k  # measured 2.3-3.0e-5
+    assert max(speeds) <= vr  # projected onto the limit, never above it
+    on_limit = [s for k, s in enumerate(speeds) if t_hit + 2e-3 < (k + 1) * ts < t_leave - 2e-3]
+    assert len(on_limit) > 3 and all(s == vr for s in on_limit)
+    assert t_leave > 0.9 / vr  # the limit, not the second-order dynamics, sets the stroke time
+
+
+def test_spool_rate_limit_off_by_default_and_above_the_free_speed_changes_nothing():
+    free = BenchPlant(P, BenchParameters())
+    loose = BenchPlant(P, BenchParameters(spool_rate_limit=1e4))
+    x, y = free.initial_state(), loose.initial_state()
+    for _ in range(50):
+        x, y = free.step(x, 3.0, 1e-3), loose.step(y, 3.0, 1e-3)
+    np.testing.assert_array_equal(x, y)
+
+
 def test_slower_better_damped_spool_is_accepted_and_its_fast_pole_bounds_the_step():
     params = P.replace(omega_sv=300.0, xi_sv=1.6)
     plant = BenchPlant(params, BenchParameters())

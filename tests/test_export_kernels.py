@@ -122,7 +122,7 @@ effects_st = st.fixed_dictionaries({}, optional={
     "spool_lap": st.floats(-0.05, 0.05), "friction_asymmetry": st.floats(0.5, 2.0),
     "air_fraction": st.floats(0.0, 0.02), "polytropic_index": st.floats(1.0, 1.4),
     "dead_volume_ratio": st.floats(0.5, 2.0), "supply_drop": st.floats(0.0, 1e6),
-    "supply_time_constant": st.floats(2e-3, 0.05)})
+    "supply_time_constant": st.floats(2e-3, 0.05), "spool_rate_limit": st.floats(0.0, 500.0)})
 bench_state = st.tuples(st.floats(-0.12, 0.12), st.floats(-1, 1), st.floats(-1e6, 8e6), st.floats(-1e6, 8e6),
                         st.floats(-1.3, 1.3), st.floats(-2e3, 2e3), st.floats(-1e6, 8e6))
 

@@ -49,7 +49,8 @@ BENCH_UNITS = {"Ps": "Pa", "beta_e": "Pa", "Ap": "m2", "V0": "m3", "inv_mt": "1/
                "Kc": "m3/(s.Pa)", "Cip": "m3/(s.Pa)", "Cep": "m3/(s.Pa)", "K_orifice": "", "Q_rated": "m3/s",
                "dp_t": "Pa", "omega_sv": "rad/s", "xi_sv": "", "g_cmd": "", "amp_limit": "", "xv_max": "",
                "Fc": "N", "Fs": "N", "inv_vs": "s/m", "inv_vt": "s/m", "stroke": "m", "lambda_max": "1/s",
-               "V02": "m3", "p_atm": "Pa", "supply_gain": "Pa.s/m3", "inv_tau": "1/s"}
+               "V02": "m3", "p_atm": "Pa", "supply_gain": "Pa.s/m3", "inv_tau": "1/s",
+               "spool_rate": "1/s"}
 
 
 @dataclass(frozen=True)
@@ -317,7 +318,8 @@ def _bench_doc(name: str) -> str:
             "friction_ratio": "retraction / extension friction", "air_ratio": "air fraction / (1 - air fraction)",
             "inv_n": "1 / polytropic index of the air", "p_atm": "atmospheric pressure",
             "log_p_atm": "log of the atmospheric pressure in Pa", "supply_gain": "supply drop / rated flow",
-            "inv_tau": "1 / supply time constant"}
+            "inv_tau": "1 / supply time constant",
+            "spool_rate": "largest spool speed (rated openings per second)"}
     if name.startswith("f_"):
         return f"effect switch {name[2:]} (1 on, 0 off)"
     return docs.get(name, f"bench parameter {name} (BenchPlant.pack)")

@@ -71,8 +71,8 @@ from ehservo.model.base import Plant
 from ehservo.model.bench_parameters import BENCH_FLAGS, BenchParameters
 from ehservo.model.bench_equations import (  # the compiled right-hand side and limits
     BENCH_LAYOUT, _AIR, _AMP, _AP, _BETA, _BP, _CEP, _CIP, _DPT, _FC, _FRATIO, _FS, _F_AIR, _F_FRICTION,
-    _F_LAP, _F_LEAK, _F_ORIFICE, _F_PLIM, _F_SPOOL, _F_STOPS, _F_SUPPLY, _F_VALVE, _GCMD, _INV_N,
-    _INV_TAU, _KC, _KOR, _LAP, _LMAX, _LOG_PATM, _MT, _PATM, _PS, _QR, _SGAIN, _STROKE, _V0, _V02, _VS,
+    _F_LAP, _F_LEAK, _F_ORIFICE, _F_PLIM, _F_RATE, _F_SPOOL, _F_STOPS, _F_SUPPLY, _F_VALVE, _GCMD, _INV_N,
+    _INV_TAU, _KC, _KOR, _LAP, _LMAX, _LOG_PATM, _MT, _PATM, _PS, _QR, _SGAIN, _SRATE, _STROKE, _V0, _V02, _VS,
     _VT, _WSV, _XISV, _XVMAX, _crossing, _derivs, _project, _spool_command, _unpack, bench_mech,
     bench_rhs, bench_state,
 )
@@ -435,6 +435,8 @@ class BenchPlant(Plant):
         pp[_SGAIN] = bp.supply_drop / (p.Ksv * bp.rated_current)
         pp[_INV_TAU] = 1.0 / bp.supply_time_constant
         pp[_F_SUPPLY] = float(bp.supply_drop > 0.0)
+        pp[_SRATE] = bp.spool_rate_limit if bp.spool_rate_limit > 0.0 else inf
+        pp[_F_RATE] = float(bp.spool_rate_limit > 0.0)
         return dict(zip(BENCH_LAYOUT.names, pp))
 
     def derivatives(self, x: np.ndarray, u: float, load: float = 0.0) -> np.ndarray:
@@ -518,8 +520,8 @@ def _rk4_call(q, x0, x1, x2, x3, x4, x5, x6, xc, load, h):
 def bench_step(pp, x, u, load, ts, nsub):
     """The state tuple ``x`` advanced over ``ts`` by ``nsub`` RK4 sub-steps, ``u`` and ``load`` held.
 
-    A sub-step in which the piston or the spool reaches its stop is split at
-    the contact (located by linear interpolation of the trial step): RK4 up
+    A sub-step in which the piston or the spool reaches its stop, or the spool
+    its speed limit, is split at the contact (located by linear interpolation of the trial step): RK4 up
     to the contact, the inelastic impact (outward velocity set to zero), RK4
     over the rest. After every sub-step the state is projected onto the
     admissible set (stops, pressures in [0, Ps]).
@@ -536,11 +538,15 @@ def bench_step(pp, x, u, load, ts, nsub):
         x5 = 0.0
     stroke = q[_STROKE]
     xvmax = q[_XVMAX]
+    vr = q[_SRATE]  # inf without a spool rate limit: never crossed
     for _ in range(nsub):
         n0, n1, n2, n3, n4, n5, n6 = _rk4(q, x0, x1, x2, x3, x4, x5, x6, xc, load, h)
         tp = _crossing(x0, n0, stroke)
         tv = _crossing(x4, n4, xvmax)
         theta = min(tp, tv)
+        tr = _crossing(x5, n5, vr)
+        if tr < theta:
+            theta = tr
         if theta <= 1.0:  # contact inside the sub-step: split it there (rare: not inlined)
             m0, m1, m2, m3, m4, m5, m6 = _rk4_call(q, x0, x1, x2, x3, x4, x5, x6, xc, load, theta * h)
             m0, m1, m2, m3, m4, m5, m6 = _project(q, m0, m1, m2, m3, m4, m5, m6)
@@ -550,6 +556,8 @@ def bench_step(pp, x, u, load, ts, nsub):
             if tv == theta:
                 m4 = xvmax if n4 > 0.0 else -xvmax
                 m5 = 0.0
+            elif tr == theta:  # the spool reaches its speed limit: exactly on it
+                m5 = vr if n5 > 0.0 else -vr
             n0, n1, n2, n3, n4, n5, n6 = _rk4_call(q, m0, m1, m2, m3, m4, m5, m6, xc, load,
                                                    (1.0 - theta) * h)
         x0, x1, x2, x3, x4, x5, x6 = _project(q, n0, n1, n2, n3, n4, n5, n6)

@@ -53,7 +53,7 @@ from numba import njit
 
 from ehservo.model.bench import _flush, bench_step
 from ehservo.model.bench_equations import (
-    _AP, _F_VALVE, _PS, _QR, _STROKE, _V0, _WSV, _XVMAX,
+    _AP, _F_VALVE, _PS, _QR, _SRATE, _STROKE, _V0, _WSV, _XVMAX,
     _crossing, _derivs, _project, _spool_command, _unpack, bench_mech,
 )
 from ehservo.model.integrator import I_METHOD, I_SUBSTEPS, I_TOL, RK4
@@ -169,6 +169,7 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     w = _weights(q, tol)
     stroke = q[_STROKE]
     xvmax = q[_XVMAX]
+    vr = q[_SRATE]  # inf without a spool rate limit
     if not h > 0.0:
         h = 0.25 * ts
     k1 = _rhs(q, s, xc, load)
@@ -179,6 +180,7 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     hsplit = 0.0
     hit_p = False
     hit_v = False
+    hit_r = False
     up_p = False
     up_v = False
     grow = True
@@ -215,14 +217,16 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
         if not split:
             tp = _crossing(s[0], y[0], stroke)
             tv = _crossing(s[4], y[4], xvmax)
-            theta = min(tp, tv)
+            tr = _crossing(s[5], y[5], vr)
+            theta = min(min(tp, tv), tr)
             if theta <= 1.0:  # contact inside the step: redo it up to the contact
                 split = True
                 hsplit = theta * hs
                 hit_p = tp == theta
                 hit_v = tv == theta
+                hit_r = tr == theta and not hit_v
                 up_p = y[0] > 0.0
-                up_v = y[4] > 0.0
+                up_v = y[4] > 0.0 if hit_v else y[5] > 0.0
                 h = hs  # the proposal after the contact
                 continue
         # accepted
@@ -236,6 +240,8 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
             if hit_v:
                 z4 = xvmax if up_v else -xvmax
                 z5 = 0.0
+            elif hit_r:  # the spool at its speed limit, exactly
+                z5 = vr if up_v else -vr
             z = (z0, z1, z2, z3, z4, z5, z6)
             split = False
         else:

@@ -36,6 +36,9 @@ Hardware effects (``docs/bench.md``, "Effects of real hardware", for sources and
     dead volumes  V2 = Vt / 2 + dead_volume_ratio V_dead - Ap x
     supply droop  tau Ps'' = Ps - supply_drop Q_s / (Ksv i_rated) - Ps',  Q_s = flow of the P edges;
                   Ps' replaces Ps in the P-edge flows and the land leakage (relief stays at Ps)
+    spool rate    |xv'| <= spool_rate_limit: xv'' = 0 while xv' is at the limit and xv'' points beyond it,
+                  xv' projected onto the limit after every sub-step (a flow-limited pilot stage;
+                  Jelali and Kroll 2003, sec. 3.2.3); 0 = no limit
 
 Each is computed only when active (a branch on its packed flag), so that at the
 defaults the arithmetic, and every result, is bitwise that of the bench before them.
@@ -62,15 +65,15 @@ BENCH_LAYOUT = Layout(
     "f_valve", "f_spool", "f_orifice", "f_leak", "f_friction", "f_stops", "f_plim", "lambda_max",
     # the hardware effects of issue 20 (appended: the indices above are those of benchmarks/cref)
     "V02", "lap", "f_lap", "friction_ratio", "air_ratio", "inv_n", "p_atm", "log_p_atm", "f_air",
-    "supply_gain", "inv_tau", "f_supply",
+    "supply_gain", "inv_tau", "f_supply", "spool_rate", "f_rate",
 )
 (_PS, _BETA, _AP, _V0, _MT, _BP, _KC, _CIP, _CEP, _KOR, _QR, _DPT, _WSV, _XISV, _GCMD, _AMP, _XVMAX,
  _FC, _FS, _VS, _VT, _STROKE, _F_VALVE, _F_SPOOL, _F_ORIFICE, _F_LEAK, _F_FRICTION, _F_STOPS, _F_PLIM,
  _LMAX, _V02, _LAP, _F_LAP, _FRATIO, _AIR, _INV_N, _PATM, _LOG_PATM, _F_AIR, _SGAIN, _INV_TAU,
- _F_SUPPLY) = BENCH_LAYOUT.constants()
+ _F_SUPPLY, _SRATE, _F_RATE) = BENCH_LAYOUT.constants()
 
-if BENCH_LAYOUT.size != 42:  # pragma: no cover - a guard for whoever extends the layout
-    raise RuntimeError("bench_equations._unpack reads the 42 fields of BENCH_LAYOUT: extend it with the layout")
+if BENCH_LAYOUT.size != 44:  # pragma: no cover - a guard for whoever extends the layout
+    raise RuntimeError("bench_equations._unpack reads the 44 fields of BENCH_LAYOUT: extend it with the layout")
 
 
 @njit(cache=True, inline="always")
@@ -82,7 +85,8 @@ def _unpack(pp):
     split sub-step calls a separately compiled function that could write to it.
     """
     return (pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], pp[8], pp[9], pp[10], pp[11], pp[12], pp[13], pp[14], pp[15], pp[16], pp[17], pp[18], pp[19], pp[20], pp[21], pp[22], pp[23], pp[24], pp[25], pp[26], pp[27], pp[28], pp[29],
-            pp[30], pp[31], pp[32], pp[33], pp[34], pp[35], pp[36], pp[37], pp[38], pp[39], pp[40], pp[41])
+            pp[30], pp[31], pp[32], pp[33], pp[34], pp[35], pp[36], pp[37], pp[38], pp[39], pp[40], pp[41],
+            pp[42], pp[43])
 
 
 @njit(cache=True, inline="always")
@@ -124,6 +128,12 @@ def _derivs(q, x, v, p1, p2, xv, dxv, psup, xcmd, load):
             ddxv = 0.0
         elif xv <= -xvmax and dxv <= 0.0 and ddxv < 0.0:
             ddxv = 0.0
+        if q[_F_RATE] != 0.0:  # flow-limited pilot stage: |xv'| <= spool_rate_limit
+            vr = q[_SRATE]
+            if dxv >= vr and ddxv > 0.0:
+                ddxv = 0.0
+            elif dxv <= -vr and ddxv < 0.0:
+                ddxv = 0.0
         d_xv = dxv
         xo = xv
     else:
@@ -293,6 +303,12 @@ def _project(q, x0, x1, x2, x3, x4, x5, x6):
         x4 = -xvmax
         if x5 < 0.0:
             x5 = 0.0
+    if q[_F_RATE] != 0.0:
+        vr = q[_SRATE]
+        if x5 > vr:
+            x5 = vr
+        elif x5 < -vr:
+            x5 = -vr
     if q[_F_PLIM] != 0.0:
         ps = q[_PS]
         if x2 < 0.0:

@@ -4,7 +4,7 @@
 equations are in its docstring and ``docs/equations.md`` §8) and their values;
 every effect can be switched off by its flag (``BENCH_FLAGS``). The effects of
 real hardware added for identification (issue 20: spool lap, direction-dependent
-friction, entrained air, unequal dead volumes, supply droop) have no flag: each
+friction, entrained air, unequal dead volumes, supply droop, spool rate limit) have no flag: each
 is off at its neutral value (``NEUTRAL_EFFECTS``), which leaves the bench
 bitwise unchanged.
 """
@@ -39,6 +39,7 @@ NEUTRAL_EFFECTS: dict[str, float] = {
     "air_fraction": 0.0,
     "dead_volume_ratio": 1.0,
     "supply_drop": 0.0,
+    "spool_rate_limit": 0.0,
 }
 
 
@@ -131,6 +132,11 @@ class BenchParameters:
     supply_time_constant : float
         Time constant of the first-order lag of the supply pressure [s], > 0;
         used only with ``supply_drop > 0``. Default 0.01 s (assumption).
+    spool_rate_limit : float
+        Largest spool speed [rated openings per second, 1/s], >= 0: the
+        flow-limited pilot stage of a two-stage valve (a datasheet's 0-100 %
+        step time ``T`` gives about ``1 / T``); with ``valve_dynamics`` only.
+        Default 0: no limit.
 
     Examples
     --------
@@ -167,6 +173,7 @@ class BenchParameters:
     dead_volume_ratio: float = 1.0
     supply_drop: float = 0.0
     supply_time_constant: float = 0.01
+    spool_rate_limit: float = 0.0
 
     def __post_init__(self) -> None:
         for name in BENCH_FLAGS:
@@ -186,7 +193,8 @@ class BenchParameters:
         for name in ("friction_asymmetry", "atmospheric_pressure", "dead_volume_ratio",
                      "supply_time_constant"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        object.__setattr__(self, "supply_drop", check_nonnegative("supply_drop", self.supply_drop))
+        for name in ("supply_drop", "spool_rate_limit"):
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)))
         for name, inside, rule in (("spool_lap", lambda v: -1.0 < v < 1.0, "in (-1, 1)"),
                                    ("air_fraction", lambda v: 0.0 <= v < 0.5, "in [0, 0.5)"),
                                    ("polytropic_index", lambda v: 1.0 <= v <= 1.4, "in [1, 1.4]")):

@@ -59,6 +59,7 @@ BENCH_FIELDS: dict[str, FieldDoc] = {
     "dead_volume_ratio": FieldDoc("1", "dead volume of chamber 2 over that of chamber 1", "> 0"),
     "supply_drop": FieldDoc("Pa", "static supply-pressure drop at the rated flow", ">= 0"),
     "supply_time_constant": FieldDoc("s", "time constant of the supply-pressure lag", "> 0"),
+    "spool_rate_limit": FieldDoc("1/s", "largest spool speed in rated openings per second (0: no limit)", ">= 0"),
 }
 
 #: field -> SI unit, for ``ehservo.core.units.with_units``

@@ -45,6 +45,13 @@ static inline void ehs_bench_derivs(const double *q, const double *s, double xcm
             ddxv = 0.0;
         else if (xv <= -xvmax && dxv <= 0.0 && ddxv < 0.0)
             ddxv = 0.0;
+        if (q[EHS_BENCH_F_RATE] != 0.0) { /* flow-limited pilot stage: |xv'| <= spool_rate_limit */
+            const double vr = q[EHS_BENCH_SPOOL_RATE];
+            if (dxv >= vr && ddxv > 0.0)
+                ddxv = 0.0;
+            else if (dxv <= -vr && ddxv < 0.0)
+                ddxv = 0.0;
+        }
         d_xv = dxv;
         xo = xv;
     } else {
@@ -219,6 +226,13 @@ static inline void ehs_bench_project(const double *q, double *x)
         if (x[5] < 0.0)
             x[5] = 0.0;
     }
+    if (q[EHS_BENCH_F_RATE] != 0.0) {
+        const double vr = q[EHS_BENCH_SPOOL_RATE];
+        if (x[5] > vr)
+            x[5] = vr;
+        else if (x[5] < -vr)
+            x[5] = -vr;
+    }
     if (q[EHS_BENCH_F_PLIM] != 0.0) {
         const double ps = q[EHS_BENCH_PS];
         if (x[2] < 0.0)
@@ -267,11 +281,15 @@ static inline void ehs_bench_step(const double *q, double *x, double u, double l
         s[5] = 0.0;
     }
     const double stroke = q[EHS_BENCH_STROKE], xvmax = q[EHS_BENCH_XV_MAX];
+    const double vr = q[EHS_BENCH_SPOOL_RATE]; /* INFINITY without a spool rate limit */
     for (int it = 0; it < nsub; it++) {
         ehs_bench_rk4(q, s, xc, load, h, n);
         const double tp = ehs_bench_crossing(s[0], n[0], stroke);
         const double tv = ehs_bench_crossing(s[4], n[4], xvmax);
-        const double theta = tv < tp ? tv : tp; /* min(tp, tv) */
+        double theta = tv < tp ? tv : tp; /* min(tp, tv) */
+        const double tr = ehs_bench_crossing(s[5], n[5], vr);
+        if (tr < theta)
+            theta = tr;
         if (theta <= 1.0) {
             ehs_bench_rk4(q, s, xc, load, theta * h, m);
             ehs_bench_project(q, m);
@@ -282,6 +300,8 @@ static inline void ehs_bench_step(const double *q, double *x, double u, double l
             if (tv == theta) {
                 m[4] = n[4] > 0.0 ? xvmax : -xvmax;
                 m[5] = 0.0;
+            } else if (tr == theta) { /* the spool reaches its speed limit: exactly on it */
+                m[5] = n[5] > 0.0 ? vr : -vr;
             }
             ehs_bench_rk4(q, m, xc, load, (1.0 - theta) * h, n);
         }
