@@ -37,8 +37,8 @@ Hardware effects (``docs/bench.md``, "Effects of real hardware", for sources and
     supply droop  tau Ps'' = Ps - supply_drop Q_s / (Ksv i_rated) - Ps',  Q_s = flow of the P edges;
                   Ps' replaces Ps in the P-edge flows and the land leakage (relief stays at Ps)
     spool rate    |xv'| <= spool_rate_limit: xv'' = 0 while xv' is at the limit and xv'' points beyond it,
-                  xv' projected onto the limit after every sub-step (a flow-limited pilot stage;
-                  Jelali and Kroll 2003, sec. 3.2.3); 0 = no limit
+                  xv' projected onto the limit after every sub-step (a flow-limited pilot stage,
+                  docs/bench.md); 0 = no limit
 
 Each is computed only when active (a branch on its packed flag), so that at the
 defaults the arithmetic, and every result, is bitwise that of the bench before them.
