@@ -262,7 +262,8 @@ def simulate_rig(reference: np.ndarray, *, truth: RigTruth = RigTruth(), daq: Ri
 
 
 def rig_toml(truth: RigTruth = RigTruth(), daq: RigDaq = RigDaq()) -> str:
-    """What an engineer knows of the rig: geometry, sensor, amplifier, supply, DAQ.
+    """What an engineer knows of the rig: geometry, sensor, amplifier, supply, DAQ, and the
+    valve datasheet's step response time (``[bench] spool_rate_limit``).
 
     The ``[plant]`` start values of the unknowns are Table 1's (``beta_e = 7e8``,
     ``mt = 25``, ``Ksv = 0.00579``, ...); ``identify`` gets them from here.
@@ -275,7 +276,18 @@ def rig_toml(truth: RigTruth = RigTruth(), daq: RigDaq = RigDaq()) -> str:
         f"delay_samples = {daq.delay_samples}\nnoise_rms = {daq.noise_rms!r}\n"
         f"adc_bits = {daq.adc_bits}\nadc_range = {daq.adc_range!r}\n"
         f"dac_bits = {daq.dac_bits}\ndac_range = {daq.dac_range!r}\n"
+        "[bench]\n"
+        "# the valve datasheet's 0-100 % step response time, rounded to 1 ms, as a spool speed limit\n"
+        f"spool_rate_limit = {datasheet_rate_limit(truth)!r}\n"
     )
+
+
+def datasheet_rate_limit(truth: RigTruth = RigTruth()) -> float:
+    """The spool speed limit an engineer reads off the valve's datasheet [1/s]: ``1 / T`` with
+    ``T`` the 0-100 % step response time at the rig's rate limit, rounded to 1 ms (17 ms: 58.8/s
+    for the rig's 60/s)."""
+    step_ms = round(1000.0 / truth.spool_rate_limit)
+    return 1000.0 / step_ms
 
 
 def truth_values(truth: RigTruth = RigTruth()) -> dict[str, float]:

@@ -153,12 +153,16 @@ def identify(data_paths: tuple[Path, ...], validate_path: Optional[Path], plant:
         if value is not None:
             words += [flag, str(value)]
     ranked = outcome["ranked"]
+    from ehservo.identify.envelope import measure
+
+    envelope = measure(result.plant, result.experiment, records)  # what the data exercised
     with atomic_output(out, generator=GENERATOR) as tmp:
         files = [write_params(result, tmp / "identified.toml", command=shlex.join(words), substeps=substeps,
-                              structure=chosen, adequate=adequacy.adequate, daq=daq),
+                              structure=chosen, adequate=adequacy.adequate, daq=daq, envelope=envelope),
                  write_fit_json(result, tmp / "fit.json", validation=validation,
                                 validation_source=val_data.source if val_data else None, adequacy=adequacy,
-                                structure=chosen, structures=[c.to_dict() for c in ranked], substeps=substeps),
+                                structure=chosen, structures=[c.to_dict() for c in ranked], substeps=substeps,
+                                envelope=envelope),
                  plot_fit(result, tmp / "fit.png", adequacy=adequacy),
                  write_fit_html(result, tmp / "fit.html", command=shlex.join(words)),
                  write_uncertainty(result, tmp / "uncertainty.toml", adequate=adequacy.adequate)]

@@ -260,3 +260,25 @@ def robustness(plant: Optional[str], fmu_io: Optional[str], controller: Optional
                f"({result.runs_per_s:.0f} runs/s on {ex.info.n_workers} workers): "
                f"{result.n_failed} failed; {rank_metric} {shown}")
     click.echo(f"wrote {out}/ ({', '.join(summary['files'][:4])}{', ...' if len(summary['files']) > 4 else ''})")
+    if not fmu and file.get("envelope") is not None:  # an identified plant: is the study extrapolated?
+        from ehservo.core.warn import warn
+
+        for message in _nominal_envelope_messages(spec, ctrl, file["envelope"]):
+            warn(message)
+
+
+def _nominal_envelope_messages(spec, ctrl, envelope) -> list[str]:
+    """The warning for the nominal run of the study (first noise seed) beyond the identification's
+    ``envelope`` (``ehservo.identify.envelope``): the samples vary values, not the structure, so
+    a range computed outside the envelope does not cover what the model lacks there."""
+    from ehservo.identify.envelope import exceeded, messages, run_peaks
+    from ehservo.sim.simulation import SimulationError, simulate
+
+    try:
+        run = simulate(spec.plant, ctrl, spec.reference, duration=spec.duration, ts=spec.ts,
+                       substeps=spec.substeps, integrator=spec.integrator, tol=spec.tol,
+                       estimator=spec.estimator, daq=spec.daq, load=spec.load, actuator=spec.actuator)
+    except (SimulationError, ValueError):
+        return []
+    return messages(exceeded(envelope, run_peaks({"u": run.u, **run.signals})),
+                    what="the study's nominal run")

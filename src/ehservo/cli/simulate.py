@@ -118,9 +118,13 @@ def simulate(
                       (f" (--config {config})" if config else ""))
         for message in _doubts(spec):  # after the run: an error above is the only line
             warn(message)
+    excess = _envelope_excess(params, result)
+    for message in envelope_messages(excess):
+        warn(message)
     from ehservo.sim.plotting import short_reference
 
-    metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {short_reference(spec.reference)}")
+    metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {short_reference(spec.reference)}",
+                     extra={"envelope_exceeded": excess} if excess is not None else None)
     shown = ", ".join(
         f"{k}={v:.4g}" for k, v in metrics.items()
         if v is not None and k in ("overshoot_pct", "settling_time_s", "amplitude_attenuation_pct",
@@ -273,8 +277,30 @@ def _run(spec, out: Path, *, source: str = ""):
             raise UserError(f"{spec.controller.name} on {spec.plant.name}{source}: {exc}") from None
 
 
-def _write(result, out: str, spec, *, title: str) -> dict[str, Any]:
-    """timeseries.csv, metrics.json, run.json and response.png, moved into ``out`` together."""
+def _envelope_excess(params: Optional[Path], result) -> dict | None:
+    """The quantities of ``result`` beyond the ``[envelope]`` of the ``--params`` file (``None``
+    without one): an identified model simulated outside what its data exercised."""
+    if params is None:
+        return None
+    from ehservo.identify.envelope import exceeded, run_peaks
+    from ehservo.sim.config import read_params_file
+
+    envelope = read_params_file(params).get("envelope")
+    if envelope is None:
+        return None
+    return exceeded(envelope, run_peaks({"u": result.u, **result.signals}))
+
+
+def envelope_messages(excess: dict | None, what: str = "the run") -> list[str]:
+    """The warning lines of ``_envelope_excess`` (none without an envelope or an excess)."""
+    from ehservo.identify.envelope import messages
+
+    return messages(excess, what=what) if excess else []
+
+
+def _write(result, out: str, spec, *, title: str, extra: dict | None = None) -> dict[str, Any]:
+    """timeseries.csv, metrics.json, run.json and response.png, moved into ``out`` together;
+    ``extra`` entries are added to metrics.json (not to the returned metrics)."""
     from ehservo.core.atomic import atomic_output
     from ehservo.sim.plotting import plot_response
     from ehservo.sim.timeseries import write_timeseries_csv
@@ -282,7 +308,8 @@ def _write(result, out: str, spec, *, title: str) -> dict[str, Any]:
     metrics = result.metrics()
     with atomic_output(out, generator=GENERATOR) as tmp:
         write_timeseries_csv(result, tmp / "timeseries.csv")
-        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+        (tmp / "metrics.json").write_text(json.dumps({**metrics, **(extra or {})}, indent=2) + "\n",
+                                          encoding="utf-8")
         (tmp / "run.json").write_text(json.dumps(result.config, indent=2) + "\n", encoding="utf-8")
         plot_response(result, tmp / "response.png", title=title)
     return metrics

@@ -180,8 +180,39 @@ def tune(
 
     result = _search(problem, method, agents, iterations, seed, show=not quiet and sys.stdout.isatty(), init=init)
     default_cost = float(problem.evaluate([default_ctrl]).total[0])
+    envelope = file.get("envelope")
     _write_and_say(result, out, words, method, controller, plant, index, agents, iterations, seed, default_cost,
-                   carry={"uncertainty": file.get("uncertainty")})
+                   carry={"uncertainty": file.get("uncertainty"),
+                          "envelope": envelope.to_dict() if envelope is not None else None})
+    if envelope is not None:
+        from ehservo.core.warn import warn
+
+        for message in tuned_envelope_messages(result, envelope):
+            warn(message)
+
+
+def tuned_envelope_messages(result, envelope) -> list[str]:
+    """Warnings for the tuned controller's runs of the cost (nominal plant, first noise seed)
+    that leave the identification's ``envelope`` (``ehservo.identify.envelope``)."""
+    from ehservo.identify.envelope import exceeded, messages, run_peaks
+    from ehservo.sim.simulation import simulate
+
+    problem = result.problem
+    if result.controller is None or not hasattr(problem, "scenarios") or \
+            not hasattr(getattr(problem, "plant", None), "state_names"):
+        return []
+    out = []
+    for scen in problem.scenarios:
+        try:
+            run = simulate(problem.plant, result.controller, scen.reference, duration=scen.duration, ts=problem.ts,
+                           substeps=problem.substeps, estimator=problem.estimator, daq=problem.daq,
+                           model=problem.model, rng=int(problem.seeds[0]), u_limit=problem.u_limit,
+                           actuator=problem.actuator)
+        except Exception:  # noqa: BLE001 - a failed run is reported by the cost, not here
+            continue
+        excess = exceeded(envelope, run_peaks({"u": run.u, **run.signals}))
+        out += messages(excess, what=f"the tuned {problem.controller} on scenario {scen.name}")
+    return out
 
 
 def _robust_options_need_vary(ctx: click.Context, vary: Optional[str], params: Optional[Path]) -> None:

@@ -32,7 +32,8 @@ def validate(result: FitResult, data: Dataset) -> dict[str, float]:
 
 
 def write_params(result: FitResult, path: Path, *, command: str = "", substeps: int | None = None,
-                 structure: str | None = None, adequate: bool | None = None, daq=None) -> Path:
+                 structure: str | None = None, adequate: bool | None = None, daq=None,
+                 envelope=None) -> Path:
     """``identified.toml``: ``[plant]`` (all Table 1 fields), ``[bench]`` on the bench.
 
     With ``substeps`` (the RK4 sub-steps the identified plant needs, more than
@@ -42,7 +43,9 @@ def write_params(result: FitResult, path: Path, *, command: str = "", substeps: 
     ``[daq]`` table, so that a controller tuned, simulated or studied on the
     identified plant sees the rig's noise, converters and delay, not the plant's
     default ones. ``ehservo simulate --params`` and ``ehservo tune --params``
-    read it as it is.
+    read it as it is. With ``envelope`` (``ehservo.identify.envelope.Envelope``) an
+    ``[envelope]`` table: what the data exercised, for the warnings of ``simulate``,
+    ``tune`` and ``robustness`` when a run leaves it.
     """
     import tomli_w
 
@@ -53,6 +56,8 @@ def write_params(result: FitResult, path: Path, *, command: str = "", substeps: 
         tables["daq"] = daq.to_dict()
     if substeps is not None:
         tables["simulation"] = {"substeps": int(substeps)}
+    if envelope is not None:
+        tables["envelope"] = envelope.to_dict()
     sources = [getattr(d, "source", "?") for d in (result.records or [result.data])]
     lines = [f"# identified by ehservo from {', '.join(sources)}"]
     if structure is not None:
@@ -80,7 +85,8 @@ def _clean(value):
 
 def write_fit_json(result: FitResult, path: Path, *, validation: dict[str, float] | None = None,
                    validation_source: str | None = None, adequacy=None, structure: str | None = None,
-                   structures: list[dict] | None = None, substeps: int | None = None) -> Path:
+                   structures: list[dict] | None = None, substeps: int | None = None,
+                   envelope=None) -> Path:
     """``fit.json``: estimates, intervals, correlations, fit %, counts and times.
 
     With ``adequacy`` (``ehservo.identify.adequacy.Adequacy``) the top-level
@@ -101,6 +107,8 @@ def write_fit_json(result: FitResult, path: Path, *, validation: dict[str, float
         data["structures"] = structures
     if substeps is not None:
         data["substeps"] = substeps
+    if envelope is not None:
+        data["envelope"] = envelope.to_dict()
     data.update(result.to_dict())
     if adequacy is not None:
         data["diagnostics"] = adequacy.to_dict()["records"]

@@ -13,6 +13,9 @@ the fields of zero or more *elements*, each with a search box (SI):
 ``air``      ``air_fraction`` 1e-4 .. 0.02 (entrained air by volume at atmosphere)
 ``supply``   ``supply_drop`` 10 kPa .. 2 MPa (at rated flow), ``supply_time_constant``
              1 .. 100 ms
+``rate``     ``spool_rate_limit`` 5 .. 500 rated openings per second (only data with
+             large, fast commands show it: not in ``AUTO``; a datasheet's step time
+             fixes it better, ``[bench] spool_rate_limit`` in ``--params``; ``BY_NAME_ONLY``)
 ===========  =====================================================================
 
 ``auto`` fits the ladder ``AUTO``; when none of it is adequate, it extends the best
@@ -52,7 +55,10 @@ ELEMENTS: dict[str, tuple[tuple[str, float, float], ...]] = {
     "spool": (("omega_sv", 2 * math.pi * 20.0, 2 * math.pi * 200.0), ("xi_sv", 0.2, 1.5)),
     "air": (("air_fraction", 1e-4, 0.02),),
     "supply": (("supply_drop", 1e4, 2e6), ("supply_time_constant", 1e-3, 0.1)),
+    "rate": (("spool_rate_limit", 5.0, 500.0),),
 }
+#: elements fitted only when named (``--structures lap+rate``), never by ``auto`` or its extensions
+BY_NAME_ONLY: frozenset[str] = frozenset({"rate"})
 #: the ladder of ``--structures auto``
 AUTO: tuple[str, ...] = ("default", "lap", "friction", "spool", "air", "lap+friction", "lap+spool",
                          "lap+friction+spool")
@@ -89,7 +95,7 @@ def extensions(best: Structure, tried: set[str]) -> list[Structure]:
     """``best`` plus one element it lacks, for each such element, not already in ``tried``."""
     out = []
     for e in ELEMENTS:
-        if e in best.elements:
+        if e in best.elements or e in BY_NAME_ONLY:
             continue
         elements = tuple(sorted(best.elements + (e,), key=list(ELEMENTS).index))
         name = "+".join(elements)

@@ -53,9 +53,10 @@ __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_pla
 
 # [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant;
 # [uncertainty]: read by `ehservo robustness` and `ehservo tune --vary`, passed on raw;
-# [simulation]: the integrator sub-steps; [actuator]: ehservo.sim.actuator.Actuator
+# [simulation]: the integrator sub-steps; [actuator]: ehservo.sim.actuator.Actuator;
+# [envelope]: what the identification data exercised (ehservo.identify.envelope), written by identify
 _PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty", "simulation",
-                 "actuator"}
+                 "actuator", "envelope"}
 _RUN_KEYS = {
     "plant", "controller", "model", "estimator", "reference", "duration_s", "ts_s", "substeps",
     "integrator", "tol",
@@ -101,7 +102,7 @@ class RunSpec:
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
     """Read a parameter file into ``{"params", "controller", "estimator", "daq", "bench", "plant",
-    "uncertainty", "substeps", "actuator"}``.
+    "uncertainty", "substeps", "actuator", "envelope"}``.
 
     Absent tables give ``None`` entries. ``daq`` is the mapping of the
     ``[daq]`` fields given (validated; :func:`daq_for` completes it from the
@@ -109,7 +110,8 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     ``tuned.toml`` was tuned on; ``uncertainty`` the raw ``[uncertainty]``
     table (read by ``ehservo robustness`` and ``ehservo tune``); ``substeps`` is
     ``[simulation] substeps``, the integrator sub-steps per period; ``actuator``
-    the ``Actuator`` of an ``[actuator]`` table. Raises ``ValueError`` naming the file and the
+    the ``Actuator`` of an ``[actuator]`` table; ``envelope`` the ``Envelope`` of an
+    ``[envelope]`` table (``ehservo.identify.envelope``). Raises ``ValueError`` naming the file and the
     key on unknown tables, keys or invalid values.
     """
     path = Path(path)
@@ -121,7 +123,7 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         )
     out: dict[str, Any] = {"params": None, "controller": None, "estimator": None, "daq": None,
                            "bench": None, "plant": None, "uncertainty": data.get("uncertainty"),
-                           "substeps": None, "actuator": None}
+                           "substeps": None, "actuator": None, "envelope": None}
     for table in _PARAM_TABLES:
         if table in data and not isinstance(data[table], dict):
             raise ValueError(f"{path}: [{table}] must be a table")
@@ -148,6 +150,10 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         out["bench"] = BenchParameters.from_dict(data["bench"], source=f"{path} [bench]")
     if "actuator" in data:
         out["actuator"] = Actuator.from_dict(data["actuator"], source=f"{path} [actuator]")
+    if "envelope" in data:
+        from ehservo.identify.envelope import Envelope
+
+        out["envelope"] = Envelope.from_dict(data["envelope"], source=f"{path} [envelope]")
     return out
 
 
