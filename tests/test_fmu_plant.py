@@ -183,3 +183,18 @@ def test_substeps_in_params_are_not_silently_ignored_on_an_fmu(fmus, tmp_path, c
     assert code == 0, err
     assert err.startswith(f"warning: --params: {params} [simulation] substeps is ignored on an FMU plant"), err
     assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize("command", ["simulate", "tune"])
+def test_an_actuator_stage_on_an_fmu_plant_is_refused_not_dropped(fmus, tmp_path, capsys, command):
+    """The FMU plant's master loop has no actuator stage: a dead-band inverse or integral
+    action asked for must be refused in one line, not silently left out of every run."""
+    params = tmp_path / "p.toml"
+    params.write_text("[actuator]\ndeadband = 0.8\n")
+    words = {"simulate": ["simulate", "--controller", "pid", "--gains", "kp=2", "--duration", "0.2"],
+             "tune": ["tune", "--controller", "pid", "--agents", "3", "--iterations", "1", "--duration", "1.5",
+                      "--quiet"]}[command]
+    code, out, err = cli(capsys, *words, "--plant", f"fmu:{fmus['toy']}", "--fmu-io", IO, "--params", str(params),
+                         "--out", str(tmp_path / "o"))
+    assert code == 2 and err.count("\n") == 1 and err.startswith("error: ") and "actuator" in err, err
+    assert not (tmp_path / "o").exists()

@@ -56,6 +56,9 @@ def fmu_setup(fmu, params):
     from ehservo.sim.estimators import Observer
 
     file = read_params_file(params) if params is not None else {}
+    if file.get("actuator") is not None and not file["actuator"].is_off:  # as robustness refuses it
+        raise UserError(f"--params: {params} has an [actuator] table; the actuator stage does not apply to "
+                        f"an FMU plant")
     warn_fmu_substeps(file, params)
     model = file.get("params") or SystemParameters()
     est = file.get("estimator") or Observer()

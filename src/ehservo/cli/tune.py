@@ -269,6 +269,10 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
             raise UserError(f"--gains: {str(exc)[len('fixed: '):]}") from None
         raise
     default_ctrl = option_value(lambda _: problem.default_controller(), "--gains", gains)  # invalid fixed gains
+    if fmu is not None and problem.actuator is not None and not problem.actuator.is_off:
+        # the FMU plant's master loop has no actuator stage: refused, never dropped silently
+        raise UserError("--plant fmu: the actuator stage (--deadband-inverse, --integral, [actuator]) does not "
+                        "apply to an FMU plant")
     if fmu is not None:
         from ehservo.export.fmu_plant import check_period
 
