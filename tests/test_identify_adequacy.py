@@ -175,6 +175,11 @@ def test_extensions_add_each_missing_element_once():
     full = Structure("all", tuple(ELEMENTS))
     assert extensions(full, set()) == []
     assert parse_structures("supply")[0].free(["mt"]) == ["mt", "supply_drop", "supply_time_constant"]
+    # the spool speed limit is fitted only when named: never an extension, never in auto
+    rate = parse_structures("lap+rate")[0]
+    assert rate.free(["mt"]) == ["mt", "spool_lap", "spool_rate_limit"]
+    assert rate.bounds(["mt"], None)["spool_rate_limit"] == (5.0, 500.0)
+    assert "rate" not in "+".join(AUTO) and all("rate" not in s.name for s in extensions(best, set()))
 
 
 def test_rest_pressures_checked_against_the_model_and_ps():
