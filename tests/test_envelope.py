@@ -1,5 +1,5 @@
 """The identification's envelope (issue 20): identify measures what its data exercised,
-and simulate / tune / robustness say when a run leaves it (ehservo.identify.envelope)."""
+and simulate / tune / robustness say when a run leaves it (ehservo.sim.envelope, ehservo.identify.envelope)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ehservo.cli import main
-from ehservo.identify.envelope import MARGIN, Envelope, exceeded, messages
+from ehservo.sim.envelope import MARGIN, Envelope, exceeded, messages
 from ehservo.sim.config import read_params_file
 
 

@@ -269,9 +269,9 @@ def robustness(plant: Optional[str], fmu_io: Optional[str], controller: Optional
 
 def _nominal_envelope_messages(spec, ctrl, envelope) -> list[str]:
     """The warning for the nominal run of the study (first noise seed) beyond the identification's
-    ``envelope`` (``ehservo.identify.envelope``): the samples vary values, not the structure, so
+    ``envelope`` (``ehservo.sim.envelope``): the samples vary values, not the structure, so
     a range computed outside the envelope does not cover what the model lacks there."""
-    from ehservo.identify.envelope import exceeded, messages, run_peaks
+    from ehservo.sim.envelope import exceeded, messages, run_peaks
     from ehservo.sim.simulation import SimulationError, simulate
 
     try:

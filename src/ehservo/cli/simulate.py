@@ -282,7 +282,7 @@ def _envelope_excess(params: Optional[Path], result) -> dict | None:
     without one): an identified model simulated outside what its data exercised."""
     if params is None:
         return None
-    from ehservo.identify.envelope import exceeded, run_peaks
+    from ehservo.sim.envelope import exceeded, run_peaks
     from ehservo.sim.config import read_params_file
 
     envelope = read_params_file(params).get("envelope")
@@ -293,7 +293,7 @@ def _envelope_excess(params: Optional[Path], result) -> dict | None:
 
 def envelope_messages(excess: dict | None, what: str = "the run") -> list[str]:
     """The warning lines of ``_envelope_excess`` (none without an envelope or an excess)."""
-    from ehservo.identify.envelope import messages
+    from ehservo.sim.envelope import messages
 
     return messages(excess, what=what) if excess else []
 

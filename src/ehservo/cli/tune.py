@@ -193,8 +193,8 @@ def tune(
 
 def tuned_envelope_messages(result, envelope) -> list[str]:
     """Warnings for the tuned controller's runs of the cost (nominal plant, first noise seed)
-    that leave the identification's ``envelope`` (``ehservo.identify.envelope``)."""
-    from ehservo.identify.envelope import exceeded, messages, run_peaks
+    that leave the identification's ``envelope`` (``ehservo.sim.envelope``)."""
+    from ehservo.sim.envelope import exceeded, messages, run_peaks
     from ehservo.sim.simulation import simulate
 
     problem = result.problem

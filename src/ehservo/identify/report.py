@@ -43,7 +43,7 @@ def write_params(result: FitResult, path: Path, *, command: str = "", substeps: 
     ``[daq]`` table, so that a controller tuned, simulated or studied on the
     identified plant sees the rig's noise, converters and delay, not the plant's
     default ones. ``ehservo simulate --params`` and ``ehservo tune --params``
-    read it as it is. With ``envelope`` (``ehservo.identify.envelope.Envelope``) an
+    read it as it is. With ``envelope`` (``ehservo.sim.envelope.Envelope``) an
     ``[envelope]`` table: what the data exercised, for the warnings of ``simulate``,
     ``tune`` and ``robustness`` when a run leaves it.
     """

@@ -54,7 +54,7 @@ __all__ = ["RunSpec", "read_params_file", "read_run_json", "daq_for", "build_pla
 # [tuning]: written by `ehservo tune`, ignored here; [bench]: BenchParameters of the bench plant;
 # [uncertainty]: read by `ehservo robustness` and `ehservo tune --vary`, passed on raw;
 # [simulation]: the integrator sub-steps; [actuator]: ehservo.sim.actuator.Actuator;
-# [envelope]: what the identification data exercised (ehservo.identify.envelope), written by identify
+# [envelope]: what the identification data exercised (ehservo.sim.envelope), written by identify
 _PARAM_TABLES = {"plant", "controller", "estimator", "daq", "tuning", "bench", "uncertainty", "simulation",
                  "actuator", "envelope"}
 _RUN_KEYS = {
@@ -111,7 +111,7 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     table (read by ``ehservo robustness`` and ``ehservo tune``); ``substeps`` is
     ``[simulation] substeps``, the integrator sub-steps per period; ``actuator``
     the ``Actuator`` of an ``[actuator]`` table; ``envelope`` the ``Envelope`` of an
-    ``[envelope]`` table (``ehservo.identify.envelope``). Raises ``ValueError`` naming the file and the
+    ``[envelope]`` table (``ehservo.sim.envelope``). Raises ``ValueError`` naming the file and the
     key on unknown tables, keys or invalid values.
     """
     path = Path(path)
@@ -151,7 +151,7 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     if "actuator" in data:
         out["actuator"] = Actuator.from_dict(data["actuator"], source=f"{path} [actuator]")
     if "envelope" in data:
-        from ehservo.identify.envelope import Envelope
+        from ehservo.sim.envelope import Envelope
 
         out["envelope"] = Envelope.from_dict(data["envelope"], source=f"{path} [envelope]")
     return out
