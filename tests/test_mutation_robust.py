@@ -346,7 +346,7 @@ def test_bench_units_are_those_of_the_bench_parameters():
                            "static_force": "N", "stribeck_velocity": "m/s", "smoothing_velocity": "m/s",
                            "spool_lap": "1", "friction_asymmetry": "1", "air_fraction": "1", "polytropic_index": "1",
                            "atmospheric_pressure": "Pa", "dead_volume_ratio": "1", "supply_drop": "Pa",
-                           "supply_time_constant": "s"}
+                           "supply_time_constant": "s", "spool_rate_limit": "1/s"}
     assert FIELD_UNITS["Ksv"] == ("plant", "m^3/(s A)") and FIELD_UNITS["dead_volume"] == ("bench", "m^3")
     f = parse_vary("rated_current=0.03..0.05A,dead_volume=1e-5..3e-5m^3,stribeck_velocity=0.005..0.02m/s,"
                    "transition_pressure=0.5bar..2bar", P0, B0).factors

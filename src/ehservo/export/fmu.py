@@ -15,6 +15,8 @@ matrices, the bench by ``substeps`` classic RK4 sub-steps with the command held
 
 from __future__ import annotations
 
+import math
+
 import hashlib
 import shutil
 import tempfile
@@ -148,7 +150,7 @@ def _xml(model: FmuModel, guid: str, source_files: Sequence[str]) -> str:
                 attrs += f" description={quoteattr(v.description)}"
             start = ""
             if v.start is not None:
-                start = f' start="{int(v.start)}"' if v.integer else f' start="{float(v.start)!r}"'
+                start = f' start="{int(v.start)}"' if v.integer else f' start="{_xs_double(v.start)}"'
             unit = f" unit={quoteattr(v.unit)}" if v.unit and not v.integer else ""
             out.append(f"    <ScalarVariable {attrs}><{kind}{start}{unit}/></ScalarVariable>")
     out.append("  </ModelVariables>")
@@ -303,6 +305,18 @@ def plant_fmu_model(plant, ts: float, substeps: int | None = None) -> FmuModel:
             f"the {how}")
     return FmuModel(f"ehservo_{plant.name}", desc, tuple(v), c,
                     {"ehs_plant.h": template("ehs_plant.h"), "ehs_layout.h": layout_header()}, ts)
+
+
+def _xs_double(value: float) -> str:
+    """``value`` in the XML Schema ``xs:double`` lexical space (``INF``, ``-INF``, ``NaN``, else the
+    shortest round-trip repr): an effect switched off packs an infinite limit (an amplifier
+    without a limit, a spool without a speed limit), which ``repr`` writes as ``inf``."""
+    value = float(value)
+    if value != value:
+        return "NaN"
+    if value in (math.inf, -math.inf):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
 
 
 def _known(unit: str) -> str:
