@@ -99,7 +99,7 @@ _PID = ["tests/test_mutation_control.py", "tests/test_simulation.py::test_p_loop
 
 #: module (under src/ehservo) -> the test files or node ids that guard it
 TESTS: dict[str, list[str]] = {
-    "core/atomic.py": ["tests/test_mutation_atomic.py",
+    "core/atomic.py": ["tests/test_mutation_atomic.py", "tests/test_mutation_atomic_files.py",
                        "tests/test_cli_hardening.py::test_atomic_output_cleans_up_on_error_and_keeps_the_old_folder",
                        "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix"],
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",

@@ -188,3 +188,32 @@ def test_an_unknown_switching_function_is_one_exact_message():
     with pytest.raises(ValueError) as exc:
         SMC(switching="sigmoid")
     assert str(exc.value) == "switching: must be one of sign, sat, tanh (got 'sigmoid')"
+
+
+def test_paper_surface_by_hand():
+    """Eq. 19 and Eq. 23 (docs/equations.md §4) on integers: e = rd - xh = (12, 15, 15)."""
+    from ehservo.control.sliding import paper_surface
+
+    s, u_eq = paper_surface(2.0, 3.0, 5.0, 7.0, 11.0, np.array([13.0, 17.0, 19.0, 23.0]), np.array([1.0, 2.0, 4.0]))
+    assert s == 2 * 12 + 3 * 15 + 15  # c1 e1 + c2 e2 + e3
+    assert u_eq == pytest.approx((2 * 15 + 3 * 15 + 5 * 2 + 7 * 4 + 23) / 11, rel=1e-15)
+
+
+_num = st.floats(-1e3, 1e3, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(c=st.tuples(st.floats(0.1, 1e3), st.floats(0.1, 1e2)), a=st.tuples(st.floats(0.0, 1e3), st.floats(0.0, 1e2)),
+       b=st.floats(0.5, 1e3), rd=st.tuples(_num, _num, _num, _num), xh=st.tuples(_num, _num, _num))
+def test_paper_equivalent_control_holds_the_sliding_variable(c, a, b, rd, xh):
+    """On the design model y''' = -a2 y' - a3 y'' + b u (§3.2), u = u_eq gives s' = 0, with
+    s' = c1 e1' + c2 e2' + e3' = c1 e2 + c2 e3 + r''' - y''' (the errors' derivatives of §1)."""
+    from ehservo.control.sliding import paper_surface
+
+    (c1, c2), (a2, a3) = c, a
+    s, u_eq = paper_surface(c1, c2, a2, a3, b, np.array(rd), np.array(xh))
+    e1, e2, e3 = rd[0] - xh[0], rd[1] - xh[1], rd[2] - xh[2]
+    assert s == pytest.approx(c1 * e1 + c2 * e2 + e3, rel=1e-12, abs=1e-9)
+    y3 = -a2 * xh[1] - a3 * xh[2] + b * u_eq
+    scale = abs(c1 * e2) + abs(c2 * e3) + abs(rd[3]) + abs(a2 * xh[1]) + abs(a3 * xh[2]) + 1.0
+    assert abs(c1 * e2 + c2 * e3 + rd[3] - y3) <= 1e-12 * scale

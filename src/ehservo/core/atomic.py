@@ -85,9 +85,10 @@ _NAME_KEEP = 100
 def partial_prefix(dest: Path, kind: str = "partial") -> str:
     """``.<name>.<kind>-`` for the siblings of ``dest``; a long name is cut and hashed (< 255 bytes)."""
     name = dest.name
-    if len(name.encode("utf-8")) > _NAME_KEEP:
-        digest = hashlib.sha1(name.encode("utf-8", "surrogateescape")).hexdigest()[:10]
-        name = name.encode("utf-8")[:80].decode("utf-8", "ignore") + "~" + digest
+    raw = name.encode("utf-8", "surrogateescape")  # a name of non-UTF-8 bytes holds surrogates (os.fsdecode)
+    if len(raw) > _NAME_KEEP:
+        digest = hashlib.sha1(raw).hexdigest()[:10]
+        name = raw[:80].decode("utf-8", "ignore") + "~" + digest
     return f".{name}.{kind}-"
 
 
