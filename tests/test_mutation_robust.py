@@ -502,3 +502,42 @@ def test_a_parameter_given_twice_in_a_space_is_one_exact_message():
     with pytest.raises(ValueError) as exc:
         UncertaintySpace((a, a))
     assert str(exc.value) == "uncertainty: a parameter is given twice (['mt', 'mt'])"
+
+
+# --------------------------------------------------------------------------- an FMU's own parameters
+def _fmu(text, nominal=0.1, unit="m3/s"):
+    return parse_factor("kv", text, nominal, target="fmu", unit=unit)
+
+
+def test_an_fmu_parameter_takes_bare_numbers_or_exactly_its_unit():
+    for text in ("0.08..0.12", "0.08m3/s..0.12m3/s", "0.08..0.12m3/s", " 0.08 .. 0.12 m3/s "):
+        f = _fmu(text)
+        assert (f.name, f.target, f.dist, f.a, f.b, f.unit, f.text) == (
+            "kv", "fmu", "uniform", 0.08, 0.12, "m3/s", f"kv={text}")
+    assert _fmu("0.08..0.12").to_dict()["unit"] == "m3/s"
+    f = _fmu("±10%")
+    assert (f.dist, f.a, f.b) == ("uniform", pytest.approx(0.09, rel=1e-15), pytest.approx(0.11, rel=1e-15))
+    f = _fmu("normal(0.2m3/s, 0.01)")
+    assert (f.dist, f.a, f.b) == ("normal", 0.2, 0.01)
+    f = _fmu("normal(5%)", nominal=-4.0)
+    assert (f.dist, f.a, f.b) == ("normal", -4.0, pytest.approx(0.2, rel=1e-15))
+
+
+def test_an_fmu_parameter_without_a_declared_unit():
+    f = parse_factor("gain", "2..3", 2.5, target="fmu")  # the FMU declares no unit: unit defaults to ''
+    assert (f.a, f.b, f.unit) == (2.0, 3.0, "")
+    with pytest.raises(ValueError) as exc:
+        parse_factor("gain", "2..3kg", 2.5, target="fmu")
+    assert str(exc.value) == "gain: write the value as a bare number in its unit (got '2kg')"  # the left end, first
+
+
+def test_an_fmu_parameter_in_another_unit_or_not_a_number_is_one_exact_message():
+    with pytest.raises(ValueError) as exc:
+        _fmu("0.08l/s..0.12m3/s")
+    assert str(exc.value) == "kv: write the value as a bare number in m3/s or as 0.08m3/s (got '0.08l/s')"
+    with pytest.raises(ValueError) as exc:
+        _fmu("0.08..0.12l/s")  # the right end's unit is the left end's too: the left is checked first, with it
+    assert str(exc.value) == "kv: write the value as a bare number in m3/s or as 0.08m3/s (got '0.08l/s')"
+    with pytest.raises(ValueError) as exc:
+        _fmu("abc..0.12")
+    assert str(exc.value) == "kv: 'abc' is not a number"

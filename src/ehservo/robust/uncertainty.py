@@ -331,7 +331,7 @@ def _declared_value(name: str, text: str, unit: str, default_unit: str = "") -> 
     number, given = match.group(1), match.group(2) or default_unit
     if given and given != unit:
         raise ValueError(f"{name}: write the value as a bare number in {unit or 'its unit'}"
-                         f"{f' or as {number}{unit}' if unit else ''} (got {text!r})")
+                         f"{f' or as {number}{unit}' if unit else ''} (got '{number}{given}')")
     return parse_quantity(number, "dimensionless", name=name)
 
 
