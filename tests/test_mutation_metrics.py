@@ -7,7 +7,7 @@ representable numbers, so ``<=`` against ``<`` and every tolerance is decided by
 import numpy as np
 import pytest
 
-from ehservo.analysis.metrics import chattering_cutoff_hz, effort_metrics, step_metrics
+from ehservo.analysis.metrics import chattering_cutoff_hz, effort_metrics, sine_metrics, step_metrics
 
 T = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
 
@@ -75,3 +75,50 @@ def test_a_coarse_uniform_grid_uses_its_mean_step():
 ])
 def test_chattering_cutoff_at_and_around_nyquist(dt, cutoff, expected):
     assert chattering_cutoff_hz(dt, cutoff) == expected
+
+
+# --------------------------------------------------------------------------- exact messages of the checks
+def _msg(fn, *args, **kw):
+    with pytest.raises(ValueError) as exc:
+        fn(*args, **kw)
+    return str(exc.value)
+
+
+def test_step_checks_are_one_exact_message_each():
+    t, y = np.array([1.0, 2.0, 3.0]), np.array([0.0, 1.0, 1.0])
+    assert _msg(step_metrics, t, y[:2], final_value=1.0) == "t and y must have the same length, got 3 and 2"
+    assert _msg(step_metrics, t, y, final_value=1.0, band=1.0) == "band must lie in (0, 1), got 1.0"
+    assert _msg(step_metrics, t, y, final_value=1.0, steady_window=1.5) == "steady_window must lie in (0, 1], got 1.5"
+    assert _msg(step_metrics, t, y, final_value=1.0, t0=0.5) == "t0 must be >= t[0] = 1.0, got 0.5"
+    assert _msg(step_metrics, t, y, final_value=1.0, t0=2.5) == "t0 must leave at least two samples with t >= t0"
+    assert _msg(step_metrics, t, y, final_value=0.0, initial_value=0.0, t0=1.0) == (
+        "final_value - initial_value (the step size) must be nonzero")
+    assert _msg(step_metrics, t, y, final_value=np.inf, t0=1.0) == "final_value must be finite, got inf"
+
+
+def test_sine_checks_are_one_exact_message_each():
+    t = np.linspace(0.0, 1.3, 27)  # dt 0.05 s
+    y = np.sin(2 * np.pi * t)
+    kw = {"amplitude": 1.0, "omega": 2 * np.pi}
+    assert _msg(sine_metrics, t, y[:-1], **kw) == "t and y must have the same length, got 27 and 26"
+    assert _msg(sine_metrics, t[:2], y[:2], **kw) == "t must have at least 3 samples, got 2"
+    assert _msg(sine_metrics, t, y, amplitude=0.0, omega=1.0) == "amplitude must be > 0, got 0.0"
+    assert _msg(sine_metrics, t, y, amplitude=1.0, omega=-2.0) == "omega must be > 0, got -2.0"
+    assert _msg(sine_metrics, t, y, **kw, t_start=-1.0) == "t_start must be >= t[0] = 0.0, got -1.0"
+    assert _msg(sine_metrics, t, y, **kw) == (
+        "t must cover at least one whole period (2 pi / omega = 1 s) after t_start = 1 s; it ends at 1.3 s")
+    assert _msg(sine_metrics, t, y, amplitude=1.0, omega=np.pi / 0.05, t_start=0.0) == (
+        "t is too coarsely sampled to fit a sine at omega (rank-deficient fit); use more samples per period")
+
+
+def test_a_step_with_exactly_two_samples_after_t0():
+    # t0 = 1: the samples at 1 and 2 remain; y(1) = 0 (interpolated initial), y(2) = 1 = final
+    m = step_metrics([0.0, 1.0, 2.0], [0.0, 0.0, 1.0], final_value=1.0, t0=1.0)
+    assert m.rise_time_s == pytest.approx(0.8, rel=1e-15)  # crossings of 0.1 and 0.9 at 1.1 and 1.9
+    assert m.peak_time_s == 1.0 and m.overshoot_pct == 0.0
+
+
+def test_a_first_crossing_at_the_second_sample_is_interpolated():
+    m = step_metrics(T, [0.0, 1.0, 1.0, 1.0, 1.0], final_value=1.0, initial_value=0.0)
+    assert m.rise_time_s == pytest.approx(0.8, rel=1e-15)  # 0.9 - 0.1, on the first segment
+    assert m.settling_time_s == pytest.approx(0.95, rel=1e-15)  # the band's lower edge 0.95 on that segment

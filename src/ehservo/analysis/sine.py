@@ -156,7 +156,7 @@ def sine_metrics(
     else:
         start = _finite_scalar("t_start", t_start)
         if start < tt[0]:
-            raise ValueError(f"t_start must be >= t[0] = {tt[0]!r}, got {t_start!r}")
+            raise ValueError(f"t_start must be >= t[0] = {float(tt[0])!r}, got {t_start!r}")
     # A relative slack keeps rounding of t (e.g. after shifting it) from
     # adding or dropping a period or a boundary sample.
     slack = 1e-9 * period

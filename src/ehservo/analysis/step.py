@@ -196,7 +196,7 @@ def step_metrics(
     if not 0.0 < steady_window <= 1.0:
         raise ValueError(f"steady_window must lie in (0, 1], got {steady_window!r}")
     if t0 < tt[0]:
-        raise ValueError(f"t0 must be >= t[0] = {tt[0]!r}, got {t0!r}")
+        raise ValueError(f"t0 must be >= t[0] = {float(tt[0])!r}, got {t0!r}")
     keep = tt >= t0
     if np.count_nonzero(keep) < 2:
         raise ValueError("t0 must leave at least two samples with t >= t0")
