@@ -7,7 +7,7 @@ representable numbers, so ``<=`` against ``<`` and every tolerance is decided by
 import numpy as np
 import pytest
 
-from ehservo.analysis.metrics import chattering_cutoff_hz, effort_metrics, sine_metrics, step_metrics
+from ehservo.analysis.metrics import chattering_cutoff_hz, effort_metrics, sine_fit_start, sine_metrics, step_metrics
 
 T = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
 
@@ -122,3 +122,76 @@ def test_a_first_crossing_at_the_second_sample_is_interpolated():
     m = step_metrics(T, [0.0, 1.0, 1.0, 1.0, 1.0], final_value=1.0, initial_value=0.0)
     assert m.rise_time_s == pytest.approx(0.8, rel=1e-15)  # 0.9 - 0.1, on the first segment
     assert m.settling_time_s == pytest.approx(0.95, rel=1e-15)  # the band's lower edge 0.95 on that segment
+
+
+def test_a_record_of_exactly_one_period_is_fitted_over_it():
+    """(t_end - t_start) / T = 1 exactly: one whole period, not zero (the slack of 1e-9 periods)."""
+    t = np.linspace(0.0, 1.0, 21)  # T = 1 s, 20 samples in [0, 1): a uniform grid over one period
+    y = 0.5 * np.sin(2 * np.pi * t - 0.3) + 0.1
+    m = sine_metrics(t, y, amplitude=1.0, omega=2 * np.pi, t_start=0.0)
+    assert m.amplitude_attenuation_pct == pytest.approx(-50.0, abs=1e-9)
+    assert m.phase_lag_deg == pytest.approx(np.degrees(0.3), abs=1e-9)
+    assert m.amplitude_m == pytest.approx(0.5, abs=1e-12) and m.offset_m == pytest.approx(0.1, abs=1e-12)
+
+
+def test_sine_metrics_are_frozen():
+    import dataclasses
+
+    m = sine_metrics(np.linspace(0.0, 1.0, 21), np.sin(2 * np.pi * np.linspace(0.0, 1.0, 21)),
+                     amplitude=1.0, omega=2 * np.pi, t_start=0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.phase_lag_deg = 0.0
+
+
+def test_sine_input_checks_name_y_phase_and_t_start_and_take_three_samples():
+    t = np.linspace(0.0, 1.3, 27)
+    y = np.sin(2 * np.pi * t)
+    kw = {"amplitude": 1.0, "omega": 2 * np.pi}
+    assert _msg(sine_metrics, t, np.where(t > 1.0, np.nan, y), **kw) == "y must be finite (no NaN or inf)"
+    assert _msg(sine_metrics, t, y, **kw, phase=np.inf) == "phase must be finite, got inf"
+    assert _msg(sine_metrics, t, y, **kw, t_start=np.nan) == "t_start must be finite, got nan"
+    # three samples pass the input checks; over [0, 0.5) two remain, too few for three coefficients
+    assert _msg(sine_metrics, [0.0, 0.3, 0.6], [0.0, 1.0, 0.0], amplitude=1.0, omega=4 * np.pi, t_start=0.0) == (
+        "t is too coarsely sampled to fit a sine at omega (rank-deficient fit); use more samples per period")
+
+
+def test_sine_fit_start_of_a_record_not_starting_at_zero():
+    w = 0.4 * np.pi  # T = 5 s
+    assert sine_fit_start(5.0, 15.0, w) == 10.0  # two periods: the last one
+    assert sine_fit_start(5.0, 10.0, w) == 5.0  # one period: all of it
+    assert sine_fit_start(5.0, 9.0, w) is None
+
+
+def test_whole_periods_are_counted_with_a_slack_of_1e_9_periods():
+    w = 0.4 * np.pi
+    period = 2.0 * np.pi / w
+    short = 2.0 * period * (1.0 - 0.75e-9)  # 2 - 1.5e-9 periods: short by more than the slack
+    assert sine_fit_start(0.0, short, w) == 0.0  # one whole period, not two
+    assert sine_fit_start(0.0, 2.0 * period * (1.0 - 0.25e-9), w) == pytest.approx(period)  # within it: two
+    t = np.linspace(0.0, period * (1.0 - 1.5e-9), 41)
+    with pytest.raises(ValueError, match="at least one whole period"):
+        sine_metrics(t, np.sin(w * t), amplitude=1.0, omega=w, t_start=0.0)
+
+
+def test_the_fit_window_is_start_minus_slack_to_stop_minus_slack_half_open():
+    """Samples at the window's edges, each given an outlier value: the fit must use exactly
+    those in [start - 1e-9 T, stop - 1e-9 T) (numpy's own least squares on them here)."""
+    w = 4.0 * np.pi
+    period = 2.0 * np.pi / w  # 0.5 s
+    start, slack = 1.0, 1e-9 * period
+    stop = start + 2 * period
+    edges = {start - 1.5 * slack: 3.0, start - slack: -2.0, start: 4.0, stop - slack: 5.0}
+    t = np.sort(np.concatenate([np.arange(0.0, 1.0, 0.05), start + 0.01 * np.arange(1, 100),
+                                list(edges), [2.1, 2.2]]))
+    y = 0.3 * np.sin(w * t + 0.2) + 0.05
+    for te, ye in edges.items():
+        y[t == te] = ye
+    used = (t >= start - slack) & (t < stop - slack)
+    assert used[t == start - slack].all() and used[t == start].all()
+    assert not used[t == start - 1.5 * slack].any() and not used[t == stop - slack].any()
+    design = np.column_stack([np.sin(w * t[used]), np.cos(w * t[used]), np.ones(used.sum())])
+    (a, b, c), *_ = np.linalg.lstsq(design, y[used], rcond=None)
+    m = sine_metrics(t, y, amplitude=0.3, omega=w, t_start=start)
+    assert m.amplitude_m == pytest.approx(np.hypot(a, b), rel=1e-12)
+    assert m.offset_m == pytest.approx(c, rel=1e-12)
+    assert m.phase_lag_deg == pytest.approx(-np.degrees(np.arctan2(b, a)), rel=1e-12)
