@@ -195,3 +195,119 @@ def test_the_fit_window_is_start_minus_slack_to_stop_minus_slack_half_open():
     assert m.amplitude_m == pytest.approx(np.hypot(a, b), rel=1e-12)
     assert m.offset_m == pytest.approx(c, rel=1e-12)
     assert m.phase_lag_deg == pytest.approx(-np.degrees(np.arctan2(b, a)), rel=1e-12)
+
+
+def test_all_power_above_the_cutoff_is_an_index_of_exactly_one_despite_rounding():
+    """The periodogram's partial sum can exceed its total by an ulp (summation order): the index
+    is a share, so it stays <= 1. The signals are made in the frequency domain with nothing at or
+    below 200 Hz (dt 1 ms, cutoff 50 Hz); scipy's own ratio is checked to exceed 1 first."""
+    from scipy.signal import periodogram
+
+    rng = np.random.default_rng(0)
+    found = 0
+    for _ in range(200):
+        n = int(rng.integers(8, 400))
+        spec = np.zeros(n // 2 + 1, complex)
+        lo = int((n // 2 + 1) * 0.2) + 1
+        spec[lo:] = rng.normal(size=spec.size - lo) + 1j * rng.normal(size=spec.size - lo)
+        u = np.fft.irfft(spec, n) * rng.uniform(1e-3, 1e3)
+        f, pxx = periodogram(u, fs=1000.0, detrend="constant")
+        if np.sum(pxx[f > 50.0]) / np.sum(pxx) > 1.0:
+            found += 1
+            assert effort_metrics(np.arange(n) * 1e-3, u).chattering_index == 1.0
+    assert found >= 5
+
+
+def test_tracking_and_effort_checks_are_one_exact_message_each():
+    from ehservo.analysis.metrics import (chattering_cutoff_hz, iae, ise, itae, total_variation, tracking_index,
+                                          tracking_metrics)
+
+    t = np.linspace(0.0, 1.0, 11)
+    assert _msg(tracking_index, "ise", t, t, t[None]) == "kind: must be 'iae' or 'itae' (got 'ise')"
+    assert _msg(tracking_index, "iae", t, t, t) == (
+        "r, y: must have shapes (N,) and (B, N) with N = len(t) = 11 (got (11,) and (11,))")
+    for fn in (iae, ise, itae):
+        assert _msg(fn, t, np.zeros((3, 10))) == "e must have shape (..., N) with N = len(t) = 11, got shape (3, 10)"
+    assert _msg(tracking_metrics, t, t, t_from=np.nan) == "t_from must be finite, got nan"
+    assert _msg(tracking_metrics, t, t, t_from=1.5) == "t_from must leave at least two samples with t >= t_from"
+    assert _msg(total_variation, 3.0) == "u must have shape (..., N) with N >= 1, got shape ()"
+    assert _msg(chattering_cutoff_hz, 0.0) == "dt must be > 0, got 0.0"
+    assert _msg(effort_metrics, t[::-1], t) == "t must be strictly increasing"
+
+
+def test_tracking_metrics_of_exactly_two_samples_after_t_from():
+    from ehservo.analysis.metrics import tracking_metrics
+
+    m = tracking_metrics([0.0, 1.0, 2.0], [5.0, 1.0, 1.0], t_from=1.0)  # e = 1 on [1, 2]
+    assert (m.iae, m.ise, m.rmse_m, m.max_abs_error_m) == (1.0, 1.0, 1.0, 1.0)
+    assert m.itae == 0.5  # the weight t - 1 runs from 0 to 1: its trapezoid is 1/2
+
+
+def test_more_checks_are_one_exact_message_each():
+    from ehservo.analysis.metrics import (chattering_cutoff_hz, chattering_index, max_abs, rmse, total_variation,
+                                          tracking_index, tracking_metrics)
+
+    t = np.linspace(0.0, 1.0, 11)
+    assert _msg(tracking_index, "iae", t[::-1], t, t[None]) == "t must be strictly increasing"
+    assert _msg(rmse, 2.0) == "e must have shape (..., N) with N >= 1, got shape ()"
+    assert _msg(max_abs, 2.0) == "e must have shape (..., N) with N >= 1, got shape ()"
+    assert _msg(tracking_metrics, t[::-1], t) == "t must be strictly increasing"
+    assert _msg(tracking_metrics, t, t[:-1]) == "t and e must have the same length, got 11 and 10"
+    assert _msg(total_variation, 2.0) == "u must have shape (..., N) with N >= 1, got shape ()"
+    assert _msg(chattering_cutoff_hz, 1e-3, -1.0) == "cutoff_hz must be > 0, got -1.0"
+    assert _msg(chattering_index, [1.0], 1e-3) == "u must have shape (..., N) with N >= 2, got shape (1,)"
+    assert chattering_index([1.0, -1.0], 1e-3) == 1.0  # two samples: all the power at Nyquist
+    assert _msg(chattering_index, [1.0, 2.0], -1e-3) == "dt must be > 0, got -0.001"
+    assert _msg(effort_metrics, t, t[:-1]) == "t and u must have the same length, got 11 and 10"
+    assert _msg(effort_metrics, t[:-1], t) == "t and u must have the same length, got 10 and 11"
+    assert _msg(effort_metrics, t, np.where(t > 0.5, np.inf, t)) == "u must be finite (no NaN or inf)"
+    assert _msg(effort_metrics, np.where(t > 0.5, np.nan, t), t) == "t must be finite (no NaN or inf)"
+
+
+def test_tracking_and_effort_results_are_frozen():
+    import dataclasses
+
+    from ehservo.analysis.metrics import tracking_metrics
+
+    t = np.linspace(0.0, 1.0, 11)
+    for m in (tracking_metrics(t, t), effort_metrics(t, t)):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            m.iae = 0.0
+
+
+def test_the_subnormal_flush_of_the_total_variation_is_below_the_smallest_normal():
+    from ehservo.analysis.metrics import total_variation
+
+    tiny = np.finfo(np.float64).tiny  # 2**-1022: a normal number, kept
+    assert total_variation([0.0, tiny]) == tiny and total_variation([0.0, tiny / 2]) == 0.0
+
+
+def test_a_signal_whose_power_underflows_has_an_index_of_zero():
+    from ehservo.analysis.metrics import chattering_index
+
+    u = [0.0, 5e-324, 0.0, 5e-324]  # not constant, but its squared spectrum is 0
+    assert chattering_index(u, 1e-3) == 0.0
+
+
+def test_itae_from_a_zero_first_error_and_a_3d_batch_of_more_rows_than_a_block():
+    from scipy.integrate import trapezoid
+
+    from ehservo.analysis.metrics import iae, itae, tracking_index
+
+    t = np.linspace(2.0, 3.0, 51)
+    rng = np.random.default_rng(3)
+    r = np.sin(t)
+    y = r + rng.normal(size=(6, t.size))
+    y[:, 0] = r[0]  # the first error is 0 (the weight is 0 there too)
+    assert np.allclose(tracking_index("itae", t, r, y), trapezoid((t - 2.0) * np.abs(r - y), t, axis=-1),
+                       rtol=1e-13, atol=0)
+    e = rng.normal(size=(6, 2, t.size))
+    assert np.allclose(iae(t, e), trapezoid(np.abs(e), t, axis=-1), rtol=1e-13, atol=0)
+    assert itae(t, e).shape == (6, 2)
+
+
+def test_effort_of_a_grid_not_starting_at_zero():
+    u = np.sign(np.sin(2 * np.pi * 200.0 * np.arange(1000) * 1e-3 + 0.3))
+    at_zero = effort_metrics(np.arange(1000) * 1e-3, u)
+    later = effort_metrics(5.0 + np.arange(1000) * 1e-3, u)
+    assert later.chattering_index == pytest.approx(at_zero.chattering_index, abs=1e-12)
