@@ -1,4 +1,5 @@
-"""The sliding surface's Hurwitz check at its edges (issue 25): c1 = 0, c2 = 0, non-finite.
+"""The sliding surface's Hurwitz check at its edges (issue 25): c1 = 0, c2 = 0, non-finite;
+the PID law, the SMC defaults and ``paper_surface`` (Eqs. 19, 23) by hand.
 
 ``p^2 + c2 p + c1`` has both roots in the open left half-plane iff c1 > 0 and c2 > 0; the
 roots are checked here with numpy, independently of the check in ``control/sliding.py``.

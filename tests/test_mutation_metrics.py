@@ -1,7 +1,9 @@
-"""Edges the metrics' tests missed (issue 25): the settling band's edge, nearly uniform grids.
+"""Edges the metrics' tests missed (issue 25): the settling band's edge, nearly uniform grids,
+the sine fit's window and slack, the checks' exact messages, subnormal and underflowing signals.
 
 Expected values are hand computations on piecewise-linear responses with exactly
-representable numbers, so ``<=`` against ``<`` and every tolerance is decided by the test.
+representable numbers, so ``<=`` against ``<`` and every tolerance is decided by the test;
+fits are checked against numpy's own least squares and integrals against scipy's trapezoid.
 """
 
 import numpy as np
