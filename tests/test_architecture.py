@@ -50,8 +50,32 @@ def test_every_registered_controller_has_a_kernel_and_a_layout():
         assert isinstance(cls.layout, Layout) and cls.layout.names, cls
         assert len(cls.signal_units) == len(cls.signal_names), cls
         assert getattr(importlib.import_module(cls.__module__), cls.kernel) is not None
-        for family in ("linear3", "linear5", "bench"):
+        for family in ("linear3", "linear5", "bench_rk4", "bench_dp54"):
             assert (family, cls.name) in KERNELS
+
+
+def test_the_bench_has_one_loop_per_integrator_and_a_run_picks_its_own():
+    """The bench's loops: one per integrator, so an RK4 run never compiles DP54 (issue 21)."""
+    from ehservo.model.bench import BenchPlant
+    from ehservo.model.bench_loop import bench_loop_step_dp54, bench_loop_step_rk4
+    from ehservo.sim._kernels import KERNELS
+
+    assert BenchPlant.loop_families() == {"bench_rk4": "bench_loop_step_rk4", "bench_dp54": "bench_loop_step_dp54"}
+    assert Linear3Plant.loop_families() == {"linear3": "linear3_step"}
+    assert Linear3Plant.loop_family("dp54") == "linear3"  # linear plants ignore the integrator
+    with pytest.raises(ValueError, match="integrator"):
+        BenchPlant.loop_family("euler")
+    assert "dp54_period" not in bench_loop_step_rk4.py_func.__code__.co_names
+    assert "bench_step" not in bench_loop_step_dp54.py_func.__code__.co_names
+    text = codegen.generate()["_kernels.py"]
+    rk4_loop = text[text.index("def run_one__bench_rk4__pid("):text.index("def run_batch__bench_rk4__pid(")]
+    assert "bench_loop_step_rk4(" in rk4_loop and "dp54" not in rk4_loop
+    plant, pid = BenchPlant(), PID(kp=4.0)
+    for integrator, family in ((None, "bench_rk4"), ("rk4", "bench_rk4"), ("dp54", "bench_dp54")):
+        prep = _prepare([plant], [pid], Step(final=0.02, at=0.1), duration=0.2, ts=1e-3, substeps=None,
+                        integrator=integrator, estimator=default_estimator(plant), daq=default_daq(plant),
+                        models=[plant.params], load=None, x0=None, rng=0)
+        assert prep.kernels == KERNELS[(family, "pid")], integrator
 
 
 # --------------------------------------------------------------------------- imports

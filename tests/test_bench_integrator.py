@@ -211,6 +211,29 @@ def test_same_bits_on_one_and_two_threads():
     assert out[0] == out[1] and len(out[0]) == 64
 
 
+_LAZY_SCRIPT = """
+from ehservo.control import PID
+from ehservo.model import bench, bench_adaptive
+from ehservo.model.bench import BenchPlant
+from ehservo.sim import _kernels
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate
+simulate(BenchPlant(), PID(kp=3.0), Step(0.01, at=0.0), duration=0.005, integrator="rk4")
+print(len(_kernels.run_one__bench_rk4__pid.signatures), len(bench.bench_step.signatures),
+      len(bench_adaptive.dp54_period.signatures), len(_kernels.run_one__bench_dp54__pid.signatures))
+"""
+
+
+def test_an_rk4_run_compiles_no_dp54(tmp_path):
+    """With an empty kernel cache, an RK4 bench run compiles its loop and RK4, not DP54: the
+    dispatchers' signatures are what the process compiled (issue 21: a loop choosing the
+    integrator at run time compiled both into every entry point)."""
+    env = dict(os.environ, EHSERVO_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT / "src"))
+    run = subprocess.run([sys.executable, "-c", _LAZY_SCRIPT], env=env, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["1", "1", "0", "0"]
+
+
 # --------------------------------------------------------------------------- CLI
 def run_cli(capsys, *args):
     from ehservo.cli import main

@@ -10,6 +10,7 @@ from typing import Optional
 import click
 
 from ehservo.cli._common import UserError, app, compiling_notice, out_option, path_option, processes_range
+from ehservo.model.integrator import DEFAULT_METHOD
 
 GENERATOR = "ehservo reproduce"
 #: the report's marker, ``ehservo.study.output.MARKER`` (here so the folder is checked before
@@ -84,7 +85,7 @@ def _reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...
     else:
         tuned, source = scenario_tuned_gains(study)
     show = not quiet and sys.stdout.isatty()
-    compiling_notice([("one", case.plant.family, study.controllers[label].kind)
+    compiling_notice([("one", case.plant.loop_family(DEFAULT_METHOD), study.controllers[label].kind)
                       for case in study.cases for label in case.controllers if label in study.controllers])
 
     with tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:

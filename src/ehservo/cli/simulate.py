@@ -263,7 +263,10 @@ def _run(spec, out: Path, *, source: str = ""):
                           signals=len(spec.controller.signal_names))
     if size is not None:
         check_csv_size(size, out.parent)
-    compiled_now = compiling_notice([("one", spec.plant.family, spec.controller.name)])
+    from ehservo.model.integrator import Integrator
+
+    method = Integrator.resolve(spec.integrator, spec.substeps, spec.tol).method
+    compiled_now = compiling_notice([("one", spec.plant.loop_family(method), spec.controller.name)])
     long_run = size is not None and size.samples > _LONG_RUN_SAMPLES
     with working(f"simulating {spec.duration:g} s at ts {spec.ts:g} s ({size.samples if size else '?'} samples)",
                  show=long_run and not compiled_now):

@@ -250,8 +250,10 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
         check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
                        signals=len(default_ctrl.signal_names), log=False)
     if fmu is None:
-        compiling_notice([("one", plant_obj.family, controller)] + ([("batch", plant_obj.family, controller)]
-                                                                    if agents > 1 else []))
+        from ehservo.model.integrator import DEFAULT_METHOD
+
+        family = plant_obj.loop_family(DEFAULT_METHOD)  # tuning runs the default integrator
+        compiling_notice([("one", family, controller)] + ([("batch", family, controller)] if agents > 1 else []))
     return problem, default_ctrl
 
 

@@ -7,7 +7,7 @@ maps plant names to classes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Mapping
 
 import numpy as np
 
@@ -51,10 +51,34 @@ class Plant(Packed):
     state_kernel: ClassVar[str] = ""
     step_kernel: ClassVar[str] = ""
     mech_kernel: ClassVar[str] = ""
+    #: one step kernel per integrator method ({method: kernel name}), for a family whose
+    #: integrators are large (the bench's RK4 and DP54 take tens of seconds each to compile):
+    #: the loop is then generated once per method, as the loop family ``<family>_<method>``,
+    #: so a run compiles only the integrator it uses. Empty: the one ``step_kernel`` (the
+    #: linear plants', which ignore ``integ``)
+    step_kernels: ClassVar[Mapping[str, str]] = {}
     #: what a run on this plant uses unless told otherwise (names resolved by ``ehservo.sim``:
     #: an estimator name, and "ideal" or "bench" for the data-acquisition path)
     default_estimator_name: ClassVar[str] = "full"
     default_daq_name: ClassVar[str] = "ideal"
+
+    @classmethod
+    def loop_families(cls) -> dict[str, str]:
+        """The compiled loop families of this plant class: ``{loop family: step kernel}``."""
+        if not cls.step_kernels:
+            return {cls.family: cls.step_kernel}
+        return {f"{cls.family}_{method}": kernel for method, kernel in cls.step_kernels.items()}
+
+    @classmethod
+    def loop_family(cls, method: str) -> str:
+        """The loop family of a run integrated by ``method`` (``Integrator.method``): the key
+        of ``ehservo.sim._kernels.KERNELS`` with the controller's name."""
+        if not cls.step_kernels:
+            return cls.family
+        if method not in cls.step_kernels:
+            raise ValueError(f"integrator: {cls.name} has no step kernel for {method!r} "
+                             f"(one of {', '.join(cls.step_kernels)})")
+        return f"{cls.family}_{method}"
 
     @property
     def n_states(self) -> int:

@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 from numba import njit
@@ -121,10 +121,10 @@ class BenchPlant(Plant):
     name: ClassVar[str] = "bench"
     layout: ClassVar[Layout] = BENCH_LAYOUT
     family: ClassVar[str] = "bench"
-    # the loop's kernels: the integrator chosen per run (ehservo.model.integrator; default
-    # the adaptive DP54 of bench_adaptive, or this module's RK4 bench_step)
-    kernel_module: ClassVar[str] = "ehservo.model.bench_adaptive"
-    step_kernel: ClassVar[str] = "bench_loop_step"
+    # the loop's kernels: one loop per integrator (ehservo.model.integrator; this module's RK4
+    # bench_step or the adaptive DP54 of bench_adaptive), so a run compiles only its own
+    kernel_module: ClassVar[str] = "ehservo.model.bench_loop"
+    step_kernels: ClassVar[Mapping[str, str]] = {"rk4": "bench_loop_step_rk4", "dp54": "bench_loop_step_dp54"}
     state_kernel: ClassVar[str] = "bench_loop_state"
     mech_kernel: ClassVar[str] = "bench_mech"
     default_estimator_name: ClassVar[str] = "observer"

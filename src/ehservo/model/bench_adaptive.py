@@ -1,9 +1,9 @@
 """The bench integrated with error control: Dormand-Prince 5(4) inside each controller period.
 
-The loop's bench kernels (``BenchPlant.kernel_module``) live here: ``bench_loop_state``,
-``bench_loop_step`` and ``bench_mech``. ``bench_loop_step`` reads the integrator array
-(``ehservo.model.integrator``): ``"rk4"`` runs ``bench.bench_step`` (fixed sub-steps, bit
-for bit the integrator of earlier versions), ``"dp54"`` runs ``dp54_period`` below.
+The loop's bench kernels (``BenchPlant.kernel_module``, ``ehservo.model.bench_loop``) step
+with ``"rk4"`` (``bench.bench_step``: fixed sub-steps, bit for bit the integrator of earlier
+versions) or ``"dp54"`` (``dp54_period`` below), one loop per integrator; the loop's state
+tuple is ``bench_loop_state``'s.
 
 Method (Dormand & Prince 1980; Hairer, Norsett & Wanner, *Solving ODEs I*, §II.5 and
 §II.4 for the step-size control)::
@@ -51,14 +51,13 @@ import math
 import numpy as np
 from numba import njit
 
-from ehservo.model.bench import _flush, bench_step
+from ehservo.model.bench import _flush
 from ehservo.model.bench_equations import (
     _AP, _F_VALVE, _PS, _QR, _STROKE, _V0, _WSV, _XVMAX,
     _crossing, _derivs, _project, _spool_command, _unpack, bench_mech,
 )
-from ehservo.model.integrator import I_METHOD, I_SUBSTEPS, I_TOL, RK4
 
-__all__ = ["bench_loop_state", "bench_loop_step", "bench_mech", "dp54_period", "replay", "N_STATES"]
+__all__ = ["bench_loop_state", "bench_mech", "dp54_period", "replay", "N_STATES"]
 
 #: plant states the helpers combine (the loop's tuple has one more: the step-size proposal)
 N_STATES = 7
@@ -270,17 +269,6 @@ def bench_loop_state(x0):
     """The loop's state tuple: the 7 bench states, the step-size proposal (0: none yet) and
     the step-size controller's memory (``dp54_period``)."""
     return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], 0.0, 0.0)
-
-
-@njit(cache=True, inline="always")
-def bench_loop_step(pp, x, u, load, ts, integ):
-    """One controller period of the loop's state tuple with the integrator of ``integ``."""
-    s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6])
-    if integ[I_METHOD] == RK4:
-        n = bench_step(pp, s, u, load, ts, int(integ[I_SUBSTEPS]))
-        return (n[0], n[1], n[2], n[3], n[4], n[5], n[6], x[7], x[8])
-    n, h, lerr, _, _ = dp54_period(pp, s, x[7], x[8], u, load, ts, integ[I_TOL])
-    return (n[0], n[1], n[2], n[3], n[4], n[5], n[6], h, lerr)
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ from ehservo.control.pid import pid_step
 from ehservo.control.smc import smc_step
 from ehservo.control.stsmc import stsmc_step
 from ehservo.control.tsmc import tsmc_step
-from ehservo.model.bench_adaptive import bench_loop_state, bench_loop_step, bench_mech
+from ehservo.model.bench_loop import bench_loop_state, bench_loop_step_dp54, bench_loop_step_rk4, bench_mech
 from ehservo.model.linear import linear3_state, linear3_step, linear5_state, linear5_step, linear_mech
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
 from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _I_LIMIT, _KF, _KI, _LAP_BAND, _NOISE, _ULIM, _U_LAP, deadband_inverse, quantize
@@ -1513,7 +1513,7 @@ def run_batch__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, d
 
 
 @njit(cache=True)
-def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1597,7 +1597,7 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1613,13 +1613,13 @@ def run_one__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1703,7 +1703,7 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1719,13 +1719,13 @@ def run_one__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, nois
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1809,7 +1809,7 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1825,13 +1825,13 @@ def run_one__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -1915,7 +1915,7 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -1931,13 +1931,13 @@ def run_one__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -2021,7 +2021,7 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -2037,13 +2037,13 @@ def run_one__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noi
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -2127,7 +2127,7 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -2143,13 +2143,13 @@ def run_one__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
 @njit(cache=True)
-def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+def run_one__bench_rk4__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
     n = ref.shape[0]
     kf = cfg[_KF]
     u0 = cfg[_ULIM]
@@ -2233,7 +2233,7 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
             for j in range(out_log.shape[1]):
                 out_log[k, j] = log[j]
         if k < n - 1:
-            x = bench_loop_step(pp, x, ua, d, ts, integ)
+            x = bench_loop_step_rk4(pp, x, ua, d, ts, integ)
             ok = True
             for j in range(nx):
                 if not math.isfinite(x[j]):
@@ -2249,12 +2249,755 @@ def run_one__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
 
 
 @njit(parallel=True, cache=True)
-def run_batch__bench__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+def run_batch__bench_rk4__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
     for b in prange(pp.shape[0]):
-        out_fail[b] = run_one__bench__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+        out_fail[b] = run_one__bench_rk4__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
 
 
-#: (plant family, controller name) -> (one run, batch)
+@njit(cache=True)
+def run_one__bench_dp54__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = pid_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__pid(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+@njit(cache=True)
+def run_one__bench_dp54__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = smc_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__smc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+@njit(cache=True)
+def run_one__bench_dp54__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = stsmc_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__stsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+@njit(cache=True)
+def run_one__bench_dp54__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = ismc_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__ismc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+@njit(cache=True)
+def run_one__bench_dp54__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = tsmc_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__tsmc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+@njit(cache=True)
+def run_one__bench_dp54__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = dsvsc_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__dsvsc(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+@njit(cache=True)
+def run_one__bench_dp54__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log):
+    n = ref.shape[0]
+    kf = cfg[_KF]
+    u0 = cfg[_ULIM]
+    delay = int(cfg[_DELAY])
+    noise_rms = cfg[_NOISE]
+    adc_bits = cfg[_ADC_BITS]
+    adc_range = cfg[_ADC_RANGE]
+    dac_bits = cfg[_DAC_BITS]
+    dac_range = cfg[_DAC_RANGE]
+    u_lap = cfg[_U_LAP]
+    lap_band = cfg[_LAP_BAND]
+    ki = cfg[_KI]
+    i_limit = cfg[_I_LIMIT]
+    zi = 0.0  # the integral term [V]
+
+    x = bench_loop_state(x0)
+    nx = len(x)  # a compile-time constant: the loops over the state unroll
+    cs = cs0.copy()
+    es = es0.copy()
+    xe = np.zeros(3)  # what an estimator writes
+    log = np.zeros(max(out_log.shape[1], 1))
+    queue = np.zeros(max(delay, 1))
+    head = 0
+    fail = OK
+    need_mech = est_code == EST_FULL or log_full  # velocity, acceleration: only when read
+    for k in range(n):
+        d = dist[k]
+        if need_mech:
+            mech = bench_mech(pp, x, d)
+        else:
+            mech = (x[0], 0.0, 0.0)  # state 0 is the position of every plant
+        ym = quantize(kf * mech[0] + noise_rms * noise[k], adc_bits, adc_range)
+        # the feedback and the reference as tuples: registers, not memory (see the plant state)
+        if est_code == EST_FULL:
+            xh = (kf * mech[0], kf * mech[1], kf * mech[2])
+        else:
+            estimator_update(est_code, ep, es, ym, ts, xe)
+            xh = (xe[0], xe[1], xe[2])
+        rd = (kf * ref[k, 0], kf * ref[k, 1], kf * ref[k, 2], kf * ref[k, 3])
+        uc = openloop_step(cp, cs, rd, xh, ts, log)
+        if not math.isfinite(uc):
+            fail = k
+            break
+        if ki != 0.0:  # the actuator-path stage (ehservo.sim.actuator), off by default
+            uc += zi
+        if u_lap != 0.0:
+            uc = deadband_inverse(uc, u_lap, lap_band)
+        clamped = 0.0
+        if uc > u0:
+            uc = u0
+            clamped = 1.0
+        elif uc < -u0:
+            uc = -u0
+            clamped = 1.0
+        if ki != 0.0:
+            ev = rd[0] - ym
+            if clamped == 0.0 or (uc > 0.0) != (ev > 0.0):  # anti-windup: conditional integration
+                zi += ki * ts * ev
+                if zi > i_limit:
+                    zi = i_limit
+                elif zi < -i_limit:
+                    zi = -i_limit
+        uc = quantize(uc, dac_bits, dac_range)
+        if delay > 0:
+            ua = queue[head]
+            queue[head] = uc
+            head = (head + 1) % delay
+        else:
+            ua = uc
+        if est_code != EST_FULL:
+            estimator_predict(est_code, ep, es, ua, ts)
+        out_y[k] = mech[0]
+        out_u[k] = uc
+        if log_full:
+            out_ym[k] = ym / kf
+            out_clamp[k] = clamped
+            for j in range(out_x.shape[1]):  # the plant states (a tuple may carry more)
+                out_x[k, j] = x[j]
+            for j in range(3):
+                out_xh[k, j] = xh[j] / kf
+            for j in range(out_log.shape[1]):
+                out_log[k, j] = log[j]
+        if k < n - 1:
+            x = bench_loop_step_dp54(pp, x, ua, d, ts, integ)
+            ok = True
+            for j in range(nx):
+                if not math.isfinite(x[j]):
+                    ok = False
+            if not ok:
+                fail = k + 1
+                break
+    if fail != OK:
+        for k in range(fail, n):
+            out_y[k] = np.nan
+            out_u[k] = np.nan
+    return fail
+
+
+@njit(parallel=True, cache=True)
+def run_batch__bench_dp54__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, noise, ts, integ, log_full, out_y, out_ym, out_u, out_clamp, out_x, out_xh, out_log, out_fail):
+    for b in prange(pp.shape[0]):
+        out_fail[b] = run_one__bench_dp54__openloop(pp[b], x0[b], cp[b], cs0[b], est_code, ep[b], es0[b], cfg[b], ref, dist, noise, ts, integ, log_full, out_y[b], out_ym[b], out_u[b], out_clamp[b], out_x[b], out_xh[b], out_log[b])
+
+
+#: (loop family, controller name) -> (one run, batch); the loop family is the plant's
+#: family, or one per integrator (``Plant.loop_family``)
 KERNELS = {
     ('linear3', 'pid'): (run_one__linear3__pid, run_batch__linear3__pid),
     ('linear3', 'smc'): (run_one__linear3__smc, run_batch__linear3__smc),
@@ -2270,11 +3013,18 @@ KERNELS = {
     ('linear5', 'tsmc'): (run_one__linear5__tsmc, run_batch__linear5__tsmc),
     ('linear5', 'dsvsc'): (run_one__linear5__dsvsc, run_batch__linear5__dsvsc),
     ('linear5', 'openloop'): (run_one__linear5__openloop, run_batch__linear5__openloop),
-    ('bench', 'pid'): (run_one__bench__pid, run_batch__bench__pid),
-    ('bench', 'smc'): (run_one__bench__smc, run_batch__bench__smc),
-    ('bench', 'stsmc'): (run_one__bench__stsmc, run_batch__bench__stsmc),
-    ('bench', 'ismc'): (run_one__bench__ismc, run_batch__bench__ismc),
-    ('bench', 'tsmc'): (run_one__bench__tsmc, run_batch__bench__tsmc),
-    ('bench', 'dsvsc'): (run_one__bench__dsvsc, run_batch__bench__dsvsc),
-    ('bench', 'openloop'): (run_one__bench__openloop, run_batch__bench__openloop),
+    ('bench_rk4', 'pid'): (run_one__bench_rk4__pid, run_batch__bench_rk4__pid),
+    ('bench_rk4', 'smc'): (run_one__bench_rk4__smc, run_batch__bench_rk4__smc),
+    ('bench_rk4', 'stsmc'): (run_one__bench_rk4__stsmc, run_batch__bench_rk4__stsmc),
+    ('bench_rk4', 'ismc'): (run_one__bench_rk4__ismc, run_batch__bench_rk4__ismc),
+    ('bench_rk4', 'tsmc'): (run_one__bench_rk4__tsmc, run_batch__bench_rk4__tsmc),
+    ('bench_rk4', 'dsvsc'): (run_one__bench_rk4__dsvsc, run_batch__bench_rk4__dsvsc),
+    ('bench_rk4', 'openloop'): (run_one__bench_rk4__openloop, run_batch__bench_rk4__openloop),
+    ('bench_dp54', 'pid'): (run_one__bench_dp54__pid, run_batch__bench_dp54__pid),
+    ('bench_dp54', 'smc'): (run_one__bench_dp54__smc, run_batch__bench_dp54__smc),
+    ('bench_dp54', 'stsmc'): (run_one__bench_dp54__stsmc, run_batch__bench_dp54__stsmc),
+    ('bench_dp54', 'ismc'): (run_one__bench_dp54__ismc, run_batch__bench_dp54__ismc),
+    ('bench_dp54', 'tsmc'): (run_one__bench_dp54__tsmc, run_batch__bench_dp54__tsmc),
+    ('bench_dp54', 'dsvsc'): (run_one__bench_dp54__dsvsc, run_batch__bench_dp54__dsvsc),
+    ('bench_dp54', 'openloop'): (run_one__bench_dp54__openloop, run_batch__bench_dp54__openloop),
 }

@@ -11,10 +11,13 @@ here, from the registries (``ehservo.model.registry.PLANT_CLASSES``,
     the estimators' integer codes and the chains ``estimator_update`` and
     ``estimator_predict`` (the state source stays a run-time choice);
 ``_kernels.py``
-    one entry point per (plant family, controller) pair, ``run_one__F__C``: the
+    one entry point per (loop family, controller) pair, ``run_one__F__C``: the
     template ``loop.loop`` with the pair's compiled functions in place of its
     placeholders (``loop.TEMPLATE_NAMES``), its ``prange`` batch
-    ``run_batch__F__C``, and ``KERNELS[(family, controller name)]``.
+    ``run_batch__F__C``, and ``KERNELS[(loop family, controller name)]``. The loop
+    family is the plant's ``family``, or ``<family>_<method>`` for a plant with one step
+    kernel per integrator (``Plant.step_kernels``: the bench), so that a run compiles
+    only its own integrator.
 
 Run ``python -m ehservo.sim.codegen`` after adding a component to a registry;
 ``tests/test_architecture.py`` fails when the checked-in files and the
@@ -172,7 +175,8 @@ def _kernels(reg: Registries, package: str) -> str:
     from_dispatch = sorted(n for n in used if n in ("EST_FULL", "estimator_update", "estimator_predict"))
     from_loop = sorted(n for n in used if n not in from_dispatch and n not in ("np", "math"))
     leaves = [(c.kernel_module or c.__module__, getattr(c, attr)) for attr in placeholders.values()
-              if attr != "kernel" for c in fams]
+              if attr not in ("kernel", "step_kernel") for c in fams]
+    leaves += [(c.kernel_module or c.__module__, step) for c in fams for step in c.loop_families().values()]
     leaves += [(c.__module__, c.kernel) for c in reg.controllers]
     out = [_HEADER.format(what="Entry points of the compiled loop, one per (plant family, controller).\n\n"
                                 "Each ``run_one__F__C`` is the template ``ehservo.sim.loop.loop`` with the\n"
@@ -183,17 +187,18 @@ def _kernels(reg: Registries, package: str) -> str:
     out += [f"from {package}._dispatch import {', '.join(from_dispatch)}",
             f"from {_LOOP_MODULE} import {', '.join(from_loop)}"]
     table = []
-    for fam in fams:
+    for fam, loop_family, step in ((f, lf, st) for f in fams for lf, st in f.loop_families().items()):
         for ctrl in reg.controllers:
-            one, batch = f"run_one__{fam.family}__{ctrl.name}", f"run_batch__{fam.family}__{ctrl.name}"
-            kernels = {ph: getattr(fam if attr != "kernel" else ctrl, attr)
+            one, batch = f"run_one__{loop_family}__{ctrl.name}", f"run_batch__{loop_family}__{ctrl.name}"
+            kernels = {ph: step if attr == "step_kernel" else getattr(fam if attr != "kernel" else ctrl, attr)
                        for ph, attr in placeholders.items()}
             member = ", ".join(f"{a}[b]" if a in _PER_MEMBER else a for a in _ONE_ARGS.split(", "))
             out += _pair_loop(one, body, kernels)
             out += ["", "", "@njit(parallel=True, cache=True)", f"def {batch}({_ONE_ARGS}, out_fail):",
                     "    for b in prange(pp.shape[0]):", f"        out_fail[b] = {one}({member})"]
-            table.append(f"    ({fam.family!r}, {ctrl.name!r}): ({one}, {batch}),")
-    out += ["", "", "#: (plant family, controller name) -> (one run, batch)", "KERNELS = {"] + table + ["}"]
+            table.append(f"    ({loop_family!r}, {ctrl.name!r}): ({one}, {batch}),")
+    out += ["", "", "#: (loop family, controller name) -> (one run, batch); the loop family is the plant's",
+            "#: family, or one per integrator (``Plant.loop_family``)", "KERNELS = {"] + table + ["}"]
     return "\n".join(out) + "\n"
 
 

@@ -275,10 +275,11 @@ def _prepare(
     cfg = _rows(_loop_config, [(p.params.Kf, m.u0 if u_limit is None else u_limit, daq, stage)
                                for p, m in zip(plants, models)], "loop configuration")
     try:
-        kernels = (KERNELS if kernel_table is None else kernel_table)[(plant0.family, controllers[0].name)]
+        family = plant0.loop_family(integ.method)
+        kernels = (KERNELS if kernel_table is None else kernel_table)[(family, controllers[0].name)]
     except KeyError:
         raise ValueError(
-            f"controller: no compiled loop for plant family {plant0.family!r} and controller "
+            f"controller: no compiled loop for plant family {family!r} and controller "
             f"{controllers[0].name!r} (register it and run python -m ehservo.sim.codegen)") from None
     if type(estimator) not in ESTIMATOR_CLASSES:
         raise ValueError(f"estimator: {type(estimator).__name__} is not registered in ESTIMATOR_CLASSES")
