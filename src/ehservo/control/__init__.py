@@ -18,6 +18,10 @@ from ehservo.control.registry import CONTROLLERS
 from ehservo.control.smc import SMC
 from ehservo.control.stsmc import SuperTwistingSMC
 from ehservo.control.tsmc import TerminalSMC
+from ehservo.core import inliner as _inliner
+
+# numba's inline="always" copies a callee's IR in one pass (compile time only; core/inliner.py)
+_inliner.install()
 
 __all__ = [
     "Controller", "PID", "SMC", "SuperTwistingSMC", "IntegralSMC", "TerminalSMC", "DSVSC",
