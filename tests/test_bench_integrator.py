@@ -264,3 +264,87 @@ def test_cli_integrator_options_and_config_repeat(tmp_path, capsys):
     run = json.loads((tmp_path / "c" / "run.json").read_text())
     assert (run["integrator"], run["tol"], run["substeps"]) == ("rk4", None, 12)
     assert (tmp_path / "c" / "timeseries.csv").read_text() != a
+
+
+_CHILD_SCRIPT = """
+from numba.core import event
+from ehservo.sim import precompile
+precompile.main(split_step_elsewhere=False)  # what the child of precompile.background compiles
+compiled = set()
+class Count(event.Listener):
+    def on_start(self, ev):
+        compiled.add(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Count())
+from ehservo.control import DSVSC, SMC
+from ehservo.model.bench import BenchPlant
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate_batch
+b = BenchPlant()
+ref = Step(0.02, at=0.01)
+simulate_batch([b, b], [DSVSC(), DSVSC()], ref, duration=0.02, rng=3, log=True)
+simulate_batch(b, DSVSC(), ref, duration=0.02, log=False)
+simulate_batch(b, SMC(), ref, duration=0.02, log=True)
+print(sorted(n for n in compiled if n.startswith(("run_", "bench", "_rk4", "dp54"))))
+"""
+
+
+def test_what_the_background_compiler_compiles_is_what_the_loops_call(tmp_path):
+    """ehservo.sim.precompile's child compiles the bench's leaf kernels and the DSVSC's bench
+    loops with the argument types of the study's runs: after it, DSVSC runs compile nothing
+    and an SMC run only its own loop (a different type would compile a second specialisation)."""
+    env = dict(os.environ, EHSERVO_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT / "src"))
+    run = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines()[-1] == "['run_one__bench_rk4__smc']"
+
+
+def test_the_first_call_of_a_bench_loop_waits_for_the_child(monkeypatch):
+    from ehservo.sim import precompile
+
+    child = [sys.executable, "-c", "import time; time.sleep(0.5); print('ready', flush=True); time.sleep(1.5)"]
+    shared = []
+    monkeypatch.setattr(precompile, "compile_split_step", lambda: shared.append(1))
+    with precompile.background(True, command=child) as proc:
+        assert shared == [1]  # this process's share, compiled as the child starts
+        precompile.before_first_call("run_one__linear3__smc")  # not the child's: no wait
+        assert proc.poll() is None and not precompile._CHILD[-1].ready
+        precompile.before_first_call("run_batch__bench_rk4__smc")  # waits for "ready" only
+        assert precompile._CHILD[-1].ready and proc.poll() is None
+        precompile.before_first_call("run_one__bench_rk4__dsvsc")  # the child's own: waits for its end
+        assert proc.poll() == 0
+    assert precompile._CHILD == []
+    with precompile.background(True, command=[sys.executable, "-c", "import time; time.sleep(30)"]) as proc:
+        pass
+    assert shared == [1, 1]
+    assert proc.returncode is not None  # a child still running at the end is stopped
+    precompile.before_first_call("run_one__bench_rk4__dsvsc")  # no child: returns at once
+
+
+def test_the_background_compiler_starts_only_when_it_can_help():
+    from ehservo.sim.precompile import worth_starting
+
+    assert worth_starting(["linear3", "bench_rk4"], cores=2)
+    assert not worth_starting(["bench_rk4"], cores=1)  # no second core: it would only compete
+    assert not worth_starting(["linear3", "linear5"], cores=8)  # no bench loop to compile
+    assert not worth_starting([], cores=8)  # a warm cache
+
+
+def test_the_child_finds_the_parents_split_step_in_the_cache(tmp_path, monkeypatch):
+    import threading
+
+    import numba
+
+    from ehservo.sim import precompile
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    (tmp_path / "model_0123").mkdir()
+    assert not precompile._wait_for_cache("bench._rk4_call", 0.3)  # not there: gives up at the limit
+    (tmp_path / "model_0123" / "bench._other-510.py311.nbi").write_text("")
+    assert not precompile._wait_for_cache("bench._rk4_call", 0.3)
+    later = threading.Timer(0.3, (tmp_path / "model_0123" / "bench._rk4_call-510.py311.nbi").write_text, ("",))
+    later.start()
+    assert precompile._wait_for_cache("bench._rk4_call", 30.0)
+    later.join()

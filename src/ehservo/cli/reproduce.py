@@ -9,8 +9,8 @@ from typing import Optional
 
 import click
 
-from ehservo.cli._common import UserError, app, compiling_notice, out_option, path_option, processes_range
-from ehservo.model.integrator import DEFAULT_METHOD
+from ehservo.cli._common import (UserError, app, compiling_notice, loop_cache_warm, out_option, path_option,
+                                 processes_range)
 
 GENERATOR = "ehservo reproduce"
 #: the report's marker, ``ehservo.study.output.MARKER`` (here so the folder is checked before
@@ -85,10 +85,17 @@ def _reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...
     else:
         tuned, source = scenario_tuned_gains(study)
     show = not quiet and sys.stdout.isatty()
-    compiling_notice([("one", case.plant.loop_family(DEFAULT_METHOD), study.controllers[label].kind)
-                      for case in study.cases for label in case.controllers if label in study.controllers])
+    from ehservo.model.integrator import DEFAULT_METHOD
+    from ehservo.sim.precompile import background, worth_starting
 
-    with tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:
+    entries = [("one", case.plant.loop_family(DEFAULT_METHOD), study.controllers[label].kind)
+               for case in study.cases for label in case.controllers if label in study.controllers]
+    compiling_notice(entries)
+    # a cold cache: the bench's kernels compile in a second process meanwhile (ehservo.sim.precompile)
+    child = background(worth_starting(family for kind, family, ctrl in set(entries)
+                                      if not loop_cache_warm(kind, family, ctrl)))
+
+    with child, tempfile.TemporaryDirectory(prefix="ehservo-retune-") as work:
         extra: dict[str, Path] = {}
         if retune:
             tuned, source, extra = _retune(study, tuned, source, Path(work), show=show)
