@@ -302,25 +302,25 @@ def test_what_the_background_compiler_compiles_is_what_the_loops_call(tmp_path):
 
 
 def test_the_first_call_of_a_bench_loop_waits_for_the_child(monkeypatch):
-    from ehservo.sim import precompile
+    from ehservo.sim import compile_wait, precompile
 
     child = [sys.executable, "-c", "import time; time.sleep(0.5); print('ready', flush=True); time.sleep(1.5)"]
     shared = []
     monkeypatch.setattr(precompile, "compile_split_step", lambda: shared.append(1))
     with precompile.background(True, command=child) as proc:
         assert shared == [1]  # this process's share, compiled as the child starts
-        precompile.before_first_call("run_one__linear3__smc")  # not the child's: no wait
-        assert proc.poll() is None and not precompile._CHILD[-1].ready
-        precompile.before_first_call("run_batch__bench_rk4__smc")  # waits for "ready" only
-        assert precompile._CHILD[-1].ready and proc.poll() is None
-        precompile.before_first_call("run_one__bench_rk4__dsvsc")  # the child's own: waits for its end
+        compile_wait.before_first_call("run_one__linear3__smc")  # not the child's: no wait
+        assert proc.poll() is None and not compile_wait._CHILD[-1].ready
+        compile_wait.before_first_call("run_batch__bench_rk4__smc")  # waits for "ready" only
+        assert compile_wait._CHILD[-1].ready and proc.poll() is None
+        compile_wait.before_first_call("run_one__bench_rk4__dsvsc")  # the child's own: waits for its end
         assert proc.poll() == 0
-    assert precompile._CHILD == []
+    assert compile_wait._CHILD == []
     with precompile.background(True, command=[sys.executable, "-c", "import time; time.sleep(30)"]) as proc:
         pass
     assert shared == [1, 1]
     assert proc.returncode is not None  # a child still running at the end is stopped
-    precompile.before_first_call("run_one__bench_rk4__dsvsc")  # no child: returns at once
+    compile_wait.before_first_call("run_one__bench_rk4__dsvsc")  # no child: returns at once
 
 
 def test_the_background_compiler_starts_only_when_it_can_help():

@@ -16,7 +16,7 @@ Meanwhile this process compiles RK4's split sub-step (:func:`compile_split_step`
 ``background`` starts; the child waits for it in the cache before its ``bench_step``, which
 calls it: this balances the two processes' work) and then compiles and runs the linear
 cases. Before its first call of a
-bench loop entry (:func:`before_first_call`, from ``ehservo.sim.prepare``) it waits for
+bench loop entry (``compile_wait.before_first_call``, from ``ehservo.sim.prepare``) it waits for
 ``ready`` (for the DSVSC's entries: for the child to finish), and numba then loads what
 the child compiled from the cache: the same machine code, linked into this process's
 loops as it is (``tests/test_bench_integrator.py`` checks that the loop then compiles no
@@ -35,13 +35,10 @@ import time
 from contextlib import contextmanager
 from typing import Iterable, Iterator, Sequence
 
-__all__ = ["background", "before_first_call", "compile_entries", "compile_leaves", "compile_split_step",
-           "worth_starting"]
+from ehservo.sim.compile_wait import CHILD_CONTROLLERS, Child, register
 
-#: the controllers whose bench loops the child compiles (stage 2)
-CHILD_CONTROLLERS = ("dsvsc",)
-#: longest wait for the child [s]; then this process compiles on its own
-WAIT_LIMIT = 900.0
+__all__ = ["background", "compile_entries", "compile_leaves", "compile_split_step", "worth_starting"]
+
 #: longest wait of the child for the parent's split sub-step [s]
 SPLIT_WAIT = 120.0
 
@@ -124,49 +121,6 @@ def worth_starting(families: Iterable[str], cores: int | None = None) -> bool:
     return cores >= 2 and any(f.startswith("bench") for f in families)
 
 
-class _Child:
-    """The running child: its process and whether it has said ``ready``."""
-
-    def __init__(self, proc: subprocess.Popen) -> None:
-        self.proc = proc
-        self.ready = False
-
-    def wait_ready(self, limit: float) -> None:
-        end = time.monotonic() + limit
-        while not self.ready and time.monotonic() < end:
-            line = self.proc.stdout.readline() if self.proc.stdout is not None else ""
-            if not line:  # the child ended (or failed): nothing more to wait for
-                self.ready = True
-            elif line.strip() == "ready":
-                self.ready = True
-
-    def wait_done(self, limit: float) -> None:
-        try:
-            self.proc.wait(timeout=limit)
-        except subprocess.TimeoutExpired:  # pragma: no cover - a stuck child: compile here
-            pass
-        self.ready = True
-
-
-#: the child of the running ``background`` block (one per process), if any
-_CHILD: list[_Child] = []
-
-
-def before_first_call(entry: str) -> None:
-    """Wait, if a child is compiling it, before the first call of loop entry ``entry``
-    (``run_one__F__C`` or ``run_batch__F__C``) in this process."""
-    if not _CHILD:
-        return
-    parts = entry.split("__")
-    if len(parts) != 3 or not parts[1].startswith("bench"):
-        return
-    child = _CHILD[-1]
-    if parts[1] == "bench_rk4" and parts[2] in CHILD_CONTROLLERS:
-        child.wait_done(WAIT_LIMIT)
-    else:
-        child.wait_ready(WAIT_LIMIT)
-
-
 @contextmanager
 def background(start: bool, command: Sequence[str] | None = None) -> Iterator[subprocess.Popen | None]:
     """Run the child (see the module docstring) while the body runs, if ``start``; compile
@@ -187,15 +141,14 @@ def background(start: bool, command: Sequence[str] | None = None) -> Iterator[su
                                     env=dict(os.environ))
         except OSError:  # pragma: no cover - no process to spare: this process compiles alone
             proc = None
-    if proc is not None:
-        _CHILD.append(_Child(proc))
+    unregister = register(Child(proc)) if proc is not None else None
     try:
         if proc is not None:
             compile_split_step()  # this process's share, which the child waits for
         yield proc
     finally:
         if proc is not None:
-            _CHILD.pop()
+            unregister()
             if proc.poll() is None:
                 proc.terminate()
                 try:

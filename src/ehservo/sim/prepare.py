@@ -24,7 +24,7 @@ from ehservo.core.budget import COUNT_LIMITS, check_count
 from ehservo.model.base import Plant
 from ehservo.model.integrator import Integrator
 from ehservo.model.parameters import SystemParameters
-from ehservo.sim import precompile
+from ehservo.sim.compile_wait import before_first_call
 from ehservo.sim._kernels import KERNELS
 from ehservo.sim.actuator import Actuator
 from ehservo.sim.blocks import OUTPUTS
@@ -347,7 +347,7 @@ def _execute(prep: _Prepared, n_log: int, log_full: bool, workspace: dict | None
     run_one, run_batch = prep.kernels
     kernel = run_one if b == 1 else run_batch
     if not getattr(kernel, "signatures", True):  # its first call here: numba compiles (or loads) it now
-        precompile.before_first_call(kernel.py_func.__name__)  # a second process may be compiling it
+        before_first_call(kernel.py_func.__name__)  # a second process may be compiling it
     if b == 1:  # a single run: no thread-pool start-up
         out["fail"][0] = run_one(
             prep.pp[0], prep.x0[0], prep.cp[0], prep.cs0[0],
