@@ -269,7 +269,6 @@ def test_cli_integrator_options_and_config_repeat(tmp_path, capsys):
 _CHILD_SCRIPT = """
 from numba.core import event
 from ehservo.sim import precompile
-precompile.main(split_step_elsewhere=False)  # what the child of precompile.background compiles
 compiled = set()
 class Count(event.Listener):
     def on_start(self, ev):
@@ -277,6 +276,11 @@ class Count(event.Listener):
     def on_end(self, ev):
         pass
 event.register("numba:compile", Count())
+precompile.compile_split_step()  # the parent's share
+compiled.clear()
+precompile.main(split_step_elsewhere=False)  # what the child of precompile.background compiles
+print(sorted(n for n in compiled if n.startswith(("run_", "bench", "_rk4", "dp54"))))
+compiled.clear()
 from ehservo.control import DSVSC, SMC
 from ehservo.model.bench import BenchPlant
 from ehservo.sim.signals import Step
@@ -291,14 +295,18 @@ print(sorted(n for n in compiled if n.startswith(("run_", "bench", "_rk4", "dp54
 
 
 def test_what_the_background_compiler_compiles_is_what_the_loops_call(tmp_path):
-    """ehservo.sim.precompile's child compiles the bench's leaf kernels and the DSVSC's bench
-    loops with the argument types of the study's runs: after it, DSVSC runs compile nothing
-    and an SMC run only its own loop (a different type would compile a second specialisation)."""
+    """ehservo.sim.precompile's parent and child compile the bench's leaf kernels and the
+    DSVSC's bench loops with the argument types of the study's runs: the child's bench_step
+    reuses the parent's split sub-step, and after both, DSVSC runs compile nothing and an SMC
+    run only its own loop (a different type would compile a second specialisation)."""
     env = dict(os.environ, EHSERVO_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT / "src"))
     run = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT], env=env, capture_output=True, text=True,
                          timeout=900)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.splitlines()[-1] == "['run_one__bench_rk4__smc']"
+    child, parent = run.stdout.splitlines()[-2:]
+    assert child == str(sorted(["bench_loop_state", "bench_mech", "bench_step", "run_batch__bench_rk4__dsvsc",
+                                "run_one__bench_rk4__dsvsc"]))  # not _rk4_call: the parent's, reused
+    assert parent == "['run_one__bench_rk4__smc']"
 
 
 def test_the_first_call_of_a_bench_loop_waits_for_the_child(monkeypatch):

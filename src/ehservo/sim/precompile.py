@@ -144,7 +144,10 @@ def background(start: bool, command: Sequence[str] | None = None) -> Iterator[su
     unregister = register(Child(proc)) if proc is not None else None
     try:
         if proc is not None:
-            compile_split_step()  # this process's share, which the child waits for
+            try:
+                compile_split_step()  # this process's share, which the child waits for
+            except Exception:  # noqa: BLE001 - a kernel whose arguments changed: the loop compiles it
+                pass
         yield proc
     finally:
         if proc is not None:
