@@ -211,6 +211,29 @@ def test_same_bits_on_one_and_two_threads():
     assert out[0] == out[1] and len(out[0]) == 64
 
 
+_LAZY_SCRIPT = """
+from ehservo.control import PID
+from ehservo.model import bench, bench_adaptive
+from ehservo.model.bench import BenchPlant
+from ehservo.sim import _kernels
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate
+simulate(BenchPlant(), PID(kp=3.0), Step(0.01, at=0.0), duration=0.005, integrator="rk4")
+print(len(_kernels.run_one__bench_rk4__pid.signatures), len(bench.bench_step.signatures),
+      len(bench_adaptive.dp54_period.signatures), len(_kernels.run_one__bench_dp54__pid.signatures))
+"""
+
+
+def test_an_rk4_run_compiles_no_dp54(tmp_path):
+    """With an empty kernel cache, an RK4 bench run compiles its loop and RK4, not DP54: the
+    dispatchers' signatures are what the process compiled (issue 21: a loop choosing the
+    integrator at run time compiled both into every entry point)."""
+    env = dict(os.environ, EHSERVO_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT / "src"))
+    run = subprocess.run([sys.executable, "-c", _LAZY_SCRIPT], env=env, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["1", "1", "0", "0"]
+
+
 # --------------------------------------------------------------------------- CLI
 def run_cli(capsys, *args):
     from ehservo.cli import main
@@ -241,3 +264,95 @@ def test_cli_integrator_options_and_config_repeat(tmp_path, capsys):
     run = json.loads((tmp_path / "c" / "run.json").read_text())
     assert (run["integrator"], run["tol"], run["substeps"]) == ("rk4", None, 12)
     assert (tmp_path / "c" / "timeseries.csv").read_text() != a
+
+
+_CHILD_SCRIPT = """
+from numba.core import event
+from ehservo.sim import precompile
+compiled = set()
+class Count(event.Listener):
+    def on_start(self, ev):
+        compiled.add(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Count())
+precompile.compile_split_step()  # the parent's share
+compiled.clear()
+precompile.main(split_step_elsewhere=False)  # what the child of precompile.background compiles
+print(sorted(n for n in compiled if n.startswith(("run_", "bench", "_rk4", "dp54"))))
+compiled.clear()
+from ehservo.control import DSVSC, SMC
+from ehservo.model.bench import BenchPlant
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate_batch
+b = BenchPlant()
+ref = Step(0.02, at=0.01)
+simulate_batch([b, b], [DSVSC(), DSVSC()], ref, duration=0.02, rng=3, log=True)
+simulate_batch(b, DSVSC(), ref, duration=0.02, log=False)
+simulate_batch(b, SMC(), ref, duration=0.02, log=True)
+print(sorted(n for n in compiled if n.startswith(("run_", "bench", "_rk4", "dp54"))))
+"""
+
+
+def test_what_the_background_compiler_compiles_is_what_the_loops_call(tmp_path):
+    """ehservo.sim.precompile's parent and child compile the bench's leaf kernels and the
+    DSVSC's bench loops with the argument types of the study's runs: the child's bench_step
+    reuses the parent's split sub-step, and after both, DSVSC runs compile nothing and an SMC
+    run only its own loop (a different type would compile a second specialisation)."""
+    env = dict(os.environ, EHSERVO_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT / "src"))
+    run = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert run.returncode == 0, run.stderr
+    child, parent = run.stdout.splitlines()[-2:]
+    assert child == str(sorted(["bench_loop_state", "bench_mech", "bench_step", "run_batch__bench_rk4__dsvsc",
+                                "run_one__bench_rk4__dsvsc"]))  # not _rk4_call: the parent's, reused
+    assert parent == "['run_one__bench_rk4__smc']"
+
+
+def test_the_first_call_of_a_bench_loop_waits_for_the_child(monkeypatch):
+    from ehservo.sim import compile_wait, precompile
+
+    child = [sys.executable, "-c", "import time; time.sleep(0.5); print('ready', flush=True); time.sleep(1.5)"]
+    shared = []
+    monkeypatch.setattr(precompile, "compile_split_step", lambda: shared.append(1))
+    with precompile.background(True, command=child) as proc:
+        assert shared == [1]  # this process's share, compiled as the child starts
+        compile_wait.before_first_call("run_one__linear3__smc")  # not the child's: no wait
+        assert proc.poll() is None and not compile_wait._CHILD[-1].ready
+        compile_wait.before_first_call("run_batch__bench_rk4__smc")  # waits for "ready" only
+        assert compile_wait._CHILD[-1].ready and proc.poll() is None
+        compile_wait.before_first_call("run_one__bench_rk4__dsvsc")  # the child's own: waits for its end
+        assert proc.poll() == 0
+    assert compile_wait._CHILD == []
+    with precompile.background(True, command=[sys.executable, "-c", "import time; time.sleep(30)"]) as proc:
+        pass
+    assert shared == [1, 1]
+    assert proc.returncode is not None  # a child still running at the end is stopped
+    compile_wait.before_first_call("run_one__bench_rk4__dsvsc")  # no child: returns at once
+
+
+def test_the_background_compiler_starts_only_when_it_can_help():
+    from ehservo.sim.precompile import worth_starting
+
+    assert worth_starting(["linear3", "bench_rk4"], cores=2)
+    assert not worth_starting(["bench_rk4"], cores=1)  # no second core: it would only compete
+    assert not worth_starting(["linear3", "linear5"], cores=8)  # no bench loop to compile
+    assert not worth_starting([], cores=8)  # a warm cache
+
+
+def test_the_child_finds_the_parents_split_step_in_the_cache(tmp_path, monkeypatch):
+    import threading
+
+    import numba
+
+    from ehservo.sim import precompile
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    (tmp_path / "model_0123").mkdir()
+    assert not precompile._wait_for_cache("bench._rk4_call", 0.3)  # not there: gives up at the limit
+    (tmp_path / "model_0123" / "bench._other-510.py311.nbi").write_text("")
+    assert not precompile._wait_for_cache("bench._rk4_call", 0.3)
+    later = threading.Timer(0.3, (tmp_path / "model_0123" / "bench._rk4_call-510.py311.nbi").write_text, ("",))
+    later.start()
+    assert precompile._wait_for_cache("bench._rk4_call", 30.0)
+    later.join()
