@@ -182,3 +182,42 @@ def test_every_shown_sample_has_a_replay_that_reproduces_it(tmp_path, monkeypatc
     html = (tmp_path / "S" / "report.html").read_text()
     assert html.count('class="plotly-graph-div"') == 2
     assert f"ehservo simulate --config {(tmp_path / 'S').as_posix()}/replay/sample-{worst[0]}.json" in html
+
+
+@pytest.mark.parametrize("rows", [1, 2, 4])
+def test_timeseries_figure_is_plotlys_own_subplots_figure(rows):
+    """The figure built from dicts (validated once) is the one plotly's make_subplots,
+    add_trace and update_* build, property for property (plotly's JSON, key order aside)."""
+    import json
+
+    import plotly.graph_objects as go
+    import plotly.io as pio
+    from plotly.subplots import make_subplots
+
+    from ehservo.core.interactive import envelope
+
+    gen = np.random.default_rng(rows)
+    t = np.linspace(0.0, 2.0, 4001)
+    panels = [Panel(f"panel {k}", "mm" if k % 2 else "V",
+                    [Line(name, gen.standard_normal(t.size), dash="dash" if name == "ref" else "solid")
+                     for name in (("ref", "smc") if k % 2 else ("smc", "dsvsc"))], scale=1e3 if k % 2 else 1.0)
+              for k in range(rows)]
+    ours = timeseries_figure("case", t, panels, buckets=300)
+    ref = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.04)
+    palette = {}
+    for row, p in enumerate(panels, start=1):
+        for line in p.lines:
+            first = line.name not in palette
+            palette.setdefault(line.name, ours.data[len(ref.data)].line.color)
+            x, y = envelope(t, line.y * p.scale, 300)
+            ref.add_trace(go.Scatter(x=x.astype(np.float32), y=y.astype(np.float32), name=line.name, mode="lines",
+                                     legendgroup=line.name, showlegend=first,
+                                     line={"color": palette[line.name], "width": 1.2, "dash": line.dash},
+                                     hovertemplate="t = %{x:.6~g} s<br>%{fullData.name}: %{y:.5~g} " + p.unit
+                                     + "<extra></extra>"), row=row, col=1)
+        ref.update_yaxes(title_text=f"{p.quantity} [{p.unit}]", row=row, col=1)
+    ref.update_xaxes(title_text="t [s]", row=rows, col=1)
+    ref.update_layout(title="case", height=90 + 230 * rows, hovermode="closest",
+                      margin={"l": 70, "r": 20, "t": 50, "b": 40}, template="plotly_white")
+    assert json.loads(pio.to_json(ours)) == json.loads(pio.to_json(ref))
+    assert len({tr.line.color for tr in ours.data}) == len(palette)  # one colour per name

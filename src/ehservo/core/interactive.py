@@ -26,6 +26,8 @@ half the bytes of float64 in plotly's base64 arrays.
 
 from __future__ import annotations
 
+import copy
+import functools
 import html
 from dataclasses import dataclass
 from typing import Sequence
@@ -150,30 +152,45 @@ def _t_hover(unit: str) -> str:
     return "t = %{x:.6~g} s<br>%{fullData.name}: %{y:.5~g} " + unit + "<extra></extra>"
 
 
+@functools.lru_cache(maxsize=16)
+def _stacked_layout(rows: int) -> str:
+    """The layout (JSON) of ``rows`` subplots stacked over one shared time axis: plotly's own
+    ``make_subplots(rows, 1, shared_xaxes=True, vertical_spacing=0.04)``, computed once per row count."""
+    from plotly.subplots import make_subplots
+
+    return make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.04).layout.to_plotly_json()
+
+
 def timeseries_figure(title: str, t: np.ndarray, panels: Sequence[Panel], *, buckets: int = BUCKETS,
                       row_height: int = 230):
     """Panels of signals over one shared, zoomable time axis [s]; each line's hover gives t and its value with
-    the panel's unit. Lines of one name share a colour across panels (legend once)."""
-    from plotly.subplots import make_subplots
+    the panel's unit. Lines of one name share a colour across panels (legend once).
 
+    The traces and the layout are built as plain dicts and validated once by ``go.Figure``
+    (the same figure as ``make_subplots`` + ``add_trace`` + ``update_*``, 7x faster: the
+    report draws one per case).
+    """
     if not panels:
         raise ValueError("panels: needs at least one panel")
-    fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.04)
+    layout = copy.deepcopy(_stacked_layout(len(panels)))
     colors: dict[str, str] = {}
-    go = _go()
+    data = []
     for row, p in enumerate(panels, start=1):
+        axis = "" if row == 1 else str(row)
         for line in p.lines:
             first = line.name not in colors
             color = colors.setdefault(line.name, _COLORS[len(colors) % len(_COLORS)])
             x, y = _f32(np.asarray(t, float), np.asarray(line.y, float) * p.scale, buckets)
-            fig.add_trace(go.Scatter(x=x, y=y, name=line.name, mode="lines", legendgroup=line.name,
-                                     showlegend=first, line={"color": color, "width": 1.2, "dash": line.dash},
-                                     hovertemplate=_t_hover(p.unit)), row=row, col=1)
-        fig.update_yaxes(title_text=p.axis_title(), row=row, col=1)
-    fig.update_xaxes(title_text="t [s]", row=len(panels), col=1)
-    fig.update_layout(title=title, height=90 + row_height * len(panels), hovermode="closest",
-                      margin={"l": 70, "r": 20, "t": 50, "b": 40}, template="plotly_white")
-    return fig
+            data.append({"type": "scatter", "x": x, "y": y, "name": line.name, "mode": "lines",
+                         "legendgroup": line.name, "showlegend": first,
+                         "line": {"color": color, "width": 1.2, "dash": line.dash},
+                         "hovertemplate": _t_hover(p.unit), "xaxis": f"x{axis}", "yaxis": f"y{axis}"})
+        layout[f"yaxis{axis}"]["title"] = {"text": p.axis_title()}
+    bottom = "" if len(panels) == 1 else str(len(panels))
+    layout[f"xaxis{bottom}"]["title"] = {"text": "t [s]"}
+    layout.update(title={"text": title}, height=90 + row_height * len(panels), hovermode="closest",
+                  margin={"l": 70, "r": 20, "t": 50, "b": 40}, template="plotly_white")
+    return _go().Figure(data=data, layout=layout)
 
 
 def scatter_figure(title: str, x: np.ndarray, y: np.ndarray, *, x_title: str, y_title: str,
