@@ -271,7 +271,7 @@ def _nominal_envelope_messages(spec, ctrl, envelope) -> list[str]:
     """The warning for the nominal run of the study (first noise seed) beyond the identification's
     ``envelope`` (``ehservo.sim.envelope``): the samples vary values, not the structure, so
     a range computed outside the envelope does not cover what the model lacks there."""
-    from ehservo.sim.envelope import exceeded, messages, run_peaks
+    from ehservo.sim.envelope import messages, run_excess
     from ehservo.sim.simulation import SimulationError, simulate
 
     try:
@@ -280,5 +280,4 @@ def _nominal_envelope_messages(spec, ctrl, envelope) -> list[str]:
                        estimator=spec.estimator, daq=spec.daq, load=spec.load, actuator=spec.actuator)
     except (SimulationError, ValueError):
         return []
-    return messages(exceeded(envelope, run_peaks({"u": run.u, **run.signals})),
-                    what="the study's nominal run")
+    return messages(run_excess(envelope, run), what="the study's nominal run")

@@ -119,8 +119,11 @@ def simulate(
         for message in _doubts(spec):  # after the run: an error above is the only line
             warn(message)
     excess = _envelope_excess(params, result)
-    for message in envelope_messages(excess):
-        warn(message)
+    if excess:
+        from ehservo.sim.envelope import messages
+
+        for message in messages(excess):
+            warn(message)
     from ehservo.sim.plotting import short_reference
 
     metrics = _write(result, out, spec, title=f"{ctrl_name} on {plant_name}: {short_reference(spec.reference)}",
@@ -285,20 +288,11 @@ def _envelope_excess(params: Optional[Path], result) -> dict | None:
     without one): an identified model simulated outside what its data exercised."""
     if params is None:
         return None
-    from ehservo.sim.envelope import exceeded, run_peaks
     from ehservo.sim.config import read_params_file
+    from ehservo.sim.envelope import run_excess
 
     envelope = read_params_file(params).get("envelope")
-    if envelope is None:
-        return None
-    return exceeded(envelope, run_peaks({"u": result.u, **result.signals}))
-
-
-def envelope_messages(excess: dict | None, what: str = "the run") -> list[str]:
-    """The warning lines of ``_envelope_excess`` (none without an envelope or an excess)."""
-    from ehservo.sim.envelope import messages
-
-    return messages(excess, what=what) if excess else []
+    return None if envelope is None else run_excess(envelope, result)
 
 
 def _write(result, out: str, spec, *, title: str, extra: dict | None = None) -> dict[str, Any]:

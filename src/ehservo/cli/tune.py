@@ -194,7 +194,7 @@ def tune(
 def tuned_envelope_messages(result, envelope) -> list[str]:
     """Warnings for the tuned controller's runs of the cost (nominal plant, first noise seed)
     that leave the identification's ``envelope`` (``ehservo.sim.envelope``)."""
-    from ehservo.sim.envelope import exceeded, messages, run_peaks
+    from ehservo.sim.envelope import messages, run_excess
     from ehservo.sim.simulation import simulate
 
     problem = result.problem
@@ -210,8 +210,7 @@ def tuned_envelope_messages(result, envelope) -> list[str]:
                            actuator=problem.actuator)
         except Exception:  # noqa: BLE001 - a failed run is reported by the cost, not here
             continue
-        excess = exceeded(envelope, run_peaks({"u": run.u, **run.signals}))
-        out += messages(excess, what=f"the tuned {problem.controller} on scenario {scen.name}")
+        out += messages(run_excess(envelope, run), what=f"the tuned {problem.controller} on scenario {scen.name}")
     return out
 
 

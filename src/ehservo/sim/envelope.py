@@ -33,7 +33,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["Envelope", "QUANTITIES", "MARGIN", "peak", "run_peaks", "exceeded", "messages"]
+__all__ = ["Envelope", "QUANTITIES", "MARGIN", "peak", "run_peaks", "exceeded", "run_excess", "messages"]
 
 #: quantity -> (unit, what it is, the state it is read from in a run's signals)
 QUANTITIES: dict[str, tuple[str, str, str]] = {
@@ -115,6 +115,11 @@ def exceeded(envelope: Envelope, peaks: Mapping[str, float], *, margin: float = 
             ratio = float(value / limit) if limit > 0.0 else None
             out[name] = {"run": float(value), "identified": float(limit), "ratio": ratio}
     return out
+
+
+def run_excess(envelope: Envelope, run, *, margin: float = MARGIN) -> dict[str, dict]:
+    """:func:`exceeded` for a ``SimulationResult`` (its command ``u`` and logged states)."""
+    return exceeded(envelope, run_peaks({"u": run.u, **run.signals}), margin=margin)
 
 
 def messages(excess: Mapping[str, Mapping[str, float]], *, what: str = "the run") -> list[str]:
