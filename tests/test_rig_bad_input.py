@@ -11,23 +11,15 @@ and must leave only the inputs it was given there.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from ehservo.cli import main
+from test_identify_cli import _record as identify_record
 
 
 def _record(path, *, ts=1e-3, n=600, pressures=True):
-    gen = np.random.default_rng(0)
-    t = np.arange(n) * ts
-    r = 0.01 * np.sin(2 * np.pi * t)
-    cols = {"t [s]": t, "u [V]": 0.2 * np.sin(2 * np.pi * t), "y [m]": r + 1e-5 * gen.standard_normal(n),
-            "r [m]": r}
-    if pressures:
-        cols["P1 [Pa]"] = 2.5e6 + 1e4 * gen.standard_normal(n)
-        cols["P2 [Pa]"] = 2.5e6 + 1e4 * gen.standard_normal(n)
-    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols), comments="")
-    return path.name
+    """test_identify_cli's record, by its name (the commands run inside its folder)."""
+    return identify_record(path, ts=ts, n=n, pressures=pressures).name
 
 
 def _file(path, text):
