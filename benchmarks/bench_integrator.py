@@ -1,4 +1,4 @@
-"""The bench integrators (issue 23): accuracy and cost of the default "dp54" against RK4.
+"""The bench integrators (issue 23): accuracy and cost of the adaptive "dp54" against RK4.
 
 1. Accuracy, closed loop with an ideal DAQ (``Daq()``, no noise or converters),
    the bench's default state source (Kalman observer), against

@@ -133,13 +133,59 @@ def test_default_integrator_meets_01um_and_1kpa_against_fine_rk4(case):
         assert np.max(a[:, 0]) == plant.params.stroke  # reached the stop, not beyond
 
 
-def test_tolerance_controls_the_error():
-    """A tolerance 100x looser gives a larger error (the option does something)."""
-    plant, ref, kw = BenchPlant(), Step(0.04, at=0.05), dict(duration=0.4, daq=Daq())
-    fine = states(simulate(plant, PID(kp=5.0), ref, integrator="rk4", substeps=200, **kw))
-    err = [np.max(np.abs(states(simulate(plant, PID(kp=5.0), ref, tol=t, **kw))[:, 0] - fine[:, 0]))
-           for t in (DEFAULT_TOL, 100 * DEFAULT_TOL)]
-    assert err[0] < 1e-7 < err[1]
+def bang_bang(n: int = 300) -> np.ndarray:
+    """Full commands of alternating sign, 4-5 periods each: the piston reverses every few
+    milliseconds, a chamber cavitates (P = 0) and the other reaches the supply (P = Ps)."""
+    return np.where(np.sin(2.0 * np.pi * np.arange(n) / 9.0) >= 0.0, 10.0, -10.0)
+
+
+def rk4_chain(plant: BenchPlant, u: np.ndarray, substeps: int) -> np.ndarray:
+    """The states over the held commands ``u`` by ``bench_step`` with ``substeps`` RK4 sub-steps."""
+    from ehservo.model.bench import bench_step
+
+    pp = plant.pack(plant.params, 1e-3)
+    s = tuple(plant.initial_state())
+    out = [s]
+    for v in u:
+        s = bench_step(pp, s, float(v), 0.0, 1e-3, substeps)
+        out.append(s)
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def bang_bang_reference() -> np.ndarray:
+    """RK4 x4000 on ``bang_bang``: x2000 differs from it by 2.6e-4 um and 0.13 Pa (measured)."""
+    return rk4_chain(BenchPlant(), bang_bang(), 4000)
+
+
+def test_pressure_bounds_are_contacts_located_within_the_tolerance(bang_bang_reference):
+    """Open loop (no feedback hides an error), full reversing commands: both chambers reach
+    both pressure bounds. dp54 redoes a step up to each bound like a stop and holds the
+    pressure exactly there: measured 0.114 um / 0.097 kPa at the default tolerance. Before
+    the bounds were contacts (projection only, restart of the stages) this run was off by
+    98.6 um / 24.6 kPa, worse than RK4 x10 (33 um)."""
+    plant = BenchPlant()
+    ref = bang_bang_reference
+    xs, _, _ = replay(plant.pack(plant.params, 1e-3), plant.initial_state(), bang_bang(), np.zeros(300), 1e-3,
+                      DEFAULT_TOL)
+    ps = plant.params.Ps
+    for j in (2, 3):  # each chamber on each bound, exactly, in several periods
+        assert np.sum(xs[:, j] == 0.0) >= 5 and np.sum(xs[:, j] == ps) >= 5
+    assert np.max(np.abs(xs[:, 0] - ref[:, 0])) < 0.3e-6
+    assert np.max(np.abs(xs[:, 2:4] - ref[:, 2:4])) < 0.3e3
+
+
+def test_tolerance_controls_the_error(bang_bang_reference):
+    """The error follows the tolerance down to the reference's own (the contacts do not put
+    a floor under it): measured 0.255, 0.114, 0.0026, 0.0003 um at 1e-6 ... 1e-9."""
+    plant = BenchPlant()
+    err = []
+    for tol in (1e-5, 1e-7, 1e-9):
+        xs, _, _ = replay(plant.pack(plant.params, 1e-3), plant.initial_state(), bang_bang(), np.zeros(300), 1e-3,
+                          tol)
+        err.append(np.max(np.abs(xs[:, 0] - bang_bang_reference[:, 0])))
+    assert err[0] > 3.0 * err[1] > 9.0 * err[2]
+    assert err[2] < 0.01e-6
 
 
 # --------------------------------------------------------------------------- the step kernel

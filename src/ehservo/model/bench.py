@@ -453,7 +453,7 @@ class BenchPlant(Plant):
     def step(self, x: np.ndarray, u: float, ts: float, *, load: float = 0.0,
              substeps: int | None = None) -> np.ndarray:
         """A copy of ``x`` advanced over one period ``ts`` with ``u`` held, by RK4 with ``substeps``
-        (the loop's ``integrator="rk4"``; ``bench_adaptive.replay`` steps the default one)."""
+        (the loop's ``integrator="rk4"``; ``bench_adaptive.replay`` steps ``"dp54"``)."""
         nsub = self.default_substeps if substeps is None else int(substeps)
         return np.array(bench_step(self.pack(self.params, ts), self._state(x), float(u), float(load),
                                    float(ts), nsub))

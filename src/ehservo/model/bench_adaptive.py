@@ -33,12 +33,18 @@ The period boundaries: the command is held over a period (ZOH) and changes at it
 end, so each period restarts the stages (one right-hand side at the new command); the
 step-size proposal carries over (it is the 7th entry of the loop's state tuple, which
 the loop neither logs nor shows). The last steps of a period share the time left
-equally (no sliver step). Contacts are split exactly as in ``bench.bench_step``: an
-accepted step in which the piston or the spool reaches its stop is redone up to the
-contact (located by linear interpolation), the outward velocity is lost (inelastic
-impact) and the integration goes on from the stop; after every step the state is
-projected onto the admissible set (stops, pressures in [0, Ps]), and a projection
-that moved the state restarts the stages.
+equally (no sliver step). Contacts: the piston's and the spool's stops, the spool's
+speed limit and the pressure bounds (0 and Ps). A trial step, accepted or not, in which
+a state reaches one is redone up to the contact (``_contact``: the earlier of the
+chord's and the tangent's estimates, so that the redone step stays short of the kink
+the clamped right-hand side has at the limit); a redone step that ends within one
+tolerance unit of the limit puts the state on it (``_reached``; at a stop the outward
+velocity is lost: inelastic impact), otherwise the next step locates the contact
+again. After every step the state is projected onto the admissible set (stops,
+pressures in [0, Ps]), and a projection that moved the state restarts the stages.
+(Before the pressure bounds were contacts, an open-loop run of full reversing
+commands was off by 98.6 um: the steps collapsed onto each bound and the projection
+moved the state by the overshoot; now 0.11 um, tests/test_bench_integrator.py.)
 
 State tuples are combined by the small helpers below (``_axpy``, ``_lc*``): a plant
 state more means one more line in each.
@@ -53,8 +59,8 @@ from numba import njit
 
 from ehservo.model.bench import _flush
 from ehservo.model.bench_equations import (
-    _AP, _F_VALVE, _PS, _QR, _SRATE, _STROKE, _V0, _WSV, _XVMAX,
-    _crossing, _derivs, _project, _spool_command, _unpack, bench_mech,
+    _AP, _F_PLIM, _F_VALVE, _PS, _QR, _SRATE, _STROKE, _V0, _WSV, _XVMAX,
+    _derivs, _project, _spool_command, _unpack, bench_mech,
 )
 
 __all__ = ["bench_loop_state", "bench_mech", "dp54_period", "replay", "N_STATES"]
@@ -138,6 +144,43 @@ def _moved(a, b):
 
 
 @njit(cache=True, inline="always")
+def _contact(old, new, d0, h, lim):
+    """Fraction in (0, 1] of a step of length ``h`` at which ``old -> new`` reaches ``+/-lim`` from
+    inside, else 2: the earlier of the chord's and the tangent's (``d0``, the derivative at
+    ``old``) estimates.
+
+    A state converging onto a limit (a pressure onto Ps in the orifice's laminar region)
+    is concave there and the chord locates the contact late, a state accelerating into it
+    convex and the tangent late; the earlier estimate keeps the step redone up to the
+    contact short of the kink that the clamped right-hand side has at the limit, so that
+    the redone step is smooth and its error estimate passes.
+    """
+    th = 2.0
+    if new > lim and old < lim:
+        th = (lim - old) / (new - old)
+        if d0 > 0.0:
+            th = min(th, (lim - old) / (h * d0))
+    elif new < -lim and old > -lim:
+        th = (-lim - old) / (new - old)
+        if d0 < 0.0:
+            th = min(th, (-lim - old) / (h * d0))
+    return th
+
+
+@njit(cache=True, inline="always")
+def _reached(v, lim, up, wi):
+    """True if ``v`` is at most one tolerance unit (``1 / wi``) inside ``+lim`` (``up``) or ``-lim``.
+
+    A step redone up to a contact located by linear interpolation ends near the limit, not
+    on it; within the tolerance the state is put on the limit, otherwise the integration
+    goes on and the next step locates the contact again (a secant iteration).
+    """
+    if up:
+        return v * wi >= lim * wi - 1.0
+    return v * wi <= 1.0 - lim * wi
+
+
+@njit(cache=True, inline="always")
 def _weights(q, tol):
     """``1 / (tol * scale_i)`` of the error norm (see the module docstring)."""
     ap = q[_AP]
@@ -169,6 +212,9 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     stroke = q[_STROKE]
     xvmax = q[_XVMAX]
     vr = q[_SRATE]  # inf without a spool rate limit
+    # pressure bounds [0, Ps] as contacts (a chamber cavitating or at the relief pressure):
+    # |P - Ps/2| reaching Ps/2; off (never crossed) without pressure limits
+    half = 0.5 * q[_PS] if q[_F_PLIM] != 0.0 else math.inf
     if not h > 0.0:
         h = 0.25 * ts
     k1 = _rhs(q, s, xc, load)
@@ -180,8 +226,14 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     hit_p = False
     hit_v = False
     hit_r = False
+    hit_1 = False
+    hit_2 = False
+    hit_6 = False
     up_p = False
     up_v = False
+    up_1 = False
+    up_2 = False
+    up_6 = False
     grow = True
     done = False
     for _ in range(_MAX_STEPS):
@@ -204,6 +256,34 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
         k7 = _rhs(q, y, xc, load)
         nf += 6
         en = hs * _norm(_lc6(_E1, k1, _E3, k3, _E4, k4, _E5, k5, _E6, k6, _E7, k7), w)
+        if not split:  # a contact inside the trial step (accepted or not): redo it up to the contact
+            tp = _contact(s[0], y[0], k1[0], hs, stroke)
+            tv = _contact(s[4], y[4], k1[4], hs, xvmax)
+            tr = _contact(s[5], y[5], k1[5], hs, vr)
+            t1 = _contact(s[2] - half, y[2] - half, k1[2], hs, half)
+            t2 = _contact(s[3] - half, y[3] - half, k1[3], hs, half)
+            t6 = _contact(s[6] - half, y[6] - half, k1[6], hs, half)
+            theta = min(min(min(tp, tv), tr), min(min(t1, t2), t6))
+            if theta <= 1.0:
+                split = True
+                hsplit = theta * hs
+                hit_p = tp == theta
+                hit_v = tv == theta
+                hit_r = tr == theta and not hit_v
+                hit_1 = t1 == theta
+                hit_2 = t2 == theta
+                hit_6 = t6 == theta
+                up_p = y[0] > 0.0
+                up_v = y[4] > 0.0 if hit_v else y[5] > 0.0
+                up_1 = y[2] > half
+                up_2 = y[3] > half
+                up_6 = y[6] > half
+                # the proposal after the contact: the trial's length (a trial that failed its
+                # error test across the contact failed on the kink there: counted as rejected)
+                h = hs
+                if not en <= 1.0:
+                    nrej += 1
+                continue
         if not en <= 1.0:  # rejected (or NaN: the step shrinks until h underflows)
             nrej += 1
             split = False
@@ -213,34 +293,26 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
             if not h > 1e-14 * ts:
                 break
             continue
-        if not split:
-            tp = _crossing(s[0], y[0], stroke)
-            tv = _crossing(s[4], y[4], xvmax)
-            tr = _crossing(s[5], y[5], vr)
-            theta = min(min(tp, tv), tr)
-            if theta <= 1.0:  # contact inside the step: redo it up to the contact
-                split = True
-                hsplit = theta * hs
-                hit_p = tp == theta
-                hit_v = tv == theta
-                hit_r = tr == theta and not hit_v
-                up_p = y[0] > 0.0
-                up_v = y[4] > 0.0 if hit_v else y[5] > 0.0
-                h = hs  # the proposal after the contact
-                continue
         # accepted
         t += hs
         z = _project(q, y[0], y[1], y[2], y[3], y[4], y[5], y[6])
-        if split:  # the impact: at the stop, outward velocity lost
+        if split:  # at the contact (if the step reached it within its tolerance): on the limit, exactly
             z0, z1, z2, z3, z4, z5, z6 = z
-            if hit_p:
+            if hit_p and _reached(z0, stroke, up_p, w[0]):  # the impact: outward velocity lost
                 z0 = stroke if up_p else -stroke
                 z1 = 0.0
-            if hit_v:
+            if hit_v and _reached(z4, xvmax, up_v, w[4]):
                 z4 = xvmax if up_v else -xvmax
                 z5 = 0.0
-            elif hit_r:  # the spool at its speed limit, exactly
+            elif hit_r and _reached(z5, vr, up_v, w[5]):  # the spool at its speed limit
                 z5 = vr if up_v else -vr
+            # a pressure on its bound (its derivative is then held there, bench_equations._derivs)
+            if hit_1 and _reached(z2 - half, half, up_1, w[2]):
+                z2 = 2.0 * half if up_1 else 0.0
+            if hit_2 and _reached(z3 - half, half, up_2, w[3]):
+                z3 = 2.0 * half if up_2 else 0.0
+            if hit_6 and _reached(z6 - half, half, up_6, w[6]):
+                z6 = 2.0 * half if up_6 else 0.0
             z = (z0, z1, z2, z3, z4, z5, z6)
             split = False
         else:

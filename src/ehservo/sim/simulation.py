@@ -196,8 +196,8 @@ def simulate_batch(
         ``"rk4"``, so earlier calls repeat bit for bit.
     integrator : {"dp54", "rk4"} or Integrator, optional
         How nonlinear plants are integrated over each period
-        (``ehservo.model.integrator``): ``"dp54"`` (default), Dormand-Prince
-        5(4) with error control, or ``"rk4"`` with fixed sub-steps. Linear
+        (``ehservo.model.integrator``): ``"rk4"`` (default) with fixed
+        sub-steps, or ``"dp54"``, Dormand-Prince 5(4) with error control. Linear
         plants are integrated exactly and ignore it.
     tol : float, optional
         Error tolerance of ``"dp54"`` relative to each state's scale
