@@ -25,7 +25,7 @@ Usage::
     python benchmarks/bench_tuning.py --plants bench --duration 5 --substeps 5   # RK4 x5
     python benchmarks/bench_tuning.py --plants bench --compare-rk4   # default and RK4 x10, one run
 
-On the bench the runs use the default integrator (adaptive dp54); ``--substeps N``
+On the bench the runs use the default integrator (``--integrator``, ``--tol``); ``--substeps N``
 selects RK4 with N sub-steps, ``--compare-rk4`` adds a row with RK4 x10 measured
 in the same process (the ratio is what a loaded machine still measures).
 
@@ -56,6 +56,7 @@ import numpy as np  # noqa: E402
 
 from ehservo.sim import simulation  # noqa: E402
 from ehservo.model.registry import make_plant  # noqa: E402
+from ehservo.model.integrator import DEFAULT_METHOD  # noqa: E402
 from ehservo.optimize.tuning import make_problem, tune  # noqa: E402
 
 
@@ -82,9 +83,11 @@ class _LoopTimer:
 
 
 def run(controller: str, plant_name: str, agents: int, iterations: int, seed: int, duration: float,
-        substeps: int | None, method: str) -> dict[str, float]:
+        substeps: int | None, method: str, integrator: str | None = None,
+        tol: float | None = None) -> dict[str, float]:
     plant = make_plant(plant_name)
-    problem = make_problem(controller, plant, duration=duration, substeps=substeps)
+    problem = make_problem(controller, plant, duration=duration, substeps=substeps,
+                           integrator=integrator if substeps is None else None, tol=tol if substeps is None else None)
     t0 = time.perf_counter()
     problem.cost(problem.from_unit(np.zeros((2, problem.dim))))  # load/compile the loop
     warmup = time.perf_counter() - t0
@@ -116,6 +119,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--duration", type=float, default=10.0, help="scenario length [s]")
     ap.add_argument("--substeps", type=int, default=None, help="integrator sub-steps (nonlinear plants)")
     ap.add_argument("--method", default="gwo", choices=("gwo", "de", "random"))
+    ap.add_argument("--integrator", default=None, choices=("rk4", "dp54"),
+                    help="the bench's integrator (default: the library's DEFAULT_METHOD)")
+    ap.add_argument("--tol", type=float, default=None, help="dp54's tolerance (default DEFAULT_TOL)")
     ap.add_argument("--compare-rk4", action="store_true", help="on the bench, also a row with RK4 x10")
     args = ap.parse_args(argv)
 
@@ -134,9 +140,11 @@ def main(argv: list[str] | None = None) -> None:
         rows += [(name, 10) for name, sub in rows if name == "bench" and sub is None]
     for name, substeps in rows:
         r = run(args.controller, name, args.agents, args.iterations, args.seed, args.duration,
-                substeps, args.method)
+                substeps, args.method, args.integrator, args.tol)
         if substeps is not None:
             r["plant"] += f" (rk4 x{substeps})"
+        elif name == "bench":
+            r["plant"] += f" ({args.integrator or DEFAULT_METHOD}{'' if args.tol is None else f', tol {args.tol:g}'})"
         print(f"| {r['plant']} | {r['runs']} | {r['wall']:.2f} | {r['sim']:.2f} | {r['loop']:.2f} | "
               f"{r['prep']:.2f} | {r['cost']:.3f} | {r['opt']:.3f} | {r['overhead']:.2f} | "
               f"{r['best']:.6g} | {r['warmup']:.2f} |", flush=True)

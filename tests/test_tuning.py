@@ -354,6 +354,32 @@ def test_bench_tuning_is_reproducible_with_fixed_sensor_noise():
     assert other_noise.cost(a.x) != a.cost  # the noise matters, so fixing it matters
 
 
+def test_the_problems_integrator_reaches_every_run_of_the_cost():
+    """``integrator``/``tol`` of the problem are those of its runs: the cost equals the IAE of
+    simulate_batch's runs with that integrator (computed here with scipy's trapezoid), and
+    differs from RK4's; a tolerance without the adaptive method is refused."""
+    from scipy.integrate import trapezoid
+
+    from ehservo.model.registry import make_plant
+    from ehservo.sim.simulation import simulate_batch
+
+    plant = make_plant("bench")
+    scen = paper_scenarios(0.3)[:1]
+    prob = make_problem("pid", plant, scenarios=scen, integrator="dp54", tol=1e-6, constraints=())
+    x = prob.from_unit(np.full((1, prob.dim), 0.5))[0]
+    ctrl = prob.to_controller(x)
+    runs = {}
+    for integ, tol in (("dp54", 1e-6), ("rk4", None)):
+        res = simulate_batch(plant, [ctrl], scen[0].reference, duration=scen[0].duration, integrator=integ, tol=tol,
+                             rng=int(prob.seeds[0]), log=True)[0]
+        runs[integ] = trapezoid(np.abs(res.r - res.y), res.t)
+    assert runs["dp54"] != runs["rk4"]
+    assert prob.cost(x) == pytest.approx(runs["dp54"], rel=1e-12)
+    assert make_problem("pid", plant, scenarios=scen, constraints=()).cost(x) == pytest.approx(runs["rk4"], rel=1e-12)
+    with pytest.raises(ValueError, match="tol"):
+        make_problem("pid", plant, scenarios=scen, substeps=5, tol=1e-6)
+
+
 def test_de_budget_counts_candidates_not_calls():
     prob = make_problem("smc", scenarios=paper_scenarios(1.5))
     res = tune(prob, "de", n_agents=8, n_iter=5, rng=1)

@@ -15,10 +15,11 @@ Linear plants are advanced exactly (``x+ = Ad x + Bd u``) and ignore it. The ben
     earlier versions, bit for bit; it refuses a sub-step beyond its stability
     limit (``BenchPlant.stiffness``).
 
-The default stays ``"rk4"`` for now: ``"dp54"`` costs 0.37x of RK4 x10 on a PID run
-and is more accurate, but GWO tuning of the SMC on the bench, whose chattering
-candidates start a spool transient every period, took 2.7x RK4's time
-(docs/performance.md); select it with ``integrator="dp54"`` / ``--integrator dp54``.
+The default stays ``"rk4"`` for now: ``"dp54"`` costs 0.37-0.53x of RK4 x10 on a PID
+run and is far more accurate, but GWO tuning of the SMC on the bench, whose noisy
+chattering candidates reverse the spool every period and touch the pressure bounds,
+takes 1.7x RK4's time (docs/performance.md, "The bench integrator"); select it with
+``integrator="dp54"`` / ``--integrator dp54`` (``TuningProblem(integrator="dp54")``).
 
 ``Integrator.resolve(integrator, substeps, tol)`` turns the options of
 ``simulate`` into one ``Integrator``: no ``integrator`` but a ``substeps``

@@ -126,7 +126,14 @@ class TuningProblem:
     model : SystemParameters, optional
         Nominal design model of the controller (default the plant's parameters).
     substeps : int, optional
-        Integrator sub-steps for nonlinear plants (default the plant's).
+        RK4 sub-steps for nonlinear plants (default the plant's); given alone it
+        selects ``integrator="rk4"``.
+    integrator : {"rk4", "dp54"}, optional
+        The nonlinear plant's integrator (``ehservo.model.integrator``; default
+        ``DEFAULT_METHOD``).
+    tol : float, optional
+        Error tolerance of ``"dp54"`` (default ``DEFAULT_TOL``); given alone it
+        selects ``"dp54"``.
     noise_seed : int
         Seed of the sensor noise, the same for every candidate and call (common
         random numbers: candidates see the same noise, results are repeatable).
@@ -159,6 +166,8 @@ class TuningProblem:
     daq: Daq | None = None
     model: SystemParameters | None = None
     substeps: int | None = None
+    integrator: str | None = None
+    tol: float | None = None
     noise_seed: int = 0
     penalty: float = 1e3
     constraints: tuple[Constraint, ...] = ()
@@ -223,6 +232,9 @@ class TuningProblem:
         if any(x < 0 for x in seeds) or len(set(seeds)) != len(seeds):
             raise ValueError(f"noise_seeds: must be distinct ints >= 0 (got {self.noise_seeds!r})")
         object.__setattr__(self, "noise_seeds", seeds)
+        from ehservo.model.integrator import Integrator
+
+        Integrator.resolve(self.integrator, self.substeps, self.tol)  # a bad combination fails here
         cons = tuple(self.constraints)
         if not all(isinstance(c, Constraint) for c in cons):
             raise ValueError("constraints: need ehservo.optimize.tuning.constraints.Constraint objects")
@@ -319,7 +331,8 @@ class TuningProblem:
             try:
                 batch = run(
                     self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
-                    substeps=self.substeps, estimator=estimator, daq=daq, model=self.model,
+                    substeps=self.substeps, integrator=self.integrator, tol=self.tol,
+                    estimator=estimator, daq=daq, model=self.model,
                     rng=int(seed), log=False, u_limit=self.u_limit, workspace=self._workspace,
                     actuator=self.actuator,
                 )
