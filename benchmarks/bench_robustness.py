@@ -1,7 +1,7 @@
 """Throughput of ``ehservo robustness`` on Dask: runs/s with 1 and 2 workers, task overhead, cold/warm start.
 
-The case (issue 12): the bench plant with all effects on (the default integrator,
-adaptive dp54; ``--integrator rk4`` for 10 RK4 sub-steps per 1-ms period; bench
+The case (issue 12): the bench plant with all effects on (``--integrator``: the
+default, RK4 with 10 sub-steps per 1-ms period, or the adaptive dp54; bench
 DAQ, Kalman observer), the shipped GWO-tuned DSVSC,
 20-mm step at 1 s, ten-second runs, ``--vary 'beta_e=±30%,mt=20..60kg,
 Ps=4..6MPa,coulomb_force=50..250N'``, Sobol' design, chunks of 250 runs.
@@ -93,7 +93,7 @@ def main() -> None:
     ap.add_argument("--tiny-tasks", type=int, default=200)
     ap.add_argument("--skip-cold", action="store_true")
     ap.add_argument("--json", help="also write the results here")
-    ap.add_argument("--integrator", choices=("dp54", "rk4"), default=None, help="default: dp54")
+    ap.add_argument("--integrator", choices=("dp54", "rk4"), default=None, help="default: the library's DEFAULT_METHOD (rk4)")
     ap.add_argument("--compare-rk4", action="store_true", help="also the 2-worker study with rk4 x10")
     args = ap.parse_args()
     out: dict = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
