@@ -58,12 +58,14 @@ _CHUNK_ROWS = 4096
 def csv_text(data: np.ndarray, header_line: str = "", *, fmt: str = "%.12g", delimiter: str = ",") -> str:
     """The text ``np.savetxt(f, data, fmt=fmt, delimiter=delimiter, header=header_line, comments="")`` writes.
 
-    Byte for byte the same (``tests/test_reproduce.py`` checks it on random
-    arrays with NaN, infinities, -0.0, subnormals ...), about a third faster:
-    instead of one ``%`` per row it applies one row format repeated over a
-    block of rows to the block's values (``ndarray.tolist`` gives the Python
-    floats ``%`` formats, exactly as the NumPy scalars of ``savetxt`` do).
-    Arrays that are not 2-D real numbers go through ``np.savetxt`` itself.
+    Byte for byte the same (``tests/test_report_writing.py`` checks it on random
+    arrays with NaN, infinities, -0.0, subnormals ...). A 2-D float64 table in
+    ``%.12g`` (the time series) is formatted by compiled code
+    (:func:`ehservo.sim.gtext.g12_table`, about a third of Python's time per value);
+    other 2-D real tables apply one row format repeated over a block of rows to
+    the block's values (``ndarray.tolist`` gives the Python numbers ``%``
+    formats, exactly as the NumPy scalars of ``savetxt`` do). Arrays that are
+    not 2-D real numbers go through ``np.savetxt`` itself.
 
     Examples
     --------
@@ -79,8 +81,13 @@ def csv_text(data: np.ndarray, header_line: str = "", *, fmt: str = "%.12g", del
         buf = io.StringIO()
         np.savetxt(buf, data, fmt=fmt, delimiter=delimiter, header=header_line, comments="")
         return buf.getvalue()
-    row = delimiter.join([fmt] * data.shape[1]) + "\n"
     parts = [header_line + "\n"] if header_line else []
+    if fmt == "%.12g" and data.dtype == np.float64 and len(delimiter) == 1 and delimiter.isascii():
+        from ehservo.sim.gtext import g12_table
+
+        parts.append(g12_table(data, delimiter))
+        return "".join(parts)
+    row = delimiter.join([fmt] * data.shape[1]) + "\n"
     for start in range(0, data.shape[0], _CHUNK_ROWS):
         block = data[start:start + _CHUNK_ROWS]
         parts.append((row * block.shape[0]) % tuple(block.ravel().tolist()))
