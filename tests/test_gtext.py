@@ -15,7 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ehservo.sim.gtext import g12_table
+from ehservo.sim.gtext import g12_bytes, g12_table
+from ehservo.sim.timeseries import write_table_csv
 
 
 def _python(data: np.ndarray, delimiter: str = ",") -> str:
@@ -76,3 +77,22 @@ def test_invalid_arguments():
         g12_table(np.ones(3))
     with pytest.raises(ValueError, match="delimiter"):
         g12_table(np.ones((2, 2)), ", ")
+
+
+def test_bytes_are_the_text():
+    data = np.array([[1.5, np.nan, -1e-40], [1e30, -0.0, 2.0 / 3.0]])
+    assert g12_bytes(data, ";") == g12_table(data, ";").encode("ascii")
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.int64, np.float32])
+def test_write_table_csv_writes_the_file_savetxt_writes(tmp_path, dtype):
+    """``write_table_csv`` (binary for float64, text otherwise) against ``np.savetxt`` to a file."""
+    rng = np.random.default_rng(5)
+    data = rng.standard_normal((300, 4)) * 10.0 ** rng.integers(-35, 35, (300, 4))
+    data = rng.integers(-10**15, 10**15, (300, 4)) if dtype == np.int64 else data.astype(dtype)
+    if dtype == np.float64:
+        data[::7, 1] = np.nan
+        data[3, 2] = -0.0
+    write_table_csv(data, "t [s],y [m],u [V],V", tmp_path / "a.csv")
+    np.savetxt(tmp_path / "b.csv", data, fmt="%.12g", delimiter=",", header="t [s],y [m],u [V],V", comments="")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()

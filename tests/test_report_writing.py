@@ -299,3 +299,22 @@ def test_an_idle_worker_says_so_once_per_idle_spell(tmp_path):
         assert list(pool.results({"a.csv"})) == [("a.csv", None)]
     assert (tmp_path / "a.csv").read_text() == "x,y\n1,0\n0,1\n"
     assert multiprocessing.active_children() == []
+
+
+def test_a_documents_images_are_read_when_the_html_is_rendered(tmp_path):
+    """The Markdown is complete before the figure exists (the report writes it while the workers
+    draw); the HTML embeds the bytes the file holds when it is rendered."""
+    import base64
+
+    from ehservo.study.document import Document
+
+    doc = Document(tmp_path)
+    doc.para("before")
+    doc.image("figures/a.png", "a <caption>")
+    assert doc.render_md() == "before\n\n![a <caption>](figures/a.png)\n"
+    (tmp_path / "figures").mkdir()
+    png = b"\x89PNG drawn later"
+    (tmp_path / "figures" / "a.png").write_bytes(png)
+    page = doc.render_html("t")
+    assert (f'<p>before</p>\n<figure><img alt="a &lt;caption&gt;" src="data:image/png;base64,'
+            f'{base64.b64encode(png).decode()}"><figcaption>a &lt;caption&gt;</figcaption></figure>') in page

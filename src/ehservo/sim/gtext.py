@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["g12_table"]
+__all__ = ["g12_bytes", "g12_table"]
 
 #: the widest cell: ``-1.23456789012e-100`` (19 characters) and its separator
 _CELL = 20
@@ -185,23 +185,28 @@ def g12_table(data: np.ndarray, delimiter: str = ",") -> str:
     >>> g12_table(np.array([[0.1, -0.0, 1e300], [np.nan, 123456789012.0, 2.0 / 3.0]]))
     '0.1,-0,1e+300\\nnan,123456789012,0.666666666667\\n'
     """
+    return g12_bytes(data, delimiter).decode("ascii")
+
+
+def g12_bytes(data: np.ndarray, delimiter: str = ",") -> bytes:
+    """:func:`g12_table`'s text as ASCII bytes (for a file opened in binary mode)."""
     data = np.ascontiguousarray(data, dtype=np.float64)
     if data.ndim != 2:
         raise ValueError(f"data must be 2-D, got {data.ndim} dimension(s)")
     if len(delimiter) != 1 or not delimiter.isascii():
         raise ValueError(f"delimiter must be one ASCII character, got {delimiter!r}")
     if data.size == 0:
-        return "" if data.shape[1] or not data.shape[0] else "\n" * data.shape[0]
+        return b"" if data.shape[1] or not data.shape[0] else b"\n" * data.shape[0]
     out = np.empty(data.size * _CELL, np.uint8)
     left = np.empty((data.size, 2), np.int64)
     length, nleft = _table_text(data, ord(delimiter), _POW10, out, left, np.empty(12, np.uint8))
-    text = out[:length].tobytes().decode("ascii")
+    text = out[:length].tobytes()
     if not nleft:
         return text
     flat = data.ravel()
     parts, start = [], 0
     for index, at in left[:nleft].tolist():
-        parts += [text[start:at], "%.12g" % float(flat[index])]
+        parts += [text[start:at], b"%.12g" % float(flat[index])]
         start = at
     parts.append(text[start:])
-    return "".join(parts)
+    return b"".join(parts)

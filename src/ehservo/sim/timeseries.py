@@ -9,6 +9,7 @@ header) back into ``{name: array}``, the names without units.
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -109,8 +110,21 @@ def write_timeseries_csv(result: Any, path: str | Path) -> Path:
 
 
 def write_table_csv(data: np.ndarray, header_line: str, path: str | Path) -> Path:
-    """Write ``csv_text(data, header_line)`` to ``path`` (what :func:`write_timeseries_csv` writes)."""
+    """Write ``csv_text(data, header_line)`` to ``path`` (what :func:`write_timeseries_csv` writes).
+
+    A float64 table goes to the file as the compiled formatter's bytes
+    (:func:`ehservo.sim.gtext.g12_bytes`), without a round trip through ``str``.
+    """
     path = Path(path)
+    data = np.asarray(data)
+    if data.ndim == 2 and data.dtype == np.float64 and os.linesep == "\n":
+        from ehservo.sim.gtext import g12_bytes
+
+        with path.open("wb") as fh:  # what text mode writes where line ends are "\n"
+            if header_line:
+                fh.write((header_line + "\n").encode("utf-8"))
+            fh.write(g12_bytes(data))
+        return path
     with path.open("w", encoding="utf-8") as fh:  # line ends as np.savetxt's text mode
         fh.write(csv_text(data, header_line))
     return path

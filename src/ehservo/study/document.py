@@ -1,4 +1,9 @@
-"""A tiny document model rendered both to Markdown and to self-contained HTML."""
+"""A tiny document model rendered both to Markdown and to self-contained HTML.
+
+An image is named when it is added and read when the HTML is rendered
+(:meth:`Document.render_html` embeds it as base64 PNG), so a document can be built
+and its Markdown written while its figures are still being drawn.
+"""
 
 from __future__ import annotations
 
@@ -29,13 +34,26 @@ def _html_table(t: TableData) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+class _Image:
+    """An image of the HTML, read from ``root / rel`` when the page is rendered."""
+
+    def __init__(self, rel: str, caption: str) -> None:
+        self.rel, self.caption = rel, caption
+
+    def html(self, root: Path) -> str:
+        data = base64.b64encode((root / self.rel).read_bytes()).decode("ascii")
+        return (f'<figure><img alt="{html.escape(self.caption)}" src="data:image/png;base64,{data}">'
+                f"<figcaption>{html.escape(self.caption)}</figcaption></figure>")
+
+
 class Document:
-    """A tiny document model rendered both to Markdown and to self-contained HTML."""
+    """A tiny document model rendered both to Markdown and to self-contained HTML (images read
+    at :meth:`render_html`)."""
 
     def __init__(self, root: Path) -> None:
         self.root = root
         self.md: list[str] = []
-        self.html: list[str] = []
+        self.html: list[str | _Image] = []
         self.plotly = False  # an interactive figure was added: the page carries plotly.js once
 
     def heading(self, level: int, text: str, anchor: str = "") -> None:
@@ -67,9 +85,7 @@ class Document:
 
     def image(self, rel: str, caption: str) -> None:
         self.md.append(f"![{caption}]({rel})")
-        data = base64.b64encode((self.root / rel).read_bytes()).decode("ascii")
-        self.html.append(f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
-                         f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        self.html.append(_Image(rel, caption))
 
     def interactive(self, level: int, text: str, anchor: str, figures: Sequence[tuple[str, str]]) -> None:
         """A section of interactive figures, ``(caption, fragment)`` each
@@ -101,4 +117,5 @@ class Document:
             script = plotly_script()
         return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
                 f"<title>{html.escape(title)}</title><style>{style}</style>{script}</head><body>\n"
-                + "\n".join(self.html) + "\n</body></html>\n")
+                + "\n".join(p if isinstance(p, str) else p.html(self.root) for p in self.html)
+                + "\n</body></html>\n")

@@ -478,12 +478,12 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
         sweep_figure=sweep_rel, answer=answer(study, claims, ab), departures=departures(study, ab),
         guarantee=guarantee_summary(study))
     _write_inputs(study, root, extra)
-    figs.wait(progress)  # the HTML embeds the figures
-    doc = _document(study, root, content)
+    doc = _document(study, root, content)  # its interactive figures too, while the workers draw
     (root / "report.md").write_text(doc.render_md(), encoding="utf-8")
-    (root / "report.html").write_text(doc.render_html(study.scenarios.title), encoding="utf-8")
     report = _report_json(study, content)
     (root / "report.json").write_text(_dump(report), encoding="utf-8")
+    figs.wait(progress)  # the HTML embeds the figures
+    (root / "report.html").write_text(doc.render_html(study.scenarios.title), encoding="utf-8")
     return report
 
 
