@@ -221,3 +221,30 @@ def test_timeseries_figure_is_plotlys_own_subplots_figure(rows):
                       margin={"l": 70, "r": 20, "t": 50, "b": 40}, template="plotly_white")
     assert json.loads(pio.to_json(ours)) == json.loads(pio.to_json(ref))
     assert len({tr.line.color for tr in ours.data}) == len(palette)  # one colour per name
+
+
+def test_a_figures_data_goes_to_another_process_and_comes_back_the_same_page(tmp_path):
+    """``timeseries_spec`` holds no plotly object (it pickles, as a report worker's task does), and
+    the fragment ``write_fragment`` writes from it is ``figure_html`` of ``timeseries_figure``; the
+    Document embeds that file's text where it was named, read when the page is rendered."""
+    import pickle
+
+    from ehservo.core.interactive import spec_figure, timeseries_spec
+    from ehservo.study.document import Document
+    from ehservo.study.interactive import write_fragment
+
+    t = np.linspace(0.0, 1.0, 3001)
+    panels = [Panel("position", "mm", [Line("ref", np.sin(t), dash="dash"), Line("smc", np.cos(t))], scale=1e3),
+              Panel("command u", "V", [Line("smc", t ** 2)])]
+    spec = timeseries_spec("case", t, panels)
+    blob = pickle.dumps(spec)
+    assert b"plotly" not in blob
+    moved = pickle.loads(blob)
+    assert spec_figure(moved).to_plotly_json() == timeseries_figure("case", t, panels).to_plotly_json()
+    doc = Document(tmp_path)
+    path = tmp_path / "frag.html"
+    doc.interactive(2, "Interactive", "i", [("a <b>", path)])
+    write_fragment("x", moved, path)
+    expected = figure_html(timeseries_figure("case", t, panels), "case-x")
+    assert path.read_text(encoding="utf-8") == expected
+    assert f"<figure>{expected}<figcaption>a &lt;b&gt;</figcaption></figure>" in doc.render_html("t")

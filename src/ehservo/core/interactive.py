@@ -10,7 +10,9 @@ The builders are pure functions of plain arrays (SI units in, display units
 out, stated in every axis title and hover label):
 
 * :func:`timeseries_figure`: panels of signals sharing the time axis (zoom on
-  one zooms them all), hover ``t = ... s``, ``y = ... mm``;
+  one zooms them all), hover ``t = ... s``, ``y = ... mm``; its data alone
+  (:func:`timeseries_spec`, no plotly) can go to a worker process, which makes
+  the figure (:func:`spec_figure`);
 * :func:`scatter_figure`: one point per Monte Carlo sample, its hover text
   given by the caller (parameters and the replay command), a click shows the
   text below the figure where it can be copied;
@@ -35,7 +37,7 @@ from typing import Sequence
 import numpy as np
 
 __all__ = ["BUCKETS", "CONFIG", "Channel", "Line", "Panel", "envelope", "plotly_script", "figure_html", "page",
-           "timeseries_figure", "scatter_figure", "click_to_show", "histogram_figure", "fit_figure"]
+           "TimeseriesSpec", "timeseries_spec", "spec_figure", "timeseries_figure", "scatter_figure", "click_to_show", "histogram_figure", "fit_figure"]
 
 #: buckets of the min/max envelope of a long signal (2 points each)
 BUCKETS = 1000
@@ -161,18 +163,23 @@ def _stacked_layout(rows: int) -> str:
     return make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.04).layout.to_plotly_json()
 
 
-def timeseries_figure(title: str, t: np.ndarray, panels: Sequence[Panel], *, buckets: int = BUCKETS,
-                      row_height: int = 230):
-    """Panels of signals over one shared, zoomable time axis [s]; each line's hover gives t and its value with
-    the panel's unit. Lines of one name share a colour across panels (legend once).
+@dataclass(frozen=True, eq=False)
+class TimeseriesSpec:
+    """What :func:`timeseries_figure` draws, as plain data (no plotly object): the traces (dicts,
+    float32 envelopes), the panels' axis titles top to bottom, the title and the height [px].
+    Cheap to pickle, so a worker process can build the figure (:func:`spec_figure`)."""
 
-    The traces and the layout are built as plain dicts and validated once by ``go.Figure``
-    (the same figure as ``make_subplots`` + ``add_trace`` + ``update_*``, 7x faster: the
-    report draws one per case).
-    """
+    title: str
+    traces: tuple
+    axis_titles: tuple[str, ...]
+    height: int
+
+
+def timeseries_spec(title: str, t: np.ndarray, panels: Sequence[Panel], *, buckets: int = BUCKETS,
+                    row_height: int = 230) -> TimeseriesSpec:
+    """The data of :func:`timeseries_figure` (its arguments), without importing plotly."""
     if not panels:
         raise ValueError("panels: needs at least one panel")
-    layout = copy.deepcopy(_stacked_layout(len(panels)))
     colors: dict[str, str] = {}
     data = []
     for row, p in enumerate(panels, start=1):
@@ -185,12 +192,32 @@ def timeseries_figure(title: str, t: np.ndarray, panels: Sequence[Panel], *, buc
                          "legendgroup": line.name, "showlegend": first,
                          "line": {"color": color, "width": 1.2, "dash": line.dash},
                          "hovertemplate": _t_hover(p.unit), "xaxis": f"x{axis}", "yaxis": f"y{axis}"})
-        layout[f"yaxis{axis}"]["title"] = {"text": p.axis_title()}
-    bottom = "" if len(panels) == 1 else str(len(panels))
-    layout[f"xaxis{bottom}"]["title"] = {"text": "t [s]"}
-    layout.update(title={"text": title}, height=90 + row_height * len(panels), hovermode="closest",
+    return TimeseriesSpec(title, tuple(data), tuple(p.axis_title() for p in panels),
+                          90 + row_height * len(panels))
+
+
+def spec_figure(spec: TimeseriesSpec):
+    """The plotly figure of a :class:`TimeseriesSpec`: the traces and the layout as plain dicts,
+    validated once by ``go.Figure`` (the same figure as ``make_subplots`` + ``add_trace`` +
+    ``update_*``, 7x faster)."""
+    rows = len(spec.axis_titles)
+    layout = copy.deepcopy(_stacked_layout(rows))
+    for row, text in enumerate(spec.axis_titles, start=1):
+        layout[f"yaxis{'' if row == 1 else row}"]["title"] = {"text": text}
+    layout[f"xaxis{'' if rows == 1 else rows}"]["title"] = {"text": "t [s]"}
+    layout.update(title={"text": spec.title}, height=spec.height, hovermode="closest",
                   margin={"l": 70, "r": 20, "t": 50, "b": 40}, template="plotly_white")
-    return _go().Figure(data=data, layout=layout)
+    return _go().Figure(data=list(spec.traces), layout=layout)
+
+
+def timeseries_figure(title: str, t: np.ndarray, panels: Sequence[Panel], *, buckets: int = BUCKETS,
+                      row_height: int = 230):
+    """Panels of signals over one shared, zoomable time axis [s]; each line's hover gives t and its value with
+    the panel's unit. Lines of one name share a colour across panels (legend once).
+
+    ``spec_figure(timeseries_spec(...))``: the data in this process, the plotly figure from it.
+    """
+    return spec_figure(timeseries_spec(title, t, panels, buckets=buckets, row_height=row_height))
 
 
 def scatter_figure(title: str, x: np.ndarray, y: np.ndarray, *, x_title: str, y_title: str,

@@ -1,8 +1,9 @@
 """A tiny document model rendered both to Markdown and to self-contained HTML.
 
-An image is named when it is added and read when the HTML is rendered
-(:meth:`Document.render_html` embeds it as base64 PNG), so a document can be built
-and its Markdown written while its figures are still being drawn.
+An image (and an interactive figure given as a file) is named when it is added and
+read when the HTML is rendered (:meth:`Document.render_html` embeds it), so a
+document can be built and its Markdown written while its figures are still being
+drawn.
 """
 
 from __future__ import annotations
@@ -46,6 +47,16 @@ class _Image:
                 f"<figcaption>{html.escape(self.caption)}</figcaption></figure>")
 
 
+class _Fragment:
+    """An HTML fragment of the page read from ``path`` when the page is rendered, in a ``<figure>``."""
+
+    def __init__(self, path: Path, caption: str) -> None:
+        self.path, self.caption = path, caption
+
+    def html(self, root: Path) -> str:
+        return f"<figure>{self.path.read_text(encoding='utf-8')}<figcaption>{html.escape(self.caption)}</figcaption></figure>"
+
+
 class Document:
     """A tiny document model rendered both to Markdown and to self-contained HTML (images read
     at :meth:`render_html`)."""
@@ -53,7 +64,7 @@ class Document:
     def __init__(self, root: Path) -> None:
         self.root = root
         self.md: list[str] = []
-        self.html: list[str | _Image] = []
+        self.html: list[str | _Image | _Fragment] = []
         self.plotly = False  # an interactive figure was added: the page carries plotly.js once
 
     def heading(self, level: int, text: str, anchor: str = "") -> None:
@@ -87,9 +98,10 @@ class Document:
         self.md.append(f"![{caption}]({rel})")
         self.html.append(_Image(rel, caption))
 
-    def interactive(self, level: int, text: str, anchor: str, figures: Sequence[tuple[str, str]]) -> None:
+    def interactive(self, level: int, text: str, anchor: str, figures: Sequence[tuple[str, str | Path]]) -> None:
         """A section of interactive figures, ``(caption, fragment)`` each
-        (``ehservo.core.interactive.figure_html``): in the HTML; the Markdown names the page."""
+        (``ehservo.core.interactive.figure_html``; a ``Path``: the file that will hold it when the
+        HTML is rendered): in the HTML; the Markdown names the page."""
         if not figures:
             return
         self.plotly = True
@@ -97,7 +109,8 @@ class Document:
         self.md.append(f"*{len(figures)} interactive figure(s) in report.html (zoom, hover); the static ones follow.*")
         aid = f' id="{html.escape(anchor)}"' if anchor else ""
         self.html.append(f"<h{level}{aid}>{html.escape(text)}</h{level}>")
-        self.html += [f"<figure>{fragment}<figcaption>{html.escape(caption)}</figcaption></figure>"
+        self.html += [_Fragment(fragment, caption) if isinstance(fragment, Path)
+                      else f"<figure>{fragment}<figcaption>{html.escape(caption)}</figcaption></figure>"
                       for caption, fragment in figures]
 
     def render_md(self) -> str:

@@ -6,18 +6,23 @@ position against the reference [mm], the tracking error [mm], the command
 [V] and, when the run recorded them, the chamber pressures [MPa], on one
 zoomable time axis. The static PNG of the case stays beside it (and in
 ``report.md``).
+
+:func:`case_specs` gives each figure's data without plotly; :func:`write_fragment`, a
+report worker's task (``ehservo.study.workers``), makes the figure and writes its HTML
+fragment to a file, which the report reads when it renders ``report.html``.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from ehservo.core.interactive import Line, Panel, figure_html, timeseries_figure
+from ehservo.core.interactive import Line, Panel, TimeseriesSpec, figure_html, spec_figure, timeseries_spec
 
 if TYPE_CHECKING:
     from ehservo.study.run import RunRecord, Study
 
-__all__ = ["case_panels", "case_figures"]
+__all__ = ["case_panels", "case_specs", "case_figures", "write_fragment"]
 
 _PRESSURES = ("P1", "P2", "Ps_state")
 
@@ -38,15 +43,31 @@ def case_panels(runs: Sequence["RunRecord"]) -> list[Panel]:
     return panels
 
 
-def case_figures(study: "Study") -> list[tuple[str, str]]:
-    """``(caption, HTML fragment)`` of every case of the study that has runs, in the study's order."""
+def case_specs(study: "Study") -> list[tuple[str, str, TimeseriesSpec]]:
+    """``(case id, caption, figure data)`` of every case of the study that has runs, in the study's order."""
     out = []
     for case in study.scenarios.cases:
         runs = [r for r in (study.run(case.id, label) for label in case.controllers) if r is not None]
         if not runs:
             continue
         title = f"{case.figure + ': ' if case.figure else ''}{case.title}"
-        fig = timeseries_figure(title, runs[0].result.t, case_panels(runs))
-        out.append((f"{title} ({case.plant.name}): drag to zoom, double-click to reset",
-                    figure_html(fig, f"case-{case.id}")))
+        out.append((case.id, f"{title} ({case.plant.name}): drag to zoom, double-click to reset",
+                    timeseries_spec(title, runs[0].result.t, case_panels(runs))))
     return out
+
+
+def fragment(case_id: str, spec: TimeseriesSpec) -> str:
+    """A case's figure as the HTML fragment of ``report.html`` (its ``<div>`` id ``case-<id>``)."""
+    return figure_html(spec_figure(spec), f"case-{case_id}")
+
+
+def case_figures(study: "Study") -> list[tuple[str, str]]:
+    """``(caption, HTML fragment)`` of every case of the study that has runs, in the study's order."""
+    return [(caption, fragment(cid, spec)) for cid, caption, spec in case_specs(study)]
+
+
+def write_fragment(case_id: str, spec: TimeseriesSpec, path: str | Path, *, reuse: dict | None = None) -> Path:
+    """Write :func:`fragment` to ``path`` (UTF-8); a report worker's task (``reuse`` is the protocol's, unused)."""
+    path = Path(path)
+    path.write_text(fragment(case_id, spec), encoding="utf-8")
+    return path

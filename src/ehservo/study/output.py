@@ -29,7 +29,7 @@ from ehservo.core import atomic
 from ehservo.sim.timeseries import timeseries_table, write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
-from ehservo.study.interactive import case_figures
+from ehservo.study.interactive import case_specs, write_fragment
 from ehservo.study.figures import case_figure, draw_case, draw_overview, overview_figure
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
@@ -43,6 +43,8 @@ __all__ = ["MARKER", "FigureError", "check_output_dir", "write_report"]
 MARKER = ".ehservo-report"
 #: the generator the marker names
 GENERATOR = "ehservo reproduce"
+#: the report's folder of interactive figures being written (HTML fragments), gone once report.html is
+FRAGMENTS = ".interactive"
 
 
 def check_output_dir(out: str | Path) -> Path:
@@ -182,6 +184,17 @@ class _Figures:
         self._jobs[rel] = None
         self._idle = max(0, self._idle - 1)  # a worker that was idle has this one now
 
+    def submit_interactive(self, study: Study) -> list[tuple[str, Path]]:
+        """Submit each case's interactive figure (an HTML fragment in :data:`FRAGMENTS`, read when
+        ``report.html`` is rendered and removed then); ``(caption, file)`` of each."""
+        (self.root / FRAGMENTS).mkdir(exist_ok=True)
+        out = []
+        for cid, caption, spec in case_specs(study):
+            rel = f"{FRAGMENTS}/case-{cid}.html"
+            self._submit(rel, write_fragment, (cid, spec, self.root / rel))
+            out.append((caption, self.root / rel))
+        return out
+
     def submit_rest(self, study: Study) -> tuple[dict[str, str], dict[str, str]]:
         """Submit the figures not submitted yet; the figure files of the cases and of the overviews."""
         sc = study.scenarios
@@ -292,6 +305,7 @@ class _Content:
     answer: Sequence[Mapping[str, Any]] = ()
     departures: Sequence[Mapping[str, str]] = ()
     guarantee: Mapping[str, Any] | None = None
+    interactive: Sequence[tuple[str, Path]] = ()  # (caption, fragment file) per case
 
 
 _METRIC_NOTES = [
@@ -381,7 +395,7 @@ def _document(study: Study, root: Path, c: _Content) -> Document:
     doc.heading(2, "Setup", "setup")
     doc.table(c.gains)
     doc.table(c.allm)
-    doc.interactive(2, "Interactive figures", "interactive", case_figures(study))
+    doc.interactive(2, "Interactive figures", "interactive", c.interactive)
     doc.heading(2, "Figures", "figures")
     for stud, rel in c.overviews.items():
         doc.image(rel, f"Responses of the {stud} cases")
@@ -459,6 +473,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
 
     figs = figs if figs is not None else _Figures(root)
     figures, overviews = figs.submit_rest(study)
+    interactive = figs.submit_interactive(study)
     ab = run_ablations(study)  # simulated while the workers draw
     sweep_rel = ""
     if ab.sweep:
@@ -476,14 +491,15 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
         ablations=ab, ablation=(*ablation_tables(ab, study), *([gaps_table(gaps, study)] if gaps else [])),
         gaps=gaps, sweep=sweep_table(ab) if ab.sweep else None,
         sweep_figure=sweep_rel, answer=answer(study, claims, ab), departures=departures(study, ab),
-        guarantee=guarantee_summary(study))
+        guarantee=guarantee_summary(study), interactive=interactive)
     _write_inputs(study, root, extra)
-    doc = _document(study, root, content)  # its interactive figures too, while the workers draw
+    doc = _document(study, root, content)
     (root / "report.md").write_text(doc.render_md(), encoding="utf-8")
     report = _report_json(study, content)
     (root / "report.json").write_text(_dump(report), encoding="utf-8")
-    figs.wait(progress)  # the HTML embeds the figures
+    figs.wait(progress)  # the HTML embeds the figures, static and interactive
     (root / "report.html").write_text(doc.render_html(study.scenarios.title), encoding="utf-8")
+    shutil.rmtree(root / FRAGMENTS)
     return report
 
 
