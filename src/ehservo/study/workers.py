@@ -2,9 +2,10 @@
 
 ``ehservo reproduce`` spends most of its time simulating (this process, both
 cores in the batches), drawing figures and formatting time series as text.
-The last two need only numpy and matplotlib, so they run in ``spawn``-ed
+The last two need only numpy and matplotlib (plotly for the interactive
+figures, numba's compiled text kernel for a CSV), so they run in ``spawn``-ed
 worker processes (:func:`report_workers`) that never load the simulation or
-numba's threads. :mod:`ehservo.study.output` hands them a case's figure as
+start numba's threads. :mod:`ehservo.study.output` hands them a case's figure as
 soon as its runs are simulated, and at the end takes back whatever no worker
 has started (:meth:`ReportWorkers.take`), so neither the workers nor this
 process sit idle while the other works.
@@ -241,7 +242,7 @@ def report_workers(jobs: int) -> Iterator[ReportWorkers | None]:
 
     The workers are started at once (``spawn``: new interpreters that load only
     numpy, matplotlib and the figure and CSV code, never the simulation or
-    numba's threads), so their start-up overlaps whatever the caller does
+    numba's threads; ``ehservo.sim.gtext`` loads its kernel in a worker that writes a CSV), so their start-up overlaps whatever the caller does
     next. On leaving the block normally they finish their queue and end; on an
     exception (Ctrl-C included) they are terminated and joined before the
     exception goes on, so no worker outlives the block or writes into a folder
