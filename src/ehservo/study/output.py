@@ -109,7 +109,8 @@ class _Figures:
     With workers (:mod:`ehservo.study.workers`), a case's figure is handed to
     them as soon as the last of its runs is simulated (:meth:`add_run`, the
     ``on_run`` of ``run_study``), the overviews once the study is complete
-    (:meth:`submit_rest`). A run's ``timeseries.csv`` goes to a worker only
+    (:meth:`submit_rest`), then each case's interactive figure, as an HTML
+    fragment (:meth:`submit_interactive`). A run's ``timeseries.csv`` goes to a worker only
     when the worker has said it is idle (the data then cross a pipe); the rest
     are written here by :meth:`write_csvs`, which goes on handing the first
     pending ones to idle workers while it writes the last. :meth:`wait` draws
