@@ -1,27 +1,28 @@
-"""``%.12g`` text of a float64 table, compiled: the bytes Python's ``%`` writes, about ten times faster.
+"""``%.12g`` text of a float64 table, compiled: the bytes Python's ``%`` writes, in about a third of its time.
 
 The report's time series are written as ``%.12g`` CSV text (``ehservo.sim.timeseries``).
-Python formats a float with David Gay's correctly rounded conversion, about 0.2-0.3 us per
-value, most of a warm ``ehservo reproduce``'s CSV time. :func:`g12_table` gets the same
+Python formats a float with David Gay's correctly rounded conversion, about 0.3-0.5 us per
+value (docs/performance.md), most of a warm ``ehservo reproduce``'s CSV time. :func:`g12_table` gets the same
 characters from integer arithmetic in one compiled pass, and leaves to Python the few values
 where that arithmetic could round differently.
 
 The method (for one finite value ``x != 0``, ``a = |x|``):
 
-1. ``E = floor(log10(a))`` (guessed from the binary exponent) and ``s = a * 10**(11 - E)``, the power applied as one or two exact
-   powers of ten (``10**k`` is exact in binary64 for ``k <= 22``), so ``s`` carries at most two
-   roundings: ``|s - a 10**(11-E)| <= 2 * 2**-53 * 1e12 < 2.3e-4``. ``E`` is corrected by one
-   where the logarithm put ``s`` outside ``[99999999999.5, 999999999999.5)``.
+1. ``E = floor(log10(a))``, guessed from the binary exponent, and ``s = a * 10**(11 - E)``, the
+   power applied as one or two exact powers of ten (``10**k`` is exact in binary64 for
+   ``k <= 22``), so ``s`` carries at most two roundings: ``|s - a 10**(11-E)| <= 2 * 2**-53 *
+   1e12 < 2.3e-4``. ``E`` is corrected (up to twice) while ``s`` lies outside
+   ``[99999999999.5, 999999999999.5)``.
 2. The twelve significant digits are ``N = round(s)``, the exponent of ``%e`` is ``E``; where
    ``s`` lies within ``1e-3`` (over four times the error bound) of a half-integer the true
    rounding could differ from ``round(s)``, and Python formats the value instead. Elsewhere
    ``N`` is the correctly rounded significand Python's conversion produces.
 3. ``%g``'s layout (Python's rules, precision 12): fixed notation for ``-4 <= E < 12``, else
    ``d.ddde+XX`` (two exponent digits at least), trailing zeros of the significand and a
-   bare decimal point dropped; ``0``/``-0``, ``nan`` (any sign), ``inf``/``-inf`` as Python
-   spells them.
+   bare decimal point dropped; zeros as ``0`` and ``-0``.
 
-Values below ``1e-30`` or from ``1e30`` in magnitude (subnormals included) go to Python too.
+NaN, the infinities and magnitudes below ``1e-30`` or from ``1e30`` (subnormals included) go
+to Python too.
 ``tests/test_gtext.py`` compares the text with Python's on hypothesis-drawn and special values.
 """
 
