@@ -9,6 +9,7 @@ header) back into ``{name: array}``, the names without units.
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -58,12 +59,14 @@ _CHUNK_ROWS = 4096
 def csv_text(data: np.ndarray, header_line: str = "", *, fmt: str = "%.12g", delimiter: str = ",") -> str:
     """The text ``np.savetxt(f, data, fmt=fmt, delimiter=delimiter, header=header_line, comments="")`` writes.
 
-    Byte for byte the same (``tests/test_reproduce.py`` checks it on random
-    arrays with NaN, infinities, -0.0, subnormals ...), about a third faster:
-    instead of one ``%`` per row it applies one row format repeated over a
-    block of rows to the block's values (``ndarray.tolist`` gives the Python
-    floats ``%`` formats, exactly as the NumPy scalars of ``savetxt`` do).
-    Arrays that are not 2-D real numbers go through ``np.savetxt`` itself.
+    Byte for byte the same (``tests/test_report_writing.py`` checks it on random
+    arrays with NaN, infinities, -0.0, subnormals ...). A 2-D float64 table in
+    ``%.12g`` (the time series) is formatted by compiled code
+    (:func:`ehservo.sim.gtext.g12_table`, about a third of Python's time per value);
+    other 2-D real tables apply one row format repeated over a block of rows to
+    the block's values (``ndarray.tolist`` gives the Python numbers ``%``
+    formats, exactly as the NumPy scalars of ``savetxt`` do). Arrays that are
+    not 2-D real numbers go through ``np.savetxt`` itself.
 
     Examples
     --------
@@ -79,8 +82,13 @@ def csv_text(data: np.ndarray, header_line: str = "", *, fmt: str = "%.12g", del
         buf = io.StringIO()
         np.savetxt(buf, data, fmt=fmt, delimiter=delimiter, header=header_line, comments="")
         return buf.getvalue()
-    row = delimiter.join([fmt] * data.shape[1]) + "\n"
     parts = [header_line + "\n"] if header_line else []
+    if fmt == "%.12g" and data.dtype == np.float64 and len(delimiter) == 1 and delimiter.isascii():
+        from ehservo.sim.gtext import g12_table
+
+        parts.append(g12_table(data, delimiter))
+        return "".join(parts)
+    row = delimiter.join([fmt] * data.shape[1]) + "\n"
     for start in range(0, data.shape[0], _CHUNK_ROWS):
         block = data[start:start + _CHUNK_ROWS]
         parts.append((row * block.shape[0]) % tuple(block.ravel().tolist()))
@@ -102,8 +110,21 @@ def write_timeseries_csv(result: Any, path: str | Path) -> Path:
 
 
 def write_table_csv(data: np.ndarray, header_line: str, path: str | Path) -> Path:
-    """Write ``csv_text(data, header_line)`` to ``path`` (what :func:`write_timeseries_csv` writes)."""
+    """Write ``csv_text(data, header_line)`` to ``path`` (what :func:`write_timeseries_csv` writes).
+
+    A float64 table goes to the file as the compiled formatter's bytes
+    (:func:`ehservo.sim.gtext.g12_bytes`), without a round trip through ``str``.
+    """
     path = Path(path)
+    data = np.asarray(data)
+    if data.ndim == 2 and data.dtype == np.float64 and os.linesep == "\n":
+        from ehservo.sim.gtext import g12_bytes
+
+        with path.open("wb") as fh:  # what text mode writes where line ends are "\n"
+            if header_line:
+                fh.write((header_line + "\n").encode("utf-8"))
+            fh.write(g12_bytes(data))
+        return path
     with path.open("w", encoding="utf-8") as fh:  # line ends as np.savetxt's text mode
         fh.write(csv_text(data, header_line))
     return path

@@ -1,4 +1,10 @@
-"""A tiny document model rendered both to Markdown and to self-contained HTML."""
+"""A tiny document model rendered both to Markdown and to self-contained HTML.
+
+An image (and an interactive figure given as a file) is named when it is added and
+read when the HTML is rendered (:meth:`Document.render_html` embeds it), so a
+document can be built and its Markdown written while its figures are still being
+drawn.
+"""
 
 from __future__ import annotations
 
@@ -29,13 +35,36 @@ def _html_table(t: TableData) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+class _Image:
+    """An image of the HTML, read from ``root / rel`` when the page is rendered."""
+
+    def __init__(self, rel: str, caption: str) -> None:
+        self.rel, self.caption = rel, caption
+
+    def html(self, root: Path) -> str:
+        data = base64.b64encode((root / self.rel).read_bytes()).decode("ascii")
+        return (f'<figure><img alt="{html.escape(self.caption)}" src="data:image/png;base64,{data}">'
+                f"<figcaption>{html.escape(self.caption)}</figcaption></figure>")
+
+
+class _Fragment:
+    """An HTML fragment of the page read from ``path`` when the page is rendered, in a ``<figure>``."""
+
+    def __init__(self, path: Path, caption: str) -> None:
+        self.path, self.caption = path, caption
+
+    def html(self, root: Path) -> str:
+        return f"<figure>{self.path.read_text(encoding='utf-8')}<figcaption>{html.escape(self.caption)}</figcaption></figure>"
+
+
 class Document:
-    """A tiny document model rendered both to Markdown and to self-contained HTML."""
+    """A tiny document model rendered both to Markdown and to self-contained HTML (images read
+    at :meth:`render_html`)."""
 
     def __init__(self, root: Path) -> None:
         self.root = root
         self.md: list[str] = []
-        self.html: list[str] = []
+        self.html: list[str | _Image | _Fragment] = []
         self.plotly = False  # an interactive figure was added: the page carries plotly.js once
 
     def heading(self, level: int, text: str, anchor: str = "") -> None:
@@ -67,13 +96,12 @@ class Document:
 
     def image(self, rel: str, caption: str) -> None:
         self.md.append(f"![{caption}]({rel})")
-        data = base64.b64encode((self.root / rel).read_bytes()).decode("ascii")
-        self.html.append(f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
-                         f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        self.html.append(_Image(rel, caption))
 
-    def interactive(self, level: int, text: str, anchor: str, figures: Sequence[tuple[str, str]]) -> None:
+    def interactive(self, level: int, text: str, anchor: str, figures: Sequence[tuple[str, str | Path]]) -> None:
         """A section of interactive figures, ``(caption, fragment)`` each
-        (``ehservo.core.interactive.figure_html``): in the HTML; the Markdown names the page."""
+        (``ehservo.core.interactive.figure_html``; a ``Path``: the file that will hold it when the
+        HTML is rendered): in the HTML; the Markdown names the page."""
         if not figures:
             return
         self.plotly = True
@@ -81,7 +109,8 @@ class Document:
         self.md.append(f"*{len(figures)} interactive figure(s) in report.html (zoom, hover); the static ones follow.*")
         aid = f' id="{html.escape(anchor)}"' if anchor else ""
         self.html.append(f"<h{level}{aid}>{html.escape(text)}</h{level}>")
-        self.html += [f"<figure>{fragment}<figcaption>{html.escape(caption)}</figcaption></figure>"
+        self.html += [_Fragment(fragment, caption) if isinstance(fragment, Path)
+                      else f"<figure>{fragment}<figcaption>{html.escape(caption)}</figcaption></figure>"
                       for caption, fragment in figures]
 
     def render_md(self) -> str:
@@ -101,4 +130,5 @@ class Document:
             script = plotly_script()
         return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
                 f"<title>{html.escape(title)}</title><style>{style}</style>{script}</head><body>\n"
-                + "\n".join(self.html) + "\n</body></html>\n")
+                + "\n".join(p if isinstance(p, str) else p.html(self.root) for p in self.html)
+                + "\n</body></html>\n")
