@@ -21,10 +21,10 @@ mapped test ("after") and with the tests that existed before issue 25
 Why not ``mutmut run`` itself: it starts a new interpreter per mutant, and
 importing numpy/scipy/numba/dask costs 10-20 s of wall time per mutant on
 this (shared, 2-core) machine, hours per module. Here one parent process
-imports the third-party packages and every ehservo module once and *forks*
-a child per mutant; the child drops the mutated module and every ehservo
-module that holds something of it (so they are imported from disk, the
-mutant included) and runs ``pytest.main``. No bytecode is written while
+imports the third-party packages (and every ehservo module, for the
+third-party modules they pull in) once and *forks* a child per mutant; the
+child drops every ehservo module (so all are imported from disk, the mutant
+included, as in a fresh process) and runs ``pytest.main``. No bytecode is written while
 mutants are on disk, and the original file (with its timestamp) is restored
 at the end whatever happens, also after an interrupted run
 (``<out>/<module>.py.orig``).
@@ -211,22 +211,19 @@ class _Failures:
         os._exit(0)  # skip pytest's unconfigure (seconds on a loaded machine): nothing to keep
 
 
-def _dependents(target: str) -> set[str]:
-    """``target`` and every loaded ehservo module holding something of it (to a fixpoint)."""
-    gone = {target}
-    changed = True
-    while changed:
-        changed = False
-        for name, mod in list(sys.modules.items()):
-            if name in gone or not (name == "ehservo" or name.startswith("ehservo.")) or mod is None:
-                continue
-            for value in list(vars(mod).values()):
-                owner = value.__name__ if isinstance(value, type(sys)) else getattr(value, "__module__", None)
-                if owner in gone:
-                    gone.add(name)
-                    changed = True
-                    break
-    return gone | {n for n in sys.modules if n.startswith(target + ".")}
+def _ehservo_modules() -> set[str]:
+    """Every loaded ehservo module: the child drops them all, so all are imported from disk.
+
+    Dropping only the mutated module and the modules that hold one of its
+    functions, classes or modules (what this runner did before the fourth
+    session) missed modules that hold something of it inside a container: the
+    tuning problem's ``CONTROLLERS`` (a dict of the controller classes) kept the
+    original ``DSVSC`` class with the original ``DSVSC_SPACE`` and ``dsvsc_gains``
+    of ``control/poles.py``, so a mutant of ``hydraulic_poles`` never ran in the
+    tuning tests and survived. Re-importing every ehservo module costs about
+    0.6 s per child (the third-party packages stay imported).
+    """
+    return {name for name in sys.modules if name == "ehservo" or name.startswith("ehservo.")}
 
 
 def _quiet_hypothesis() -> None:
@@ -303,7 +300,10 @@ def _is_new(nodeid: str) -> bool:
 
 
 def _warm_ehservo() -> None:
-    """Import every ehservo module once in the parent (children drop the mutated one's dependents)."""
+    """Import every ehservo module once in the parent: the third-party modules they use stay loaded.
+
+    The children drop the ehservo modules themselves (:func:`_ehservo_modules`).
+    """
     import importlib
     import pkgutil
     import warnings
@@ -355,7 +355,7 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
     os.environ.update(PYTHONPATH=str(ROOT / "src"), EHSERVO_COMPILE_NOTICE="0", PYTHONDONTWRITEBYTECODE="1")
     _warm()
     _warm_ehservo()
-    forget = _dependents("ehservo." + module.removesuffix(".py").replace("/", "."))
+    forget = _ehservo_modules()
     start = time.perf_counter()
     status, clean, failed = _run_tests(args, 3600.0, forget)
     if status != "survived":
