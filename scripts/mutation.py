@@ -86,13 +86,23 @@ _SMC_LAWS = ["tests/test_mutation_control.py",
                  "test_finite_time_reaching_then_sliding_dynamics[0.001-None]"))]
 _SLIDING = [*_SMC_LAWS, *(f"tests/test_smc.py::{t}" for t in (
     "test_super_twisting_law_and_integrator", "test_integral_smc_starts_on_its_surface", "test_terminal_smc_law"))]
-_DSVSC_DESIGN = ["tests/test_mutation_control.py", *(f"tests/test_dsvsc.py::{t}" for t in (
+_DSVSC_DESIGN = ["tests/test_mutation_control.py", "tests/test_mutation_dsvsc.py", "tests/test_mutation_dsvsc_law.py",
+                 *(f"tests/test_dsvsc.py::{t}" for t in (
     "test_default_gains_are_the_documented_pole_placement", "test_design_lyapunov_solution_and_ellipsoid_level",
     "test_contains_and_warning_for_steps_inside_and_outside", "test_bad_designs_name_the_violated_condition",
     "test_design_on_random_stable_placements", "test_guaranteed_level_is_the_largest_ellipsoid_inside_the_enforced_slab",
     "test_frozen_hurwitz_interval_matches_an_eigenvalue_scan"))]
 _POLES = [*_DSVSC_DESIGN, *(f"tests/test_tuning.py::{t}" for t in (
     "test_dsvsc_parameters_place_the_closed_loop_poles", "test_dsvsc_default_lies_in_the_search_box_and_fixed_parameters"))]
+#: the DSVSC's laws (run as Python): the hand cases of test_mutation_dsvsc_law.py, the Lyapunov identity on
+#: random states and the 300-sample loop against an independent Python loop. Left out: the 10 s closed-loop
+#: runs, the 300-example property tests of the bounds and r (10-40 s each as Python: the hand cases cover
+#: their branches) and test_compiled_step_equals_its_python_body (no .py_func without the JIT)
+_DSVSC_LAWS = ["tests/test_mutation_dsvsc_law.py", *(f"tests/test_dsvsc.py::{t}" for t in (
+    "test_default_gains_are_the_documented_pole_placement", "test_design_lyapunov_solution_and_ellipsoid_level",
+    "test_contains_and_warning_for_steps_inside_and_outside", "test_controller_field_validation_and_gain_encodings",
+    "test_lyapunov_identity_on_random_states", "test_compiled_loop_matches_an_independent_python_loop",
+    "test_paper_gains_on_the_pair_e1_e2_in_si", "test_feedforward_off_is_the_papers_eq26"))]
 _PID = ["tests/test_mutation_control.py", "tests/test_simulation.py::test_p_loop_matches_python_control_closed_loop",
         "tests/test_simulation.py::test_p_stability_limit_is_routh_bound",
         "tests/test_simulation.py::test_compiled_loop_equals_plain_python"]
@@ -110,8 +120,9 @@ TESTS: dict[str, list[str]] = {
     **{f"analysis/{name}": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"]
        for name in ("metrics.py", "step.py", "sine.py", "_inputs.py")},
     **{f"control/{name}": _CONTROL for name in (
-        "base.py", "defaults.py", "dsvsc.py", "ismc.py", "openloop.py", "registry.py", "space.py", "stsmc.py",
+        "base.py", "defaults.py", "ismc.py", "openloop.py", "registry.py", "space.py", "stsmc.py",
         "tsmc.py")},
+    "control/dsvsc.py": _DSVSC_LAWS,
     "control/dsvsc_design.py": _DSVSC_DESIGN,
     "control/poles.py": _POLES,
     "control/smc.py": _SMC_LAWS,
@@ -340,6 +351,12 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
         print(f"note: not there, left out: {' '.join(missing)}", file=sys.stderr)
     rel = str(source.relative_to(ROOT))
     args = ["-q", "--tb=no", "-p", "no:cacheprovider", "-n", "0", "-p", "no:randomly", *tests, rel]
+    if "@njit" in source.read_text(encoding="utf-8"):
+        # the kernels run as Python here: numpy scalars warn on a float overflow (a subnormal l^T x
+        # dividing ub) where the compiled kernel silently gives inf, and pyproject.toml turns
+        # RuntimeWarnings of ehservo into errors: ignore them for the kernels' module alone
+        dotted = "ehservo." + module.removesuffix(".py").replace("/", ".")
+        args[:0] = ["-W", f"ignore::RuntimeWarning:{dotted}"]  # -W takes the module name literally
     slug = module.replace("/", "__").removesuffix(".py")
     out.mkdir(parents=True, exist_ok=True)
     backup = out / f"{slug}.py.orig"

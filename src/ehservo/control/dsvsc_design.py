@@ -336,11 +336,19 @@ def frozen_hurwitz_interval(A: ArrayLike, B: ArrayLike, k: ArrayLike, l: ArrayLi
     l = np.asarray(l, dtype=float).reshape(-1)
     if A.shape != (3, 3):
         raise ValueError(f"A: frozen_hurwitz_interval needs a 3x3 model (got shape {A.shape})")
-    c0 = np.poly(A - np.outer(B, k))            # [1, a, b, c] at p = 0
-    c1 = np.poly(A - np.outer(B, k + l)) - c0   # affine in p: coefficients at p = 1 minus p = 0
-    a = (c0[1], c1[1])
-    b = (c0[2], c1[2])
-    c = (c0[3], c1[3])
+    # det(sI - A + B g^T) = det(sI - A) + g^T adj(sI - A) B with (Faddeev-LeVerrier, 3x3)
+    # det(sI - A) = s^3 - t s^2 + m s - d and adj(sI - A) = s^2 I + s (A - t I) + (A^2 - t A + m I):
+    # the coefficients are affine in g = k + p l, written out so that an entry of l that moves no
+    # coefficient gives an exact 0 (np.poly's eigenvalue round-off made a spurious far root of
+    # a b - c, a finite p_hi of ~1e14 where the interval is unbounded)
+    t = A[0, 0] + A[1, 1] + A[2, 2]
+    m = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+         + A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    d = float(np.linalg.det(A))
+    v = (B, A @ B - t * B, A @ (A @ B) - t * (A @ B) + m * B)
+    a = (-t + float(k @ v[0]), float(l @ v[0]))   # s^2
+    b = (m + float(k @ v[1]), float(l @ v[1]))    # s^1
+    c = (-d + float(k @ v[2]), float(l @ v[2]))   # s^0
     # a b - c = q0 + q1 p + q2 p^2
     q = (a[0] * b[0] - c[0], a[0] * b[1] + a[1] * b[0] - c[1], a[1] * b[1])
     lo, hi = -math.inf, math.inf
