@@ -86,7 +86,7 @@ _SMC_LAWS = ["tests/test_mutation_control.py",
                  "test_finite_time_reaching_then_sliding_dynamics[0.001-None]"))]
 _SLIDING = [*_SMC_LAWS, *(f"tests/test_smc.py::{t}" for t in (
     "test_super_twisting_law_and_integrator", "test_integral_smc_starts_on_its_surface", "test_terminal_smc_law"))]
-_DSVSC_DESIGN = ["tests/test_mutation_control.py", "tests/test_mutation_dsvsc.py", "tests/test_mutation_dsvsc_law.py",
+_DSVSC_DESIGN = ["tests/test_mutation_dsvsc.py", "tests/test_mutation_dsvsc_law.py",
                  *(f"tests/test_dsvsc.py::{t}" for t in (
     "test_default_gains_are_the_documented_pole_placement", "test_design_lyapunov_solution_and_ellipsoid_level",
     "test_contains_and_warning_for_steps_inside_and_outside", "test_bad_designs_name_the_violated_condition",

@@ -1,11 +1,12 @@
-"""The DSVSC's pole placement, design routine and laws pinned by hand (issue 25, fourth session).
+"""The DSVSC's pole placement and design routine pinned by hand (issue 25, fourth session).
 
-``control/poles.py`` (``place``, ``hydraulic_poles``, the pole-parametrised search space),
-``control/dsvsc_design.py`` and ``control/dsvsc.py``, each value checked against an
+``control/poles.py`` (``place``, ``hydraulic_poles``, the pole-parametrised search space) and
+``control/dsvsc_design.py`` (the design, the frozen-law interval), each value checked against an
 independent computation: ``scipy.signal.place_poles`` and numpy eigenvalues for the
 placements, the Table 1 formulas for ``omega_h``, a Kronecker solve for the Lyapunov
-equation, Routh-Hurwitz by hand, the selection strategy written out again from
-docs/dsvsc.md. The error messages are the documented ones, compared whole.
+equation, Routh-Hurwitz by hand and a bisection on eigenvalues for the interval. The error
+messages are the documented ones, compared whole. The laws of ``control/dsvsc.py``:
+``test_mutation_dsvsc_law.py``.
 """
 
 from __future__ import annotations
@@ -546,3 +547,104 @@ def test_dsvsc_point_names_the_poles_to_six_decimals():
     shown = np.round(np.linalg.eigvals(A - np.outer(B, DSVSC(**_gains_of(k, l)).k)), 6).tolist()
     assert str(exc.value) == (f"k: poles {shown} are not -lam and omega_h (-zeta +/- j sqrt(1 - zeta^2))")
     assert "1.234568" in str(exc.value) and "1.2345679" not in str(exc.value)
+
+
+@pytest.mark.parametrize("e, shown", [(1e-12, "0"), (2e-12, "0+2e-12j"), (0.0, "0")])
+def test_not_hurwitz_message_prints_a_nearly_real_eigenvalue_as_real(e, shown):
+    """_fmt: |imag| <= 1e-12 max(1, |real|) prints the real part alone (A0 = [[0, e], [-e, 0]]: 0 +/- e j)."""
+    A = np.array([[0.0, e], [-e, 0.0]])
+    if e == 1e-12:  # exactly on the threshold 1e-12 max(1, 0)
+        assert sorted(np.linalg.eigvals(A).imag.tolist()) == [-e, e]
+    with pytest.raises(ValueError) as exc:
+        design_dsvsc(A, [0.0, 1.0], [0.0, 0.0], [0.0, 0.0], np.eye(2), 1.0, 1.0, 1.0, 0.5, 0.5)
+    assert str(exc.value) in (f"k: A - B k^T is not Hurwitz (eigenvalue {shown} has real part >= 0)",
+                              f"k: A - B k^T is not Hurwitz (eigenvalue {shown.replace('+', '-')} has real "
+                              "part >= 0)")
+
+
+def _general_case(seed):
+    """A random 3x3 A (no zero entries), B, a k placing random stable poles, a random l."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(3, 3))
+    B = rng.normal(size=3)
+    k = scipy_gain(A, B, -rng.uniform(0.5, 3.0, size=3))
+    l = rng.normal(size=3) * np.abs(k).max()
+    return A, B, k, l
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_frozen_hurwitz_interval_of_a_general_model_is_the_eigenvalue_bisection(seed):
+    A, B, k, l = _general_case(seed)
+    lo, hi = frozen_hurwitz_interval(A, B, k, l)
+    for bound, far in ((hi, 1e6), (lo, -1e6)):
+        edge = _edge(A, B, k, l, far)
+        if edge is None:
+            assert math.isinf(bound) and (bound > 0) == (far > 0)
+        else:
+            assert bound == pytest.approx(edge, rel=1e-6)
+
+
+def test_frozen_hurwitz_interval_skips_complex_roots_of_the_routh_quadratic():
+    """error_model(1, 1, 1), k = [-1, -1, -1], l = [-5, -1, -1]: a = b = 2 + p, c = 1 + 5 p and
+    a b - c = p^2 - p + 3 > 0 for every p (roots 0.5 +/- j sqrt(11)/2): only c > 0 bounds, p > -0.2."""
+    A, B = error_model(1.0, 1.0, 1.0)
+    lo, hi = frozen_hurwitz_interval(A, B, [-1.0, -1.0, -1.0], [-5.0, -1.0, -1.0])
+    assert lo == pytest.approx(-0.2, rel=1e-12) and hi == math.inf
+    assert _edge(A, B, np.array([-1.0, -1.0, -1.0]), np.array([-5.0, -1.0, -1.0]), 1e6) is None
+
+
+def test_design_repr_leaves_out_a0_and_the_poles_and_x_is_checked_by_name():
+    d = design2()
+    text = repr(d)
+    assert text.startswith("DSVSCDesign(A=") and "c_max=" in text
+    assert "A0=" not in text and "poles=" not in text
+    with pytest.raises(ValueError) as exc:
+        d.V([1.0, 2.0, 3.0])
+    assert str(exc.value) == "x: must have 2 elements (got 3)"
+    with pytest.raises(ValueError) as exc:
+        d.contains([math.nan, 0.0])
+    assert str(exc.value) == "x: must be finite (got [nan, 0.0])"
+
+
+@pytest.mark.parametrize("R, message", [
+    (np.diag([1.0, -2.0]), "R: not positive definite (smallest eigenvalue -2); k: A0 = A - B k^T is too "
+                           "ill-conditioned"),
+    (np.diag([-0.5, 3.0]), "R: not positive definite (smallest eigenvalue -0.5); k: A0 = A - B k^T is too "
+                           "ill-conditioned"),
+    (np.array([[1.0, math.nan], [math.nan, 1.0]]),
+     "R: the Lyapunov equation has no finite solution (k: A0 ill-conditioned)"),
+])
+def test_a_lyapunov_solution_that_is_not_positive_definite_is_refused(monkeypatch, R, message):
+    """Fault injection: scipy's solver returning an indefinite or non-finite R (an ill-conditioned A0)."""
+    import ehservo.control.dsvsc_design as mod
+
+    monkeypatch.setattr(mod, "solve_continuous_lyapunov", lambda a, q: R.copy())
+    with pytest.raises(ValueError) as exc:
+        design2()
+    assert str(exc.value) == message
+
+
+def test_design_is_frozen():
+    import dataclasses
+
+    d = design2()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.c_max = 1.0
+
+
+def test_c_max_of_a_small_gain():
+    """k^T R^-1 k < 1 (a small k on a stable A): still c_max = ub^2 / (k^T R^-1 k), finite."""
+    A, B, k = np.diag([-1.0, -2.0]), np.array([1.0, 1.0]), np.array([0.1, 0.0])
+    R = kron_lyapunov(A - np.outer(B, k), np.eye(2))
+    kRk = k @ np.linalg.solve(R, k)
+    assert 0.0 < kRk < 1.0
+    d = design_dsvsc(A, B, k, [0.0, 0.0], np.eye(2), 1.0, 1.0, 2.0, 0.6, 0.5)
+    assert d.c_max == pytest.approx((2.0 / 1.6) ** 2 / kRk, rel=1e-12)
+
+
+def test_frozen_hurwitz_interval_with_a_small_routh_margin():
+    """error_model(1, 1, 1), k = [-1, -0.5, 0]: s^3 + s^2 + 1.5 s + 1, a b - c = 0.5 at p = 0;
+    l = [-1, 0, 0]: c = 1 + p > 0 and 1.5 - (1 + p) > 0: p in (-1, 0.5)."""
+    A, B = error_model(1.0, 1.0, 1.0)
+    assert frozen_hurwitz_interval(A, B, [-1.0, -0.5, 0.0], [-1.0, 0.0, 0.0]) == pytest.approx((-1.0, 0.5),
+                                                                                             rel=1e-12)

@@ -74,6 +74,8 @@ def _h_ref(s: dict, p: float) -> float:
 SELECTION_CASES = {
     "a > 0, inside [-P, P]": (cp_of(k=(0.5, 0.0, 0.0), RB=(0.3, -0.2, 0.1)), [2.0, 1.0, -1.0], 3.0),
     "a < 0": (cp_of(k=(0.5, 0.0, 0.0), RB=(0.3, -0.2, 0.1)), [-4.0, 1.0, -1.0], 1.0),
+    "a < 0, both ends inside": (cp_of(RB=(0.3, -0.2, 0.1)), [-8.0, 1.0, -1.0], 2.0),     # [-1.25, 0.75]
+    "a > 0, both ends inside": (cp_of(RB=(0.3, -0.2, 0.1)), [8.0, 1.0, -1.0], 2.0),      # [-0.75, 1.25]
     "a > 0, upper end cut by P": (cp_of(RB=(1.0, 0.0, 0.0)), [1.0, 0.0, 0.0], 5.0),     # [-3, 13] -> [-2, 2]
     "lower == P exactly": (cp_of(), [1.0, 0.0, 0.0], 10.0),                           # [2, 18] -> alpha = beta = 2
     "above P": (cp_of(), [1.0, 0.0, 0.0], 11.0),                                      # [3, 19]: alpha = beta = P
@@ -88,6 +90,8 @@ SELECTION_CASES = {
     "|lo| > |hi|": (cp_of(RB=(0.0, 1.0, 0.0)), [16.0, 3.0, 0.0], -20.0),               # [-1.75, -0.75]
     "P < ub / |a| (delta = mu P)": (cp_of(P=0.1, mu=0.25), [1e-3, 0.0, 0.0], 0.0),
     "default controller": (CP := DSVSC().pack(M, 1e-3), [0.01, -0.3, 20.0], 0.4),
+    # mu0 = 0.3: kappa + (mu0 - kappa) rounds to 0.30000000000000004 (kappa = 2.4506)
+    "mu0 = 0.3, kappa not a round number": (cp_of(mu0=0.3, RB=(0.37, 0.0, 0.0)), [1.3, 0.0, 0.0], 0.7),
 }
 
 
@@ -107,7 +111,8 @@ def test_selection_cases_reach_every_branch():
     want = {"lower == P exactly": (2.0, 2.0), "above P": (2.0, 2.0), "below -P": (-2.0, -2.0),
             "a < 0, above P": (2.0, 2.0), "a = 0, w = ub exactly": (-2.0, 2.0), "a = 0, w = -ub exactly": (-2.0, 2.0),
             "a = 0, w > ub": (0.0, 0.0), "a = 0, w < -ub": (0.0, 0.0), "a > 0, upper end cut by P": (-2.0, 2.0),
-            "ub / |a| < P (delta from a)": (0.75, 1.75), "|lo| > |hi|": (-1.75, -0.75)}
+            "ub / |a| < P (delta from a)": (0.75, 1.75), "|lo| > |hi|": (-1.75, -0.75),
+            "a < 0, both ends inside": (-1.25, 0.75), "a > 0, both ends inside": (-0.75, 1.25)}
     for case, (alpha, beta) in want.items():
         cp, x, uff = SELECTION_CASES[case]
         got = dsvsc_selection(cp, np.array(x, float), uff)
@@ -159,6 +164,12 @@ ADVANCE_CASES = [
     (cp_of(RB=(0.3, 0.0, 0.0), q=0.05), [1.0, 0.0, 0.0], 10.5, -1.0, 0.2),   # interval [2.5, 18.5] -> [2, 2]
     (cp_of(RB=(-0.3, 0.0, 0.0), q=0.05), [1.0, 0.0, 0.0], -10.5, 1.0, 0.2),
     (DSVSC().pack(M, 1e-3), np.array([0.01, -0.3, 20.0]), 0.4, 0.3, 1e-3),
+    # g = -10: kappa = 22, the equilibrium -53/22 lies below lo = -2; from above hi down across both
+    # edges, and from between it and lo further down (piece 0 moving down)
+    (cp_of(RB=(-10.0, 0.0, 0.0)), [1.0, 0.0, 0.0], 0.0, 3.0, 2.0),
+    (cp_of(RB=(-10.0, 0.0, 0.0)), [1.0, 0.0, 0.0], 0.0, 3.0, 0.05),
+    (cp_of(RB=(-10.0, 0.0, 0.0)), [1.0, 0.0, 0.0], 0.0, -2.2, 0.01),
+    (cp_of(RB=(10.0, 0.0, 0.0)), [1.0, 0.0, 0.0], 0.0, 2.2, 0.01),
 ]
 
 
@@ -293,3 +304,33 @@ def test_paper_preset_by_hand():
     assert DSVSC.paper_preset().k1 == pytest.approx(-51.0 / M.Kf, rel=1e-15)
     over = DSVSC.paper_preset(m, k3=-1e-4, q=2.0)
     assert (over.k3, over.q, over.k1) == (-1e-4, 2.0, d.k1)
+
+
+@pytest.mark.parametrize("case", list(SELECTION_CASES))
+def test_r_is_exactly_mu0_on_the_closed_hull(case):
+    """r = mu0 on [lo, hi], the edges included (the outer formula kappa + (mu0 - kappa) e / p rounds there)."""
+    cp, x, uff = SELECTION_CASES[case]
+    x = np.array(x, float)
+    s = ref_selection(cp, x, uff)
+    for p in (s["lo"], s["hi"], 0.5 * s["lo"], 0.5 * s["hi"]):
+        if p != 0.0:
+            assert dsvsc_r(cp, p, x, uff) == s["mu0"], (case, p)
+
+
+def test_public_names():
+    import ehservo.control.dsvsc as mod
+
+    assert mod.__all__ == ["DSVSC", "dsvsc_step", "dsvsc_selection", "dsvsc_r", "dsvsc_rate", "dsvsc_advance",
+                           "PAPER_GAINS_M"]
+    assert all(hasattr(mod, name) for name in mod.__all__)
+
+
+def test_search_space_and_static_constructors_from_an_instance():
+    from ehservo.control.poles import DSVSC_SPACE
+
+    assert DSVSC.search_space is DSVSC_SPACE
+    A, B, w = table1_model(M)
+    d = DSVSC()
+    np.testing.assert_allclose(d.gains_from_poles(M, [-1.0, -2.0, -3.0]), scipy_gain(A, B, [-1, -2, -3]),
+                               rtol=1e-7)
+    assert d.hydraulic_poles(3.0, 0.2, M) == pytest.approx(pair(3.0, 0.2, w), rel=1e-12)
