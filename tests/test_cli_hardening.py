@@ -338,6 +338,12 @@ def test_compile_notice_when_cache_is_cold(tmp_path, monkeypatch):
         _write(tmp_path / sub / f"_kernels.run_one__{name}-19.py311.nbi", "")
     assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc")]) is False
     assert _common.loop_cache_warm("one", "linear", "pid") and not _common.loop_cache_warm("batch", "linear", "pid")
+    assert _common.loop_cache_warm("one", "bench", "smc", cache=tmp_path)
+    assert not _common.loop_cache_warm("one", "bench", "smc", cache=tmp_path / "elsewhere")
+    calls = []  # the notice hashes the kernel sources once, not once per entry (20 ms each)
+    monkeypatch.setattr(cache, "cache_dir", lambda: calls.append(1) or tmp_path)
+    assert _common.compiling_notice([("one", "linear", "pid"), ("one", "bench", "smc"), ("batch", "bench", "smc")])
+    assert len(calls) == 1
     monkeypatch.setenv("EHSERVO_COMPILE_NOTICE", "0")
     assert _common.compiling_notice([("one", "linear5", "smc")]) is False  # cold, but turned off
 

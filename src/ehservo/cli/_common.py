@@ -166,12 +166,14 @@ def gains_text(option: str, text: str) -> str:
 #: and linear3 dsvsc about 19 s each (a cold paper reproduce 73 s against 16 s warm)
 COMPILE_SECONDS = 15
 
-def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
+def loop_cache_warm(kind: str, family: str, controller: str, cache: Path | None = None) -> bool:
     """Whether numba's on-disk cache holds the loop entry ``run_<kind>__<family>__<controller>``.
 
     Cheap: looks for numba's index file (``_kernels.run_one__linear__pid-*.nbi``) in the
-    cache folder of the current kernel sources (``ehservo.core.cache.cache_dir``), without
-    importing numba. ``kind`` is ``"one"`` (single runs) or ``"batch"``.
+    cache folder of the current kernel sources (``cache``, default
+    ``ehservo.core.cache.cache_dir()``, which hashes every kernel source: about 20 ms, so
+    a caller asking about many entries passes it once), without importing numba.
+    ``kind`` is ``"one"`` (single runs) or ``"batch"``.
     """
     import hashlib
     import importlib.util
@@ -186,7 +188,7 @@ def loop_cache_warm(kind: str, family: str, controller: str) -> bool:
     folder = os.path.abspath(list(spec.submodule_search_locations)[0])
     sub = f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
     pattern = f"_kernels.run_{kind}__{family}__{controller}-*.nbi"
-    return any(True for _ in (cache_dir() / sub).glob(pattern))
+    return any(True for _ in ((cache_dir() if cache is None else cache) / sub).glob(pattern))
 
 
 def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
@@ -197,7 +199,10 @@ def compiling_notice(entries: list[tuple[str, str, str]]) -> bool:
     """
     if os.environ.get("EHSERVO_COMPILE_NOTICE", "1") == "0":  # e.g. the test suite's exact-stderr checks
         return False
-    cold = sorted({e for e in entries if not loop_cache_warm(*e)})
+    from ehservo.core.cache import cache_dir
+
+    here = cache_dir()  # once: it hashes the kernel sources
+    cold = sorted({e for e in entries if not loop_cache_warm(*e, cache=here)})
     if not cold:
         return False
     what = "the simulation loop" if len(cold) == 1 else f"{len(cold)} variants of the simulation loop"
