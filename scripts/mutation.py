@@ -114,6 +114,7 @@ TESTS: dict[str, list[str]] = {
                        "tests/test_cli_hardening.py::test_concurrent_outputs_never_mix"],
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
+    "identify/envelope.py": ["tests/test_envelope.py", "tests/test_mutation_envelope.py"],
     "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
     # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests

@@ -313,3 +313,14 @@ def test_effort_of_a_grid_not_starting_at_zero():
     at_zero = effort_metrics(np.arange(1000) * 1e-3, u)
     later = effort_metrics(5.0 + np.arange(1000) * 1e-3, u)
     assert later.chattering_index == pytest.approx(at_zero.chattering_index, abs=1e-12)
+
+
+def test_a_time_vector_that_is_not_1d_or_not_increasing_is_named_t_in_the_message():
+    """analysis/_inputs: the batch metrics name their time argument ``t`` and say the rule broken
+    (mutation survivors of ``_vector``'s message and ``_batch_time``'s name)."""
+    from ehservo.analysis.metrics import iae
+
+    with pytest.raises(ValueError, match=r"^t must be strictly increasing$"):
+        iae([0.0, 0.1, 0.1], [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"^t must be 1-D, got shape \(2, 2\)$"):
+        iae([[0.0, 0.1], [0.2, 0.3]], [1.0, 2.0])
