@@ -437,6 +437,16 @@ def _edge(A, B, k, l, far):
 _RNG = np.random.default_rng(25)
 _CASES = [(_RNG.uniform(1.0, 50.0), _RNG.uniform(0.05, 0.95), _RNG.normal(size=3) * [30.0, 0.05, 1e-3])
           for _ in range(12)]
+def _assert_bounds_are_the_bisection(A, B, k, l, lo, hi):
+    """Each end of ``(lo, hi)`` is the bisection's edge towards +-1e6, or infinite on that side if none."""
+    for bound, far in ((hi, 1e6), (lo, -1e6)):
+        edge = _edge(A, B, k, l, far)
+        if edge is None:
+            assert math.isinf(bound) and (bound > 0) == (far > 0)
+        else:
+            assert bound == pytest.approx(edge, rel=1e-6)
+
+
 _CASES += [(5.0, 0.3, np.array([-40.0, 0.0, 0.0])), (5.0, 0.3, np.array([0.0, -0.05, 0.0])),
            (5.0, 0.3, np.array([0.0, 0.0, 1e-3])), (5.0, 0.3, np.array([0.0, 0.0, -1e-3])),
            (5.0, 0.3, np.array([30.0, 0.0, 0.0]))]
@@ -448,12 +458,7 @@ def test_frozen_hurwitz_interval_is_the_eigenvalue_bisection(lam, zeta, l):
     k = scipy_gain(A, B, pair(lam, zeta, w))
     lo, hi = frozen_hurwitz_interval(A, B, k, l)
     assert type(lo) is float and type(hi) is float and lo < 0.0 < hi
-    for bound, far in ((hi, 1e6), (lo, -1e6)):
-        edge = _edge(A, B, k, l, far)
-        if edge is None:
-            assert math.isinf(bound) and (bound > 0) == (far > 0)
-        else:
-            assert bound == pytest.approx(edge, rel=1e-6)
+    _assert_bounds_are_the_bisection(A, B, k, l, lo, hi)
 
 
 def test_frozen_hurwitz_interval_by_hand():
@@ -576,12 +581,7 @@ def _general_case(seed):
 def test_frozen_hurwitz_interval_of_a_general_model_is_the_eigenvalue_bisection(seed):
     A, B, k, l = _general_case(seed)
     lo, hi = frozen_hurwitz_interval(A, B, k, l)
-    for bound, far in ((hi, 1e6), (lo, -1e6)):
-        edge = _edge(A, B, k, l, far)
-        if edge is None:
-            assert math.isinf(bound) and (bound > 0) == (far > 0)
-        else:
-            assert bound == pytest.approx(edge, rel=1e-6)
+    _assert_bounds_are_the_bisection(A, B, k, l, lo, hi)
 
 
 def test_frozen_hurwitz_interval_skips_complex_roots_of_the_routh_quadratic():
