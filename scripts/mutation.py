@@ -334,7 +334,8 @@ def _warm_ehservo() -> None:
 
 
 def run_module(module: str, out: Path, *, only: list[int] | None = None, resume: bool = False,
-               shuffle: int | None = None, extra_tests: list[str] | None = None) -> ModuleResult:
+               shuffle: int | None = None, extra_tests: list[str] | None = None, limit: int | None = None,
+               pause_file: Path | None = None) -> ModuleResult:
     """Mutate ``src/ehservo/<module>`` mutant by mutant; write ``<out>/<slug>.json`` and ``.txt``."""
     from mutmut import ALL, Context, list_mutations, mutate
 
@@ -395,11 +396,16 @@ def run_module(module: str, out: Path, *, only: list[int] | None = None, resume:
             import random
 
             random.Random(shuffle).shuffle(order)
+        ran = 0
         for number, mid in order:
-            if (only and number not in only) or (resume and number in previous):
+            if (only and number not in only) or (resume and number in previous) or (
+                    limit is not None and ran >= limit):
                 if number in previous:
                     results.append(previous[number])
                 continue
+            while pause_file is not None and pause_file.exists():  # another job takes a timing alone
+                time.sleep(2.0)
+            ran += 1
             mutated, count = mutate(Context(source=original, mutation_id=mid, filename=rel, dict_synonyms=[]))
             if count == 0:
                 continue
@@ -486,6 +492,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="keep the mutants <out> already has, run the rest")
     parser.add_argument("--shuffle", type=int, metavar="SEED",
                         help="run the mutants in a random order (an interrupted run is a uniform sample)")
+    parser.add_argument("--limit", type=int, metavar="N",
+                        help="run at most N new mutants (with --shuffle: a uniform sample; --resume goes on)")
+    parser.add_argument("--pause-file", type=Path, metavar="PATH",
+                        help="wait before each mutant while PATH exists (a timing elsewhere needs the cores)")
     parser.add_argument("--list", action="store_true", help="print the module -> tests mapping")
     parser.add_argument("--summary", action="store_true", help="print a markdown table of the runs in --out")
     args = parser.parse_args(argv)
@@ -496,7 +506,8 @@ def main(argv: list[str] | None = None) -> int:
         for module, tests in TESTS.items():
             print(f"{module}: {' '.join(tests)}")
         return 0
-    result = run_module(args.module, args.out.resolve(), only=args.only, resume=args.resume, shuffle=args.shuffle)
+    result = run_module(args.module, args.out.resolve(), only=args.only, resume=args.resume, shuffle=args.shuffle,
+                        limit=args.limit, pause_file=args.pause_file)
     print(_text(result).splitlines()[0])
     print(f"every mutant: {args.out / (args.module.replace('/', '__').removesuffix('.py') + '.json')}")
     return 0
