@@ -83,3 +83,34 @@ def test_internal_panel_limits_clip_a_spike_and_keep_a_plain_signal():
     s[1000] = 4e5  # the sliding variable's spike at the step
     lo, hi = internal_limits(s)
     assert -1.3 < lo < -0.9 and 0.9 < hi < 1.3
+
+
+def test_case_figure_puts_each_internal_signal_of_every_controller_in_one_panel(tmp_path, drawn):
+    """Four controllers (two of the SMC family, two DSVSCs): one ``s`` panel and one ``p`` panel,
+    each controller in the colour it has in the control panel, the range from all its lines."""
+    from ehservo.study.figures import FigureCase, FigureRun, draw_case
+
+    t = np.linspace(0.0, 1.0, 1001)
+    r = np.where(t >= 0.1, 0.02, 0.0)
+    wave = np.sin(2 * np.pi * 7 * t)
+    s_small, s_wide = wave.copy(), 5.0 * wave
+    s_small[100] = 4e5  # a spike at the step: clipped, from the union of both lines
+    p_a, p_b = -np.clip(t - 0.1, 0, None), -0.2 * np.clip(t - 0.1, 0, None)
+    internal = {"smc": ("s", s_small), "dsvsc": ("p", p_a), "smc_paper": ("s", s_wide), "dsvsc_paper": ("p", p_b)}
+    runs = [FigureRun(label, False, t, r, r * (1 - 0.01 * k), r * 0.01 * k, wave * (k + 1), 0.02, internal[label])
+            for k, label in enumerate(internal)]
+    case = FigureCase("c", "step", "a step", "c", {"at": 0.1, "initial": 0.0, "final_value": 0.02})
+    draw_case(case, runs, tmp_path / "c.png")
+    (fig,) = drawn
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(fig.axes) == 6 and len(shown) == 6  # 3 rows: responses, error/control, s/p
+    by_title = {ax.get_title(): ax for ax in shown}
+    s_ax = by_title["s (SMC, SMC_PAPER), spikes clipped"]
+    p_ax = by_title["p (DSVSC, DSVSC_PAPER)"]
+    control = by_title["control signal"]
+    colours = {line.get_label(): line.get_color() for line in control.lines}
+    assert [line.get_color() for line in s_ax.lines] == [colours["SMC"], colours["SMC_PAPER"]]
+    assert [line.get_color() for line in p_ax.lines] == [colours["DSVSC"], colours["DSVSC_PAPER"]]
+    lo, hi = s_ax.get_ylim()
+    assert -6.0 < lo < -4.9 and 4.9 < hi < 6.0  # the wide line shows whole, the spike is clipped
+    assert p_ax.get_ylim()[0] < -0.89  # the deeper p sets the range (autoscaled, no clipping)

@@ -264,10 +264,15 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
 
     Panels: reference and every controller's position [mm]; the same zoomed
     on the steady state (step) or a crest (sine); the error r - y [mm]; the
-    control u [V]; then one panel per controller that logs ``s`` (SMC family)
-    or ``p`` (DSVSC). ``reuse``: see :func:`_canvas`.
+    control u [V]; then one panel per internal signal: ``s`` of every
+    controller of the SMC family that logs it, ``p`` of every DSVSC (one
+    quantity and unit per panel, each controller in its colour of the other
+    panels). ``reuse``: see :func:`_canvas`.
     """
-    internal = [(i, run) for i, run in enumerate(runs) if run.internal is not None]
+    internal: dict[str, list[tuple[int, FigureRun]]] = {}
+    for i, run in enumerate(runs):
+        if run.internal is not None:
+            internal.setdefault(run.internal[0], []).append((i, run))
     nrows = 2 + (len(internal) + 1) // 2
     fig, axes = _canvas(reuse, *_case_layout(nrows))
     t = runs[0].t
@@ -298,12 +303,12 @@ def draw_case(case: FigureCase, runs: Sequence[FigureRun], path: str | Path, *, 
         span = abs(ref["final_value"] - ref["initial"]) * 1e3
         axes[1, 0].set_ylim(-0.1 * span, 0.1 * span)
     slots = [axes[2 + k // 2, k % 2] for k in range(2 * (nrows - 2))]
-    for ax, (i, run) in zip(slots, internal):
-        name, values = run.internal
-        color = _COLORS[i % len(_COLORS)]
-        _line(ax, t, values, color=color, lw=0.7)
-        limits = internal_limits(values)
-        _title(ax, f"{name} ({run.label.upper()})" + (", spikes clipped" if limits else ""))
+    for ax, (name, members) in zip(slots, internal.items()):
+        for i, run in members:
+            _line(ax, t, run.internal[1], color=_COLORS[i % len(_COLORS)], lw=0.7)
+        limits = internal_limits(np.concatenate([run.internal[1] for _, run in members]))
+        labels = ", ".join(run.label.upper() for _, run in members)
+        _title(ax, f"{name} ({labels})" + (", spikes clipped" if limits else ""))
         ax.set_ylabel(f"{name} [{_INTERNAL_UNITS.get(name, '-')}]")
         if limits is not None:
             ax.set_ylim(*limits)
