@@ -114,3 +114,32 @@ def test_case_figure_puts_each_internal_signal_of_every_controller_in_one_panel(
     lo, hi = s_ax.get_ylim()
     assert -6.0 < lo < -4.9 and 4.9 < hi < 6.0  # the wide line shows whole, the spike is clipped
     assert p_ax.get_ylim()[0] < -0.89  # the deeper p sets the range (autoscaled, no clipping)
+
+
+def test_surface_sweep_figure_draws_each_family_and_the_papers_overshoot(tmp_path, drawn):
+    from ehservo.study.ablation import draw_sweep
+
+    points = [("paper-fit", 0.1, 60.0), ("paper-fit", 0.5, 20.0), ("tuned", 0.1, 5.0), ("tuned", 0.5, None),
+              ("tuned", 0.9, 0.0)]
+    draw_sweep(points, tmp_path / "s.png")
+    (fig,) = drawn
+    (ax,) = fig.axes
+    lines = {line.get_label(): line for line in ax.lines}
+    assert list(lines) == ["paper-fit", "tuned", "paper, Fig. 8(b): 40 %"]
+    assert list(lines["tuned"].get_xdata()) == [0.1, 0.9]  # an undefined overshoot is left out
+    assert list(lines["paper-fit"].get_ydata()) == [60.0, 20.0]
+    assert list(lines["paper, Fig. 8(b): 40 %"].get_ydata()) == [40.0, 40.0]
+    assert ax.get_xlabel() == "damping zeta of the sliding surface" and ax.get_ylabel() == "overshoot (%)"
+
+
+def test_surface_sweep_figure_needs_no_pyplot(tmp_path):
+    """A figure worker draws it: importing pyplot there would cost it more than the figure."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from ehservo.study.ablation import draw_sweep; "
+            f"draw_sweep([('a', 0.1, 5.0), ('a', 0.5, 1.0)], {str(tmp_path / 's.png')!r}); "
+            "print('matplotlib.pyplot' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

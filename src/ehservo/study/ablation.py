@@ -393,13 +393,17 @@ def sweep_table(ab: Ablations):
 
 
 def draw_sweep(points: Sequence[tuple[str, float, float]], path, *, reuse: dict | None = None) -> None:
-    """Overshoot vs surface damping, one line per family; ``points`` = (family, zeta, overshoot %)."""
-    import matplotlib
+    """Overshoot vs surface damping, one line per family; ``points`` = (family, zeta, overshoot %).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn without ``pyplot`` and with fixed margins (``ehservo.core.plot.figure``), like the
+    case figures: a figure worker does not import pyplot or lay the figure out twice for it.
+    ``reuse`` is the worker task protocol's and not used.
+    """
+    from ehservo.core.plot import figure
 
-    fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=100)
+    fig = figure(figsize=(6.0, 3.6), dpi=100)
+    ax = fig.subplots()
+    fig.subplots_adjust(left=0.11, right=0.98, top=0.96, bottom=0.14)
     for family in dict.fromkeys(p[0] for p in points):
         xs = [p[1] for p in points if p[0] == family and p[2] is not None]
         ys = [p[2] for p in points if p[0] == family and p[2] is not None]
@@ -409,9 +413,7 @@ def draw_sweep(points: Sequence[tuple[str, float, float]], path, *, reuse: dict 
     ax.set_ylabel("overshoot (%)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def sweep_points(ab: Ablations) -> list[tuple[str, float, float | None]]:
