@@ -166,7 +166,10 @@ def _zoom(ax, case: FigureCase, runs: Sequence[FigureRun]) -> None:
 
 
 def _title(ax, text: str, fontsize: float = 9) -> None:
-    ax.set_title(text, fontsize=fontsize)
+    # y given: matplotlib then keeps the title where it is instead of measuring every tick
+    # label of the axes at each draw to lift it above an offset text (11 % of a case figure's
+    # time); the axes never show one (:func:`_canvas`), so the title stands where it would
+    ax.set_title(text, fontsize=fontsize, y=1.0)
 
 
 def _figure_run(run: RunRecord, *, signals: bool = True) -> FigureRun:
@@ -237,6 +240,8 @@ def _canvas(reuse: dict | None, key: tuple, figsize: tuple[float, float], nrows:
     fig = _figure(figsize=figsize)
     axes = fig.subplots(nrows, ncols, squeeze=False)
     fig.subplots_adjust(**adjust)
+    for ax in axes.flat:  # plain tick labels: no offset or exponent text beside an axis
+        ax.ticklabel_format(axis="both", style="plain", useOffset=False)
     if reuse is not None:
         reuse[key] = (fig, axes)
     return fig, axes
