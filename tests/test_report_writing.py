@@ -318,3 +318,34 @@ def test_a_documents_images_are_read_when_the_html_is_rendered(tmp_path):
     page = doc.render_html("t")
     assert (f'<p>before</p>\n<figure><img alt="a &lt;caption&gt;" src="data:image/png;base64,'
             f'{base64.b64encode(png).decode()}"><figcaption>a &lt;caption&gt;</figcaption></figure>') in page
+
+
+def test_a_worker_loads_the_csv_kernel_at_its_start(monkeypatch):
+    """A worker is idle while the parent imports the simulation: it loads the compiled CSV
+    kernel then, not with the first CSV it is handed (that held up the first figure by ~1 s)."""
+    import gc
+    import signal
+
+    import ehservo.core.lifeline as lifeline
+    import ehservo.study.figures as figures
+    import ehservo.study.workers as workers
+
+    calls = []
+    monkeypatch.setattr(signal, "signal", lambda *a: None)
+    monkeypatch.setattr(lifeline, "die_with_parent", lambda pid: None)
+    monkeypatch.setattr(gc, "freeze", lambda: None)
+    monkeypatch.setattr(figures, "warm_up", lambda reuse: calls.append("figures"))
+    monkeypatch.setattr(workers, "warm_csv", lambda: calls.append("csv"))
+    workers._worker_start({})
+    assert calls == ["figures", "csv"]
+
+
+def test_warm_csv_compiles_or_loads_the_kernel_the_csvs_use():
+    import subprocess
+    import sys
+
+    code = ("from ehservo.study.workers import warm_csv; from ehservo.sim import gtext; "
+            "before = len(gtext._table_text.signatures); warm_csv(); "
+            "print(before, len(gtext._table_text.signatures), gtext.g12_table(__import__('numpy').array([[0.1, 2.0]])))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[:2] == ["0", "1"] and out[2] == "0.1,2"

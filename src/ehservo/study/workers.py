@@ -26,7 +26,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["ReportWorkers", "WorkerDied", "report_workers", "default_jobs", "run_task", "write_csv", "describe"]
+__all__ = ["ReportWorkers", "WorkerDied", "report_workers", "default_jobs", "run_task", "write_csv", "warm_csv",
+           "describe"]
 
 
 def write_csv(data, header_line: str, path: str | Path, *, reuse: dict | None = None) -> Path:
@@ -39,9 +40,24 @@ def write_csv(data, header_line: str, path: str | Path, *, reuse: dict | None = 
     return write_table_csv(data, header_line, path)
 
 
+def warm_csv() -> None:
+    """Load the compiled CSV text kernel (``ehservo.sim.gtext``: numba and its cached code, about 1 s).
+
+    A worker does it at its start, while the parent imports the simulation and no figure is
+    ready yet: otherwise the first CSV an idle worker is handed pays it, and holds up the
+    first figure by as much.
+    """
+    import numpy as np
+
+    from ehservo.sim.gtext import g12_bytes
+
+    g12_bytes(np.zeros((1, 1)))
+
+
 def _worker_start(reuse: dict) -> None:
     """Start of a worker: leave Ctrl-C to the parent, load matplotlib and its fonts, make the
-    usual canvases in ``reuse`` (:func:`ehservo.study.figures.warm_up`)."""
+    usual canvases in ``reuse`` (:func:`ehservo.study.figures.warm_up`), load the CSV kernel
+    (:func:`warm_csv`)."""
     import gc
     import multiprocessing
     import signal
@@ -53,6 +69,7 @@ def _worker_start(reuse: dict) -> None:
     die_with_parent(parent.pid if parent is not None else None)  # (core/lifeline.py)
     from ehservo.study.figures import warm_up
     warm_up(reuse)
+    warm_csv()
     # matplotlib's objects live as long as the worker: keep the garbage collector's passes
     # (and the interpreter's at exit, which the parent waits for) off them
     gc.freeze()
