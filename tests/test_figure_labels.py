@@ -132,14 +132,20 @@ def test_surface_sweep_figure_draws_each_family_and_the_papers_overshoot(tmp_pat
     assert ax.get_xlabel() == "damping zeta of the sliding surface" and ax.get_ylabel() == "overshoot (%)"
 
 
-def test_surface_sweep_figure_needs_no_pyplot(tmp_path):
-    """A figure worker draws it: importing pyplot there would cost it more than the figure."""
+def test_surface_sweep_figure_needs_no_pyplot_and_no_simulation(tmp_path):
+    """A figure worker draws it from the pickled task (the function by its module and name):
+    importing pyplot or the simulation (the ablation module's) there cost more than the figure."""
+    import pickle
     import subprocess
     import sys
 
-    code = ("import sys; from ehservo.study.ablation import draw_sweep; "
-            f"draw_sweep([('a', 0.1, 5.0), ('a', 0.5, 1.0)], {str(tmp_path / 's.png')!r}); "
-            "print('matplotlib.pyplot' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    from ehservo.study import ablation, figures
+
+    assert ablation.draw_sweep is figures.draw_sweep
+    task = pickle.dumps((ablation.draw_sweep, ([("a", 0.1, 5.0), ("a", 0.5, 1.0)], str(tmp_path / "s.png"))))
+    code = ("import pickle, sys; fn, args = pickle.loads(sys.stdin.buffer.read()); fn(*args); "
+            "print(sorted(m for m in ('matplotlib.pyplot', 'numba', 'scipy', 'ehservo.study.ablation') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], input=task, capture_output=True, check=True)
+    assert out.stdout.decode().strip() == "[]"
     assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 from ehservo.analysis.vocabulary import METRICS, complete_metrics
+from ehservo.study.figures import draw_sweep  # noqa: F401 - the sweep's figure, drawn by a worker
 from ehservo.study.run import Study, paper_metrics, run_metrics, short_name
 from ehservo.study.verdicts import _resolution
 
@@ -390,30 +391,6 @@ def sweep_table(ab: Ablations):
                      f"Case {ab.sweep_case}: the SMC with the surface roots omega_n (-zeta +/- j sqrt(1 - zeta^2)) "
                      "(c1 = omega_n^2, c2 = 2 zeta omega_n) and the reaching law of its family; no actuator limit, "
                      "true state. The paper's Fig. 8(b) SMC: 40 % overshoot, 15 ms rise, 100 ms settling.")
-
-
-def draw_sweep(points: Sequence[tuple[str, float, float]], path, *, reuse: dict | None = None) -> None:
-    """Overshoot vs surface damping, one line per family; ``points`` = (family, zeta, overshoot %).
-
-    Drawn without ``pyplot`` and with fixed margins (``ehservo.core.plot.figure``), like the
-    case figures: a figure worker does not import pyplot or lay the figure out twice for it.
-    ``reuse`` is the worker task protocol's and not used.
-    """
-    from ehservo.core.plot import figure
-
-    fig = figure(figsize=(6.0, 3.6), dpi=100)
-    ax = fig.subplots()
-    fig.subplots_adjust(left=0.11, right=0.98, top=0.96, bottom=0.14)
-    for family in dict.fromkeys(p[0] for p in points):
-        xs = [p[1] for p in points if p[0] == family and p[2] is not None]
-        ys = [p[2] for p in points if p[0] == family and p[2] is not None]
-        ax.plot(xs, ys, marker="o", lw=1.2, label=family)
-    ax.axhline(40.0, color="k", ls="--", lw=0.8, label="paper, Fig. 8(b): 40 %")
-    ax.set_xlabel("damping zeta of the sliding surface")
-    ax.set_ylabel("overshoot (%)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.savefig(path)
 
 
 def sweep_points(ab: Ablations) -> list[tuple[str, float, float | None]]:

@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # only for the annotations: the drawing functions need neithe
     from ehservo.study.run import RunRecord, Study
     from ehservo.study.scenarios import Case
 
-__all__ = ["FigureCase", "FigureRun", "case_figure", "overview_figure", "draw_case", "draw_overview",
+__all__ = ["FigureCase", "FigureRun", "case_figure", "overview_figure", "draw_case", "draw_overview", "draw_sweep",
            "plot_case", "plot_overview", "warm_up"]
 
 
@@ -362,6 +362,29 @@ def draw_overview(panels: Sequence[tuple[FigureCase, Sequence[FigureRun]]], path
     path = Path(path)
     fig.savefig(path, dpi=dpi, pil_kwargs=_PNG)
     return path
+
+
+def draw_sweep(points: Sequence[tuple[str, float, float]], path, *, reuse: dict | None = None) -> None:
+    """Overshoot vs surface damping, one line per family; ``points`` = (family, zeta, overshoot %).
+
+    The surface-damping sweep of ``ehservo.study.ablation`` (:func:`~ehservo.study.ablation.sweep_points`).
+    Here, not there, so that a figure worker imports no simulation to draw it (that import
+    was most of its time); without ``pyplot`` and with fixed margins, like the case figures.
+    ``reuse`` is the worker task protocol's and not used.
+    """
+    fig = _figure(figsize=(6.0, 3.6), dpi=100)
+    ax = fig.subplots()
+    fig.subplots_adjust(left=0.11, right=0.98, top=0.96, bottom=0.14)
+    for family in dict.fromkeys(p[0] for p in points):
+        xs = [p[1] for p in points if p[0] == family and p[2] is not None]
+        ys = [p[2] for p in points if p[0] == family and p[2] is not None]
+        ax.plot(xs, ys, marker="o", lw=1.2, label=family)
+    ax.axhline(40.0, color="k", ls="--", lw=0.8, label="paper, Fig. 8(b): 40 %")
+    ax.set_xlabel("damping zeta of the sliding surface")
+    ax.set_ylabel("overshoot (%)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.savefig(path)
 
 
 def plot_case(case: Case, runs: Sequence[RunRecord], path: str | Path, *, dpi: int = 90) -> Path:
