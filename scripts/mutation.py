@@ -74,7 +74,6 @@ _GRAMMAR = [*_ROBUST, *(f"tests/test_handoff.py::{t}" for t in (
     "test_uncertainty_sources_combine_the_explicit_one_wins", "test_merged_sources_are_checked_together",
     "test_a_mass_range_parses_exactly_when_every_value_is_positive",
     "test_a_normal_parses_exactly_when_its_truncated_support_is_valid", "test_valid_ranges_still_give_no_failed_rows"))]
-_CONTROL = ["tests/test_smc.py", "tests/test_dsvsc.py"]
 # the control kernels run as Python under NUMBA_DISABLE_JIT=1 (module docstring): the closed-loop runs of
 # seconds of simulated time are left out, the laws (each compiled step called on hand-made states), the
 # checks and the short loops stay
@@ -103,6 +102,23 @@ _DSVSC_LAWS = ["tests/test_mutation_dsvsc_law.py", *(f"tests/test_dsvsc.py::{t}"
     "test_contains_and_warning_for_steps_inside_and_outside", "test_controller_field_validation_and_gain_encodings",
     "test_lyapunov_identity_on_random_states", "test_compiled_loop_matches_an_independent_python_loop",
     "test_paper_gains_on_the_pair_e1_e2_in_si", "test_feedforward_off_is_the_papers_eq26"))]
+#: the search spaces (control/space.py): the Parameter maps and checks, the "unless" rule, the declared
+#: boxes; and the controller interface, registry and plant defaults (small modules, cheap direct tests)
+_SPACE = ["tests/test_mutation_control_api.py", *(f"tests/test_tuning.py::{t}" for t in (
+    "test_parameter_round_trip_and_range", "test_parameter_rejects_invalid",
+    "test_a_new_controller_is_tunable_from_its_class_declaration", "test_smc_problem_tunes_phi_only_with_a_boundary_layer",
+    "test_dsvsc_default_lies_in_the_search_box_and_fixed_parameters"))]
+_CONTROL_API = ["tests/test_mutation_control_api.py", *(f"tests/test_smc.py::{t}" for t in (
+    "test_registry_cli_gains_and_toml", "test_integral_smc_starts_on_its_surface")),
+    "tests/test_mutation_control.py::test_pid_gains_packing_and_checks"]
+#: OpenLoop plays back its commands: the short open-loop runs against an ODE solver and a delay
+_OPENLOOP = [*_CONTROL_API, "tests/test_plants.py::test_zoh_is_exact_against_an_ode_solver",
+             "tests/test_simulation.py::test_delay_shifts_the_applied_command"]
+#: the SMC variants' laws as Python (each step on hand-made and random states), checks and packing
+_SMC_VARIANTS = ["tests/test_mutation_smc_variants.py", *(f"tests/test_smc.py::{t}" for t in (
+    "test_hurwitz_check_matches_numpy_roots", "test_invalid_gains_raise_naming_the_gain",
+    "test_registry_cli_gains_and_toml", "test_super_twisting_law_and_integrator",
+    "test_integral_smc_starts_on_its_surface", "test_terminal_smc_law"))]
 _PID = ["tests/test_mutation_control.py", "tests/test_simulation.py::test_p_loop_matches_python_control_closed_loop",
         "tests/test_simulation.py::test_p_stability_limit_is_routh_bound",
         "tests/test_simulation.py::test_compiled_loop_equals_plain_python"]
@@ -115,14 +131,23 @@ TESTS: dict[str, list[str]] = {
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
     "identify/envelope.py": ["tests/test_envelope.py", "tests/test_mutation_envelope.py"],
+    # the identification's cheap parts (no fit): the --bounds grammar and the free parameters
+    "identify/parameters.py": ["tests/test_mutation_identify_parameters.py",
+                               "tests/test_identify_data.py::test_parse_bounds_units",
+                               "tests/test_identify_cli.py::test_signed_bounds_and_units"],
+    "identify/structures.py": ["tests/test_mutation_identify_structures.py", *(
+        f"tests/test_identify_adequacy.py::{t}" for t in (
+            "test_information_criteria_by_hand", "test_rank_puts_adequate_first_then_bic",
+            "test_parse_structures_names_and_errors", "test_extensions_add_each_missing_element_once"))],
     "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
     # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests
     **{f"analysis/{name}": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"]
        for name in ("metrics.py", "step.py", "sine.py", "_inputs.py")},
-    **{f"control/{name}": _CONTROL for name in (
-        "base.py", "defaults.py", "ismc.py", "openloop.py", "registry.py", "space.py", "stsmc.py",
-        "tsmc.py")},
+    "control/space.py": _SPACE,
+    **{f"control/{name}": _CONTROL_API for name in ("base.py", "registry.py", "defaults.py")},
+    "control/openloop.py": _OPENLOOP,
+    **{f"control/{name}": _SMC_VARIANTS for name in ("ismc.py", "stsmc.py", "tsmc.py")},
     "control/dsvsc.py": _DSVSC_LAWS,
     "control/dsvsc_design.py": _DSVSC_DESIGN,
     "control/poles.py": _POLES,
