@@ -109,7 +109,9 @@ def parse_bounds(text: str) -> dict[str, tuple[float, float]]:
         hi_unit = hi_text[match.end():].strip() if match else ""
         lo_match = _NUMBER.match(lo_text)
         if lo_match and not lo_text[lo_match.end():].strip() and hi_unit:
-            lo_text = lo_text.strip() + hi_unit
+            # with a space: glued, a unit that starts with a digit would extend the number
+            # ('0.2..1.5 1' read 0.21 as the lower bound, '5..500 1/s' failed as '51/s')
+            lo_text = lo_text.strip() + " " + hi_unit
         low, high = _parse_value(name, lo_text, unit), _parse_value(name, hi_text, unit)
         if name in SIGNED:
             lo_lim, hi_lim = SIGNED[name]
