@@ -115,7 +115,9 @@ _CONTROL_API = ["tests/test_mutation_control_api.py", *(f"tests/test_smc.py::{t}
 _OPENLOOP = [*_CONTROL_API, "tests/test_plants.py::test_zoh_is_exact_against_an_ode_solver",
              "tests/test_simulation.py::test_delay_shifts_the_applied_command"]
 #: the SMC variants' laws as Python (each step on hand-made and random states), checks and packing
-_SMC_VARIANTS = ["tests/test_mutation_smc_variants.py", *(f"tests/test_smc.py::{t}" for t in (
+_SMC_VARIANTS = ["tests/test_mutation_smc_variants.py",
+                 "tests/test_mutation_control_api.py::test_variant_search_boxes_are_the_documented_ones",
+                 *(f"tests/test_smc.py::{t}" for t in (
     "test_hurwitz_check_matches_numpy_roots", "test_invalid_gains_raise_naming_the_gain",
     "test_registry_cli_gains_and_toml", "test_super_twisting_law_and_integrator",
     "test_integral_smc_starts_on_its_surface", "test_terminal_smc_law"))]
@@ -139,6 +141,18 @@ TESTS: dict[str, list[str]] = {
         f"tests/test_identify_adequacy.py::{t}" for t in (
             "test_information_criteria_by_hand", "test_rank_puts_adequate_first_then_bic",
             "test_parse_structures_names_and_errors", "test_extensions_add_each_missing_element_once"))],
+    "identify/excite.py": ["tests/test_mutation_identify_excite.py",
+                           "tests/test_identify_data.py::test_excitation_peak_band_and_ends",
+                           "tests/test_identify_data.py::test_excite_cli_writes_reference_and_refuses_beyond_stroke"],
+    # the data contract: the reading, checking and writing of records (the end-to-end identify run left out)
+    "identify/data.py": ["tests/test_mutation_identify_data.py", *(f"tests/test_identify_data.py::{t}" for t in (
+        "test_read_dataset_reads_columns_and_restarts_time", "test_bad_files_name_file_column_row",
+        "test_pressures_in_bar_and_too_few_samples", "test_dataset_from_arrays_rejects_length_mismatch",
+        "test_headers_with_units_are_read_and_wrong_units_refused"))],
+    # the model-error part on a duck-typed joint fit (no plant is fitted)
+    "identify/model_error.py": ["tests/test_mutation_identify_model_error.py", *(
+        f"tests/test_identify_adequacy.py::{t}" for t in (
+            "test_block_covariance_is_the_cluster_sandwich", "test_validation_step_is_the_gauss_newton_step"))],
     "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
     # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests

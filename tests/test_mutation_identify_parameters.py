@@ -44,6 +44,12 @@ def test_bounds_with_units_a_unit_written_once_and_bare_si_numbers():
     assert parse_bounds("spool_rate_limit=5..500 1/s") == {"spool_rate_limit": (5.0, 500.0)}
     assert parse_bounds("xi_sv=0.2..1.5 1") == {"xi_sv": (0.2, 1.5)}
     assert parse_bounds("") == {}
+    # every unit ehservo.core.units knows takes its prefixes: force, length, time as well
+    assert parse_bounds("coulomb_force=0.05..0.25kN") == {"coulomb_force": (50.0, 250.0)}
+    assert parse_bounds("stroke=5cm..10cm") == {"stroke": (0.05, 0.1)}
+    assert parse_bounds("supply_time_constant=1..100ms") == {"supply_time_constant": (0.001, 0.1)}
+    assert parse_bounds("omega_sv=20..200Hz")["omega_sv"] == pytest.approx((2 * math.pi * 20, 2 * math.pi * 200))
+    assert parse_bounds("u0=500mV..10V") == {"u0": (0.5, 10.0)}
 
 
 @pytest.mark.parametrize("text, message", [
@@ -109,6 +115,8 @@ def test_a_signed_parameter_moves_with_its_offset():
     assert (lap.low, lap.high, lap.offset) == (0.01, 0.2, 1.0)
     (lap,) = free_parameters(BenchPlant(), ["spool_lap"], {"spool_lap": (0.0, 0.2)})
     assert lap.start == 0.0  # on the edge: kept
+    (lap,) = free_parameters(BenchPlant(), ["spool_lap"], {"spool_lap": (-0.2, 0.0)})
+    assert lap.start == 0.0  # on the upper edge too
 
 
 def test_free_parameter_refusals():
@@ -122,6 +130,13 @@ def test_free_parameter_refusals():
             == "free: coulomb_force is a bench parameter; the plant 'linear3' has none")
     known = ", ".join(sorted(UNITS))
     assert _message(free_parameters, plant, ["zeta"]) == f"free: zeta: not a parameter; known: {known}"
+
+
+def test_a_free_parameter_is_frozen():
+    from dataclasses import FrozenInstanceError
+
+    with pytest.raises(FrozenInstanceError):
+        FreeParameter("mt", "plant", 25.0, 10.0, 50.0, "kg").start = 30.0
 
 
 def test_parameter_names_of_the_linear_and_the_bench_plant():
@@ -155,6 +170,10 @@ def test_coulomb_friction_carries_the_static_friction_with_its_ratio():
     frictionless = BenchPlant(bench=BenchParameters(coulomb_force=0.0, static_force=0.0))
     new = apply_values(frictionless, [FreeParameter("coulomb_force", "bench", 0.0, 0.0, 1.0, "N")], [50.0])
     assert (new.bench.coulomb_force, new.bench.static_force) == (50.0, 50.0)
+    # a Coulomb friction below 1 N still sets the ratio (0.5 N, static 1 N: ratio 2)
+    light = BenchPlant(bench=BenchParameters(coulomb_force=0.5, static_force=1.0))
+    new = apply_values(light, [FreeParameter("coulomb_force", "bench", 0.5, 0.1, 20.0, "N")], [10.0])
+    assert (new.bench.coulomb_force, new.bench.static_force) == (10.0, 20.0)
     # a plant field alone leaves the bench as it was
     new = apply_values(plant, free_parameters(plant, ["mt"]), [30.0])
     assert new.bench is plant.bench and new.params.mt == 30.0

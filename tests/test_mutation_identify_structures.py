@@ -66,6 +66,16 @@ def test_an_element_whose_fields_the_model_lacks_is_refused_and_never_an_extensi
     assert (_message(parse_structures, "supply") == "structures: supply needs the bench field(s) supply_drop, "
             "which this ehservo's model does not have")
     assert [s.name for s in extensions(Structure("default"), set())] == ["lap", "friction", "spool"]
+    monkeypatch.setattr(structures, "_model_fields", lambda: fields - {"friction_asymmetry", "stribeck_velocity"})
+    assert (_message(parse_structures, "friction") == "structures: friction needs the bench field(s) "
+            "friction_asymmetry, stribeck_velocity, which this ehservo's model does not have")
+
+
+def test_a_structure_is_frozen():
+    from dataclasses import FrozenInstanceError
+
+    with pytest.raises(FrozenInstanceError):
+        Structure("lap", ("lap",)).elements = ()
 
 
 def test_free_names_and_boxes_of_a_structure():

@@ -96,7 +96,8 @@ def test_super_twisting_class():
     assert c.pack(MODEL, 1e-3).tolist() == [2.0, 3.0, 4.0, 5.0, 6.0, MODEL.a2, MODEL.a3, MODEL.b, MODEL.u0]
     assert (c.name, c.kernel, c.n_state) == ("stsmc", "stsmc_step", 1)
     assert c.signal_names == ("s", "v", "u_eq", "u_reach") and c.signal_units == ("V/s^2", "V/s^3", "V", "V")
-    assert (SuperTwistingSMC().k1, SuperTwistingSMC().k2, SuperTwistingSMC().k3) == (300.0, 1e5, 300.0)
+    d = SuperTwistingSMC()  # the documented defaults
+    assert (d.c1, d.c2, d.k1, d.k2, d.k3) == (900.0, 60.0, 300.0, 1e5, 300.0)
     assert SuperTwistingSMC(k1=0.0, k3=1.0).k1 == 0.0 and SuperTwistingSMC(k1=1.0, k3=0.0).k3 == 0.0
     for gain in ("k1", "k2", "k3"):
         with pytest.raises(ValueError) as info:
