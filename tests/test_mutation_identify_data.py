@@ -51,7 +51,13 @@ def test_a_record_by_hand():
     assert d.t[0] == 0.0 and d.source == "x.csv" and d.y_column == "y"
     assert d.r.tolist() == [1.0] * 5 and list(d.channels) == ["P1", "F_L"]
     assert list(d.pressures) == ["P1"] and d.load.tolist() == [5.0] * 5
-    assert Dataset("s", np.arange(3.0), np.zeros(3), np.zeros(3)).load is None
+    bare = Dataset("s", np.arange(3.0), np.zeros(3), np.zeros(3))
+    assert bare.load is None and bare.r is None and bare.channels == {} and bare.y_column == "y"
+    assert bare.segment(1.0, 2.0).t.tolist() == [0.0, 1.0]
+    assert dataset_from_arrays(_cols()).source == "data"  # the default name
+    # segment's ends: 1e-12 s of round-off is forgiven, more is not
+    assert d.segment(0.5 + 0.5e-12, 1.5).n == 3 and d.segment(0.5 + 1.5e-12, 1.5).n == 2
+    assert d.segment(0.5, 1.5 - 0.5e-12).n == 3 and d.segment(0.5, 1.5 - 1.5e-12).n == 2
     seg = d.segment(0.5, 1.5)
     assert seg.n == 3 and seg.t[0] == 0.0 and seg.u.tolist() == [1.0, 2.0, 3.0] and seg.r.tolist() == [1.0] * 3
     assert seg.source == "x.csv[0.5..1.5 s]" and seg.channels["F_L"].tolist() == [5.0] * 3
@@ -85,6 +91,10 @@ def test_time_must_increase_uniformly():
     t[2] += 0.00002  # 2e-3 of the period: beyond the tolerance of 1e-3
     msg = _refused(dataset_from_arrays, {**_cols(), "t": t}, source="f")
     assert msg == "f, column t, row 3: non-uniform sampling: step 0.01002 s, the mean period is 0.01 s"
+    # a step off by exactly 1e-3 of the period (1001 s, 999 s around a period of 1000 s) is accepted
+    t = np.array([0.0, 1001.0, 2000.0, 3000.0, 4000.0])
+    assert 1e-3 * 1000.0 == 1.0
+    assert dataset_from_arrays({"t": t, "u": np.arange(5.0), "y": np.zeros(5)}).ts == 1000.0
     t = np.arange(6) * 0.01
     t[2] += 0.000009  # within 1e-3 of the period: accepted, and the grid made exactly uniform
     d = dataset_from_arrays({**_cols(), "t": t})

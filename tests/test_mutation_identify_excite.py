@@ -152,3 +152,17 @@ def test_refusals_are_one_exact_message():
     assert design(**ms, n_sines=3).values.size == 2001
     assert (_message(**ms, n_sines=4) ==
             "sines: 4 sines do not fit in 1..2 Hz over 2 s: at most 3 lines 1/duration = 0.5 Hz apart")
+
+
+def test_the_defaults_of_design():
+    """ts = 1 ms, five sines, PRBS seed 0 (the signature's documented defaults)."""
+    base = dict(amplitude=0.01, band=(1.0, 10.0), duration=2.0)
+    chirp = design("chirp", **base)
+    assert chirp.t.size == 2001 and chirp.t[1] == pytest.approx(1e-3, rel=1e-12) and chirp.column == "r"
+    np.testing.assert_array_equal(design("multisine", **base).values, design("multisine", **base, n_sines=5).values)
+    np.testing.assert_array_equal(design("prbs", **base).values, design("prbs", **base, rng=0).values)
+    assert not np.array_equal(design("prbs", **base).values, design("prbs", **base, rng=1).values)
+    from dataclasses import FrozenInstanceError
+
+    with pytest.raises(FrozenInstanceError):
+        chirp.kind = "prbs"

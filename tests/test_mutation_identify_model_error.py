@@ -101,6 +101,8 @@ BLOCKS = {250: [(0, 100), (100, 200), (200, 250)], 230: [(0, 100), (100, 230)]}
 
 def _setup(validation=True):
     parts = [_Part(250, 1), _Part(230, 2)]  # 2.5 s: blocks 100, 100, 50; 2.3 s: 100, 130 (a 30-sample tail joins)
+    parts[1].nsim, parts[1].ncall, parts[1].sim_time = 50, 20, 5.0  # not the first record's counters
+    parts[1].data.ts = 0.01 * 1.0009  # within identify's 0.1 % tolerance: the first record's period counts
     joint = _Joint(parts)
     ls = least_squares(lambda th: np.concatenate([p.fun(th) for p in parts]), np.zeros(2), method="lm")
     val = _Part(200, 3) if validation else None
@@ -246,6 +248,9 @@ def test_block_covariance_edges():
     # one block: no B / (B - 1) correction (B = 1); J = [1, 1, 1, 1], e = [1, 2, 3, 4]: A = 4, g = 10
     cov = me.block_covariance([np.ones((4, 1))], [np.array([1.0, 2.0, 3.0, 4.0])], [4], 8)
     assert cov.tolist() == [[10.0 * 10.0 / 16.0]]
+    # blocks of 1 sample: g = 1, 2, 3, 4; B/(B-1) = 4/3: 4/3 30 / 16
+    cov = me.block_covariance([np.ones((4, 1))], [np.array([1.0, 2.0, 3.0, 4.0])], [4], 1)
+    assert cov.tolist() == [[pytest.approx(4.0 / 3.0 * 30.0 / 16.0, rel=1e-15)]]
     # blocks of 2: g = 3, 7; B/(B-1) = 2: 2 (9 + 49) / 16
     cov = me.block_covariance([np.ones((4, 1))], [np.array([1.0, 2.0, 3.0, 4.0])], [4], 2)
     assert cov.tolist() == [[2.0 * 58.0 / 16.0]]
@@ -255,3 +260,29 @@ def test_block_covariance_edges():
     # blocks of 4 over 5 samples: a tail of 1 < 2 joins: one block
     cov = me.block_covariance([np.ones((5, 1))], [np.array([1.0, 2.0, 3.0, 4.0, 5.0])], [5], 4)
     assert cov.tolist() == [[15.0 * 15.0 / 25.0]]
+
+
+def test_records_shorter_than_four_samples_have_a_bandwidth_of_zero():
+    """The HAC lag is min(max(2 lag, 4), n // 4): 0 for records of 3 samples, and so the fit's."""
+    from scipy.optimize import OptimizeResult
+
+    parts = [_Part(3, 1), _Part(3, 2)]
+    joint = _Joint(parts)
+    res = np.concatenate([p.fun(np.zeros(2)) for p in parts])  # at the start: no fit of 6 samples
+    ls = OptimizeResult(x=np.zeros(2), fun=res, cost=0.5 * float(res @ res), nfev=1, success=True, message="start")
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0, mc_runs=0)
+    assert got.hac_lag == 0
+
+
+def test_a_correlation_exactly_at_the_flag_is_not_flagged(monkeypatch):
+    """"|corr| > CORR_FLAG": with the flag set to the pair's correlation itself the pair is not flagged."""
+    import ehservo.identify.uncertainty as unc
+
+    joint, ls, _ = _setup(validation=False)
+    monkeypatch.setattr(unc, "CORR_FLAG", 0.0)
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0, mc_runs=0)
+    corr = got.correlation[0, 1]
+    assert got.flagged_pairs == [("Kf", "spool_lap", corr)] and corr != 0.0
+    monkeypatch.setattr(unc, "CORR_FLAG", abs(corr))
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0, mc_runs=0)
+    assert got.flagged_pairs == []
