@@ -149,6 +149,16 @@ TESTS: dict[str, list[str]] = {
         "test_read_dataset_reads_columns_and_restarts_time", "test_bad_files_name_file_column_row",
         "test_pressures_in_bar_and_too_few_samples", "test_dataset_from_arrays_rejects_length_mismatch",
         "test_headers_with_units_are_read_and_wrong_units_refused"))],
+    # the residual tests by hand and against statsmodels; check_record on an injected simulation
+    "identify/adequacy.py": ["tests/test_mutation_identify_adequacy.py", *(
+        f"tests/test_identify_adequacy.py::{t}" for t in (
+            "test_covariances_match_the_direct_sum", "test_whiteness_statistic_is_ljungs_with_statsmodels_acf",
+            "test_whiteness_rejects_white_noise_about_one_percent_of_the_time",
+            "test_independence_cross_covariance_matches_statsmodels_ccf",
+            "test_independence_band_is_the_coloured_variance_of_ljung",
+            "test_independence_holds_its_level_for_coloured_residuals",
+            "test_independence_detects_a_residual_driven_by_the_input",
+            "test_rest_pressures_checked_against_the_model_and_ps"))],
     # the model-error part on a duck-typed joint fit (no plant is fitted)
     "identify/model_error.py": ["tests/test_mutation_identify_model_error.py", *(
         f"tests/test_identify_adequacy.py::{t}" for t in (
