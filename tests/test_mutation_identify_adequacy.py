@@ -152,6 +152,18 @@ def test_leading_samples_at_rest():
     r[10:] = 2e-6
     d = dataset_from_arrays({"t": t, "u": np.sin(t), "y": np.linspace(0, 1e-3, n), "r": r})
     assert ad._rest_samples(d) == 10
+    # moved relative to the first sample, not the second
+    u = np.zeros(n)
+    u[1], u[2:7], u[7:] = 0.5e-9, 1.2e-9, 1.0
+    assert ad._rest_samples(dataset_from_arrays({"t": t, "u": u, "y": np.linspace(0, 1e-3, n)})) == 2
+    r = np.full(n, 1e-3)
+    r[1], r[2:10], r[10:] = 1e-3 + 0.6e-6, 1e-3 + 1.5e-6, 2e-3
+    d = dataset_from_arrays({"t": t, "u": np.sin(t), "y": np.linspace(0, 1e-3, n), "r": r})
+    assert ad._rest_samples(d) == 2
+    r = np.full(n, 1e-3)
+    r[10:] = 2e-3
+    d = dataset_from_arrays({"t": t, "u": np.sin(t), "y": np.linspace(0, 1e-3, n), "r": r})
+    assert ad._rest_samples(d) == 10
     short = dataset_from_arrays({"t": t[:30], "u": np.zeros(30), "y": np.linspace(0, 1e-3, 30)})
     assert ad._rest_samples(short) == 30
     moved = dataset_from_arrays({"t": t[:30], "u": np.r_[0.0, np.ones(29)], "y": np.linspace(0, 1e-3, 30)})
@@ -210,7 +222,10 @@ def test_check_record_fits_lags_and_the_residual(monkeypatch):
         ad.independence_test(eps, data.u, list(range(0, 200, 25))).values, rel=1e-12)
     assert (check.source, check.role, check.samples, check.supply_pressure) == ("rec.csv", "validation", N, 5e6)
     assert math.isnan(check.rest_model) and check.rest_measured == {}  # a linear plant has no rest pressure
-    assert check.warnings[-1].startswith("validation rec.csv: position residual not white (statistic ")
+    w = check.whiteness
+    assert not w.passed and check.warnings[-1] == (
+        f"validation rec.csv: position residual not white (statistic {w.statistic:.0f} > {w.threshold:.1f}); "
+        "expected for an output-error fit, its colour widens the intervals")
     # closed loop with a reference: the reference is the input
     r = np.r_[np.zeros(100), np.full(N - 100, 1e-3)]
     data_r = _record(r=r)
@@ -299,3 +314,38 @@ def test_assess_collects_every_record(monkeypatch):
     failed = ad.assess(result, [data], validation=data)
     assert not failed.adequate and failed.failures[:1] == ["estimation rec.csv: the identified model fails on this record"]
     assert "validation rec.csv: the identified model fails on this record" in failed.failures
+
+
+def test_a_residual_driven_by_the_input_fails_with_its_numbers(monkeypatch):
+    data = _record(u=np.random.default_rng(9).standard_normal(N))
+    _fake(monkeypatch, data.y - 1e-4 * data.u)  # the residual is the (white) input itself
+    check = ad.check_record(_result(Linear3Plant()), data, "estimation")
+    i = check.independence
+    assert not i.passed and i.outside > 0
+    assert check.failures == [
+        f"estimation rec.csv: position residual correlated with the input (independence statistic "
+        f"{i.statistic:.1f} > {i.threshold:.1f}, x{i.ratio:.1f}; {i.outside} of {i.dof} lags outside the 99 % band)"]
+
+
+def test_coarse_sampling_tests_every_sample_lag(monkeypatch):
+    """At ts = 50 ms, 0.5 s / 20 lags is 0.5 sample: the step is 1 sample, lags 0 .. 20."""
+    n = 400
+    t = np.arange(n) * 0.05
+    data = dataset_from_arrays({"t": t, "u": np.sin(0.7 * t), "y": 1e-3 * np.sin(0.3 * t)}, source="c.csv")
+    _fake(monkeypatch, data.y + 1e-6 * np.cos(np.arange(n) * 1.3))
+    assert ad.check_record(_result(Linear3Plant()), data, "estimation").independence.lags == list(range(21))
+
+
+def test_both_chambers_rest_pressures_are_checked(monkeypatch):
+    plant = BenchPlant()
+    ps = plant.params.Ps
+    u = np.r_[np.zeros(10), np.cos(np.arange(N - 10))]
+    p2 = np.full(N, 2e6)
+    p2[:10] = 1.2 * ps
+    data = _record(u=u)
+    data = dataset_from_arrays({"t": data.t, "u": data.u, "y": data.y, "P2": p2}, source="rec.csv")
+    _fake(monkeypatch, data.y + 1e-6 * np.cos(np.arange(N)))
+    check = ad.check_record(_result(plant), data, "estimation")
+    assert check.rest_measured == {"P2": pytest.approx(1.2 * ps, rel=1e-12)}
+    assert [f for f in check.failures if "rest" in f] == [
+        f"estimation rec.csv: rest P2 {1.2 * ps:.4g} Pa outside [0, Ps = {ps:.4g} Pa]: wrong Ps?"]
