@@ -159,6 +159,9 @@ TESTS: dict[str, list[str]] = {
             "test_independence_holds_its_level_for_coloured_residuals",
             "test_independence_detects_a_residual_driven_by_the_input",
             "test_rest_pressures_checked_against_the_model_and_ps"))],
+    # the record's simulation on the linear plant (0.1-0.2 s runs), the fit, the DAQ, the sub-steps
+    "identify/experiment.py": ["tests/test_mutation_identify_experiment.py",
+                               "tests/test_identify_data.py::test_fit_percent_is_matlab_compare"],
     # the model-error part on a duck-typed joint fit (no plant is fitted)
     "identify/model_error.py": ["tests/test_mutation_identify_model_error.py", *(
         f"tests/test_identify_adequacy.py::{t}" for t in (
