@@ -94,10 +94,10 @@ def _closed_record(n0=12, y_rest=0.003):
     return dataset_from_arrays({"t": t, "u": np.zeros(201), "y": y, "r": r}, source="closed.csv")
 
 
-def _run(plant, pid, data, y0, **kw):
+def _run(plant, pid, data, y0, model=None, **kw):
     """The closed loop run directly (one plant, the record's reference and grid)."""
     batch = simulate_batch([plant], pid, SampledReference(data.t, data.r), duration=0.2, ts=1e-3,
-                           x0=plant.initial_state(y0)[None, :], model=plant.params, log=True, **kw)
+                           x0=plant.initial_state(y0)[None, :], model=model or plant.params, log=True, **kw)
     return batch.y[0], batch.runs[0].signals
 
 
@@ -134,3 +134,82 @@ def test_a_noisy_simulation_measures_with_the_rig_daq():
     quiet, _ = ex.simulate_experiment(e, data, [plant])  # the rig's delay, no noise: the true position
     y_run, _ = _run(plant, pid, data, y0, daq=Daq(delay_samples=1))
     np.testing.assert_array_equal(quiet["y"][0], y_run)
+
+
+def _with_r(r, **extra):
+    y = np.full(201, 0.003) + 1e-5 * np.sin(np.arange(201))
+    return dataset_from_arrays({"t": np.arange(201) * 1e-3, "u": np.zeros(201), "y": y, "r": r, **extra},
+                               source="closed.csv")
+
+
+def test_the_samples_at_rest_by_the_reference_threshold_of_one_micrometre():
+    plant, pid = Linear3Plant(), PID(kp=4.0)
+    base = np.r_[np.zeros(15), np.full(186, 0.002)]
+    cases = []
+    r = base.copy()
+    r[1:15] = 1e-6  # exactly 1 um: not a move; the move is at 15 (beyond 20: capped at 20 otherwise)
+    cases.append((r, 15))
+    r = base.copy()
+    r[3:15] = 1.5e-6  # more than 1 um: a move at 3
+    cases.append((r, 3))
+    r = base.copy()
+    r[1], r[2:15] = 0.6e-6, 1.5e-6  # relative to the first sample: a move at 2
+    cases.append((r, 2))
+    cases.append((np.r_[0.0, np.full(200, 0.002)], 1))  # a move at the first step: one sample
+    for r, n0 in cases:
+        data = _with_r(r)
+        out, _ = ex.simulate_experiment(ex.Experiment(plant, controller=pid), data, [plant])
+        y_run, _ = _run(plant, pid, data, float(np.mean(data.y[:n0])), daq=Daq())
+        np.testing.assert_array_equal(out["y"][0], y_run)
+
+
+def test_the_load_and_the_design_model_reach_the_simulation():
+    plant, pid = Linear3Plant(), PID(kp=4.0)
+    r = np.r_[np.zeros(10), np.full(191, 0.002)]
+    y0 = float(np.mean(_with_r(r).y[:10]))
+    heavy = SystemParameters(mt=60.0)
+    data = _with_r(r)
+    out, _ = ex.simulate_experiment(ex.Experiment(plant, controller=pid, model=heavy), data, [plant])
+    np.testing.assert_array_equal(out["y"][0], _run(plant, pid, data, y0, model=heavy, daq=Daq())[0])
+    # the logged load force drives the bench (the linear plant has no load input)
+    bench = BenchPlant()
+    load = np.linspace(0.0, 3000.0, 201)
+    data = _with_r(r, F_L=load)
+    out, _ = ex.simulate_experiment(ex.Experiment(bench, controller=pid), data, [bench])
+    quiet = Daq(delay_samples=Daq.bench().delay_samples)
+    y_run, _ = _run(bench, pid, data, y0, daq=quiet, substeps=10, load=lambda t: np.interp(t, data.t, load))
+    np.testing.assert_array_equal(out["y"][0], y_run)
+    y_free, _ = _run(bench, pid, data, y0, daq=quiet, substeps=10)
+    assert np.max(np.abs(y_run - y_free)) > 1e-7  # the load moves the piston
+
+
+def test_an_experiment_is_frozen_and_noise_is_seeded_with_zero():
+    from dataclasses import FrozenInstanceError
+
+    plant, pid = Linear3Plant(), PID(kp=4.0)
+    e = ex.Experiment(plant, controller=pid, daq=Daq(noise_rms=0.01))
+    with pytest.raises(FrozenInstanceError):
+        e.substeps = 3
+    data = _closed_record(12)
+    a, _ = ex.simulate_experiment(e, data, [plant], noisy=True)
+    b, _ = ex.simulate_experiment(e, data, [plant], noisy=True, rng=0)
+    c, _ = ex.simulate_experiment(e, data, [plant], noisy=True, rng=1)
+    np.testing.assert_array_equal(a["y"], b["y"])
+    assert not np.array_equal(a["y"], c["y"])
+
+
+def test_open_loop_on_the_bench_starts_at_the_first_sample():
+    """Open loop the start position is the first sample (the offset is then fitted; on the bench the
+    start also sets the chamber volumes)."""
+    from ehservo.control.openloop import OpenLoop
+    from ehservo.sim.signals import Step
+
+    bench = BenchPlant()
+    data = _open_record()
+    assert data.y[0] != data.y[1]
+    out, _ = ex.simulate_experiment(ex.Experiment(bench), data, [bench])
+    batch = simulate_batch([bench], OpenLoop(u=tuple(data.u)), Step(0.0), duration=0.1, ts=1e-3, substeps=10,
+                           daq=Daq(delay_samples=Daq.bench().delay_samples), model=bench.params,
+                           x0=bench.initial_state(float(data.y[0]))[None, :])
+    y = batch.y[0]
+    np.testing.assert_array_equal(out["y"][0], y + np.mean(data.y - y))
