@@ -167,10 +167,15 @@ def test_the_load_and_the_design_model_reach_the_simulation():
     plant, pid = Linear3Plant(), PID(kp=4.0)
     r = np.r_[np.zeros(10), np.full(191, 0.002)]
     y0 = float(np.mean(_with_r(r).y[:10]))
+    # the SMC is designed on the model (a2, a3, b), not on the plant
+    from ehservo.control import SMC
+
     heavy = SystemParameters(mt=60.0)
     data = _with_r(r)
-    out, _ = ex.simulate_experiment(ex.Experiment(plant, controller=pid, model=heavy), data, [plant])
-    np.testing.assert_array_equal(out["y"][0], _run(plant, pid, data, y0, model=heavy, daq=Daq())[0])
+    out, _ = ex.simulate_experiment(ex.Experiment(plant, controller=SMC(), model=heavy), data, [plant])
+    y_heavy = _run(plant, SMC(), data, y0, model=heavy, daq=Daq())[0]
+    np.testing.assert_array_equal(out["y"][0], y_heavy)
+    assert not np.array_equal(y_heavy, _run(plant, SMC(), data, y0, daq=Daq())[0])
     # the logged load force drives the bench (the linear plant has no load input)
     bench = BenchPlant()
     load = np.linspace(0.0, 3000.0, 201)
