@@ -286,3 +286,48 @@ def test_a_correlation_exactly_at_the_flag_is_not_flagged(monkeypatch):
     monkeypatch.setattr(unc, "CORR_FLAG", abs(corr))
     got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0, mc_runs=0)
     assert got.flagged_pairs == []
+
+
+def _tiny(n_parts=1, n=3, ts=0.01):
+    from scipy.optimize import OptimizeResult
+
+    parts = [_Part(n, k + 1, ts=ts) for k in range(n_parts)]
+    res = np.concatenate([p.fun(np.zeros(2)) for p in parts])
+    ls = OptimizeResult(x=np.zeros(2), fun=res, cost=0.5 * float(res @ res), nfev=1, success=True, message="start")
+    return _Joint(parts), ls, res
+
+
+def test_one_spare_residual_divides_by_one():
+    """s2 = e^T e / max(m - k, 1): 3 residuals and 2 parameters leave 1."""
+    joint, ls, res = _tiny()
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0, mc_runs=0)
+    jac = joint.parts[0].jac(np.zeros(2))
+    white = np.sqrt(np.diag(float(res @ res) / 1.0 * np.linalg.inv(jac.T @ jac)))
+    q = _values(np.zeros(2)) + OFF
+    assert [got.std_error_white[n] for n in ("Kf", "spool_lap")] == pytest.approx(q * white, rel=1e-9)
+
+
+def test_monte_carlo_runs_default_and_one_run(monkeypatch):
+    calls = []
+
+    def fake(part, theta, jac, res, n_runs):
+        calls.append(n_runs)
+        return np.eye(2) * 1e-6
+
+    monkeypatch.setattr(me, "noise_covariance", fake)
+    joint, ls, _ = _setup(validation=False)
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0)
+    assert calls == [24, 24] and "monte-carlo" in got.covariance
+    calls.clear()
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=0.0, mc_runs=1)
+    assert calls == [1, 1] and "monte-carlo" in got.covariance
+
+
+def test_blocks_of_slow_records_and_the_wall_time():
+    import time
+
+    joint, ls, _ = _tiny(n_parts=2, n=12, ts=1.0)  # 1 s per sample: blocks of 1 sample
+    start = time.perf_counter()
+    got = me.finish(joint, ls, np.full(2, -5.0), np.full(2, 5.0), gwo_result=None, t_start=start, mc_runs=0)
+    assert got.block_seconds == 1.0
+    assert 0.0 <= got.wall_time < 60.0

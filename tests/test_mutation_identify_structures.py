@@ -132,3 +132,13 @@ def test_rank_adequate_first_then_bic_rounded_then_validation_fit():
     g = Candidate("g", True, -100.0, 0.0, -1e8, 99.0, 5)
     assert [x.name for x in rank([e, f, g])] == ["g", "e", "f"]
     assert [x.name for x in rank([f, e, g])] == ["g", "f", "e"]  # a stable sort among the equal keys
+
+
+def test_a_candidate_is_frozen_and_a_missing_fit_counts_as_minus_1e9():
+    from dataclasses import FrozenInstanceError
+
+    with pytest.raises(FrozenInstanceError):
+        Candidate("a", True, 0.0, 0.0, None, 0.0, 1).bic = 1.0
+    none = Candidate("none", True, -100.0, 0.0, None, 0.0, 5)
+    awful = Candidate("awful", True, -100.0, 0.0, -1.5e9, 0.0, 5)  # a finite fit below the sentinel -1e9
+    assert [c.name for c in rank([awful, none])] == ["none", "awful"]
