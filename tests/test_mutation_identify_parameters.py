@@ -59,6 +59,7 @@ def test_bounds_with_units_a_unit_written_once_and_bare_si_numbers():
     ("mt=10..100", "mt: '10' has no unit; write e.g. 25kg"),
     ("Ksv=0.003..0.01kg", "Ksv: '0.003 kg' is not a number in m^3/(s A)"),
     ("Ksv=abc..0.01", "Ksv: 'abc' is not a number in m^3/(s A)"),
+    ("Ksv=0.003..abc", "Ksv: 'abc' is not a number in m^3/(s A)"),  # no number above: no unit to share
     ("Ksv=0.003..1e999", "Ksv: '1e999' is not finite"),
     ("Bp=500..100", "bounds: Bp: need 0 < low < high (got 500.0..100.0 N s/m)"),
     ("Bp=0..100", "bounds: Bp: need 0 < low < high (got 0.0..100.0 N s/m)"),
