@@ -217,6 +217,7 @@ def test_terminal_smc_class():
     d = TerminalSMC()
     assert (d.lam, d.beta, d.gamma, d.eta, d.switching, d.phi) == (20.0, 1000.0, 5.0 / 3.0, 5e4, "tanh", 1.0)
     assert TerminalSMC(eta=0.0).eta == 0.0
+    assert type(TerminalSMC(gamma=np.float64(1.5)).gamma) is float  # checked values are written back as floats
     for gains, message in (({"lam": 0.0}, "lam: must be > 0 (got 0.0)"), ({"beta": 0.0}, "beta: must be > 0 (got 0.0)"),
                            ({"gamma": -1.0}, "gamma: must be > 0 (got -1.0)"),
                            ({"gamma": 1.0}, "gamma: must lie in (1, 2) (got 1.0)"),
