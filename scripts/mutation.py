@@ -74,7 +74,6 @@ _GRAMMAR = [*_ROBUST, *(f"tests/test_handoff.py::{t}" for t in (
     "test_uncertainty_sources_combine_the_explicit_one_wins", "test_merged_sources_are_checked_together",
     "test_a_mass_range_parses_exactly_when_every_value_is_positive",
     "test_a_normal_parses_exactly_when_its_truncated_support_is_valid", "test_valid_ranges_still_give_no_failed_rows"))]
-_CONTROL = ["tests/test_smc.py", "tests/test_dsvsc.py"]
 # the control kernels run as Python under NUMBA_DISABLE_JIT=1 (module docstring): the closed-loop runs of
 # seconds of simulated time are left out, the laws (each compiled step called on hand-made states), the
 # checks and the short loops stay
@@ -103,6 +102,25 @@ _DSVSC_LAWS = ["tests/test_mutation_dsvsc_law.py", *(f"tests/test_dsvsc.py::{t}"
     "test_contains_and_warning_for_steps_inside_and_outside", "test_controller_field_validation_and_gain_encodings",
     "test_lyapunov_identity_on_random_states", "test_compiled_loop_matches_an_independent_python_loop",
     "test_paper_gains_on_the_pair_e1_e2_in_si", "test_feedforward_off_is_the_papers_eq26"))]
+#: the search spaces (control/space.py): the Parameter maps and checks, the "unless" rule, the declared
+#: boxes; and the controller interface, registry and plant defaults (small modules, cheap direct tests)
+_SPACE = ["tests/test_mutation_control_api.py", *(f"tests/test_tuning.py::{t}" for t in (
+    "test_parameter_round_trip_and_range", "test_parameter_rejects_invalid",
+    "test_a_new_controller_is_tunable_from_its_class_declaration", "test_smc_problem_tunes_phi_only_with_a_boundary_layer",
+    "test_dsvsc_default_lies_in_the_search_box_and_fixed_parameters"))]
+_CONTROL_API = ["tests/test_mutation_control_api.py", *(f"tests/test_smc.py::{t}" for t in (
+    "test_registry_cli_gains_and_toml", "test_integral_smc_starts_on_its_surface")),
+    "tests/test_mutation_control.py::test_pid_gains_packing_and_checks"]
+#: OpenLoop plays back its commands: the short open-loop runs against an ODE solver and a delay
+_OPENLOOP = [*_CONTROL_API, "tests/test_plants.py::test_zoh_is_exact_against_an_ode_solver",
+             "tests/test_simulation.py::test_delay_shifts_the_applied_command"]
+#: the SMC variants' laws as Python (each step on hand-made and random states), checks and packing
+_SMC_VARIANTS = ["tests/test_mutation_smc_variants.py",
+                 "tests/test_mutation_control_api.py::test_variant_search_boxes_are_the_documented_ones",
+                 *(f"tests/test_smc.py::{t}" for t in (
+    "test_hurwitz_check_matches_numpy_roots", "test_invalid_gains_raise_naming_the_gain",
+    "test_registry_cli_gains_and_toml", "test_super_twisting_law_and_integrator",
+    "test_integral_smc_starts_on_its_surface", "test_terminal_smc_law"))]
 _PID = ["tests/test_mutation_control.py", "tests/test_simulation.py::test_p_loop_matches_python_control_closed_loop",
         "tests/test_simulation.py::test_p_stability_limit_is_routh_bound",
         "tests/test_simulation.py::test_compiled_loop_equals_plain_python"]
@@ -115,14 +133,48 @@ TESTS: dict[str, list[str]] = {
     "identify/uncertainty.py": ["tests/test_uncertainty_pinned.py",
                                 "tests/test_identify_data.py::test_hac_covariance_matches_the_direct_sum"],
     "identify/envelope.py": ["tests/test_envelope.py", "tests/test_mutation_envelope.py"],
+    # the identification's cheap parts (no fit): the --bounds grammar and the free parameters
+    "identify/parameters.py": ["tests/test_mutation_identify_parameters.py",
+                               "tests/test_identify_data.py::test_parse_bounds_units",
+                               "tests/test_identify_cli.py::test_signed_bounds_and_units"],
+    "identify/structures.py": ["tests/test_mutation_identify_structures.py", *(
+        f"tests/test_identify_adequacy.py::{t}" for t in (
+            "test_information_criteria_by_hand", "test_rank_puts_adequate_first_then_bic",
+            "test_parse_structures_names_and_errors", "test_extensions_add_each_missing_element_once"))],
+    "identify/excite.py": ["tests/test_mutation_identify_excite.py",
+                           "tests/test_identify_data.py::test_excitation_peak_band_and_ends",
+                           "tests/test_identify_data.py::test_excite_cli_writes_reference_and_refuses_beyond_stroke"],
+    # the data contract: the reading, checking and writing of records (the end-to-end identify run left out)
+    "identify/data.py": ["tests/test_mutation_identify_data.py", *(f"tests/test_identify_data.py::{t}" for t in (
+        "test_read_dataset_reads_columns_and_restarts_time", "test_bad_files_name_file_column_row",
+        "test_pressures_in_bar_and_too_few_samples", "test_dataset_from_arrays_rejects_length_mismatch",
+        "test_headers_with_units_are_read_and_wrong_units_refused"))],
+    # the residual tests by hand and against statsmodels; check_record on an injected simulation
+    "identify/adequacy.py": ["tests/test_mutation_identify_adequacy.py", *(
+        f"tests/test_identify_adequacy.py::{t}" for t in (
+            "test_covariances_match_the_direct_sum", "test_whiteness_statistic_is_ljungs_with_statsmodels_acf",
+            "test_whiteness_rejects_white_noise_about_one_percent_of_the_time",
+            "test_independence_cross_covariance_matches_statsmodels_ccf",
+            "test_independence_band_is_the_coloured_variance_of_ljung",
+            "test_independence_holds_its_level_for_coloured_residuals",
+            "test_independence_detects_a_residual_driven_by_the_input",
+            "test_rest_pressures_checked_against_the_model_and_ps"))],
+    # the record's simulation on the linear plant (0.1-0.2 s runs), the fit, the DAQ, the sub-steps
+    "identify/experiment.py": ["tests/test_mutation_identify_experiment.py",
+                               "tests/test_identify_data.py::test_fit_percent_is_matlab_compare"],
+    # the model-error part on a duck-typed joint fit (no plant is fitted)
+    "identify/model_error.py": ["tests/test_mutation_identify_model_error.py", *(
+        f"tests/test_identify_adequacy.py::{t}" for t in (
+            "test_block_covariance_is_the_cluster_sandwich", "test_validation_step_is_the_gauss_newton_step"))],
     "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
     # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests
     **{f"analysis/{name}": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"]
        for name in ("metrics.py", "step.py", "sine.py", "_inputs.py")},
-    **{f"control/{name}": _CONTROL for name in (
-        "base.py", "defaults.py", "ismc.py", "openloop.py", "registry.py", "space.py", "stsmc.py",
-        "tsmc.py")},
+    "control/space.py": _SPACE,
+    **{f"control/{name}": _CONTROL_API for name in ("base.py", "registry.py", "defaults.py")},
+    "control/openloop.py": _OPENLOOP,
+    **{f"control/{name}": _SMC_VARIANTS for name in ("ismc.py", "stsmc.py", "tsmc.py")},
     "control/dsvsc.py": _DSVSC_LAWS,
     "control/dsvsc_design.py": _DSVSC_DESIGN,
     "control/poles.py": _POLES,
