@@ -169,16 +169,14 @@ def test_read_dataset_refusals(tmp_path):
     assert _refused(read_dataset, binary) == f"{binary}: not a text (UTF-8) CSV file"
     empty = _write(tmp_path / "e.csv", "")
     assert _refused(read_dataset, empty) == f"{empty}: empty file; expected a header row t,u,y,..."
-    f = _write(tmp_path / "m.csv", "t,y,r\n0,0,0\n")
-    assert _refused(read_dataset, f) == f"{f}, column u: missing column (the file has: t, y, r)"
-    f = _write(tmp_path / "unit.csv", "t [s],u [V],y [mm]\n0,0,0\n")
-    assert _refused(read_dataset, f) == f"{f}, column y, row 0: unit [mm]; ehservo reads y in m"
-    f = _write(tmp_path / "hdr.csv", "t,u,y [m\n0,0,0\n")
-    assert _refused(read_dataset, f) == f"{f}, column y [m, row 0: malformed header cell"
-    f = _write(tmp_path / "short.csv", "t,u,y\n0,0,0\n0.01,1\n")
-    assert _refused(read_dataset, f) == f"{f}, column y, row 2: missing value (row has 2 cells)"
-    f = _write(tmp_path / "nan.csv", "t,u,y\n0,0,0\n0.01, x1 ,0\n")
-    assert _refused(read_dataset, f) == f"{f}, column u, row 2: not a number: 'x1'"
+    for name, text, message in (  # file text -> the refusal after "<file>"
+            ("m", "t,y,r\n0,0,0\n", ", column u: missing column (the file has: t, y, r)"),
+            ("unit", "t [s],u [V],y [mm]\n0,0,0\n", ", column y, row 0: unit [mm]; ehservo reads y in m"),
+            ("hdr", "t,u,y [m\n0,0,0\n", ", column y [m, row 0: malformed header cell"),
+            ("short", "t,u,y\n0,0,0\n0.01,1\n", ", column y, row 2: missing value (row has 2 cells)"),
+            ("nan", "t,u,y\n0,0,0\n0.01, x1 ,0\n", ", column u, row 2: not a number: 'x1'")):
+        f = _write(tmp_path / f"{name}.csv", text)
+        assert _refused(read_dataset, f) == f"{f}{message}", name
 
 
 def test_read_dataset_takes_y_meas_skips_blank_rows_and_passes_the_limits(tmp_path):
