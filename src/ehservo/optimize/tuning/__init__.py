@@ -3,7 +3,8 @@
 * :mod:`~ehservo.optimize.tuning.problem`: :class:`TuningProblem` (parameters ->
   controller -> runs -> cost), :class:`Scenario`, :class:`CostBreakdown`, and
   :func:`make_problem`, the standard problem of any controller built from the
-  ``search_space`` its class declares (:mod:`ehservo.control.space`);
+  ``search_space`` its class declares (:mod:`ehservo.control.space`), in
+  :mod:`~ehservo.optimize.tuning.standard`;
 * :mod:`~ehservo.optimize.tuning.driver`: :func:`tune` (GWO, differential
   evolution or random search at one budget), :func:`compare`, :class:`TuningResult`;
 * :mod:`~ehservo.optimize.tuning.output`: the params TOML, the convergence CSV
@@ -24,8 +25,9 @@ from ehservo.control.space import Parameter
 from ehservo.optimize.tuning.driver import METHODS, TuningProgress, TuningResult, compare, tune
 from ehservo.optimize.tuning.output import (comparison_table, plot_convergence, write_convergence_csv,
                                             write_tuned_toml)
-from ehservo.optimize.tuning.problem import (INDICES, CostBreakdown, Scenario, TuningProblem, make_problem,
-                                             paper_scenarios, tunable_controllers, validation_scenarios)
+from ehservo.optimize.tuning.problem import (INDICES, CostBreakdown, Scenario, TuningProblem, paper_scenarios,
+                                             validation_scenarios)
+from ehservo.optimize.tuning.standard import make_problem, tunable_controllers
 
 __all__ = [
     "INDICES", "METHODS", "Parameter", "Scenario", "CostBreakdown", "TuningProblem", "TuningProgress",

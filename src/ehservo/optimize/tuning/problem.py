@@ -3,9 +3,10 @@
 A :class:`TuningProblem` turns a vector of controller parameters into a number:
 it builds the controller (:meth:`TuningProblem.to_controller`), simulates it on
 every scenario (a reference and a duration) and sums a tracking-error index
-over the scenarios (docs/equations.md §6). :func:`make_problem` builds the standard
-problem of any controller from the search space the controller class declares
-(``search_space``, :mod:`ehservo.control.space`).
+over the scenarios (docs/equations.md §6).
+:func:`ehservo.optimize.tuning.standard.make_problem` builds the standard problem of any
+controller from the search space the controller class declares (``search_space``,
+:mod:`ehservo.control.space`).
 
 The scenarios are ``tuning/scenarios.py``, the cost terms of a batch (error index,
 overshoot, total variation) and :class:`CostBreakdown` ``tuning/cost.py``; both are
@@ -59,8 +60,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ehservo.control import CONTROLLERS, Controller
-from ehservo.control.space import Parameter, class_defaults
-from ehservo.optimize.tuning.constraints import Constraint, clamp_fraction, default_constraints
+from ehservo.control.space import Parameter
+from ehservo.optimize.tuning.constraints import Constraint, clamp_fraction
 from ehservo.optimize.tuning.cost import CostBreakdown, _batch_terms, _overshoot  # noqa: F401
 from ehservo.optimize.tuning.scenarios import (SCENARIO_SETS, Scenario, holdout_scenarios, paper_scenarios,
                                                validation_scenarios)
@@ -82,8 +83,6 @@ __all__ = [
     "validation_scenarios",
     "holdout_scenarios",
     "SCENARIO_SETS",
-    "tunable_controllers",
-    "make_problem",
 ]
 
 #: selectable error indices of the cost
@@ -141,7 +140,7 @@ class TuningProblem:
         Cost of an infeasible candidate, finite and > 0.
     constraints : sequence of Constraint
         Feasibility conditions (:mod:`ehservo.optimize.tuning.constraints`);
-        :func:`make_problem` gives each controller its defaults.
+        :func:`~ehservo.optimize.tuning.standard.make_problem` gives each controller its defaults.
     noise_seeds : sequence of int
         Several sensor-noise seeds: each scenario runs once per seed and its term
         is the mean (default: ``noise_seed`` alone).
@@ -539,66 +538,3 @@ def _fmu_batch(fn, plant, controllers, reference, *, duration, ts, estimator, da
     """``simulate_fmu_batch`` called as ``simulate_batch`` (substeps, u_limit, workspace do not apply)."""
     return fn(plant, controllers, reference, duration=duration, ts=ts, estimator=estimator, daq=daq, model=model,
               rng=rng)
-
-
-# --------------------------------------------------------------------------- standard problems
-def tunable_controllers() -> tuple[str, ...]:
-    """Names of the registered controllers that declare a ``search_space``, sorted."""
-    return tuple(sorted(name for name, cls in CONTROLLERS.items() if cls.search_space is not None))
-
-
-def _mapped_gains(to_gains: Callable, model: SystemParameters, fixed: Mapping[str, Any],
-                  values: Mapping[str, float]) -> dict[str, Any]:
-    return to_gains(model, {**fixed, **values})
-
-
-def make_problem(controller: str, plant: Plant | None = None, *, duration: float = 10.0,
-                 scenarios: Sequence[Scenario] | None = None, fixed: Mapping[str, Any] | None = None,
-                 **options: Any) -> TuningProblem:
-    """The standard tuning problem of a controller, from the class's ``search_space``.
-
-    Parameters
-    ----------
-    controller : str
-        A name in :data:`ehservo.control.CONTROLLERS` whose class declares a
-        ``search_space`` (:func:`tunable_controllers`).
-    plant : Plant, optional
-        Default the third-order linear model.
-    duration : float
-        Length of each of :func:`paper_scenarios` [s] (ignored with ``scenarios``).
-    scenarios : sequence of Scenario, optional
-    fixed : mapping, optional
-        Gains (or, for a mapped space such as the DSVSC's poles, space
-        parameters and ``fixable`` gains) that are not tuned. A fixed
-        ``switching`` of the SMC selects whether ``phi`` is tuned.
-    **options
-        Further :class:`TuningProblem` fields (``index``, ``model``, ``estimator``,
-        ``noise_seeds`` ...). ``constraints`` defaults to
-        :func:`~ehservo.optimize.tuning.constraints.default_constraints` (pass
-        ``()`` for none).
-    """
-    cls = CONTROLLERS.get(controller)
-    if cls is None or cls.search_space is None:
-        raise ValueError(
-            f"controller: no tuning problem for {controller!r}; known: {', '.join(tunable_controllers())}"
-        )
-    space = cls.search_space
-    plant = plant if plant is not None else Linear3Plant()
-    fixed = dict(fixed or {})
-    tuned = space.tuned(fixed, class_defaults(cls))
-    if not tuned:
-        raise ValueError(f"fixed: {', '.join(sorted(fixed))} fix every tuned gain of {controller} "
-                         f"({', '.join(space.names)}); nothing is left to tune")
-    scen = tuple(scenarios) if scenarios is not None else paper_scenarios(duration)
-    if options.get("constraints") is None:
-        options["constraints"] = default_constraints(controller, plant, scen)
-    if space.to_gains is None:
-        return TuningProblem(controller, tuned, plant=plant, scenarios=scen, fixed=fixed, **options)
-    unknown = sorted(set(fixed) - set(space.names) - set(space.fixable))
-    if unknown:
-        raise ValueError(f"fixed: {', '.join(unknown)} cannot be fixed in the {controller} problem; "
-                         f"use {', '.join(space.names)} or {', '.join(space.fixable)}")
-    model = options.get("model") or plant.params
-    ctrl_fixed = {k: v for k, v in fixed.items() if k in space.fixable}
-    return TuningProblem(controller, tuned, plant=plant, scenarios=scen, fixed=ctrl_fixed,
-                         gains_map=partial(_mapped_gains, space.to_gains, model, fixed), **options)
