@@ -117,7 +117,7 @@ def test_case_figure_puts_each_internal_signal_of_every_controller_in_one_panel(
 
 
 def test_surface_sweep_figure_draws_each_family_and_the_papers_overshoot(tmp_path, drawn):
-    from ehservo.study.ablation import draw_sweep
+    from ehservo.study.figures import draw_sweep
 
     points = [("paper-fit", 0.1, 60.0), ("paper-fit", 0.5, 20.0), ("tuned", 0.1, 5.0), ("tuned", 0.5, None),
               ("tuned", 0.9, 0.0)]
@@ -139,10 +139,10 @@ def test_surface_sweep_figure_needs_no_pyplot_and_no_simulation(tmp_path):
     import subprocess
     import sys
 
-    from ehservo.study import ablation, figures
+    from ehservo.study import output
 
-    assert ablation.draw_sweep is figures.draw_sweep
-    task = pickle.dumps((ablation.draw_sweep, ([("a", 0.1, 5.0), ("a", 0.5, 1.0)], str(tmp_path / "s.png"))))
+    # the function the report submits (ehservo.study.output), pickled as its task is
+    task = pickle.dumps((output.draw_sweep, ([("a", 0.1, 5.0), ("a", 0.5, 1.0)], str(tmp_path / "s.png"))))
     code = ("import pickle, sys; fn, args = pickle.loads(sys.stdin.buffer.read()); fn(*args); "
             "print(sorted(m for m in ('matplotlib.pyplot', 'numba', 'scipy', 'ehservo.study.ablation') "
             "if m in sys.modules))")

@@ -73,24 +73,22 @@ def test_place_takes_lists_a_column_b_and_integer_entries():
     assert k.dtype == np.float64
 
 
-@pytest.mark.parametrize("poles", [[-1.0, -2.0], [-1.0, -2.0, -3.0, -4.0], [-1.0, math.nan, -2.0],
-                                   [-1.0, complex(-2.0, math.inf), -3.0]])
-def test_place_refuses_a_wrong_count_or_non_finite_poles(poles):
+_COUNT, _LEFT = "need 3 finite values", "must have negative real parts"
+
+
+@pytest.mark.parametrize("poles, rule", [
+    # a wrong count or a non-finite pole
+    ([-1.0, -2.0], _COUNT), ([-1.0, -2.0, -3.0, -4.0], _COUNT), ([-1.0, math.nan, -2.0], _COUNT),
+    ([-1.0, complex(-2.0, math.inf), -3.0], _COUNT),
+    # on or right of the imaginary axis
+    ([0.0, -1.0, -2.0], _LEFT), ([-1.0, 2.0, -3.0], _LEFT), ([-1.0, 1j, -1j], _LEFT),
+    ([-1.0, complex(1e-300, 3.0), complex(1e-300, -3.0)], _LEFT)])
+def test_place_refuses_poles_naming_the_rule(poles, rule):
     A, B, _ = table1_model(M)
     listed = [complex(p) for p in poles]
     with pytest.raises(ValueError) as exc:
         place(A, B, poles)
-    assert str(exc.value) == f"poles: need 3 finite values (got {listed})"
-
-
-@pytest.mark.parametrize("poles", [[0.0, -1.0, -2.0], [-1.0, 2.0, -3.0], [-1.0, 1j, -1j],
-                                   [-1.0, complex(1e-300, 3.0), complex(1e-300, -3.0)]])
-def test_place_refuses_poles_on_or_right_of_the_imaginary_axis(poles):
-    A, B, _ = table1_model(M)
-    listed = [complex(p) for p in poles]
-    with pytest.raises(ValueError) as exc:
-        place(A, B, poles)
-    assert str(exc.value) == f"poles: must have negative real parts (got {listed})"
+    assert str(exc.value) == f"poles: {rule} (got {listed})"
 
 
 def test_place_accepts_poles_just_left_of_the_axis():

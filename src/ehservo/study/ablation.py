@@ -30,12 +30,11 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 from ehservo.analysis.vocabulary import METRICS, complete_metrics
-from ehservo.study.figures import draw_sweep  # noqa: F401 - the sweep's figure, drawn by a worker
 from ehservo.study.run import Study, paper_metrics, run_metrics, short_name
 from ehservo.study.verdicts import _resolution
 
 __all__ = ["AblationRow", "Ablation", "SweepPoint", "Ablations", "run_ablations", "surface_sweep",
-           "surface_roots", "ablation_tables", "sweep_table", "draw_sweep", "gap_explanations", "gaps_table"]
+           "surface_roots", "ablation_tables", "sweep_table", "gap_explanations", "gaps_table"]
 
 _SINE_KEYS = ("amplitude_attenuation_pct", "phase_lag_deg", "peak_command_v")
 _STEP_KEYS = ("steady_state_value_m", "rise_time_abs_s", "peak_time_abs_s", "overshoot_pct", "settling_time_abs_s",
@@ -394,6 +393,6 @@ def sweep_table(ab: Ablations):
 
 
 def sweep_points(ab: Ablations) -> list[tuple[str, float, float | None]]:
-    """The data of :func:`draw_sweep` (picklable, for the figure workers)."""
+    """The data of :func:`ehservo.study.figures.draw_sweep` (picklable, for the figure workers)."""
     return [(p.family, p.zeta, p.metrics.get("overshoot_pct")) for p in ab.sweep]
 

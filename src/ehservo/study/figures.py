@@ -368,8 +368,9 @@ def draw_sweep(points: Sequence[tuple[str, float, float]], path, *, reuse: dict 
     """Overshoot vs surface damping, one line per family; ``points`` = (family, zeta, overshoot %).
 
     The surface-damping sweep of ``ehservo.study.ablation`` (:func:`~ehservo.study.ablation.sweep_points`).
-    Here, not there, so that a figure worker imports no simulation to draw it (that import
-    was most of its time); without ``pyplot`` and with fixed margins, like the case figures.
+    Here, not there, so that a figure worker imports no simulation to draw it (the ablation
+    module's imports were most of its time); without ``pyplot`` and with fixed margins, like
+    the case figures.
     ``reuse`` is the worker task protocol's and not used.
     """
     fig = _figure(figsize=(6.0, 3.6), dpi=100)

@@ -30,7 +30,7 @@ from ehservo.sim.timeseries import timeseries_table, write_timeseries_csv
 from ehservo.study.claims import Claim, check_claims
 from ehservo.study.document import Document
 from ehservo.study.interactive import case_specs, write_fragment
-from ehservo.study.figures import case_figure, draw_case, draw_overview, overview_figure
+from ehservo.study.figures import case_figure, draw_case, draw_overview, draw_sweep, overview_figure
 from ehservo.study.run import Study
 from ehservo.study.scenarios import TunedEntry
 from ehservo.study.tables import (TableData, claims_table, effort_table, gains_table, metrics_table, regime_table,
@@ -468,7 +468,7 @@ def _build(study: Study, root: Path, extra: Mapping[str, Path] | None,
     (default: none yet, drawn here); the remaining ones are submitted first so
     that the workers draw while this process writes the CSVs and tables.
     """
-    from ehservo.study.ablation import (ablation_tables, draw_sweep, gap_explanations, gaps_table, run_ablations,
+    from ehservo.study.ablation import (ablation_tables, gap_explanations, gaps_table, run_ablations,
                                         sweep_points, sweep_table)
     from ehservo.study.answer import answer, departures, guarantee_summary
 
