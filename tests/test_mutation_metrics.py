@@ -27,6 +27,13 @@ def test_a_response_ending_exactly_on_the_lower_band_edge_is_settled():
     assert m.settling_time_s == 1.5
 
 
+def test_a_response_entering_the_band_at_its_last_sample_is_settled():
+    # last outside sample 3 (1.75, one before the end), inside at sample 4 (1.0): the edge 1.25
+    # is crossed 2/3 of the way from (3, 1.75) to (4, 1.0): t = 3 + 0.5 / 0.75
+    m = step_metrics(T, [0.0, 0.5, 1.0, 1.75, 1.0], final_value=1.0, initial_value=0.0, band=0.25)
+    assert m.settling_time_s == pytest.approx(3.0 + 0.5 / 0.75, rel=1e-15)
+
+
 def test_a_last_sample_just_outside_the_edge_is_not_settled():
     m = step_metrics(T, [0.0, 0.5, 1.0, 1.0, 1.25 + 2**-50], final_value=1.0, initial_value=0.0, band=0.25)
     assert m.settling_time_s is None
