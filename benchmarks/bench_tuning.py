@@ -24,10 +24,13 @@ Usage::
     python benchmarks/bench_tuning.py --plants linear3 --controller pid
     python benchmarks/bench_tuning.py --plants bench --duration 5 --substeps 5   # RK4 x5
     python benchmarks/bench_tuning.py --plants bench --compare-rk4   # default and RK4 x10, one run
+    python benchmarks/bench_tuning.py --plants bench --compare-prune # with and without pruning, one run
 
 On the bench the runs use the default integrator (``--integrator``, ``--tol``); ``--substeps N``
 selects RK4 with N sub-steps, ``--compare-rk4`` adds a row with RK4 x10 measured
-in the same process (the ratio is what a loaded machine still measures).
+in the same process (the ratio is what a loaded machine still measures). GWO and random
+search prune by default (docs/tuning.md, "Pruning"); ``--no-prune`` turns it off,
+``--compare-prune`` adds the unpruned run of each row and checks it ends the same.
 
 Always run with a private numba cache dir on a shared machine
 (``NUMBA_CACHE_DIR=/tmp/numba-$NAME``).
@@ -84,7 +87,7 @@ class _LoopTimer:
 
 def run(controller: str, plant_name: str, agents: int, iterations: int, seed: int, duration: float,
         substeps: int | None, method: str, integrator: str | None = None,
-        tol: float | None = None) -> dict[str, float]:
+        tol: float | None = None, prune: bool = True) -> dict[str, float]:
     plant = make_plant(plant_name)
     problem = make_problem(controller, plant, duration=duration, substeps=substeps,
                            integrator=integrator if substeps is None else None, tol=tol if substeps is None else None)
@@ -92,7 +95,8 @@ def run(controller: str, plant_name: str, agents: int, iterations: int, seed: in
     problem.cost(problem.from_unit(np.zeros((2, problem.dim))))  # load/compile the loop
     warmup = time.perf_counter() - t0
     with _LoopTimer() as loop:
-        res = tune(problem, method, n_agents=agents, n_iter=iterations, rng=seed)
+        res = tune(problem, method, n_agents=agents, n_iter=iterations, rng=seed,
+                   **({} if method == "de" else {"prune": prune}))
     return {
         "plant": plant_name,
         "warmup": warmup,
@@ -106,6 +110,7 @@ def run(controller: str, plant_name: str, agents: int, iterations: int, seed: in
         "best": res.cost,
         "runs": res.n_runs,
         "nfev": res.nfev,
+        "x": res.x,
     }
 
 
@@ -123,6 +128,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="the bench's integrator (default: the library's DEFAULT_METHOD)")
     ap.add_argument("--tol", type=float, default=None, help="dp54's tolerance (default DEFAULT_TOL)")
     ap.add_argument("--compare-rk4", action="store_true", help="on the bench, also a row with RK4 x10")
+    ap.add_argument("--no-prune", action="store_true", help="GWO/random search without pruning (tune(prune=False))")
+    ap.add_argument("--compare-prune", action="store_true",
+                    help="each row also without pruning, in the same process; checks the same result")
     args = ap.parse_args(argv)
 
     print(f"# {args.method} tuning of {args.controller}: {args.agents} x {args.iterations} candidates, "
@@ -138,16 +146,26 @@ def main(argv: list[str] | None = None) -> None:
     rows = [(name.strip(), args.substeps) for name in args.plants.split(",")]
     if args.compare_rk4:
         rows += [(name, 10) for name, sub in rows if name == "bench" and sub is None]
-    for name, substeps in rows:
+    prunes = (not args.no_prune, False) if args.compare_prune else (not args.no_prune,)
+    first: dict | None = None
+    for name, substeps, prune in [(n, sub, pr) for n, sub in rows for pr in prunes]:
         r = run(args.controller, name, args.agents, args.iterations, args.seed, args.duration,
-                substeps, args.method, args.integrator, args.tol)
+                substeps, args.method, args.integrator, args.tol, prune)
         if substeps is not None:
             r["plant"] += f" (rk4 x{substeps})"
         elif name == "bench":
             r["plant"] += f" ({args.integrator or DEFAULT_METHOD}{'' if args.tol is None else f', tol {args.tol:g}'})"
+        if args.method != "de" and not prune:
+            r["plant"] += ", no pruning"
         print(f"| {r['plant']} | {r['runs']} | {r['wall']:.2f} | {r['sim']:.2f} | {r['loop']:.2f} | "
               f"{r['prep']:.2f} | {r['cost']:.3f} | {r['opt']:.3f} | {r['overhead']:.2f} | "
               f"{r['best']:.6g} | {r['warmup']:.2f} |", flush=True)
+        if args.compare_prune and prune == prunes[0]:
+            first = r
+        elif args.compare_prune and first is not None:
+            same = first["x"].tobytes() == r["x"].tobytes() and first["best"] == r["best"]
+            print(f"# the two rows above give the same result (x, cost): {same}; runs {first['runs']} / {r['runs']}, "
+                  f"wall ratio {first['wall'] / r['wall']:.2f}")
     print(f"# load average {os.getloadavg()[0]:.1f} at the end")
 
 

@@ -329,7 +329,9 @@ def test_budget_history_and_reproducibility(method):
     b = tune(prob, method, n_agents=6, n_iter=4, rng=7)
     c = tune(prob, method, n_agents=6, n_iter=4, rng=8)
     assert a.nfev == 24 and a.nfev_history.tolist() == [6, 12, 18, 24] and a.nit == 4
-    assert a.n_runs == 48 and a.n_penalised == 0  # every PID in the box is constructible
+    # every PID in the box is constructible: 2 scenarios each (GWO and random search prune some:
+    # tests/test_tuning_prune.py)
+    assert (a.n_runs == 48 if method == "de" else 24 < a.n_runs <= 48) and a.n_penalised == 0
     assert a.success and a.message == "budget of 24 candidates used"
     # same seed: bit-identical; another seed: another search
     assert a.x.tobytes() == b.x.tobytes() and a.history.tobytes() == b.history.tobytes()

@@ -156,11 +156,16 @@ def _evaluate(
     positions: NDArray[np.float64],
     args: tuple[Any, ...],
     vectorized: bool,
+    bound: float | None = None,
 ) -> NDArray[np.float64]:
-    """Objective values of all wolves, in agent order (non-finite kept as is)."""
+    """Objective values of all wolves, in agent order (non-finite kept as is).
+
+    With ``bound`` (``prune=True``) ``fun`` is called with the keyword ``bound``.
+    """
     n = positions.shape[0]
+    kw = {} if bound is None else {"bound": bound}
     if vectorized:
-        out = np.asarray(fun(positions.copy(), *args), dtype=float)
+        out = np.asarray(fun(positions.copy(), *args, **kw), dtype=float)
         if out.shape != (n,):
             raise ValueError(
                 f"fun: with vectorized=True it must return shape (n_agents,) = ({n},); "
@@ -169,7 +174,7 @@ def _evaluate(
         return out.copy()
     values = np.empty(n)
     for i in range(n):
-        v = np.asarray(fun(positions[i].copy(), *args), dtype=float)
+        v = np.asarray(fun(positions[i].copy(), *args, **kw), dtype=float)
         if v.size != 1:
             raise ValueError(
                 f"fun: with vectorized=False it must return a scalar; got shape {v.shape}"
@@ -314,6 +319,7 @@ def minimize(
     init: ArrayLike | None = None,
     leader_update: LeaderUpdate = "best_so_far",
     keep_leaders: bool = False,
+    prune: bool = False,
 ) -> GWOResult:
     """Minimise ``fun`` inside a box with the Grey Wolf Optimizer.
 
@@ -371,6 +377,16 @@ def minimize(
         of the bounds if no finite value has been seen at all.
     keep_leaders : bool, default False
         Also return ``leaders_history``, shape ``(nit, 3, dim)``.
+    prune : bool, default False
+        Call ``fun`` with the keyword ``bound``: the delta wolf's value before the
+        evaluation (``inf`` while fewer than three leaders have finite values).
+        For a wolf whose value exceeds ``bound``, ``fun`` may return any value
+        above ``bound`` instead (e.g. a partial sum that already exceeds it, the
+        rest of its evaluation skipped). Under either leader update a value
+        ``>= bound`` changes no leader, and only the leaders steer the pack, so
+        the run (positions, leaders, ``history``, the result) is bit for bit the
+        one without pruning; only ``fun``'s work is less. An objective that
+        ignores ``bound`` must still accept the keyword.
 
     Returns
     -------
@@ -416,6 +432,8 @@ def minimize(
         )
     if callback is not None and not callable(callback):
         raise ValueError("callback: must be callable or None")
+    if not isinstance(prune, bool):
+        raise ValueError(f"prune: must be True or False (got {prune!r})")
     if not isinstance(args, tuple):
         args = (args,)
     try:
@@ -444,7 +462,7 @@ def minimize(
     stopped = False
 
     for t in range(n_iter):
-        values = _evaluate(fun, positions, args, vectorized)
+        values = _evaluate(fun, positions, args, vectorized, float(lead_f[2]) if prune else None)
         bad = ~np.isfinite(values)
         n_nonfinite += int(np.count_nonzero(bad))
         values[bad] = np.inf

@@ -149,13 +149,16 @@ class RobustTuningProblem(TuningProblem):
                 raise part
         return [bd for i in range(len(jobs)) for bd in parts[i]]
 
-    def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True) -> CostBreakdown:
+    def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True,
+                 bound: Any = None) -> CostBreakdown:
         """``stat`` of the per-plant costs; per-scenario terms are their means over the plants.
 
         A candidate is feasible if it is on every plant (the design is on the
         nominal model, so it is the same everywhere) and failed if it failed
         on any plant (its cost there is ``penalty``, which the statistic
-        carries).
+        carries). ``bound`` (the optimizer's pruning) is accepted and not used:
+        every candidate runs on every plant and scenario (its exact cost is
+        always a valid answer).
         """
         parts = self.per_plant(controllers)
         totals = np.stack([bd.total for bd in parts], axis=-1)

@@ -46,6 +46,10 @@ class CostBreakdown:
     violated : ndarray of bool, shape (n,)
         Feasible candidates that violate a constraint (cost between
         ``penalty / 2`` and ``penalty``).
+    pruned : ndarray of bool, shape (n,)
+        Candidates not run on every scenario because their partial cost already
+        exceeded the evaluation's ``bound`` (``TuningProblem.evaluate``): their
+        ``total`` is that partial sum, a lower bound of their cost.
     """
 
     total: NDArray[np.float64]
@@ -58,6 +62,7 @@ class CostBreakdown:
     sim_time: float
     margins: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     violated: NDArray[np.bool_] | None = None
+    pruned: NDArray[np.bool_] | None = None
 
     @property
     def penalised(self) -> NDArray[np.bool_]:

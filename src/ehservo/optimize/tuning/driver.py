@@ -91,10 +91,10 @@ class _Objective:
         self.eval_time = 0.0
         self.stop = False
 
-    def __call__(self, Z: NDArray[np.float64]) -> NDArray[np.float64]:
+    def __call__(self, Z: NDArray[np.float64], bound: float | None = None) -> NDArray[np.float64]:
         t0 = time.perf_counter()
         Z = np.atleast_2d(np.asarray(Z, dtype=float))
-        bd = self.problem.breakdown(self.problem.from_unit(Z), all_terms=False)
+        bd = self.problem.breakdown(self.problem.from_unit(Z), all_terms=False, bound=bound)
         values = bd.total
         self.sim_time += bd.sim_time
         self.n_runs += bd.n_runs
@@ -232,7 +232,7 @@ def _search(obj: _Objective, problem: TuningProblem, method: str, gen: np.random
         from ehservo.optimize.gwo import minimize
 
         minimize(obj, problem.unit_bounds, n_agents=n_agents, n_iter=n_iter, rng=gen,
-                 vectorized=True, callback=lambda _res: obj.stop, **options)
+                 vectorized=True, callback=lambda _res: obj.stop, **{"prune": True, **options})
     elif method == "de":
         from scipy.optimize import differential_evolution
 
@@ -246,10 +246,14 @@ def _search(obj: _Objective, problem: TuningProblem, method: str, gen: np.random
         else:
             obj(init)
     else:
-        if options:
-            raise ValueError(f"options: random search takes none (got {', '.join(options)})")
-        for _ in range(n_iter):
-            obj(-1.0 + 2.0 * gen.random((n_agents, problem.dim)))
+        extra = [k for k in options if k != "prune"]
+        if extra:
+            raise ValueError(f"options: random search takes only prune (got {', '.join(extra)})")
+        prune = options.get("prune", True)
+        if not isinstance(prune, bool):
+            raise ValueError(f"prune: must be True or False (got {prune!r})")
+        for _ in range(n_iter):  # only a candidate below the best so far matters: the rest is pruned
+            obj(-1.0 + 2.0 * gen.random((n_agents, problem.dim)), bound=obj.best if prune else None)
             if obj.stop:
                 break
 
@@ -271,14 +275,22 @@ def tune(
     problem : TuningProblem
         What to tune.
     method : {"gwo", "de", "random"}
-        ``"gwo"``: :func:`ehservo.optimize.gwo.minimize` (``vectorized=True``; ``options``
-        are passed on, e.g. ``leader_update``). ``"de"``:
+        ``"gwo"``: :func:`ehservo.optimize.gwo.minimize` (``vectorized=True``, ``prune=True``;
+        ``options`` are passed on, e.g. ``leader_update``, ``prune=False``). ``"de"``:
         :func:`scipy.optimize.differential_evolution` with an initial population
         of ``n_agents`` uniform points and ``n_iter - 1`` generations,
         ``updating="deferred"``, ``vectorized=True``, ``polish=False``,
         ``tol=0`` (``options`` are passed on, e.g. ``strategy``, ``mutation``,
         ``recombination``; scipy's defaults otherwise). ``"random"``: ``n_iter``
-        batches of ``n_agents`` points uniform in the search box.
+        batches of ``n_agents`` points uniform in the search box (``prune=True``: a
+        candidate is dropped from the remaining scenarios once it costs more than the
+        best so far; ``options`` may only be ``prune=False``).
+
+        Pruning (GWO and random search) skips a candidate's remaining scenarios once
+        its partial cost exceeds what it would need to matter (the delta wolf's
+        cost, the best so far): the search, its history and its result are bit for
+        bit those without it (``TuningProblem.evaluate``, ``bound``); only
+        ``n_runs`` and the time are smaller.
     n_agents, n_iter : int
         Population size and iterations: the budget is ``n_agents * n_iter``
         candidates for every method (DE needs ``n_agents >= 5``).

@@ -364,7 +364,8 @@ class TuningProblem:
     def _u_limit(self) -> float:
         return self.u_limit if self.u_limit is not None else self.design_model.u0
 
-    def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True) -> CostBreakdown:
+    def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True,
+                 bound: float | ArrayLike | None = None) -> CostBreakdown:
         """Cost of given controller objects (``None`` = infeasible), term by term.
 
         Design constraints are checked first; candidates that violate one are not
@@ -373,9 +374,25 @@ class TuningProblem:
         (the optimizers' fast path) the overshoot and total-variation terms are only
         computed when their weight is non-zero (NaN in the breakdown otherwise);
         the total is the same.
+
+        ``bound`` (a number, or one per candidate; the optimizer's pruning, e.g.
+        :func:`ehservo.optimize.gwo.minimize` with ``prune=True``): a candidate whose
+        cost summed over the scenarios run so far already exceeds its bound is not
+        run on the remaining scenarios (``CostBreakdown.pruned``; their terms NaN):
+        its total is then that partial sum, a lower bound of its cost and above
+        the bound. The terms are non-negative, and a violated or failed candidate
+        costs at least ``penalty / 2``, so this is exact for an optimizer that only
+        needs to know which candidates are below the bound; bounds of
+        ``penalty / 2`` or more prune nothing.
         """
         controllers = list(controllers)
         n = len(controllers)
+        limit = np.full(n, np.inf) if bound is None else np.broadcast_to(
+            np.asarray(bound, dtype=float), (n,)).copy()
+        if np.isnan(limit).any():
+            raise ValueError("bound: must not be NaN (inf prunes nothing)")
+        limit[~(limit < 0.5 * self.penalty)] = np.inf  # a penalised candidate may still lie below it
+        pruned = np.zeros(n, dtype=bool)
         margins = self.design_margins(controllers)
         violation = np.zeros(n)
         for m in margins.values():
@@ -398,7 +415,7 @@ class TuningProblem:
         daq = self.daq if self.daq is not None else default_daq(self.plant)
         dac_step = 2.0 * daq.dac_range / 2 ** daq.dac_bits if daq.dac_bits else 0.0
         seeds = self.seeds
-        for scen in self.scenarios:
+        for k_scen, scen in enumerate(self.scenarios):
             idx_s, os_s, tv_s = np.zeros(n), np.zeros(n), np.zeros(n)
             for seed in seeds:
                 batch, elapsed = self._simulate(scen, pool, estimator, daq, seed)
@@ -434,7 +451,13 @@ class TuningProblem:
                     term += self.overshoot_weight * os_s
                 if self.tv_weight > 0.0:
                     term += self.tv_weight * tv_s
-                total += scen.weight * term
+                total += np.where(pruned, 0.0, scen.weight * term)
+            # pruning: a candidate already above its bound skips the remaining scenarios
+            cut = pool.feasible & ~pool.excluded & ~failed & (total > limit)
+            if k_scen < len(self.scenarios) - 1 and cut.any():
+                pruned |= cut
+                pool.excluded = pool.excluded | cut
+                pool._select()
         for con in run_cons:
             m = margins[con.name]
             violation += np.where(np.isfinite(m), np.maximum(-m, 0.0), 0.0)
@@ -446,7 +469,7 @@ class TuningProblem:
         total = np.where(violated, graded, total)
         return CostBreakdown(total=total, index=index, overshoot=overshoot, tv=tv,
                              feasible=feasible, failed=failed, n_runs=n_runs, sim_time=sim_time,
-                             margins=margins, violated=violated)
+                             margins=margins, violated=violated, pruned=pruned)
 
     def constraint_report(self, x: ArrayLike) -> list[dict[str, Any]]:
         """Every constraint at the point ``x``: its limit, margin and whether it is active there.
@@ -476,9 +499,10 @@ class TuningProblem:
                 out.append(None)
         return out
 
-    def breakdown(self, X: ArrayLike, *, all_terms: bool = True) -> CostBreakdown:
+    def breakdown(self, X: ArrayLike, *, all_terms: bool = True,
+                  bound: float | ArrayLike | None = None) -> CostBreakdown:
         """:meth:`evaluate` of the controllers of the rows of ``X`` (physical)."""
-        return self.evaluate(self.controllers(X), all_terms=all_terms)
+        return self.evaluate(self.controllers(X), all_terms=all_terms, bound=bound)
 
     def cost(self, X: ArrayLike) -> NDArray[np.float64] | float:
         """The cost ``J`` of each row of ``X`` (physical parameters), shape ``(n,)``.
