@@ -12,9 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import cumulative_trapezoid
 
+from ehservo.control import PID
+from ehservo.model.linear import Linear3Plant
 from ehservo.optimize import gwo
 from ehservo.optimize.tuning import Parameter, TuningProblem, make_problem, paper_scenarios, tune
+from ehservo.sim.signals import Step
+from ehservo.sim.simulation import simulate_batch
 
 
 def _parts(X):
@@ -74,24 +79,56 @@ def _pid_problem(**kw) -> TuningProblem:
                          scenarios=paper_scenarios(1.5), **kw)
 
 
+def test_simulate_batch_stops_a_run_where_its_index_first_exceeds_the_value():
+    """The loop's running index against scipy's cumulative trapezoid of the unstopped run."""
+    ctrl = [PID(kp=kp) for kp in (2.0, 6.0, 12.0)]
+    kw = dict(duration=1.0, ts=1e-3)
+    ref = Step(0.02, at=0.1)
+    full = simulate_batch(Linear3Plant(), ctrl, ref, **kw)
+    assert full.stopped is not None and not full.stopped.any()
+    for index, weight in (("iae", np.ones_like(full.t)), ("itae", full.t)):
+        cum = cumulative_trapezoid(weight * np.abs(full.r - full.y), full.t, initial=0.0)
+        value = 0.5 * cum[:, -1]  # every run exceeds half its own index, at some sample
+        value[2] = np.inf  # ... except a run without a stop
+        res = simulate_batch(Linear3Plant(), ctrl, ref, stop_above=value, stop_index=index, **kw)
+        assert res.stopped.tolist() == [True, True, False] and not res.failed.any()
+        for i in range(2):
+            k = int(np.argmax(cum[i] > value[i]))  # the first sample above
+            assert np.array_equal(res.y[i, :k + 1], full.y[i, :k + 1])
+            assert np.isnan(res.y[i, k + 1:]).all() and np.isnan(res.u[i, k + 1:]).all()
+        assert res.y[2].tobytes() == full.y[2].tobytes()
+    with pytest.raises(ValueError, match="stop_index: must be one of iae, itae"):
+        simulate_batch(Linear3Plant(), ctrl, ref, stop_above=1.0, stop_index="ise", **kw)
+    with pytest.raises(ValueError, match="stop_above: must not be NaN"):
+        simulate_batch(Linear3Plant(), ctrl, ref, stop_above=np.nan, **kw)
+    with pytest.raises(ValueError, match=r"stop_above: needs a number or one per batch member \(3\)"):
+        simulate_batch(Linear3Plant(), ctrl, ref, stop_above=[1.0, 2.0], **kw)
+
+
 def test_evaluate_prunes_exactly_the_candidates_above_their_bound():
     prob = _pid_problem()
     X = np.array([[1.5], [3.0], [6.0], [12.0], [18.0]])
     full = prob.breakdown(X)
     step, sine = (s.name for s in prob.scenarios)
     first = full.index[step]
-    bound = float(np.median(first))
+    # a bound between the totals, and between the step indices: some stop in the step, some in the sine
+    order = np.sort(full.total)
+    bound = float(0.5 * (order[1] + order[2]))
     bd = prob.breakdown(X, bound=bound)
-    cut = first > bound
-    assert cut.any() and not cut.all()
-    assert bd.pruned.tolist() == cut.tolist()
-    # pruned: the partial sum (the first scenario's term, weight 1), no second run
-    assert bd.total[cut].tobytes() == first[cut].tobytes() and np.all(bd.total[cut] > bound)
-    assert np.isnan(bd.index[sine][cut]).all()
+    above = full.total > bound
+    in_step = first > bound
+    assert in_step.any() and (above & ~in_step).any() and not above.all()
+    assert bd.pruned.tolist() == above.tolist()
+    # pruned: a partial cost above the bound and at most the whole one
+    assert np.all(bd.total[above] > bound) and np.all(bd.total[above] <= full.total[above])
+    assert np.all(bd.total[in_step] <= first[in_step]) and np.isnan(bd.index[sine][in_step]).all()
+    mid = above & ~in_step  # stopped in the sine: the step's index is the whole one
+    assert bd.index[step][mid].tobytes() == first[mid].tobytes()
+    assert np.all(bd.index[sine][mid] < full.index[sine][mid])
     # the others: exactly the unbounded evaluation
-    assert bd.total[~cut].tobytes() == full.total[~cut].tobytes()
-    assert bd.index[sine][~cut].tobytes() == full.index[sine][~cut].tobytes()
-    assert full.n_runs == 10 and bd.n_runs == 10 - int(cut.sum())
+    assert bd.total[~above].tobytes() == full.total[~above].tobytes()
+    assert bd.index[sine][~above].tobytes() == full.index[sine][~above].tobytes()
+    assert full.n_runs == 10 and bd.n_runs == 10 - int(in_step.sum())
     assert not full.pruned.any()
     # one bound per candidate
     per = np.where(np.arange(5) == 4, 0.0, np.inf)
@@ -106,12 +143,14 @@ def test_bounds_that_cannot_prune_and_bad_bounds():
     for b in (5.0, 7.0, np.inf):
         bd = prob.breakdown(X, bound=b)
         assert not bd.pruned.any() and bd.total.tobytes() == full.total.tobytes() and bd.n_runs == 4
-    # exceeding the bound only with the last scenario is no pruning (every run was made)
+    # a bound every candidate reaches only in the last scenario: all run both, stopped in the second
+    X = np.array([[8.0], [9.0]])
+    full = prob.breakdown(X)
     total_min = float(np.min(full.total))
     first_max = float(np.max(full.index[prob.scenarios[0].name]))
-    if first_max < total_min:
-        bd = prob.breakdown(X, bound=0.5 * (first_max + total_min))
-        assert not bd.pruned.any() and bd.n_runs == 4 and bd.total.tobytes() == full.total.tobytes()
+    assert first_max < total_min
+    bd = prob.breakdown(X, bound=0.5 * (first_max + total_min))
+    assert bd.pruned.all() and bd.n_runs == 4 and np.all(bd.total < full.total)
     with pytest.raises(ValueError, match="bound: must not be NaN"):
         prob.breakdown(X, bound=np.nan)
 

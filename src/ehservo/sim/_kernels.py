@@ -25,7 +25,7 @@ from ehservo.control.tsmc import tsmc_step
 from ehservo.model.bench_loop import bench_loop_state, bench_loop_step_dp54, bench_loop_step_rk4, bench_mech
 from ehservo.model.linear import linear3_state, linear3_step, linear5_state, linear5_step, linear_mech
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
-from ehservo.sim.loop import OK, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _I_LIMIT, _KF, _KI, _LAP_BAND, _NOISE, _ULIM, _U_LAP, deadband_inverse, quantize
+from ehservo.sim.loop import OK, STOPPED, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE, _DELAY, _I_LIMIT, _KF, _KI, _LAP_BAND, _NOISE, _STOP, _STOP_ITAE, _ULIM, _U_LAP, deadband_inverse, quantize
 
 
 @njit(cache=True)
@@ -44,6 +44,10 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -103,6 +107,16 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -122,7 +136,7 @@ def run_one__linear3__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -150,6 +164,10 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -209,6 +227,16 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -228,7 +256,7 @@ def run_one__linear3__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -256,6 +284,10 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -315,6 +347,16 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -334,7 +376,7 @@ def run_one__linear3__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -362,6 +404,10 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -421,6 +467,16 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -440,7 +496,7 @@ def run_one__linear3__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -468,6 +524,10 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -527,6 +587,16 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -546,7 +616,7 @@ def run_one__linear3__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -574,6 +644,10 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -633,6 +707,16 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -652,7 +736,7 @@ def run_one__linear3__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -680,6 +764,10 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear3_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -739,6 +827,16 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -758,7 +856,7 @@ def run_one__linear3__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -786,6 +884,10 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -845,6 +947,16 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -864,7 +976,7 @@ def run_one__linear5__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -892,6 +1004,10 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -951,6 +1067,16 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -970,7 +1096,7 @@ def run_one__linear5__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, no
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -998,6 +1124,10 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1057,6 +1187,16 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1076,7 +1216,7 @@ def run_one__linear5__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1104,6 +1244,10 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1163,6 +1307,16 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1182,7 +1336,7 @@ def run_one__linear5__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1210,6 +1364,10 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1269,6 +1427,16 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1288,7 +1456,7 @@ def run_one__linear5__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, n
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1316,6 +1484,10 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1375,6 +1547,16 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1394,7 +1576,7 @@ def run_one__linear5__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1422,6 +1604,10 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = linear5_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1481,6 +1667,16 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1500,7 +1696,7 @@ def run_one__linear5__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1528,6 +1724,10 @@ def run_one__bench_rk4__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1587,6 +1787,16 @@ def run_one__bench_rk4__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1606,7 +1816,7 @@ def run_one__bench_rk4__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1634,6 +1844,10 @@ def run_one__bench_rk4__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1693,6 +1907,16 @@ def run_one__bench_rk4__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1712,7 +1936,7 @@ def run_one__bench_rk4__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1740,6 +1964,10 @@ def run_one__bench_rk4__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1799,6 +2027,16 @@ def run_one__bench_rk4__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1818,7 +2056,7 @@ def run_one__bench_rk4__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1846,6 +2084,10 @@ def run_one__bench_rk4__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -1905,6 +2147,16 @@ def run_one__bench_rk4__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -1924,7 +2176,7 @@ def run_one__bench_rk4__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -1952,6 +2204,10 @@ def run_one__bench_rk4__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2011,6 +2267,16 @@ def run_one__bench_rk4__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2030,7 +2296,7 @@ def run_one__bench_rk4__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2058,6 +2324,10 @@ def run_one__bench_rk4__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2117,6 +2387,16 @@ def run_one__bench_rk4__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2136,7 +2416,7 @@ def run_one__bench_rk4__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2164,6 +2444,10 @@ def run_one__bench_rk4__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, d
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2223,6 +2507,16 @@ def run_one__bench_rk4__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, d
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2242,7 +2536,7 @@ def run_one__bench_rk4__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, d
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2270,6 +2564,10 @@ def run_one__bench_dp54__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2329,6 +2627,16 @@ def run_one__bench_dp54__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2348,7 +2656,7 @@ def run_one__bench_dp54__pid(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2376,6 +2684,10 @@ def run_one__bench_dp54__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2435,6 +2747,16 @@ def run_one__bench_dp54__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2454,7 +2776,7 @@ def run_one__bench_dp54__smc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist,
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2482,6 +2804,10 @@ def run_one__bench_dp54__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2541,6 +2867,16 @@ def run_one__bench_dp54__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2560,7 +2896,7 @@ def run_one__bench_dp54__stsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2588,6 +2924,10 @@ def run_one__bench_dp54__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2647,6 +2987,16 @@ def run_one__bench_dp54__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2666,7 +3016,7 @@ def run_one__bench_dp54__ismc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2694,6 +3044,10 @@ def run_one__bench_dp54__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2753,6 +3107,16 @@ def run_one__bench_dp54__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2772,7 +3136,7 @@ def run_one__bench_dp54__tsmc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dist
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2800,6 +3164,10 @@ def run_one__bench_dp54__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2859,6 +3227,16 @@ def run_one__bench_dp54__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2878,7 +3256,7 @@ def run_one__bench_dp54__dsvsc(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, dis
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail
@@ -2906,6 +3284,10 @@ def run_one__bench_dp54__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, 
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = bench_loop_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -2965,6 +3347,16 @@ def run_one__bench_dp54__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, 
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -2984,7 +3376,7 @@ def run_one__bench_dp54__openloop(pp, x0, cp, cs0, est_code, ep, es0, cfg, ref, 
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail

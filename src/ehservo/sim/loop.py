@@ -38,19 +38,23 @@ from ehservo.core.layout import Layout
 from ehservo.sim._dispatch import EST_FULL, estimator_predict, estimator_update
 from ehservo.sim.actuator import deadband_inverse
 
-__all__ = ["LOOP_LAYOUT", "OK", "TEMPLATE_NAMES", "loop", "quantize"]
+__all__ = ["LOOP_LAYOUT", "OK", "STOPPED", "TEMPLATE_NAMES", "loop", "quantize"]
 
 #: the loop's configuration array ``cfg``: the feedback scale Kf [V/m], the actuator limit [V],
 #: the fields of ``ehservo.sim.daq.Daq`` by name and the actuator-path stage
 #: (``ehservo.sim.actuator.Actuator.packed``: dead band and its smoothing band [V], integral
-#: gain [1/s] and clamp [V])
+#: gain [1/s] and clamp [V]); and the early stop of an optimizer's candidate (``stop_above``: the
+#: error index [m s, or m s^2 with ``stop_itae`` = 1] above which the run stops; inf = never)
 LOOP_LAYOUT = Layout("Kf", "u_limit", "delay_samples", "noise_rms", "adc_bits", "adc_range",
-                     "dac_bits", "dac_range", "u_lap", "lap_band", "ki", "i_limit")
+                     "dac_bits", "dac_range", "u_lap", "lap_band", "ki", "i_limit", "stop_above", "stop_itae")
 (_KF, _ULIM, _DELAY, _NOISE, _ADC_BITS, _ADC_RANGE, _DAC_BITS, _DAC_RANGE,
- _U_LAP, _LAP_BAND, _KI, _I_LIMIT) = LOOP_LAYOUT.constants()
+ _U_LAP, _LAP_BAND, _KI, _I_LIMIT, _STOP, _STOP_ITAE) = LOOP_LAYOUT.constants()
 
 #: the fail index of a run that stayed finite
 OK = -1
+#: a run stopped early at sample k returns ``STOPPED - k`` (<= STOPPED): its error index
+#: (trapezoid of |r - y|, times t for ITAE) exceeded ``stop_above`` at sample k
+STOPPED = -2
 
 
 @njit(cache=True, inline="always")
@@ -101,6 +105,10 @@ def loop(
     ki = cfg[_KI]
     i_limit = cfg[_I_LIMIT]
     zi = 0.0  # the integral term [V]
+    stop = cfg[_STOP]  # the early stop (an optimizer's bound on the error index), inf = never
+    stop_itae = cfg[_STOP_ITAE] != 0.0
+    index = 0.0
+    e_last = 0.0
 
     x = plant_state(x0)
     nx = len(x)  # a compile-time constant: the loops over the state unroll
@@ -160,6 +168,16 @@ def loop(
             estimator_predict(est_code, ep, es, ua, ts)
         out_y[k] = mech[0]
         out_u[k] = uc
+        if stop < math.inf:  # the error index so far (the tuning cost's trapezoid rule, t from 0)
+            e = abs(ref[k, 0] - mech[0])
+            if stop_itae:
+                e *= k * ts
+            if k > 0:
+                index += 0.5 * ts * (e_last + e)
+            e_last = e
+            if index > stop:
+                fail = STOPPED - k
+                break
         if log_full:
             out_ym[k] = ym / kf
             out_clamp[k] = clamped
@@ -179,7 +197,7 @@ def loop(
                 fail = k + 1
                 break
     if fail != OK:
-        for k in range(fail, n):
+        for k in range(fail if fail >= 0 else STOPPED - fail + 1, n):
             out_y[k] = np.nan
             out_u[k] = np.nan
     return fail

@@ -13,7 +13,7 @@ import functools
 import math
 import os
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numba
@@ -141,7 +141,29 @@ def _integrator_array(integrator: Integrator, default_substeps: int) -> np.ndarr
 
 @functools.lru_cache(maxsize=256)
 def _loop_config(kf: float, u_limit: float, daq: Daq, actuator: Actuator) -> np.ndarray:
-    return LOOP_LAYOUT.pack({"Kf": kf, "u_limit": u_limit, **daq.packed(), **actuator.packed(u_limit)})
+    return LOOP_LAYOUT.pack({"Kf": kf, "u_limit": u_limit, **daq.packed(), **actuator.packed(u_limit),
+                             "stop_above": math.inf, "stop_itae": 0.0})
+
+
+#: the error indices the loop's early stop accumulates (``simulate_batch(stop_above=...)``)
+STOP_INDICES = ("iae", "itae")
+
+
+def with_stop(prep: "_Prepared", stop_above, stop_index: str) -> "_Prepared":
+    """``prep`` with each member's early stop set (``simulate_batch``, ``stop_above``)."""
+    if stop_index not in STOP_INDICES:
+        raise ValueError(f"stop_index: must be one of {', '.join(STOP_INDICES)} (got {stop_index!r})")
+    b = prep.cfg.shape[0]
+    try:
+        stop = np.broadcast_to(np.asarray(stop_above, dtype=float), (b,))
+    except (TypeError, ValueError):
+        raise ValueError(f"stop_above: needs a number or one per batch member ({b}) (got {stop_above!r})") from None
+    if np.isnan(stop).any():
+        raise ValueError("stop_above: must not be NaN (inf: no stop)")
+    cfg = prep.cfg.copy()  # the rows may be shared with other calls (_loop_config)
+    cfg[:, LOOP_LAYOUT.index("stop_above")] = stop
+    cfg[:, LOOP_LAYOUT.index("stop_itae")] = 1.0 if stop_index == "itae" else 0.0
+    return replace(prep, cfg=cfg)
 
 
 @functools.lru_cache(maxsize=256)

@@ -121,6 +121,10 @@ class BatchResult:
         True where the integration became non-finite (y, u are NaN from there).
     fail_time : ndarray, shape (B,)
         Time of the first non-finite sample, NaN where the run succeeded.
+    stopped : ndarray of bool, shape (B,), optional
+        True where the run stopped early, its error index above its
+        ``stop_above`` (``simulate_batch``; y, u NaN after the stop). None for
+        a result built without it.
     """
 
     t: np.ndarray
@@ -130,6 +134,7 @@ class BatchResult:
     failed: np.ndarray
     fail_time: np.ndarray
     runs: tuple[SimulationResult, ...] = field(default=(), repr=False)
+    stopped: np.ndarray | None = None
 
     @functools.cached_property
     def e(self) -> np.ndarray:

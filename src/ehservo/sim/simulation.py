@@ -27,12 +27,12 @@ from ehservo.model.parameters import SystemParameters
 from ehservo.sim.actuator import Actuator
 from ehservo.sim.daq import Daq
 from ehservo.sim.estimators import Estimator, make_estimator
-from ehservo.sim.loop import OK as _OK
+from ehservo.sim.loop import OK as _OK, STOPPED as _STOPPED
 # the packing of the loop's inputs and its call (sim/prepare.py) and the result objects
 # (sim/results.py); the private names are imported by export/ and the tests from here
 from ehservo.sim.prepare import (_controller_state, _execute, _grid, _loop_config, _memo,  # noqa: F401
                                  _prepare, _prepared_one, _reference_column, _reference_table, _shared_seed,
-                                 time_grid)
+                                 time_grid, with_stop)
 from ehservo.sim.results import BatchResult, SimulationResult
 
 __all__ = [
@@ -125,7 +125,8 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
     t, r = prep.t, prep.r  # shared by later calls (see _memo): read-only when cached
     y = out["y"]
     fail = out["fail"]
-    failed = fail != _OK
+    stopped = fail <= _STOPPED  # stopped early (stop_above) at sample STOPPED - fail
+    failed = (fail != _OK) & ~stopped
     if failed.any():
         fail_time = np.where(failed, t[np.clip(fail, 0, t.size - 1)], np.nan)
     else:
@@ -155,7 +156,7 @@ def _results(prep, out, plants, controllers, reference, estimator, daq, models, 
                 )
             )
     return BatchResult(t=t, r=r, y=y, u=out["u"], failed=failed, fail_time=fail_time,
-                       runs=tuple(runs))
+                       runs=tuple(runs), stopped=stopped)
 
 
 def simulate_batch(
@@ -178,6 +179,8 @@ def simulate_batch(
     u_limit: float | None = None,
     workspace: dict | None = None,
     actuator: Actuator | None = None,
+    stop_above: float | Any | None = None,
+    stop_index: str = "iae",
 ) -> BatchResult:
     """Simulate B closed loops in one compiled, multi-core call.
 
@@ -241,6 +244,16 @@ def simulate_batch(
         The actuator-path stage between controller and limit: dead-band inverse and
         integral action (``ehservo.sim.actuator``; extensions beyond the paper).
         Default: off.
+    stop_above : float or sequence, optional
+        An optimizer's early stop (one value, or one per member; ``inf``: none):
+        a member whose error index so far exceeds its value stops at that
+        sample (``BatchResult.stopped``; its ``y`` and ``u`` NaN after it). The
+        index is the tuning cost's (``stop_index``: ``"iae"``, the trapezoid of
+        ``|r - y|`` over the samples, or ``"itae"``, of ``t |r - y|`` with ``t``
+        from the run's start), accumulated sample by sample, so a run stops as
+        soon as its whole-run index is known to exceed the value. Default: none.
+    stop_index : {"iae", "itae"}
+        The index ``stop_above`` bounds.
 
     Returns
     -------
@@ -280,6 +293,8 @@ def simulate_batch(
         prep = _prepare(plants, controllers, reference, duration=duration, ts=ts, substeps=substeps,
                         integrator=integrator, tol=tol, estimator=estimator, daq=daq, models=models, load=load,
                         x0=x0, rng=rng, u_limit=u_limit, actuator=actuator)
+    if stop_above is not None:
+        prep = with_stop(prep, stop_above, stop_index)
     out = _execute(prep, len(controllers[0].signal_names), log, workspace)
     return _results(prep, out, plants, controllers, reference, estimator, daq, models, duration, ts,
                     seed, load, log, actuator)

@@ -311,7 +311,7 @@ class TuningProblem:
             return False
         return True
 
-    def _simulate(self, scen: Scenario, pool: "_Pool", estimator, daq, seed: int):
+    def _simulate(self, scen: Scenario, pool: "_Pool", estimator, daq, seed: int, stop_above=None):
         """``simulate_batch`` of the pool's valid controllers on one scenario (``None`` if none).
 
         Designs are checked lazily: the batch is packed by simulate_batch; only if
@@ -334,6 +334,7 @@ class TuningProblem:
                     estimator=estimator, daq=daq, model=self.model,
                     rng=int(seed), log=False, u_limit=self.u_limit, workspace=self._workspace,
                     actuator=self.actuator,
+                    **({} if stop_above is None else {"stop_above": stop_above[pool.idx], "stop_index": self.index}),
                 )
             except _INFEASIBLE_ERRORS:
                 if pool.checked:
@@ -377,10 +378,14 @@ class TuningProblem:
 
         ``bound`` (a number, or one per candidate; the optimizer's pruning, e.g.
         :func:`ehservo.optimize.gwo.minimize` with ``prune=True``): a candidate whose
-        cost summed over the scenarios run so far already exceeds its bound is not
-        run on the remaining scenarios (``CostBreakdown.pruned``; their terms NaN):
-        its total is then that partial sum, a lower bound of its cost and above
-        the bound. The terms are non-negative, and a violated or failed candidate
+        cost so far already exceeds its bound is not run any further
+        (``CostBreakdown.pruned``; the terms it did not reach NaN): each run stops
+        in the compiled loop at the sample where its error index shows the bound
+        exceeded (``simulate_batch(stop_above=...)``, with a relative margin of
+        1e-9 for the rounding between the loop's running sum and the cost's
+        trapezoid), and a candidate above its bound after a scenario skips the
+        rest. Its total is then its cost up to there, a lower bound of its cost
+        and above the bound. The terms are non-negative, and a violated or failed candidate
         costs at least ``penalty / 2``, so this is exact for an optimizer that only
         needs to know which candidates are below the bound; bounds of
         ``penalty / 2`` or more prune nothing.
@@ -393,6 +398,7 @@ class TuningProblem:
             raise ValueError("bound: must not be NaN (inf prunes nothing)")
         limit[~(limit < 0.5 * self.penalty)] = np.inf  # a penalised candidate may still lie below it
         pruned = np.zeros(n, dtype=bool)
+        frozen = np.full(n, np.nan)  # a pruned candidate's partial cost
         margins = self.design_margins(controllers)
         violation = np.zeros(n)
         for m in margins.values():
@@ -418,13 +424,19 @@ class TuningProblem:
         for k_scen, scen in enumerate(self.scenarios):
             idx_s, os_s, tv_s = np.zeros(n), np.zeros(n), np.zeros(n)
             for seed in seeds:
-                batch, elapsed = self._simulate(scen, pool, estimator, daq, seed)
+                stop = None
+                if np.isfinite(limit).any():  # each run stops once its index alone shows it is above
+                    with np.errstate(invalid="ignore"):
+                        stop = ((limit - total) / scen.weight - idx_s) * len(seeds) * (1.0 + _STOP_MARGIN)
+                    stop[np.isnan(stop)] = np.inf
+                batch, elapsed = self._simulate(scen, pool, estimator, daq, seed, stop)
                 if batch is None:
                     idx_s[:] = np.nan
                     break
                 sim_time += elapsed
                 n_runs += len(pool.valid)
                 idx = pool.idx
+                stopped = _complete_stopped(batch)
                 i_v, os_v, tv_v, bad = _batch_terms(batch, scen.reference, self.index, want_os, want_tv)
                 mask = np.full(n, np.nan)
                 mask[idx] = 1.0
@@ -440,6 +452,18 @@ class TuningProblem:
                     for con in run_cons:
                         m = margins[con.name]
                         m[idx] = np.fmin(m[idx], con.margin(frac))
+                if stopped.any():  # stopped in the loop: the partial cost, and no more runs
+                    cut = np.zeros(n, dtype=bool)
+                    cut[idx[stopped]] = True
+                    part = idx_s.copy()
+                    if self.overshoot_weight > 0.0:
+                        part += self.overshoot_weight * os_s
+                    if self.tv_weight > 0.0:
+                        part += self.tv_weight * tv_s
+                    frozen[cut] = total[cut] + scen.weight * part[cut]
+                    pruned |= cut
+                    pool.excluded = pool.excluded | cut
+                    pool._select()
             if not want_os:
                 os_s[:] = np.nan
             if not want_tv:
@@ -451,13 +475,15 @@ class TuningProblem:
                     term += self.overshoot_weight * os_s
                 if self.tv_weight > 0.0:
                     term += self.tv_weight * tv_s
-                total += np.where(pruned, 0.0, scen.weight * term)
+                total += scen.weight * term
             # pruning: a candidate already above its bound skips the remaining scenarios
             cut = pool.feasible & ~pool.excluded & ~failed & (total > limit)
             if k_scen < len(self.scenarios) - 1 and cut.any():
+                frozen[cut] = total[cut]
                 pruned |= cut
                 pool.excluded = pool.excluded | cut
                 pool._select()
+        total = np.where(pruned, frozen, total)
         for con in run_cons:
             m = margins[con.name]
             violation += np.where(np.isfinite(m), np.maximum(-m, 0.0), 0.0)
@@ -533,6 +559,26 @@ class TuningProblem:
         ranges = ", ".join(f"{p.name} in [{p.low:g}, {p.high:g}]{' (log)' if p.scale == 'log' else ''}"
                            for p in self.parameters)
         return f"{self.controller} on {self.plant.name}, {self.index.upper()}; {ranges}"
+
+
+#: relative margin of a run's early stop above the index it needs: the loop's running sum and
+#: the cost's trapezoid of the same samples differ by rounding only (1e-12 for 1e5 samples)
+_STOP_MARGIN = 1e-9
+
+
+def _complete_stopped(batch) -> NDArray[np.bool_]:
+    """The rows of ``batch`` that stopped early, their tails completed in place: ``y = r`` and
+    ``u`` held after the stop, so that every cost term of the row is that of the samples up to
+    the stop (a lower bound of the whole run's)."""
+    stopped = batch.stopped
+    if stopped is None or not stopped.any():
+        return np.zeros(len(batch), dtype=bool)
+    for i in np.flatnonzero(stopped):
+        tail = np.isnan(batch.y[i])
+        batch.y[i, tail] = batch.r[tail]
+        k = int(np.argmax(tail)) if tail.any() else batch.y.shape[1]
+        batch.u[i, k:] = batch.u[i, k - 1]
+    return stopped
 
 
 class _Pool:
