@@ -71,7 +71,7 @@ def test_the_bench_has_one_loop_per_integrator_and_a_run_picks_its_own():
     rk4_loop = text[text.index("def run_one__bench_rk4__pid("):text.index("def run_batch__bench_rk4__pid(")]
     assert "bench_loop_step_rk4(" in rk4_loop and "dp54" not in rk4_loop
     plant, pid = BenchPlant(), PID(kp=4.0)
-    for integrator, family in ((None, "bench_rk4"), ("rk4", "bench_rk4"), ("dp54", "bench_dp54")):
+    for integrator, family in ((None, "bench_dp54"), ("rk4", "bench_rk4"), ("dp54", "bench_dp54")):
         prep = _prepare([plant], [pid], Step(final=0.02, at=0.1), duration=0.2, ts=1e-3, substeps=None,
                         integrator=integrator, estimator=default_estimator(plant), daq=default_daq(plant),
                         models=[plant.params], load=None, x0=None, rng=0)

@@ -55,7 +55,7 @@ def applied(res, daq: Daq) -> np.ndarray:
 
 # --------------------------------------------------------------------------- options
 def test_integrator_options_resolve_and_refuse_mismatches():
-    assert Integrator.resolve(None, None, None) == Integrator("rk4")  # the default (DEFAULT_METHOD)
+    assert Integrator.resolve(None, None, None) == Integrator("dp54")  # the default (DEFAULT_METHOD)
     assert Integrator.resolve(None, None, 1e-6) == Integrator("dp54", tol=1e-6)  # a tol alone selects dp54
     assert Integrator.resolve(None, 7, None) == Integrator("rk4", 7)
     assert Integrator.resolve("rk4", None, None).substeps_used(10) == 10
@@ -333,9 +333,9 @@ from ehservo.sim.signals import Step
 from ehservo.sim.simulation import simulate_batch
 b = BenchPlant()
 ref = Step(0.02, at=0.01)
-simulate_batch([b, b], [DSVSC(), DSVSC()], ref, duration=0.02, rng=3, log=True)
-simulate_batch(b, DSVSC(), ref, duration=0.02, log=False)
-simulate_batch(b, SMC(), ref, duration=0.02, log=True)
+simulate_batch([b, b], [DSVSC(), DSVSC()], ref, duration=0.02, rng=3, log=True, integrator="rk4")
+simulate_batch(b, DSVSC(), ref, duration=0.02, log=False, integrator="rk4")
+simulate_batch(b, SMC(), ref, duration=0.02, log=True, integrator="rk4")
 print(sorted(n for n in compiled if n.startswith(("run_", "bench", "_rk4", "dp54"))))
 """
 

@@ -76,7 +76,7 @@ TABLE = [
     # item 4 / deliverable 2: budgets, refused with the number and the limit before anything runs
     (["simulate", "--plant", "bench", "--substeps", "100000000"], 2,
      "error: Invalid value for '--substeps': 100000000 is not in the range 1<=x<=10000"),
-    (["simulate", "--config", lambda t: _run_json(t, substeps=100000000)], 2,
+    (["simulate", "--config", lambda t: _run_json(t, integrator="rk4", tol=None, substeps=100000000)], 2,
      "error: pid on linear3 (--config {tmp}/run-0.json): substeps: 100,000,000 RK4 sub-steps per period is above "
      "the limit of 10,000"),
     (["identify", "--data", "x.csv", "--free", "mt", "--agents", "100000000"], 2,

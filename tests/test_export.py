@@ -146,7 +146,7 @@ def test_plant_fmu_is_valid_and_reproduces_ehservo(plant_fmus, name):
     assert validate(path) == []
     plant = BenchPlant() if name == "bench" else Linear5Plant(SystemParameters())
     res = simulate(plant, make_controller("pid", {"kp": 5.0}), Sine(amplitude=0.02, omega=2 * np.pi),
-                   duration=1.0, ts=1e-3, estimator=Observer(), daq=Daq())
+                   duration=1.0, ts=1e-3, estimator=Observer(), daq=Daq(), integrator="rk4")  # the FMU's
     u = np.zeros(res.t.size, dtype=[("time", np.float64), ("u", np.float64)])
     u["time"], u["u"] = res.t, res.u
     out = simulate_fmu(str(path), start_time=0.0, stop_time=float(res.t[-1]), step_size=1e-3, output_interval=1e-3,
@@ -187,7 +187,8 @@ def test_controller_fmu_closes_the_loop_with_the_bench_fmu(plant_fmus, tmp_path,
     ctrl_fmu = write_fmu(controller_fmu_model(setup, controller_sources(setup)), tmp_path / "ctrl.fmu")
     assert validate(ctrl_fmu) == []
     ref = Step(final=0.02, at=0.1)
-    res = simulate(setup.plant, setup.controller, ref, duration=1.0, ts=1e-3, estimator=setup.estimator, daq=daq)
+    res = simulate(setup.plant, setup.controller, ref, duration=1.0, ts=1e-3, estimator=setup.estimator, daq=daq,
+                   integrator="rk4")  # the bench FMU integrates with RK4 x10
     table = _reference_table(ref, 1.0, 1e-3)
     p, pv = _slave(plant_fmus["bench"], "plant")
     c, cv = _slave(ctrl_fmu, "controller")

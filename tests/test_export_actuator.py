@@ -134,7 +134,7 @@ def test_controller_fmu_with_the_stage_closes_the_loop(tmp_path, name):
     assert validate(ctrl_fmu) == []
     ref = Step(final=0.02, at=0.1)
     res = simulate(LAPPED, setup.controller, ref, duration=0.6, ts=1e-3, estimator=setup.estimator, daq=daq,
-                   actuator=setup.actuator)
+                   actuator=setup.actuator, integrator="rk4")  # the bench FMU integrates with RK4 x10
     table = _reference_table(ref, 0.6, 1e-3)
     p, pv = _slave(plant_fmu, "plant")
     c, cv = _slave(ctrl_fmu, "controller")

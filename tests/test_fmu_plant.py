@@ -82,7 +82,8 @@ def test_bench_fmu_as_plant_reproduces_the_compiled_loop(fmus):
     """SMC with the observer, the bench's 12-bit DAQ with noise and delay: bit for bit."""
     plant = BenchPlant()
     ref = Step(final=0.02, at=0.1)
-    res = simulate(plant, SMC(), ref, duration=1.0, ts=1e-3, daq=default_daq(plant), rng=5)
+    res = simulate(plant, SMC(), ref, duration=1.0, ts=1e-3, daq=default_daq(plant), rng=5,
+                   integrator="rk4")  # the bench FMU integrates with RK4 x10
     fmu = simulate_fmu_plant(FmuPlant(fmus["bench"], params=plant.params), SMC(), ref, duration=1.0, ts=1e-3,
                              daq=default_daq(plant), rng=5)
     assert same_bits(fmu.y, res.y) and same_bits(fmu.u, res.u)

@@ -61,7 +61,8 @@ def test_bench_fmu_study_reproduces_the_native_bench_study(fmus, tmp_path, capsy
     the observer and the bench's DAQ (noise, two noise seeds, one sample of delay)."""
     vary = "beta_e=±20%,mt=20..60kg,Ps=4..6MPa,coulomb_force=50..250N"
     common = ["--controller", "smc", "--vary", vary, "--params", str(fmus["daq"]), *STUDY]
-    code, out, err = cli(capsys, "robustness", "--plant", "bench", *common, "--out", str(tmp_path / "native"))
+    code, out, err = cli(capsys, "robustness", "--plant", "bench", "--integrator", "rk4", *common,  # the FMU's
+                         "--out", str(tmp_path / "native"))
     assert code == 0, err
     code, out, err = cli(capsys, "robustness", "--plant", f"fmu:{fmus['bench']}", *common,
                          "--out", str(tmp_path / "fmu"))
@@ -166,8 +167,8 @@ def test_bench_fmu_failures_are_the_native_failures(fmus):
     kw = dict(reference=Step(final=0.02, at=0.1), space=space, samples=8, duration=0.3, controller=PID(kp=20),
               chunk_size=8, daq=Daq.bench())  # the FMU's default DAQ is ideal, the bench's its own
     design = sample_design(space, 8, seed=1)
-    native, other = (run_chunk(make_jobs(StudySpec(plant=p, **kw), design)[0])
-                     for p in (bench, FmuStudyPlant.from_fmu(fmu, bench)))
+    native, other = (run_chunk(make_jobs(StudySpec(plant=p, **kw, **extra), design)[0])  # native: the FMU's RK4
+                     for p, extra in ((bench, {"integrator": "rk4"}), (FmuStudyPlant.from_fmu(fmu, bench), {})))
     assert 0 < native.failed.sum() < 8
     assert list(native.failed) == list(other.failed) and native.reason == other.reason
     assert np.array_equal(native.fail_time, other.fail_time, equal_nan=True)

@@ -343,6 +343,8 @@ BAD = [
     ('[[case]]\nid = "x"\nplant = "linear3"\nreference = "step:final=20mm"\n[case.paper.smc]\nphase_lag = "1deg"\n',
      "case.x.paper.smc.phase_lag", "sine metric"),
     ('[[table]]\nid = "t"\ncases = ["nope"]\nmetrics = ["overshoot_pct"]\n', "table.t.cases[0]", "unknown case"),
+    ('[[case]]\nid = "x"\nplant = "bench"\nreference = "step:final=20mm"\nintegrator = "euler"\n',
+     "case.x.integrator", "must be one of rk4, dp54 (got 'euler')"),
 ]
 
 
@@ -484,6 +486,22 @@ def test_paper_values_with_units_become_si(value, unit):
             f'[case.paper.smc]\nsteady_state_value = "{value!r}{name}"\n')
     sc = parse_scenarios(tomllib.loads(text), source="t")
     assert sc.case("x").paper["smc"]["steady_state_value_m"] == pytest.approx(value * factor, rel=1e-12, abs=1e-300)
+
+
+def test_the_integrator_of_a_case_its_defaults_and_the_packaged_study():
+    """[defaults] integrator reaches every case unless the case names its own; the packaged study
+    runs its bench with RK4 x10 (the report's established numbers), the library default otherwise."""
+    text = ('format = 1\n[defaults]\nintegrator = "rk4"\n[[case]]\nid = "a"\nplant = "bench"\n'
+            'reference = "step:final=20mm"\n[[case]]\nid = "b"\nplant = "bench"\nreference = "step:final=20mm"\n'
+            'integrator = "dp54"\n')
+    sc = parse_scenarios(tomllib.loads(text), source="t")
+    assert (sc.case("a").integrator, sc.case("b").integrator) == ("rk4", "dp54")
+    plain = parse_scenarios(tomllib.loads('format = 1\n[[case]]\nid = "c"\nplant = "bench"\n'
+                                          'reference = "step:final=20mm"\n'), source="t")
+    assert plain.case("c").integrator is None  # the library's default (dp54)
+    packaged = load_scenarios()
+    assert {c.integrator for c in packaged.cases} == {"rk4"}
+    assert {c.integrator for c in packaged.robust} == {"rk4"}
 
 
 def test_sine_metrics_over_a_single_period_match_a_scipy_fit():

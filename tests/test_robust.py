@@ -181,7 +181,7 @@ def test_controller_is_designed_on_the_nominal_model():
 
 
 def test_failed_samples_keep_their_parameters_and_reason():
-    # beta_e above ~1.1 GPa makes the bench's RK4 sub-step unstable (h lambda > 2.78);
+    # beta_e above ~1.1 GPa makes the bench's RK4 sub-step unstable (h lambda > 2.78; RK4 chosen);
     # a normal mass can be drawn negative (invalid parameters: parse_vary refuses such a
     # space, check_support; a space built from Factor objects is not checked, and the
     # worker still reports such draws row by row)
@@ -189,7 +189,7 @@ def test_failed_samples_keep_their_parameters_and_reason():
     space = UncertaintySpace((parse_vary("beta_e=0.5..2GPa", plant.params).factors[0],
                               Factor("mt", "plant", "normal", 25.0, 20.0)))
     spec = StudySpec(plant=plant, controller=PID(kp=5.0), reference=Step(0.02, at=0.1),
-                     space=space,
+                     space=space, integrator="rk4",  # RK4 x10 refuses the stiff draws (dp54 runs them)
                      samples=24, duration=0.3, chunk_size=24)
     design = sample_design(spec.space, 24, seed=1)
     res = run_chunk(make_jobs(spec, design)[0])

@@ -28,7 +28,7 @@ def spec():
     plant = BenchPlant()
     return StudySpec(plant=plant, controller=SMC(), reference=Step(0.02, at=0.2),
                      space=parse_vary(VARY, plant.params, plant.bench), samples=SAMPLES, seed=5,
-                     noise_seeds=3, duration=1.0)
+                     noise_seeds=3, duration=1.0, integrator="rk4")  # RK4 x10 fails the stiff draws
 
 
 def _same(a: dict, b: dict) -> None:
@@ -81,7 +81,7 @@ def test_scheduler_path_matches_the_in_process_cluster(tmp_path, capsys, two_wor
         with Client(cluster) as client:
             pids = list(client.run(os.getpid).values())
         with pytest.raises(SystemExit) as exc:
-            main(["robustness", "--plant", "bench", "--controller", "smc", "--vary", VARY,
+            main(["robustness", "--plant", "bench", "--integrator", "rk4", "--controller", "smc", "--vary", VARY,
                   "--samples", str(SAMPLES), "--seed", "5", "--noise-seeds", "3", "--duration", "1",
                   "--reference", "step:final=20mm,at=0.2s", "--chunk-size", "4", "--worst", "2",
                   "--quiet", "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "remote")])

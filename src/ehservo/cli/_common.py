@@ -59,8 +59,8 @@ def integrator_options(command):
     """``--integrator``, ``--substeps`` and ``--tol`` of a command that runs the bench."""
     for option in reversed((
         click.option("--integrator", type=click.Choice(INTEGRATOR_NAMES),
-                     help="Nonlinear plants: rk4 (default; fixed sub-steps) or dp54 (adaptive, error "
-                          "control; --tol alone selects it; docs/bench.md)."),
+                     help="Nonlinear plants: dp54 (default; adaptive, error control) or rk4 (fixed "
+                          "sub-steps, the earlier default; --substeps alone selects it; docs/bench.md)."),
         click.option("--substeps", type=count_range("substeps"),
                      help="RK4 sub-steps per period (--integrator rk4; default 10 on the bench)."),
         click.option("--tol", type=float,

@@ -88,7 +88,7 @@ def _reproduce(scenarios: Optional[Path], out: str, tuned_files: tuple[Path, ...
     from ehservo.model.integrator import DEFAULT_METHOD
     from ehservo.sim.precompile import background, worth_starting
 
-    entries = [("one", case.plant.loop_family(DEFAULT_METHOD), study.controllers[label].kind)
+    entries = [("one", case.plant.loop_family(case.integrator or DEFAULT_METHOD), study.controllers[label].kind)
                for case in study.cases for label in case.controllers if label in study.controllers]
     compiling_notice(entries)
     # a cold cache: the bench's kernels compile in a second process meanwhile (ehservo.sim.precompile)

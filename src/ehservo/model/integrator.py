@@ -3,23 +3,25 @@
 Linear plants are advanced exactly (``x+ = Ad x + Bd u``) and ignore it. The bench
 (``ehservo.model.bench``) has two integrators:
 
-``"dp54"``
+``"dp54"`` (default, ``DEFAULT_METHOD``)
     Dormand-Prince 5(4) with error control inside each period
     (``ehservo.model.bench_adaptive``; docs/bench.md, "Integration"): the step
     size follows the local error, estimated by the embedded 4th-order solution,
     against ``tol`` times a scale per state. ``tol`` (default ``DEFAULT_TOL``)
     is the one accuracy option.
-``"rk4"`` (default, ``DEFAULT_METHOD``)
+``"rk4"``
     Classic Runge-Kutta with ``substeps`` fixed sub-steps per period (default:
     the plant's ``default_substeps``, 10 on the bench), the integrator of
     earlier versions, bit for bit; it refuses a sub-step beyond its stability
     limit (``BenchPlant.stiffness``).
 
-The default stays ``"rk4"`` for now: ``"dp54"`` costs 0.37-0.53x of RK4 x10 on a PID
-run and is far more accurate, but GWO tuning of the SMC on the bench, whose noisy
-chattering candidates reverse the spool every period and touch the pressure bounds,
-takes 1.7x RK4's time (docs/performance.md, "The bench integrator"); select it with
-``integrator="dp54"`` / ``--integrator dp54`` (``TuningProblem(integrator="dp54")``).
+Why ``"dp54"`` is the default (docs/bench.md, "Integration"): it meets 0.1 um and 1 kPa
+against RK4 x200 in every closed-loop case where RK4 x10 does not (7 um on the SMC, whose
+switching feeds a small error back into a different switching sequence), runs plants RK4
+x10 refuses (a stiffer oil column) without a setting, and costs 0.4-0.6x RK4 x10 on a
+PID run and on the Monte Carlo's DSVSC runs. On the noisy SMC of a GWO tuning on the bench
+it costs more than RK4 x10 (its candidates reverse the spool every period), which the
+tuner's pruning more than makes up (docs/tuning.md, "Pruning").
 
 ``Integrator.resolve(integrator, substeps, tol)`` turns the options of
 ``simulate`` into one ``Integrator``: no ``integrator`` but a ``substeps``
@@ -29,7 +31,7 @@ bit for bit); ``substeps`` belongs to ``"rk4"`` only, ``tol`` to ``"dp54"`` only
 Examples
 --------
 >>> Integrator.resolve(None, None, None)
-Integrator(method='rk4', substeps=None, tol=None)
+Integrator(method='dp54', substeps=None, tol=None)
 >>> Integrator.resolve(None, None, 1e-8).method
 'dp54'
 >>> Integrator.resolve(None, 10, None).method
@@ -54,7 +56,7 @@ __all__ = ["Integrator", "DEFAULT_METHOD", "INTEGRATORS", "INTEGRATOR_LAYOUT", "
 INTEGRATORS = ("rk4", "dp54")
 RK4, DP54 = 0, 1
 #: the integrator of a run that names none (see the module docstring)
-DEFAULT_METHOD = "rk4"
+DEFAULT_METHOD = "dp54"
 #: the array the plant's step kernel reads (common to a batch): method code, RK4 sub-steps,
 #: the error tolerance of the adaptive method
 INTEGRATOR_LAYOUT = Layout("method", "substeps", "tol")

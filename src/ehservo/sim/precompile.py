@@ -12,6 +12,9 @@ disk cache, in this order:
 2. the DSVSC's bench loops, single run and batch (:func:`compile_entries`; the study's
    second controller kind on the bench).
 
+The kernels are RK4's: the packaged study's bench cases run with ``integrator = "rk4"``
+(``ehservo/study/data/paper.toml``, ``[defaults]``), the library's default is ``"dp54"``.
+
 Meanwhile this process compiles RK4's split sub-step (:func:`compile_split_step`, as
 ``background`` starts; the child waits for it in the cache before its ``bench_step``, which
 calls it: this balances the two processes' work) and then compiles and runs the linear
@@ -108,7 +111,8 @@ def compile_entries() -> list[str]:
     for name in CHILD_CONTROLLERS:
         for members in (1, 2):
             ctrls = [make_controller(name) for _ in range(members)]
-            simulate_batch([BenchPlant()] * members, ctrls, Step(0.001, at=0.0), duration=0.002, log=True)
+            simulate_batch([BenchPlant()] * members, ctrls, Step(0.001, at=0.0), duration=0.002, log=True,
+                           integrator="rk4")
         names += [f"run_one__bench_rk4__{name}", f"run_batch__bench_rk4__{name}"]
     return names
 

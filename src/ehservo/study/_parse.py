@@ -53,6 +53,15 @@ def _table(ctx: _Ctx, key: str, value: Any) -> Mapping[str, Any]:
     return value
 
 
+def _integrator(ctx: _Ctx, key: str, value: Any) -> str:
+    """An integrator name of ``ehservo.model.integrator`` (its default settings: RK4 x10, tol 1e-7)."""
+    from ehservo.model.integrator import INTEGRATORS
+
+    if value not in INTEGRATORS:
+        raise ctx.error(key, f"must be one of {', '.join(INTEGRATORS)} (got {value!r})")
+    return str(value)
+
+
 def _string(ctx: _Ctx, key: str, value: Any) -> str:
     if not isinstance(value, str):
         raise ctx.error(key, f"must be a string (got {value!r})")

@@ -143,7 +143,8 @@ def _simulate(jobs: Sequence[tuple[Any, Any, Any, Any, Any]]) -> list[dict[str, 
         plants = [jobs[i][1] for i in idx]
         ctrls = [jobs[i][2] for i in idx]
         results = simulate_group(plants, ctrls, case.reference, duration=case.duration, ts=case.ts,
-                                 estimator=est, daq=daq, u_limit=case.u_limit, rng=case.seed, log=True)
+                                 estimator=est, daq=daq, u_limit=case.u_limit, rng=case.seed, log=True,
+                                 integrator=case.integrator)
         for i, (res, failed, _) in zip(idx, results):
             m = dict.fromkeys(METRICS) if failed else run_metrics(res, case)
             out[i] = complete_metrics(m, case.reference)
@@ -257,7 +258,7 @@ def surface_sweep(study: Study, zetas: Sequence[float] = (0.011, 0.05, 0.1, 0.2,
         ctrls = [replace(ctrl, c1=wn * wn, c2=2.0 * z * wn) for z in zetas]
         results = simulate_group(case.plant, ctrls, case.reference, duration=short.duration, ts=case.ts,
                                  estimator=case.estimator, daq=case.daq, u_limit=case.u_limit, rng=case.seed,
-                                 log=True)
+                                 log=True, integrator=case.integrator)
         for (res, failed, _), c, z in zip(results, ctrls, zetas):
             m = dict.fromkeys(METRICS) if failed else run_metrics(res, short)
             points.append(SweepPoint(family, wn, float(z), c.c1, c.c2, m))

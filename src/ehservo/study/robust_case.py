@@ -46,7 +46,7 @@ __all__ = ["ROBUST_KIND", "ROBUST_KEYS", "RobustCase", "GainSetResult", "RobustO
 ROBUST_KIND = "robust"
 #: the keys such a case may have
 ROBUST_KEYS = ("id", "kind", "title", "label", "plant", "vary", "uncertainty", "held_out", "seed", "design",
-               "scenarios", "duration", "ts", "noise_seed", "controllers", "stat")
+               "scenarios", "duration", "ts", "noise_seed", "controllers", "stat", "integrator")
 #: the statistics a claim may compare
 STATS = ("p95", "max")
 #: the variant of tuned.toml holding the robust-tuned gains (``[KIND_robust]``)
@@ -82,6 +82,8 @@ class RobustCase:
         Controller kinds compared (each needs ``KIND`` and ``KIND_robust`` gains).
     stat : str
         The statistic of the claim: ``"p95"`` or ``"max"``.
+    integrator : {"dp54", "rk4"} or None
+        The bench's integrator (``None``: the library's default).
     """
 
     id: str
@@ -98,6 +100,7 @@ class RobustCase:
     noise_seed: int
     controllers: tuple[str, ...]
     stat: str
+    integrator: str | None = None
 
     @property
     def vary(self) -> str:
@@ -162,11 +165,16 @@ def parse_robust_case(ctx, raw: Mapping[str, Any], cid: str, where: str, default
     stat = _string(ctx, f"{where}.stat", raw.get("stat", "p95"))
     if stat not in STATS:
         raise ctx.error(f"{where}.stat", f"must be one of {', '.join(STATS)} (got {stat!r})")
+    from ehservo.study._parse import _integrator
+
+    integrator = (_integrator(ctx, f"{where}.integrator", raw["integrator"]) if "integrator" in raw
+                  else defaults.get("integrator"))
     return RobustCase(
         id=cid, title=_string(ctx, f"{where}.title", raw.get("title", f"{cid}: nominal vs robust tuning")),
         label=_string(ctx, f"{where}.label", raw.get("label", cid)),
         plant=plant, space=space, held_out=held_out, seed=seed, design=design, scenarios=scenarios,
-        scenario_set=scen_name, ts=float(ts), noise_seed=noise_seed, controllers=controllers, stat=stat)
+        scenario_set=scen_name, ts=float(ts), noise_seed=noise_seed, controllers=controllers, stat=stat,
+        integrator=integrator)
 
 
 # --------------------------------------------------------------------------- running
@@ -329,7 +337,7 @@ def run_robust_case(case: RobustCase, tuned: Mapping[str, Any]) -> RobustOutcome
         for scen in case.scenarios:
             batch = simulate_batch(members, ctrl, scen.reference, duration=scen.duration, ts=case.ts,
                                    estimator=estimator, daq=daq, model=nominal_plant.params,
-                                   rng=case.noise_seed, log=False)
+                                   rng=case.noise_seed, log=False, integrator=case.integrator)
             bad = np.asarray(batch.failed, dtype=bool)
             e = np.where(bad[:, None], 0.0, batch.e)
             with np.errstate(invalid="ignore"):

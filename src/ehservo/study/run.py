@@ -247,7 +247,8 @@ def run_study(scenarios: ScenarioSet, tuned: Mapping[str, TunedEntry] | None = N
     for case in scenarios.cases:
         estimator = case.estimator or default_estimator(case.plant)
         daq = case.daq or default_daq(case.plant)
-        kw = dict(duration=case.duration, ts=case.ts, estimator=estimator, daq=daq, u_limit=case.u_limit)
+        kw = dict(duration=case.duration, ts=case.ts, estimator=estimator, daq=daq, u_limit=case.u_limit,
+                  integrator=case.integrator)
         # the controllers of one kind run in one batch (the batch's parallel range uses both cores)
         groups: dict[str, list[str]] = {}
         for label in case.controllers:

@@ -86,6 +86,9 @@ class Case:
     seeds : tuple of int
         Every sensor-noise seed the case runs with (claims on noisy cases are
         checked on each); ``(seed,)`` unless the file gives ``seeds``.
+    integrator : {"dp54", "rk4"} or None
+        How a nonlinear plant is integrated (``ehservo.model.integrator``, its
+        default settings); ``None``: the library's default.
     """
 
     id: str
@@ -107,6 +110,7 @@ class Case:
     band: float = 0.05
     u_limit: float | None = None
     seeds: tuple[int, ...] = ()
+    integrator: str | None = None
 
     def __post_init__(self) -> None:
         if not self.seeds:

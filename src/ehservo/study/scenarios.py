@@ -72,9 +72,9 @@ from ehservo.core.toml import parse_toml, read_text
 from ehservo.core.units import parse_quantity
 from ehservo.model.registry import PLANTS
 from ehservo.sim.signals import aliasing_error, parse_reference
-from ehservo.study._parse import (TABLE_KEYS, _Ctx, _daq, _entries, _estimator, _gains, _identifier, _labels,
-                                  _number, _paper_values, _plant, _seed, _seeds, _string, _table, _time, _u_limit,
-                                  _unknown)
+from ehservo.study._parse import (TABLE_KEYS, _Ctx, _daq, _entries, _estimator, _gains, _identifier,
+                                  _integrator, _labels, _number, _paper_values, _plant, _seed, _seeds, _string,
+                                  _table, _time, _u_limit, _unknown)
 from ehservo.study.scenario_set import Case, ClaimSettings, ControllerSpec, ScenarioSet, TableSpec
 from ehservo.study.tuned import TunedEntry, load_tuned, packaged_tuned_path, write_tuned
 
@@ -134,9 +134,11 @@ def load_scenarios(path: str | Path | None = None) -> ScenarioSet:
 _TOP_KEYS = ("format", "title", "description", "tuned", "defaults", "controllers", "claims", "case",
              "table")
 _DEFAULT_KEYS = ("duration", "ts", "controllers", "seed", "band", "plant", "estimator", "daq",
-                 "u_limit", "seeds")
+                 "u_limit", "seeds", "integrator")
 _CASE_KEYS = ("id", "kind", "title", "label", "figure", "study", "plant", "reference", "duration", "ts",
-              "controllers", "gains", "paper", "estimator", "daq", "seed", "band", "u_limit", "seeds")
+              "controllers", "gains", "paper", "estimator", "daq", "seed", "band", "u_limit", "seeds",
+              "integrator")
+
 _TABLE_KEYS_ALLOWED = ("id", "title", "cases", "metrics", "note")
 
 
@@ -222,6 +224,8 @@ def _parse_defaults(ctx: _Ctx, defaults: Mapping[str, Any]) -> dict[str, Any]:
         "band": _number(ctx, "defaults.band", defaults["band"], low=0.0, high=1.0) if "band" in defaults else 0.05,
         "u_limit": _u_limit(ctx, "defaults.u_limit", defaults["u_limit"]) if "u_limit" in defaults else None,
         "seeds": _seeds(ctx, "defaults.seeds", defaults["seeds"]) if "seeds" in defaults else None,
+        "integrator": (_integrator(ctx, "defaults.integrator", defaults["integrator"])
+                       if "integrator" in defaults else None),
     }
     for name in ("plant", "estimator", "daq"):
         out[name] = defaults.get(name)
@@ -318,6 +322,8 @@ def _parse_case(ctx: _Ctx, raw: Mapping[str, Any], cid: str, where: str, default
         seed = seeds[0]
     band = _number(ctx, f"{where}.band", raw["band"], low=0.0, high=1.0) if "band" in raw else defaults["band"]
     u_limit = _u_limit(ctx, f"{where}.u_limit", raw["u_limit"]) if "u_limit" in raw else defaults["u_limit"]
+    integrator = (_integrator(ctx, f"{where}.integrator", raw["integrator"]) if "integrator" in raw
+                  else defaults["integrator"])
     return Case(
         id=cid,
         title=_string(ctx, f"{where}.title", raw.get("title", f"{cid}: {ref_text} on {plant.name}")),
@@ -327,7 +333,7 @@ def _parse_case(ctx: _Ctx, raw: Mapping[str, Any], cid: str, where: str, default
         duration=float(duration), ts=float(ts), controllers=controllers,
         gains=MappingProxyType(gains), paper=MappingProxyType(paper),
         estimator=estimator, daq=daq, seed=seed, band=float(band), u_limit=u_limit,
-        seeds=tuple(seeds) if seeds is not None else (seed,),
+        seeds=tuple(seeds) if seeds is not None else (seed,), integrator=integrator,
     )
 
 
