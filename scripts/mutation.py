@@ -181,6 +181,10 @@ TESTS: dict[str, list[str]] = {
     "control/smc.py": _SMC_LAWS,
     "control/sliding.py": _SLIDING,
     "control/pid.py": _PID,
+    # the optimizer (issue 23's pruning): the GWO's own tests and the pruned-run identity
+    "optimize/gwo.py": ["tests/test_gwo.py", "tests/test_mutation_gwo.py",
+                        "tests/test_tuning_prune.py::test_gwo_pruned_run_is_the_unpruned_run",
+                        "tests/test_tuning_prune.py::test_gwo_without_prune_calls_fun_without_bound_and_checks_the_flag"],
 }
 
 #: test files added by issue 25: a mutant only they kill counts as a survivor of the "before" tests

@@ -134,7 +134,7 @@ def _validate_bounds(bounds: Any) -> tuple[NDArray[np.float64], NDArray[np.float
         bad = int(np.flatnonzero(~(lb < ub))[0])
         raise ValueError(
             f"bounds: low < high is required for every dimension; dimension {bad} has "
-            f"low={lb[bad]!r}, high={ub[bad]!r}"
+            f"low={float(lb[bad])!r}, high={float(ub[bad])!r}"
         )
     return lb, ub
 
