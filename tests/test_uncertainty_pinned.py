@@ -450,6 +450,22 @@ def test_to_dict_marks_estimates_at_a_bound_and_flagged_pairs():
     assert dataclasses.replace(res, data=None).to_dict()["data"] is None
 
 
+def test_at_bound_is_relative_for_a_tiny_parameter():
+    """Bug (issue 25): ``np.isclose``'s default ``atol=1e-8`` (SI) marked a leakage coefficient at its bound."""
+    import dataclasses
+
+    from ehservo.identify.parameters import FreeParameter
+
+    problem, ls = _fit()
+    res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=0)
+    tiny = [FreeParameter("Ctp", "plant", 5e-18, 1e-18, 2.5e-17, "m^3/s/Pa")]
+    one = {"Ctp": 1e-19}
+    inside = dataclasses.replace(res, free=tiny, estimate={"Ctp": 5e-18}, std_error=one, ci_low=one, ci_high=one)
+    assert inside.to_dict()["parameters"]["Ctp"]["at_bound"] is False
+    top = dataclasses.replace(inside, estimate={"Ctp": 2.5e-17 * (1 - 5e-7)})
+    assert top.to_dict()["parameters"]["Ctp"]["at_bound"] is True
+
+
 def test_bandwidth_does_not_depend_on_the_scale():
     rng = np.random.default_rng(8)
     x = np.convolve(rng.standard_normal(420), np.ones(20), "valid")[:400]

@@ -215,7 +215,9 @@ def summary_lines(result: FitResult, validation: dict[str, float] | None = None)
         lines.append("  validation: " + ", ".join(f"{c} {v:.1f} %" for c, v in validation.items()))
     for p in result.free:
         est = result.estimate[p.name]
-        if np.isclose(est, p.low, rtol=1e-6) or np.isclose(est, p.high, rtol=1e-6):
+        # relative only: numpy's default atol (1e-8, in SI) would put a leakage coefficient (1e-17 m^3/s/Pa)
+        # at its bounds whatever its estimate
+        if np.isclose(est, p.low, rtol=1e-6, atol=0.0) or np.isclose(est, p.high, rtol=1e-6, atol=0.0):
             lines.append(f"  warning: {p.name} ended at its bound ({est:.6g} {p.unit}): widen --bounds, or "
                          "the record does not excite what separates it (see docs/identify.md)")
     for a, b, c in result.flagged_pairs:

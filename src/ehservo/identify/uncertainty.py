@@ -151,8 +151,9 @@ class FitResult:
                 "std_error_conditional": self.std_error_conditional.get(p.name),
                 "ci95_conditional": list(self.ci_conditional[p.name]) if p.name in self.ci_conditional else None,
                 "std_error_model": self.std_error_model.get(p.name),
-                "at_bound": bool(np.isclose(self.estimate[p.name], p.low, rtol=1e-6)
-                                 or np.isclose(self.estimate[p.name], p.high, rtol=1e-6)),
+                # relative only: numpy's default atol (1e-8, SI) would put a leakage coefficient at its bounds
+                "at_bound": bool(np.isclose(self.estimate[p.name], p.low, rtol=1e-6, atol=0.0)
+                                 or np.isclose(self.estimate[p.name], p.high, rtol=1e-6, atol=0.0)),
             }
         return {
             "data": getattr(self.data, "source", None),
