@@ -511,7 +511,7 @@ def test_flag_edges_singular_value_correlation_and_bound(monkeypatch):
     monkeypatch.setattr(unc, "noise_covariance", lambda *a, **k: np.array([[1.0, 0.95], [0.95, 1.0]]))
     assert unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0).flagged_pairs == []  # not > 0.95
     res = unc.summarise(problem, ls, ls.jac, gwo_result=None, wall_time=0.0, mc_runs=0)
-    near = dataclasses.replace(res, estimate={"Kf": 10.0 * (1 + 1.5e-6), "mt": 30.0})  # 1.5e-5 > 1e-8 + 1e-6 * 10
+    near = dataclasses.replace(res, estimate={"Kf": 10.0 * (1 + 1.5e-6), "mt": 30.0})  # 1.5e-5 > 1e-6 * 10 (relative only)
     assert near.to_dict()["parameters"]["Kf"]["at_bound"] is False
 
 
