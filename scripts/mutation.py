@@ -166,6 +166,15 @@ TESTS: dict[str, list[str]] = {
     "identify/model_error.py": ["tests/test_mutation_identify_model_error.py", *(
         f"tests/test_identify_adequacy.py::{t}" for t in (
             "test_block_covariance_is_the_cluster_sandwich", "test_validation_step_is_the_gauss_newton_step"))],
+    # the calibration to metric targets with simulate_batch replaced by a recorder (no simulation)
+    "identify/calibrate.py": ["tests/test_mutation_identify_calibrate.py",
+                              "tests/test_identify.py::test_calibrate_to_metric_targets_recovers_a_valve_gain"],
+    # the output-error fit on a closed-form stand-in of simulate_experiment (the plant fits left out)
+    "identify/output_error.py": ["tests/test_mutation_identify_output_error.py", *(
+        f"tests/test_identify_cli.py::{t}" for t in (
+            "test_records_with_different_sample_rates_refused", "test_records_with_different_columns_refused"))],
+    # identify's outputs from a hand-built fit result (the CLI's end-to-end runs left out: fits)
+    "identify/report.py": ["tests/test_mutation_identify_report.py"],
     "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
     # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests
