@@ -98,6 +98,10 @@ def test_independence_refusals():
     assert _message(ad.independence_test, eps, eps, [-1, 2]) == "lags: need 0 <= lag < N/2 (got [-1, 2]...)"
     assert _message(ad.independence_test, eps, eps, [0, 1, 2, 5]) == "lags: need 0 <= lag < N/2 (got [0, 1, 2]...)"
     assert ad.independence_test(eps, np.sin(eps), [0, 4]).dof == 2
+    # an odd record: the largest lag is below N // 2 (13 samples: lag 6 refused, 5 allowed)
+    odd = np.sin(np.arange(13.0))
+    assert _message(ad.independence_test, odd, np.cos(odd), [0, 6]) == "lags: need 0 <= lag < N/2 (got [0, 6]...)"
+    assert ad.independence_test(odd, np.cos(np.arange(13.0)), [0, 5]).dof == 2
 
 
 def test_passed_at_the_threshold_and_the_ratio():
@@ -168,6 +172,9 @@ def test_leading_samples_at_rest():
     assert ad._rest_samples(short) == 30
     moved = dataset_from_arrays({"t": t[:30], "u": np.r_[0.0, np.ones(29)], "y": np.linspace(0, 1e-3, 30)})
     assert ad._rest_samples(moved) == 1
+    u = np.full(n, 0.5)  # an open loop at rest on a non-zero command: moved relative to it
+    u[12:] = 1.0
+    assert ad._rest_samples(dataset_from_arrays({"t": t, "u": u, "y": np.linspace(0, 1e-3, n)})) == 12
 
 
 # --------------------------------------------------------------------------- check_record, simulation injected
@@ -349,3 +356,19 @@ def test_both_chambers_rest_pressures_are_checked(monkeypatch):
     assert check.rest_measured == {"P2": pytest.approx(1.2 * ps, rel=1e-12)}
     assert [f for f in check.failures if "rest" in f] == [
         f"estimation rec.csv: rest P2 {1.2 * ps:.4g} Pa outside [0, Ps = {ps:.4g} Pa]: wrong Ps?"]
+
+
+def test_independence_inverts_p_with_a_1e_10_cutoff(monkeypatch):
+    """The statistic uses the pseudo-inverse of P cut at 1e-10 of its largest singular value."""
+    real = np.linalg.pinv
+    seen = []
+
+    def pinv(a, rcond=None, **kw):
+        seen.append(rcond)
+        return real(a, rcond=rcond, **kw)
+
+    monkeypatch.setattr(np.linalg, "pinv", pinv)
+    rng = np.random.default_rng(4)
+    eps, u = rng.standard_normal(60), rng.standard_normal(60)
+    ad.independence_test(eps, u, [0, 2, 4])
+    assert seen == [1e-10]

@@ -99,6 +99,10 @@ def test_prbs_is_a_held_max_length_sequence_through_a_fourth_order_lag():
     state = np.random.default_rng(1).integers(0, 2, 3)
     sig = design("prbs", amplitude=1.0, band=(0.5, 2.0), duration=1.0, ts=1e-3, rng=1)
     np.testing.assert_allclose(sig.values, _prbs_by_hand(state, 2.0, 1.0, 1e-3, 1.0), rtol=0, atol=1e-9)
+    # 8 Hz over 0.875 s: 14 bits of 1/16 s, plus one: 15 bits, exactly what a register of 4 bits holds
+    state = np.random.default_rng(0).integers(0, 2, 4)
+    sig = design("prbs", amplitude=1.0, band=(1.0, 8.0), duration=0.875, ts=1e-3, rng=0)
+    np.testing.assert_allclose(sig.values, _prbs_by_hand(state, 8.0, 0.875, 1e-3, 1.0), rtol=0, atol=1e-9)
 
 
 def test_an_all_zero_prbs_start_state_is_replaced():
@@ -142,6 +146,9 @@ def test_refusals_are_one_exact_message():
     whole = "duration: must be a whole number (>= 10) of periods ts = 0.001 s"
     assert _message(**{**ok, "duration": 0.009, "band": (100.0, 200.0)}) == whole
     assert _message(**{**ok, "duration": 2.0005}) == whole
+    # the tolerance is relative, 1e-9 of the duration (2e-9 s here)
+    assert design(**{**ok, "duration": 2.0 + 1e-9}).t.size == 2001
+    assert _message(**{**ok, "duration": 2.0 + 3e-9}) == whole
     assert design(**{**ok, "duration": 0.01, "band": (100.0, 200.0)}).t.size == 11
     assert (_message(**{**ok, "band": (0.1, 0.4), "duration": 2.0}) ==
             "band: 0.1..0.4 Hz lies below the resolution 1/duration = 0.5 Hz of a 2 s record (one period of "
@@ -152,6 +159,11 @@ def test_refusals_are_one_exact_message():
     assert design(**ms, n_sines=3).values.size == 2001
     assert (_message(**ms, n_sines=4) ==
             "sines: 4 sines do not fit in 1..2 Hz over 2 s: at most 3 lines 1/duration = 0.5 Hz apart")
+    # the count's round-off allowance is 1e-9 line: a band 1.5e-9 line short of 3 holds 3 lines, not 4
+    short = dict(ms, band=(1.0, 2.5 - 0.75e-9))
+    assert (2.5 - 0.75e-9 - 1.0) * 2.0 == pytest.approx(3.0 - 1.5e-9, abs=1e-15)
+    assert (_message(**short, n_sines=4) ==
+            "sines: 4 sines do not fit in 1..2.5 Hz over 2 s: at most 3 lines 1/duration = 0.5 Hz apart")
 
 
 def test_the_defaults_of_design():
