@@ -125,6 +125,11 @@ _PID = ["tests/test_mutation_control.py", "tests/test_simulation.py::test_p_loop
         "tests/test_simulation.py::test_p_stability_limit_is_routh_bound",
         "tests/test_simulation.py::test_compiled_loop_equals_plain_python"]
 
+#: the study's chunks, failures, assembly and run_study on a serial executor (robust/study.py)
+_STUDY = ["tests/test_mutation_robust_study.py", *(f"tests/test_robust.py::{t}" for t in (
+    "test_controller_is_designed_on_the_nominal_model", "test_failed_samples_keep_their_parameters_and_reason",
+    "test_a_lost_task_fails_its_samples_and_nothing_else"))]
+
 #: module (under src/ehservo) -> the test files or node ids that guard it
 TESTS: dict[str, list[str]] = {
     "core/atomic.py": ["tests/test_mutation_atomic.py", "tests/test_mutation_atomic_files.py",
@@ -168,6 +173,24 @@ TESTS: dict[str, list[str]] = {
             "test_block_covariance_is_the_cluster_sandwich", "test_validation_step_is_the_gauss_newton_step"))],
     "robust/uncertainty.py": _GRAMMAR,
     "robust/design.py": _ROBUST,
+    # the rest of robust/ (sixth session): chunks of a few runs on the linear plant, hand-built
+    # results, a serial executor in place of Dask (the real clusters of test_robust_dask.py left out)
+    "robust/study.py": _STUDY,
+    "robust/tuning.py": ["tests/test_mutation_robust_tuning.py", *(f"tests/test_robust_tuning.py::{t}" for t in (
+        "test_robust_cost_is_the_statistic_of_independent_runs", "test_sampled_plants_skip_invalid_draws_and_keep_the_type",
+        "test_tune_accepts_the_robust_problem", "test_robust_cost_applies_the_nominal_constraints_on_every_plant",
+        "test_robust_smc_switching_bound_covers_every_sampled_plant"))],
+    "robust/report.py": ["tests/test_mutation_robust_report.py", *(f"tests/test_robust.py::{t}" for t in (
+        "test_rbd_fast_finds_the_parameter_a_metric_depends_on", "test_write_study_files_and_worst_case_replays_exactly"))],
+    "robust/handoff.py": ["tests/test_mutation_robust_handoff.py", *(f"tests/test_identify_handoff.py::{t}" for t in (
+        "test_a_range_parses_back_to_its_bounds", "test_items_of_bench_and_plant_fields_with_their_units",
+        "test_unidentifiable_and_impossible_intervals_are_left_out_or_clipped"))],
+    # fakes of distributed's Client, LocalCluster and as_completed; the real clusters (seconds each) left out
+    "robust/executor.py": ["tests/test_mutation_robust_executor.py"],
+    # duck types of the FMU and of simulate_fmu_plant; the real FMUs (a C build each) left out
+    "robust/fmu.py": ["tests/test_mutation_robust_fmu.py"],
+    "robust/interactive.py": ["tests/test_mutation_robust_interactive.py", *(f"tests/test_interactive.py::{t}" for t in (
+        "test_shown_samples_replay_command_and_hover", "test_every_shown_sample_has_a_replay_that_reproduces_it"))],
     # analysis/metrics.py was split (issue 24): step.py, sine.py and _inputs.py share its tests
     **{f"analysis/{name}": ["tests/test_mutation_metrics.py", "tests/test_metrics.py"]
        for name in ("metrics.py", "step.py", "sine.py", "_inputs.py")},
