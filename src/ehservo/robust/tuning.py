@@ -88,10 +88,10 @@ def _nominal_on(problem: TuningProblem, plant: Plant) -> TuningProblem:
 
 def _evaluate_plants(job: tuple) -> list[CostBreakdown]:
     """Task: the cost breakdown of ``controllers`` on each of ``plants`` (nominal design)."""
-    problem, plants, controllers, numba_threads = job
+    problem, plants, controllers, numba_threads, all_terms = job
     if numba_threads is not None:
         set_numba_threads(numba_threads)
-    return [_nominal_on(problem, p).evaluate(controllers, all_terms=False) for p in plants]
+    return [_nominal_on(problem, p).evaluate(controllers, all_terms=all_terms) for p in plants]
 
 
 @dataclass(frozen=True)
@@ -134,14 +134,16 @@ class RobustTuningProblem(TuningProblem):
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(TuningProblem) if f.init}
         return TuningProblem(**fields)
 
-    def per_plant(self, controllers: Sequence[Controller | None]) -> list[CostBreakdown]:
-        """The ordinary breakdown of ``controllers`` on each sampled plant, in plant order."""
+    def per_plant(self, controllers: Sequence[Controller | None], *,
+                  all_terms: bool = False) -> list[CostBreakdown]:
+        """The ordinary breakdown of ``controllers`` on each sampled plant, in plant order
+        (``all_terms`` as for ``TuningProblem.evaluate``; default the optimizers' fast path)."""
         base = self.nominal_problem
         ex = self.executor
         if ex is None:
-            return _evaluate_plants((base, self.sampled, list(controllers), None))
+            return _evaluate_plants((base, self.sampled, list(controllers), None, all_terms))
         groups = np.array_split(np.arange(len(self.sampled)), max(1, min(ex.info.n_workers, len(self.sampled))))
-        jobs = [(base, tuple(self.sampled[i] for i in g), list(controllers), ex.numba_threads)
+        jobs = [(base, tuple(self.sampled[i] for i in g), list(controllers), ex.numba_threads, all_terms)
                 for g in groups if g.size]
         parts: dict[int, list[CostBreakdown]] = dict(ex.map_unordered(_evaluate_plants, jobs))
         for part in parts.values():
@@ -157,7 +159,7 @@ class RobustTuningProblem(TuningProblem):
         on any plant (its cost there is ``penalty``, which the statistic
         carries).
         """
-        parts = self.per_plant(controllers)
+        parts = self.per_plant(controllers, all_terms=all_terms)
         totals = np.stack([bd.total for bd in parts], axis=-1)
         with np.errstate(invalid="ignore"):
             terms = {name: {s: np.mean(np.stack([getattr(bd, name)[s] for bd in parts], axis=-1), axis=-1)
