@@ -55,7 +55,7 @@ def check_address(address: str) -> str:
                              f"address such as {example}")
         raise ValueError(f"scheduler: must be an address such as {example} (got {address!r})")
     host, sep, port = address.split("://", 1)[1].rpartition(":")
-    if not (sep and host and port.isdigit() and 0 < int(port) < 65536):
+    if not (sep and host and "/" not in host and port.isdigit() and 0 < int(port) < 65536):
         raise ValueError(f"scheduler: must be SCHEME://HOST:PORT with a port 1-65535, such as {example} "
                          f"(got {address!r})")
     return address
