@@ -286,3 +286,20 @@ def test_evaluate_computes_every_term_unless_told_otherwise():
     assert fast.total.tolist() == full.total.tolist()
     assert np.isnan(prob.per_plant(ctrls)[0].tv["a"]).all()
     assert np.isfinite(prob.per_plant(ctrls, all_terms=True)[1].tv["a"]).all()
+
+
+def test_the_executor_is_neither_compared_nor_shown():
+    base = _base()
+    a = RobustTuningProblem(**_fields(base), sampled=_plants(1), executor="ex1")
+    b = RobustTuningProblem(**_fields(base), sampled=_plants(1), executor="ex2")
+    assert a == b and "ex1" not in repr(a) and "executor=" not in repr(a)
+
+
+def test_one_sampled_plant_is_its_own_breakdown():
+    base = _base()
+    plant = _plants(1)[0]
+    prob = RobustTuningProblem(**_fields(base), sampled=(plant,), stat="p95")
+    ctrls = prob.controllers(base.from_unit(np.zeros((1, base.dim))))
+    got = prob.evaluate(ctrls)
+    own = dataclasses.replace(base, plant=plant, model=P0).evaluate(ctrls)
+    assert got.total.tolist() == own.total.tolist() and got.index["a"].tolist() == own.index["a"].tolist()
