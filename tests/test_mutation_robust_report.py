@@ -251,7 +251,7 @@ def test_run_config_is_the_samples_plant_on_the_nominal_model_with_its_seed():
     assert cfg["plant"]["kind"] == "linear3" and cfg["plant"]["parameters"]["mt"] == res.design.values[2, 0]
     assert cfg["plant"]["parameters"]["beta_e"] == res.design.values[2, 1] != P0.beta_e
     assert cfg["model"]["mt"] == P0.mt and cfg["model"]["beta_e"] == P0.beta_e
-    assert (cfg["integrator"], cfg["substeps"], cfg["tol"]) == ("rk4", 1, None)
+    assert (cfg["integrator"], cfg["substeps"], cfg["tol"]) == ("dp54", None, 1e-7)  # the default (issue 23)
     assert cfg["estimator"] == {"kind": "full", "options": {}} and cfg["daq"]["delay_samples"] == 0
     assert cfg["controller"] == {"kind": "pid", "gains": {"kp": 2.0, "ki": 0.0, "kd": 0.0}}
     assert cfg["reference"] == {"kind": "step", "final": 0.01, "at": 0.01, "initial": 0.0}
