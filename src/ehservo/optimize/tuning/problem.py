@@ -61,6 +61,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ehservo.control import CONTROLLERS, Controller
 from ehservo.control.space import Parameter
+from ehservo.optimize.tuning.pruning import complete_stopped, limits, stop_values
 from ehservo.optimize.tuning.constraints import Constraint, clamp_fraction
 from ehservo.optimize.tuning.cost import CostBreakdown, _batch_terms, _overshoot  # noqa: F401
 from ehservo.optimize.tuning.scenarios import (SCENARIO_SETS, Scenario, holdout_scenarios, paper_scenarios,
@@ -365,6 +366,16 @@ class TuningProblem:
     def _u_limit(self) -> float:
         return self.u_limit if self.u_limit is not None else self.design_model.u0
 
+    def _term(self, index: NDArray[np.float64], overshoot: NDArray[np.float64],
+              tv: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A scenario's term ``I + w_os OS + w_tv TV`` (a weight of 0 leaves its term out, NaN or not)."""
+        term = index.copy()
+        if self.overshoot_weight > 0.0:
+            term += self.overshoot_weight * overshoot
+        if self.tv_weight > 0.0:
+            term += self.tv_weight * tv
+        return term
+
     def evaluate(self, controllers: Sequence[Controller | None], *, all_terms: bool = True,
                  bound: float | ArrayLike | None = None) -> CostBreakdown:
         """Cost of given controller objects (``None`` = infeasible), term by term.
@@ -392,11 +403,7 @@ class TuningProblem:
         """
         controllers = list(controllers)
         n = len(controllers)
-        limit = np.full(n, np.inf) if bound is None else np.broadcast_to(
-            np.asarray(bound, dtype=float), (n,)).copy()
-        if np.isnan(limit).any():
-            raise ValueError("bound: must not be NaN (inf prunes nothing)")
-        limit[~(limit < 0.5 * self.penalty)] = np.inf  # a penalised candidate may still lie below it
+        limit = limits(bound, n, self.penalty)
         pruned = np.zeros(n, dtype=bool)
         frozen = np.full(n, np.nan)  # a pruned candidate's partial cost
         margins = self.design_margins(controllers)
@@ -424,11 +431,7 @@ class TuningProblem:
         for k_scen, scen in enumerate(self.scenarios):
             idx_s, os_s, tv_s = np.zeros(n), np.zeros(n), np.zeros(n)
             for seed in seeds:
-                stop = None
-                if np.isfinite(limit).any():  # each run stops once its index alone shows it is above
-                    with np.errstate(invalid="ignore"):
-                        stop = ((limit - total) / scen.weight - idx_s) * len(seeds) * (1.0 + _STOP_MARGIN)
-                    stop[np.isnan(stop)] = np.inf
+                stop = stop_values(limit, total, idx_s, scen.weight, len(seeds))
                 batch, elapsed = self._simulate(scen, pool, estimator, daq, seed, stop)
                 if batch is None:
                     idx_s[:] = np.nan
@@ -436,7 +439,7 @@ class TuningProblem:
                 sim_time += elapsed
                 n_runs += len(pool.valid)
                 idx = pool.idx
-                stopped = _complete_stopped(batch)
+                stopped = complete_stopped(batch)
                 i_v, os_v, tv_v, bad = _batch_terms(batch, scen.reference, self.index, want_os, want_tv)
                 mask = np.full(n, np.nan)
                 mask[idx] = 1.0
@@ -455,34 +458,22 @@ class TuningProblem:
                 if stopped.any():  # stopped in the loop: the partial cost, and no more runs
                     cut = np.zeros(n, dtype=bool)
                     cut[idx[stopped]] = True
-                    part = idx_s.copy()
-                    if self.overshoot_weight > 0.0:
-                        part += self.overshoot_weight * os_s
-                    if self.tv_weight > 0.0:
-                        part += self.tv_weight * tv_s
-                    frozen[cut] = total[cut] + scen.weight * part[cut]
+                    frozen[cut] = total[cut] + scen.weight * self._term(idx_s, os_s, tv_s)[cut]
                     pruned |= cut
-                    pool.excluded = pool.excluded | cut
-                    pool._select()
+                    pool.drop(cut)
             if not want_os:
                 os_s[:] = np.nan
             if not want_tv:
                 tv_s[:] = np.nan
             index[scen.name], overshoot[scen.name], tv[scen.name] = idx_s, os_s, tv_s
-            term = idx_s.copy()
             with np.errstate(invalid="ignore", over="ignore"):
-                if self.overshoot_weight > 0.0:
-                    term += self.overshoot_weight * os_s
-                if self.tv_weight > 0.0:
-                    term += self.tv_weight * tv_s
-                total += scen.weight * term
+                total += scen.weight * self._term(idx_s, os_s, tv_s)
             # pruning: a candidate already above its bound skips the remaining scenarios
             cut = pool.feasible & ~pool.excluded & ~failed & (total > limit)
             if k_scen < len(self.scenarios) - 1 and cut.any():
                 frozen[cut] = total[cut]
                 pruned |= cut
-                pool.excluded = pool.excluded | cut
-                pool._select()
+                pool.drop(cut)
         total = np.where(pruned, frozen, total)
         for con in run_cons:
             m = margins[con.name]
@@ -561,26 +552,6 @@ class TuningProblem:
         return f"{self.controller} on {self.plant.name}, {self.index.upper()}; {ranges}"
 
 
-#: relative margin of a run's early stop above the index it needs: the loop's running sum and
-#: the cost's trapezoid of the same samples differ by rounding only (1e-12 for 1e5 samples)
-_STOP_MARGIN = 1e-9
-
-
-def _complete_stopped(batch) -> NDArray[np.bool_]:
-    """The rows of ``batch`` that stopped early, their tails completed in place: ``y = r`` and
-    ``u`` held after the stop, so that every cost term of the row is that of the samples up to
-    the stop (a lower bound of the whole run's)."""
-    stopped = batch.stopped
-    if stopped is None or not stopped.any():
-        return np.zeros(len(batch), dtype=bool)
-    for i in np.flatnonzero(stopped):
-        tail = np.isnan(batch.y[i])
-        batch.y[i, tail] = batch.r[tail]
-        k = int(np.argmax(tail)) if tail.any() else batch.y.shape[1]
-        batch.u[i, k:] = batch.u[i, k - 1]
-    return stopped
-
-
 class _Pool:
     """The candidates of one evaluation: which are feasible, and the valid ones to simulate."""
 
@@ -596,6 +567,11 @@ class _Pool:
         run = self.feasible & ~self.excluded
         self.valid = [c for c, ok in zip(self.controllers, run) if ok]
         self.idx = np.flatnonzero(run)
+
+    def drop(self, mask: NDArray[np.bool_]) -> None:
+        """Simulate the candidates of ``mask`` no more (pruned)."""
+        self.excluded = self.excluded | mask
+        self._select()
 
     def check(self, feasible: Callable[[Controller], bool]) -> None:
         """Check every candidate's design on its own (once) and drop the infeasible ones."""
