@@ -213,6 +213,8 @@ TESTS: dict[str, list[str]] = {
     "control/smc.py": _SMC_LAWS,
     "control/sliding.py": _SLIDING,
     "control/pid.py": _PID,
+    # the tuner's pruning (issue 23): bounds, stop values and the stopped rows, against unpruned runs
+    "optimize/tuning/pruning.py": ["tests/test_tuning_prune.py", "tests/test_mutation_tuning_pruning.py"],
     # the optimizer (issue 23's pruning): the GWO's own tests and the pruned-run identity
     "optimize/gwo.py": ["tests/test_gwo.py", "tests/test_mutation_gwo.py",
                         "tests/test_tuning_prune.py::test_gwo_pruned_run_is_the_unpruned_run",
