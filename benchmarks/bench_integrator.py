@@ -17,9 +17,14 @@
    observer), ``simulate_batch(..., log=False)``, dp54 against RK4 x10, in this
    process, interleaved repeats; medians and the load average.
 
+4. ``--only convergence``: the SMC of part 1 (ideal DAQ) with RK4 at 10-200 sub-steps and
+   dp54 at tol 1e-7, 1e-6, 3e-6, against RK4 x400 (a small error can flip the switching
+   sequence: the error is then the size of a different trajectory, not of a step).
+
 Usage::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_integrator.py [--duration 3] [--repeat 21] [--skip-ivp]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_integrator.py --only convergence
 """
 
 from __future__ import annotations
@@ -164,13 +169,31 @@ def cost(repeat: int, tol: float) -> None:
           f"min {min(times['dp54']) / min(times['rk4 x10']):.2f} (target <= 0.5)")
 
 
+def convergence(duration: float) -> None:
+    """How many RK4 sub-steps, and which dp54 tolerance, the SMC needs (ideal DAQ) against RK4 x400."""
+    plant = BenchPlant()
+    kw = dict(duration=duration, daq=Daq(), load=Step(final=2e3, at=1.0))
+    ref = Step(final=0.04, at=0.1)
+    fine = states(simulate(plant, controller("smc"), ref, integrator="rk4", substeps=400, **kw))
+    print(f"\n4. convergence: SMC, 40 mm + 2 kN, Daq() (ideal), {duration:g} s, against rk4 x400")
+    print("| integrator | max dx [um] | max dP [kPa] |")
+    print("|---|---:|---:|")
+    runs = [(f"rk4 x{n}", dict(integrator="rk4", substeps=n)) for n in (10, 20, 40, 80, 200)]
+    runs += [(f"dp54 tol {t:g}", dict(integrator="dp54", tol=t)) for t in (1e-7, 1e-6, 3e-6)]
+    for label, opts in runs:
+        x = states(simulate(plant, controller("smc"), ref, **opts, **kw))
+        print(f"| {label} | {np.max(np.abs(x[:, 0] - fine[:, 0])) * 1e6:.4f} | "
+              f"{np.max(np.abs(x[:, 2:4] - fine[:, 2:4])) / 1e3:.4f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=3.0, help="length of the accuracy runs [s]")
     ap.add_argument("--repeat", type=int, default=21, help="interleaved repeats of the cost measurement")
     ap.add_argument("--tol", type=float, default=DEFAULT_TOL)
     ap.add_argument("--skip-ivp", action="store_true", help="skip the solve_ivp comparison (minutes)")
-    ap.add_argument("--only", choices=("accuracy", "ivp", "cost"))
+    ap.add_argument("--only", choices=("accuracy", "ivp", "cost", "convergence"),
+                    help="one part (convergence, the SMC's RK4 sub-steps and dp54 tolerances, runs only so)")
     args = ap.parse_args()
     print(f"ehservo bench integrators ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)")
     if args.only in (None, "cost"):
@@ -179,6 +202,8 @@ def main() -> None:
         accuracy(args.duration, args.tol)
     if args.only == "ivp" or (args.only is None and not args.skip_ivp):
         against_ivp()
+    if args.only == "convergence":
+        convergence(args.duration)
 
 
 if __name__ == "__main__":
