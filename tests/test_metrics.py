@@ -630,6 +630,29 @@ def test_chattering_cutoff_any_period(dt):
     assert 0.0 <= m.chattering_index <= 1.0
 
 
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 3001), rows=st.integers(1, 3), seed=st.integers(0, 2**16),
+       dt=st.sampled_from([1e-4, 1e-3, 2.5e-3, 10e-3]), cutoff=st.floats(0.5, 400.0),
+       scale=st.floats(1e-6, 1e3), offset=st.floats(-50.0, 50.0))
+def test_one_sided_power_and_the_chattering_index_are_scipys_periodogram(n, rows, seed, dt, cutoff, scale, offset):
+    """``one_sided_power`` is ``scipy.signal.periodogram(detrend="constant")`` without its density
+    scale ``dt / N`` (odd and even lengths: the Nyquist bin), and the chattering index is the share
+    of scipy's periodogram above the cutoff, for any length, period, cutoff and offset."""
+    from scipy.signal import periodogram
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * dt
+    u = offset + scale * (np.sin(2 * np.pi * 0.7 * t)[None] + rng.standard_normal((rows, n)))
+    f_ref, p_ref = periodogram(u, fs=1.0 / dt, detrend="constant", axis=-1)
+    f, pxx = M.one_sided_power(u, dt)
+    np.testing.assert_array_equal(f, f_ref)
+    # the mean's residue in the DC bin is rounding of the size of |offset|, not of the signal
+    np.testing.assert_allclose(pxx[:, 1:] * dt / n, p_ref[:, 1:], rtol=1e-9, atol=1e-12 * scale ** 2 * dt)
+    cut = M.chattering_cutoff_hz(dt, cutoff)
+    want = np.clip(np.sum(p_ref[:, f_ref > cut], axis=-1) / np.sum(p_ref, axis=-1), 0.0, 1.0)
+    np.testing.assert_allclose(np.atleast_1d(chattering_index(u, dt, cutoff)), want, rtol=1e-9, atol=1e-12)
+
+
 def test_total_variation_flushes_subnormals():
     u = np.array([0.0, 5e-321, 0.0, 1e-3])
     assert total_variation(u[:3]) == 0.0

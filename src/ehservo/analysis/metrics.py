@@ -53,7 +53,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import trapezoid
-from scipy.signal import periodogram
 
 from ehservo.analysis._inputs import (FloatOrArray, _batch, _batch_time, _finite_scalar, _opt, _positive_scalar,
                                       _same_length, _scalar_out, _time, _vector)
@@ -70,6 +69,7 @@ __all__ = [
     "sine_fit_start",
     "tracking_metrics",
     "effort_metrics",
+    "one_sided_power",
     "by_rows",
     "tracking_index",
     "iae",
@@ -429,13 +429,35 @@ def chattering_cutoff_hz(dt: float, cutoff_hz: float = DEFAULT_CHATTER_CUTOFF_HZ
     return cutoff_hz if cutoff_hz < nyquist else 0.5 * nyquist
 
 
+def one_sided_power(u: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Frequencies [Hz] and one-sided power of the rows of ``u``, mean removed, unscaled.
+
+    The shape of ``scipy.signal.periodogram(u, fs=1/dt, detrend="constant")``
+    (boxcar window, one-sided: every bin but DC and an even length's Nyquist
+    bin doubled) without its density scale ``dt / N``, which a share of the
+    power does not see: ``|rfft(u - mean)|^2`` with the doubling. Computed
+    directly because the periodogram's general machinery (``welch`` ->
+    ``csd`` -> ``ShortTimeFFT``) took 3 ms of a Monte Carlo run's 5 ms of
+    metrics for a 10 000-sample record, the FFT itself 0.4 ms
+    (docs/performance.md); tests/test_metrics.py checks the shares against
+    scipy's periodogram.
+    """
+    n = u.shape[-1]
+    x = u - np.mean(u, axis=-1, keepdims=True)
+    spec = np.fft.rfft(x, axis=-1)
+    pxx = spec.real ** 2 + spec.imag ** 2
+    last = pxx.shape[-1] if n % 2 else pxx.shape[-1] - 1  # an even length's Nyquist bin is not doubled
+    pxx[..., 1:last] *= 2.0
+    return np.fft.rfftfreq(n, dt), pxx
+
+
 def chattering_index(
     u: ArrayLike, dt: float, cutoff_hz: float = DEFAULT_CHATTER_CUTOFF_HZ
 ) -> FloatOrArray:
     """Share of the control power above ``cutoff_hz``, in [0, 1].
 
-    The one-sided periodogram (``scipy.signal.periodogram``, boxcar window,
-    mean removed) of ``u`` is split at ``cutoff_hz``; the index is the power
+    The one-sided periodogram (that of ``scipy.signal.periodogram``, boxcar
+    window, mean removed; :func:`one_sided_power`) of ``u`` is split at ``cutoff_hz``; the index is the power
     at frequencies strictly above it divided by the total. A constant signal
     has no power and gets 0.
 
@@ -474,9 +496,12 @@ def chattering_index(
     dt = _positive_scalar("dt", dt)
     cutoff_hz = chattering_cutoff_hz(dt, cutoff_hz)
     with np.errstate(invalid="ignore", over="ignore"):
-        f, pxx = periodogram(uu, fs=1.0 / dt, detrend="constant", axis=-1)
-        high = np.sum(pxx[..., f > cutoff_hz], axis=-1)
-        total = np.sum(pxx, axis=-1)
+        f, pxx = one_sided_power(uu, dt)
+        above = f > cutoff_hz
+        high = np.sum(pxx[..., above], axis=-1)
+        # the total as high + low: with nothing below the cutoff but rounding residue (the
+        # DC bin of the removed mean) the share is then exactly 1, whatever the summation order
+        total = high + np.sum(pxx[..., ~above], axis=-1)
         # An exactly constant row has no power, but removing its mean can
         # leave rounding residue of arbitrary spectrum: force 0 there.
         constant = np.ptp(uu, axis=-1) == 0
