@@ -25,8 +25,9 @@ Usage::
     python benchmarks/bench_tuning.py --plants bench --duration 5 --substeps 5   # RK4 x5
     python benchmarks/bench_tuning.py --plants bench --compare-rk4   # default and RK4 x10, one run
     python benchmarks/bench_tuning.py --plants bench --compare-prune # with and without pruning, one run
+    python benchmarks/bench_tuning.py --plants bench --tol-check     # the cost's integration error vs noise
 
-On the bench the runs use the default integrator (``--integrator``, ``--tol``); ``--substeps N``
+On the bench the runs use the tuning's integrator (dp54 at ``TUNING_TOL``; ``--integrator``, ``--tol``); ``--substeps N``
 selects RK4 with N sub-steps, ``--compare-rk4`` adds a row with RK4 x10 measured
 in the same process (the ratio is what a loaded machine still measures). GWO and random
 search prune by default (docs/tuning.md, "Pruning"); ``--no-prune`` turns it off,
@@ -60,7 +61,7 @@ import numpy as np  # noqa: E402
 from ehservo.sim import simulation  # noqa: E402
 from ehservo.model.registry import make_plant  # noqa: E402
 from ehservo.model.integrator import DEFAULT_METHOD  # noqa: E402
-from ehservo.optimize.tuning import make_problem, tune  # noqa: E402
+from ehservo.optimize.tuning import TUNING_TOL, make_problem, tune  # noqa: E402
 
 
 class _LoopTimer:
@@ -114,6 +115,45 @@ def run(controller: str, plant_name: str, agents: int, iterations: int, seed: in
     }
 
 
+def tol_check(controller: str, plant_name: str, agents: int, seed: int, duration: float, tol: float | None,
+              seeds: int = 4) -> None:
+    """The cost's integration error at the tuning tolerance against its sensitivity to the noise.
+
+    For ``agents`` random candidates of the search box (``seed``): the relative difference of
+    the cost at ``tol`` (default ``TUNING_TOL``) from the cost at ``DEFAULT_TOL`` (the
+    simulation default), and the relative standard deviation of the cost at ``DEFAULT_TOL``
+    over ``seeds`` sensor-noise seeds (one seed per evaluation); their ratio per candidate.
+    The integration error matters for ranking only where it exceeds that spread.
+    """
+    from ehservo.model.integrator import DEFAULT_TOL
+    from ehservo.optimize.tuning import TUNING_TOL
+
+    tol = TUNING_TOL if tol is None else tol
+    plant = make_plant(plant_name)
+    base = make_problem(controller, plant, duration=duration, tol=DEFAULT_TOL)
+    X = base.from_unit(np.random.default_rng(seed).random((agents, base.dim)))
+    noisy = np.array([make_problem(controller, plant, duration=duration, tol=DEFAULT_TOL, noise_seeds=(k,)).cost(X)
+                      for k in range(seeds)])
+    loose = make_problem(controller, plant, duration=duration, tol=tol, noise_seeds=(0,)).cost(X)
+    ok = np.all(noisy < 0.5 * base.penalty, axis=0) & (loose < 0.5 * base.penalty)
+    if ok.sum() < 2:
+        print(f"# {controller} on {plant_name}: {ok.sum()} of {agents} random candidates feasible: nothing to compare "
+              f"(more --agents, or another --seed)")
+        return
+    err = np.abs(loose[ok] / noisy[0, ok] - 1.0)
+    spread = np.std(noisy[:, ok], axis=0) / np.mean(noisy[:, ok], axis=0)
+    best = np.argsort(noisy[0, ok])[:5]
+    print(f"# {controller} on {plant_name}: {ok.sum()} of {agents} random candidates feasible (seed {seed}), "
+          f"{duration:g}-s scenarios; cost at tol {tol:g} vs {DEFAULT_TOL:g}, noise spread over {seeds} seeds")
+    print("| candidates | integration error: median | max | noise-seed spread: median | max | "
+          "error / spread: median | max |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for label, sel in (("all feasible", slice(None)), ("the 5 best", best)):
+        e, sp = err[sel], spread[sel]
+        print(f"| {label} | {np.median(e):.2e} | {e.max():.2e} | {np.median(sp):.2e} | {sp.max():.2e} | "
+              f"{np.median(e / sp):.2f} | {np.max(e / sp):.2f} |")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--controller", default="smc")
@@ -131,7 +171,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-prune", action="store_true", help="GWO/random search without pruning (tune(prune=False))")
     ap.add_argument("--compare-prune", action="store_true",
                     help="each row also without pruning, in the same process; checks the same result")
+    ap.add_argument("--tol-check", action="store_true",
+                    help="only the cost's integration error at --tol (default TUNING_TOL) against its noise spread")
     args = ap.parse_args(argv)
+    if args.tol_check:
+        for name in args.plants.split(","):
+            if name.strip() == "bench":
+                tol_check(args.controller, "bench", args.agents, args.seed, args.duration, args.tol)
+        return
 
     print(f"# {args.method} tuning of {args.controller}: {args.agents} x {args.iterations} candidates, "
           f"2 scenarios of {args.duration:g} s at 1 ms, seed {args.seed}")
@@ -154,7 +201,9 @@ def main(argv: list[str] | None = None) -> None:
         if substeps is not None:
             r["plant"] += f" (rk4 x{substeps})"
         elif name == "bench":
-            r["plant"] += f" ({args.integrator or DEFAULT_METHOD}{'' if args.tol is None else f', tol {args.tol:g}'})"
+            method = args.integrator or DEFAULT_METHOD
+            tol = args.tol if args.tol is not None else (TUNING_TOL if method == "dp54" else None)
+            r["plant"] += f" ({method}{'' if tol is None else f', tol {tol:g}'})"
         if args.method != "de" and not prune:
             r["plant"] += ", no pruning"
         print(f"| {r['plant']} | {r['runs']} | {r['wall']:.2f} | {r['sim']:.2f} | {r['loop']:.2f} | "

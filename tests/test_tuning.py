@@ -359,25 +359,34 @@ def test_bench_tuning_is_reproducible_with_fixed_sensor_noise():
 def test_the_problems_integrator_reaches_every_run_of_the_cost():
     """``integrator``/``tol`` of the problem are those of its runs: the cost equals the IAE of
     simulate_batch's runs with that integrator (computed here with scipy's trapezoid), and
-    differs from RK4's; a tolerance without the adaptive method is refused."""
+    differs from RK4's; without a tol, dp54 runs at TUNING_TOL (1e-5), not at simulate's
+    default; a tolerance without the adaptive method is refused."""
     from scipy.integrate import trapezoid
 
+    from ehservo.model.integrator import DEFAULT_TOL, Integrator
     from ehservo.model.registry import make_plant
+    from ehservo.optimize.tuning import TUNING_TOL
     from ehservo.sim.simulation import simulate_batch
 
+    assert TUNING_TOL == 1e-5 and DEFAULT_TOL == 1e-7
     plant = make_plant("bench")
     scen = paper_scenarios(0.3)[:1]
     prob = make_problem("pid", plant, scenarios=scen, integrator="dp54", tol=1e-6, constraints=())
     x = prob.from_unit(np.full((1, prob.dim), 0.5))[0]
     ctrl = prob.to_controller(x)
     runs = {}
-    for integ, tol in (("dp54", 1e-6), ("rk4", None)):
+    for integ, tol in (("dp54", 1e-6), ("rk4", None), ("dp54", 1e-5), ("dp54", None)):
         res = simulate_batch(plant, [ctrl], scen[0].reference, duration=scen[0].duration, integrator=integ, tol=tol,
                              rng=int(prob.seeds[0]), log=True)[0]
-        runs[integ] = trapezoid(np.abs(res.r - res.y), res.t)
-    assert runs["dp54"] != runs["rk4"]
-    assert prob.cost(x) == pytest.approx(runs["dp54"], rel=1e-12)
-    assert make_problem("pid", plant, scenarios=scen, constraints=()).cost(x) == pytest.approx(runs["rk4"], rel=1e-12)
+        runs[integ, tol] = trapezoid(np.abs(res.r - res.y), res.t)
+    assert len(set(runs.values())) == 4  # four integrations, four costs
+    assert prob.cost(x) == pytest.approx(runs["dp54", 1e-6], rel=1e-12)
+    default = make_problem("pid", plant, scenarios=scen, constraints=())
+    assert default.integrator_used == Integrator("dp54", tol=1e-5)
+    assert default.cost(x) == pytest.approx(runs["dp54", 1e-5], rel=1e-12)
+    rk4 = make_problem("pid", plant, scenarios=scen, constraints=(), integrator="rk4")
+    assert rk4.integrator_used == Integrator("rk4") and rk4.cost(x) == pytest.approx(runs["rk4", None], rel=1e-12)
+    assert make_problem("pid", plant, scenarios=scen, substeps=5).integrator_used == Integrator("rk4", substeps=5)
     with pytest.raises(ValueError, match="tol"):
         make_problem("pid", plant, scenarios=scen, substeps=5, tol=1e-6)
 

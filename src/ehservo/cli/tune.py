@@ -205,8 +205,7 @@ def tuned_envelope_messages(result, envelope) -> list[str]:
     for scen in problem.scenarios:
         try:
             run = simulate(problem.plant, result.controller, scen.reference, duration=scen.duration, ts=problem.ts,
-                           substeps=problem.substeps, integrator=problem.integrator, tol=problem.tol,
-                           estimator=problem.estimator, daq=problem.daq,
+                           integrator=problem.integrator_used, estimator=problem.estimator, daq=problem.daq,
                            model=problem.model, rng=int(problem.seeds[0]), u_limit=problem.u_limit,
                            actuator=problem.actuator)
         except Exception:  # noqa: BLE001 - a failed run is reported by the cost, not here

@@ -37,6 +37,10 @@ penalty, above every feasible cost and graded so that the pack is drawn back
 towards the feasible region. With several ``noise_seeds`` every scenario is run
 once per seed and its term is the mean over the seeds.
 
+Integration (``integrator_used``): ``"dp54"`` without a ``tol`` runs at :data:`TUNING_TOL`,
+not at ``DEFAULT_TOL``: the cost's integration error there is a fraction of its sensitivity
+to the noise realisation (docs/tuning.md, "Integration accuracy of the cost").
+
 Infeasible candidates get the finite ``penalty`` (default 1e3, far above any
 cost a run can reach: the actuator limit bounds the speed of the cylinder to
 ``Kv u0 / Kf``, about 0.23 m/s on Table 1, so a 10 s IAE stays below 12 m s)
@@ -61,6 +65,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ehservo.control import CONTROLLERS, Controller
 from ehservo.control.space import Parameter
+from ehservo.model.integrator import Integrator
 from ehservo.optimize.tuning.pruning import complete_stopped, limits, stop_values
 from ehservo.optimize.tuning.constraints import Constraint, clamp_fraction
 from ehservo.optimize.tuning.cost import CostBreakdown, _batch_terms, _overshoot  # noqa: F401
@@ -77,6 +82,7 @@ from ehservo.sim.simulation import default_daq, default_estimator
 
 __all__ = [
     "INDICES",
+    "TUNING_TOL",
     "Scenario",
     "CostBreakdown",
     "TuningProblem",
@@ -88,6 +94,8 @@ __all__ = [
 
 #: selectable error indices of the cost
 INDICES: tuple[str, ...] = ("iae", "itae")
+#: dp54's tolerance in a tuning cost unless the problem names one (``integrator_used``, docs/tuning.md)
+TUNING_TOL = 1e-5
 
 _INFEASIBLE_ERRORS = (ValueError, ArithmeticError)
 
@@ -132,8 +140,8 @@ class TuningProblem:
         The nonlinear plant's integrator (``ehservo.model.integrator``; default
         ``DEFAULT_METHOD``).
     tol : float, optional
-        Error tolerance of ``"dp54"`` (default ``DEFAULT_TOL``); given alone it
-        selects ``"dp54"``.
+        Error tolerance of ``"dp54"`` (default :data:`TUNING_TOL`, see
+        ``integrator_used``); given alone it selects ``"dp54"``.
     noise_seed : int
         Seed of the sensor noise, the same for every candidate and call (common
         random numbers: candidates see the same noise, results are repeatable).
@@ -232,13 +240,20 @@ class TuningProblem:
         if any(x < 0 for x in seeds) or len(set(seeds)) != len(seeds):
             raise ValueError(f"noise_seeds: must be distinct ints >= 0 (got {self.noise_seeds!r})")
         object.__setattr__(self, "noise_seeds", seeds)
-        from ehservo.model.integrator import Integrator
-
         Integrator.resolve(self.integrator, self.substeps, self.tol)  # a bad combination fails here
         cons = tuple(self.constraints)
         if not all(isinstance(c, Constraint) for c in cons):
             raise ValueError("constraints: need ehservo.optimize.tuning.constraints.Constraint objects")
         object.__setattr__(self, "constraints", cons)
+
+    @property
+    def integrator_used(self) -> Integrator:
+        """The integrator of the cost's runs: ``integrator``/``substeps``/``tol`` resolved as by
+        ``simulate``, with :data:`TUNING_TOL` for ``"dp54"`` without a ``tol``."""
+        integ = Integrator.resolve(self.integrator, self.substeps, self.tol)
+        if integ.method == "dp54" and integ.tol is None:
+            return Integrator("dp54", tol=TUNING_TOL)
+        return integ
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -331,8 +346,7 @@ class TuningProblem:
             try:
                 batch = run(
                     self.plant, pool.valid, scen.reference, duration=scen.duration, ts=self.ts,
-                    substeps=self.substeps, integrator=self.integrator, tol=self.tol,
-                    estimator=estimator, daq=daq, model=self.model,
+                    integrator=self.integrator_used, estimator=estimator, daq=daq, model=self.model,
                     rng=int(seed), log=False, u_limit=self.u_limit, workspace=self._workspace,
                     actuator=self.actuator,
                     **({} if stop_above is None else {"stop_above": stop_above[pool.idx], "stop_index": self.index}),
