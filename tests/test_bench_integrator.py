@@ -266,7 +266,8 @@ from ehservo.sim.signals import Step
 from ehservo.sim.simulation import simulate
 simulate(BenchPlant(), PID(kp=3.0), Step(0.01, at=0.0), duration=0.005, integrator="rk4")
 print(len(_kernels.run_one__bench_rk4__pid.signatures), len(bench.bench_step.signatures),
-      len(bench_adaptive.dp54_period.signatures), len(_kernels.run_one__bench_dp54__pid.signatures))
+      len(bench_adaptive.dp54_period.signatures), len(bench_adaptive._period.signatures),
+      len(_kernels.run_one__bench_dp54__pid.signatures))
 """
 
 
@@ -277,7 +278,7 @@ def test_an_rk4_run_compiles_no_dp54(tmp_path):
     env = dict(os.environ, EHSERVO_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT / "src"))
     run = subprocess.run([sys.executable, "-c", _LAZY_SCRIPT], env=env, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.split() == ["1", "1", "0", "0"]
+    assert run.stdout.split() == ["1", "1", "0", "0", "0"]
 
 
 # --------------------------------------------------------------------------- CLI

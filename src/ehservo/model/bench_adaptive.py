@@ -30,9 +30,13 @@ the 6x6 Jacobian and a factorisation per step, more than the 6 right-hand sides 
 step here.
 
 The period boundaries: the command is held over a period (ZOH) and changes at its
-end, so each period restarts the stages (one right-hand side at the new command); the
-step-size proposal carries over (it is the 7th entry of the loop's state tuple, which
-the loop neither logs nor shows). The last steps of a period share the time left
+end, so each period restarts the stages at the new command; the step-size proposal
+carries over (the 8th entry of the loop's state tuple, which the loop neither logs nor
+shows), and so does the last stage, the right-hand side at the period's end: only the
+spool's acceleration depends on the command (``spool_acceleration``), so the new first
+stage is the old last one with that entry recomputed, bit for bit a fresh evaluation
+(not after a projection moved the state, a flushed subnormal, a changed load, or
+without valve dynamics), one right-hand side per period fewer (``_period``). The last steps of a period share the time left
 equally (no sliver step). Contacts: the piston's and the spool's stops, the spool's
 speed limit and the pressure bounds (0 and Ps). A trial step, accepted or not, in which
 a state reaches one is redone up to the contact (``_contact``: the earlier of the
@@ -60,10 +64,10 @@ from numba import njit
 from ehservo.model.bench import _flush
 from ehservo.model.bench_equations import (
     _AP, _F_PLIM, _F_VALVE, _PS, _QR, _SRATE, _STROKE, _V0, _WSV, _XVMAX,
-    _derivs, _project, _spool_command, _unpack, bench_mech,
+    _derivs, _project, _spool_command, _unpack, bench_mech, spool_acceleration,
 )
 
-__all__ = ["bench_loop_state", "bench_mech", "dp54_period", "replay", "N_STATES"]
+__all__ = ["bench_loop_state", "bench_mech", "dp54_period", "loop_period", "replay", "N_STATES"]
 
 #: plant states the helpers combine (the loop's tuple has one more: the step-size proposal)
 N_STATES = 7
@@ -200,6 +204,22 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     controller's memory exponent. Returns ``(state, h_next, lerr_next, right-hand sides,
     rejected steps)``; the state is NaN if the step size collapsed.
     """
+    nan = math.nan
+    out = _period(pp, x, h, lerr, u, load, ts, tol, beta, (nan, nan, nan, nan, nan, nan, nan), nan, False)
+    return out[0], out[1], out[2], out[3], out[4]
+
+
+@njit(cache=True)
+def _period(pp, x, h, lerr, u, load, ts, tol, beta, k_end, load_end, fsal):
+    """``dp54_period`` carrying the derivative at the period's end into the next period.
+
+    ``k_end`` is the right-hand side at ``x`` with the previous period's command and load
+    ``load_end``, valid if ``fsal``: the first stage of this period is then ``k_end`` with the
+    spool's acceleration recomputed at the new command (``spool_acceleration``: the only
+    entry that depends on it), the same bits as a fresh evaluation, one right-hand side
+    fewer (valve dynamics on, the same load). Returns ``dp54_period``'s tuple and
+    ``(k_end, fsal)`` of the new state.
+    """
     alpha = 0.2 - 0.75 * beta
     q = _unpack(pp)
     xc = _spool_command(q, u)
@@ -217,8 +237,12 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     half = 0.5 * q[_PS] if q[_F_PLIM] != 0.0 else math.inf
     if not h > 0.0:
         h = 0.25 * ts
-    k1 = _rhs(q, s, xc, load)
-    nf = 1
+    if fsal and load == load_end and q[_F_VALVE] != 0.0:
+        k1 = (k_end[0], k_end[1], k_end[2], k_end[3], k_end[4], spool_acceleration(q, x4, x5, xc), k_end[6])
+        nf = 0
+    else:
+        k1 = _rhs(q, s, xc, load)
+        nf = 1
     nrej = 0
     t = 0.0
     split = False  # redoing an accepted step up to a contact
@@ -236,6 +260,7 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
     up_6 = False
     grow = True
     done = False
+    k7 = k1
     for _ in range(_MAX_STEPS):
         rem = ts - t
         if split:
@@ -325,6 +350,7 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
             grow = True
         if last:
             s = z
+            fsal = not _moved(z, y)  # k7 is the derivative at the period's end
             done = True
             break
         if _moved(z, y):  # the state was moved: the last stage is not its derivative
@@ -335,18 +361,29 @@ def dp54_period(pp, x, h, lerr, u, load, ts, tol, beta=_BETA):
         s = z
     if not (done and h > 1e-14 * ts):
         nan = math.nan
-        return (nan, nan, nan, nan, nan, nan, nan), 0.0, 0.0, nf, nrej
-    return ((_flush(s[0]), _flush(s[1]), _flush(s[2]), _flush(s[3]), _flush(s[4]), _flush(s[5]), _flush(s[6])),
-            h, lerr,
-            nf, nrej)
+        return (nan, nan, nan, nan, nan, nan, nan), 0.0, 0.0, nf, nrej, k1, load, False
+    f = (_flush(s[0]), _flush(s[1]), _flush(s[2]), _flush(s[3]), _flush(s[4]), _flush(s[5]), _flush(s[6]))
+    return f, h, lerr, nf, nrej, k7, load, fsal and not _moved(f, s)
 
 
 # ------------------------------------------------------------------ the loop's kernels
 @njit(cache=True, inline="always")
 def bench_loop_state(x0):
-    """The loop's state tuple: the 7 bench states, the step-size proposal (0: none yet) and
-    the step-size controller's memory (``dp54_period``)."""
-    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], 0.0, 0.0)
+    """The loop's state tuple (18 entries): the 7 bench states, the step-size proposal (0:
+    none yet), the step-size controller's memory, the right-hand side at the state, the load
+    it was evaluated with, and 1 if it is valid (``_period``; 0 at the start)."""
+    return (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def loop_period(pp, x, u, load, ts, tol):
+    """One period of the loop's state tuple (``bench_loop_state``) by ``_period``."""
+    s, h, lerr, _, _, k, ld, ok = _period(pp, (x[0], x[1], x[2], x[3], x[4], x[5], x[6]), x[7], x[8], u, load,
+                                          ts, tol, _BETA, (x[9], x[10], x[11], x[12], x[13], x[14], x[15]),
+                                          x[16], x[17] != 0.0)
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], h, lerr, k[0], k[1], k[2], k[3], k[4], k[5], k[6], ld,
+            1.0 if ok else 0.0)
 
 
 @njit(cache=True)
@@ -356,10 +393,15 @@ def _replay(pp, x0, u, load, ts, tol, beta, out_x, counts):
     lerr = 0.0
     nf = 0
     nrej = 0
+    nan = math.nan
+    k_end = (nan, nan, nan, nan, nan, nan, nan)
+    load_end = nan
+    fsal = False
     for j in range(N_STATES):
         out_x[0, j] = s[j]
     for k in range(u.shape[0]):
-        s, h, lerr, f, r = dp54_period(pp, s, h, lerr, u[k], load[k], ts, tol, beta)
+        s, h, lerr, f, r, k_end, load_end, fsal = _period(pp, s, h, lerr, u[k], load[k], ts, tol, beta, k_end,
+                                                          load_end, fsal)
         nf += f
         nrej += r
         for j in range(N_STATES):

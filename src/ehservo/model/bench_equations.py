@@ -114,6 +114,26 @@ def _air_bulk_modulus(q, p):
 
 
 @njit(cache=True, inline="always")
+def spool_acceleration(q, xv, dxv, xcmd):
+    """``xv''`` of the spool (paper Eq. 3), held at its stops and its speed limit: the only
+    entry of the right-hand side that depends on the command (valve dynamics on)."""
+    xvmax = q[_XVMAX]
+    w = q[_WSV]
+    ddxv = w * w * (xcmd - xv) - 2.0 * q[_XISV] * w * dxv
+    if xv >= xvmax and dxv >= 0.0 and ddxv > 0.0:
+        ddxv = 0.0
+    elif xv <= -xvmax and dxv <= 0.0 and ddxv < 0.0:
+        ddxv = 0.0
+    if q[_F_RATE] != 0.0:  # flow-limited pilot stage: |xv'| <= spool_rate_limit
+        vr = q[_SRATE]
+        if dxv >= vr and ddxv > 0.0:
+            ddxv = 0.0
+        elif dxv <= -vr and ddxv < 0.0:
+            ddxv = 0.0
+    return ddxv
+
+
+@njit(cache=True, inline="always")
 def _derivs(q, x, v, p1, p2, xv, dxv, psup, xcmd, load):
     """Right-hand side on scalars; ``xcmd`` is the (amplifier-limited) spool command."""
     # supply pressure at the P edges: the droop state, or the ideal Ps
@@ -122,18 +142,7 @@ def _derivs(q, x, v, p1, p2, xv, dxv, psup, xcmd, load):
     # ---- spool (paper Eq. 3 with the spool as state), inelastic stops
     xvmax = q[_XVMAX]
     if q[_F_VALVE] != 0.0:
-        w = q[_WSV]
-        ddxv = w * w * (xcmd - xv) - 2.0 * q[_XISV] * w * dxv
-        if xv >= xvmax and dxv >= 0.0 and ddxv > 0.0:
-            ddxv = 0.0
-        elif xv <= -xvmax and dxv <= 0.0 and ddxv < 0.0:
-            ddxv = 0.0
-        if q[_F_RATE] != 0.0:  # flow-limited pilot stage: |xv'| <= spool_rate_limit
-            vr = q[_SRATE]
-            if dxv >= vr and ddxv > 0.0:
-                ddxv = 0.0
-            elif dxv <= -vr and ddxv < 0.0:
-                ddxv = 0.0
+        ddxv = spool_acceleration(q, xv, dxv, xcmd)
         d_xv = dxv
         xo = xv
     else:

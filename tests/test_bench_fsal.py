@@ -1,0 +1,118 @@
+"""The dp54 bench integrator carries the last stage of a period into the next (issue 23).
+
+The right-hand side depends on the command only through the spool's acceleration, so the
+first stage of a period is the last stage of the one before with that entry recomputed:
+these tests pin that it is bit for bit a fresh evaluation, where it applies and where not
+(a changed load, a projection, no valve dynamics), and what it saves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from ehservo.model.bench import BenchPlant
+from ehservo.model.bench_adaptive import _period, dp54_period, replay
+from ehservo.model.bench_equations import _unpack, bench_rhs, spool_acceleration
+from ehservo.model.integrator import DEFAULT_TOL
+
+NAN7 = (math.nan,) * 7
+
+
+def chain(plant, u, load, tol=DEFAULT_TOL):
+    """Both ways over the held commands: fresh first stages (``dp54_period``) and carried ones
+    (``_period``): states, right-hand sides and whether each period carried its first stage."""
+    pp = plant.pack(plant.params, 1e-3)
+    a = b = tuple(plant.initial_state())
+    ha = hb = la = lb = 0.0
+    k_end, load_end, fsal = NAN7, math.nan, False
+    out_a, out_b, nf_a, nf_b, carried = [a], [b], 0, 0, []
+    for k in range(u.size):
+        carried.append(fsal and load[k] == load_end)
+        a, ha, la, fa, _ = dp54_period(pp, a, ha, la, u[k], load[k], 1e-3, tol)
+        b, hb, lb, fb, _, k_end, load_end, fsal = _period(pp, b, hb, lb, u[k], load[k], 1e-3, tol, 0.04, k_end,
+                                                          load_end, fsal)
+        out_a.append(a)
+        out_b.append(b)
+        nf_a += fa
+        nf_b += fb
+    return np.array(out_a), np.array(out_b), nf_a, nf_b, np.array(carried)
+
+
+def test_spool_acceleration_is_eq3_held_at_the_stops_and_the_speed_limit():
+    """``xv'' = w^2 (xc - xv) - 2 xi w xv'`` (paper Eq. 3, the normalised spool), 0 where it
+    would push the spool through a stop or beyond the speed limit; computed by hand here."""
+    p = BenchPlant()
+    rated = BenchPlant(p.params, replace(p.bench, spool_rate_limit=50.0))
+    w, xi = p.params.omega_sv, p.params.xi_sv
+    xvmax = p.bench.spool_max
+    for plant in (p, rated):
+        q = _unpack(plant.pack(plant.params, 1e-3))
+        for xv, dxv, xc in ((0.2, 3.0, 0.7), (-0.4, -10.0, -1.0), (0.0, 0.0, 0.5)):
+            assert spool_acceleration(q, xv, dxv, xc) == w * w * (xc - xv) - 2.0 * xi * w * dxv
+        assert spool_acceleration(q, xvmax, 0.0, 1.5) == 0.0  # at the stop, pushed outwards
+        assert spool_acceleration(q, -xvmax, 0.0, -1.5) == 0.0
+        assert spool_acceleration(q, xvmax, 0.0, -1.0) == w * w * (-1.0 - xvmax)  # leaving it
+    q = _unpack(rated.pack(rated.params, 1e-3))
+    assert spool_acceleration(q, 0.0, 50.0, 1.0) == 0.0 and spool_acceleration(q, 0.0, -50.0, -1.0) == 0.0
+    assert spool_acceleration(q, 0.0, 50.0, -1.0) == w * w * -1.0 - 2.0 * xi * w * 50.0
+    q = _unpack(p.pack(p.params, 1e-3))
+    assert spool_acceleration(q, 0.0, 50.0, 1.0) > 0.0  # no speed limit by default
+
+
+@settings(max_examples=20, deadline=None)
+@given(data=st.lists(st.tuples(st.floats(-10.0, 10.0), st.integers(1, 30)), min_size=1, max_size=6),
+       load_at=st.integers(0, 100), effects=st.booleans())
+def test_carried_first_stages_give_the_same_bits_and_save_one_rhs_per_period(data, load_at, effects):
+    """Random held commands (full reversals reach the pressure bounds, the spool's stops), a load
+    step: the states are those of fresh first stages bit for bit, and the right-hand sides
+    fewer by one for each period that carried its first stage: never the first, nor one after
+    the load changed (how many carry: the next test)."""
+    plant = BenchPlant()
+    if effects:
+        plant = BenchPlant(plant.params, replace(plant.bench, spool_rate_limit=40.0, air_fraction=0.01,
+                                                 spool_lap=0.02, supply_drop=0.2))
+    u = np.concatenate([np.full(n, v) for v, n in data])
+    load = np.where(np.arange(u.size) >= load_at, 1500.0, 0.0)
+    a, b, nf_a, nf_b, carried = chain(plant, u, load)
+    np.testing.assert_array_equal(a, b)
+    assert nf_a - nf_b == carried.sum()
+    assert not carried[0]
+    if 0 < load_at < u.size:
+        assert not carried[load_at]
+
+
+def test_nothing_is_carried_without_valve_dynamics_and_the_replay_counts_the_loops_rhs():
+    """A proportional valve (the spool is the command) carries nothing; the replay's right-hand
+    sides are the carried count (those the loop evaluates), its states the fresh ones."""
+    p = BenchPlant()
+    prop = BenchPlant(p.params, replace(p.bench, valve_dynamics=False))
+    rng = np.random.default_rng(4)
+    u = np.repeat(rng.uniform(-3.0, 3.0, 20), 5)
+    load = np.zeros(u.size)
+    a, b, nf_a, nf_b, carried = chain(prop, u, load)
+    np.testing.assert_array_equal(a, b)
+    assert nf_a == nf_b
+    a, b, nf_a, nf_b, carried = chain(p, u, load)
+    xs, nf, _ = replay(p.pack(p.params, 1e-3), p.initial_state(), u, load, 1e-3, DEFAULT_TOL)
+    np.testing.assert_array_equal(xs, a)
+    assert nf == nf_b == nf_a - carried.sum() and carried.sum() >= u.size - 5
+
+
+def test_the_carried_stage_is_the_rhs_at_the_periods_end():
+    """What a period hands on: the right-hand side at its end state with its own command and load
+    (bench_rhs, the array form), valid; invalid after the step size collapsed (NaN state)."""
+    plant = BenchPlant()
+    pp = plant.pack(plant.params, 1e-3)
+    s, h, le, _, _, k_end, load_end, ok = _period(pp, tuple(plant.initial_state()), 0.0, 0.0, 4.0, 300.0, 1e-3,
+                                                  DEFAULT_TOL, 0.04, NAN7, math.nan, False)
+    dx = np.empty(7)
+    bench_rhs(pp, np.array(s), 4.0, 300.0, dx)
+    assert ok and load_end == 300.0
+    np.testing.assert_array_equal(np.array(k_end), dx)
+    bad = _period(pp, (math.nan,) * 7, 0.0, 0.0, 4.0, 0.0, 1e-3, DEFAULT_TOL, 0.04, NAN7, math.nan, False)
+    assert math.isnan(bad[0][0]) and bad[7] is False
