@@ -219,6 +219,13 @@ TESTS: dict[str, list[str]] = {
     "optimize/gwo.py": ["tests/test_gwo.py", "tests/test_mutation_gwo.py",
                         "tests/test_tuning_prune.py::test_gwo_pruned_run_is_the_unpruned_run",
                         "tests/test_tuning_prune.py::test_gwo_without_prune_calls_fun_without_bound_and_checks_the_flag"],
+    # dp54's carried last stage and the spool's acceleration (issue 23, seventh session): the
+    # period-level tests (the closed-loop ones run 10-s bench runs, too slow as Python); a sample of
+    # the lines changed then: --only with the ids of those lines (docs/testing.md)
+    "model/bench_adaptive.py": ["tests/test_bench_fsal.py"],
+    "model/bench_equations.py": ["tests/test_bench_fsal.py"],
+    # the tuning problem (integrator_used and TUNING_TOL, issue 23): the problem's own tests
+    "optimize/tuning/problem.py": ["tests/test_tuning.py", "tests/test_tuning_prune.py"],
 }
 
 #: test files added by issue 25: a mutant only they kill counts as a survivor of the "before" tests

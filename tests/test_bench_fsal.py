@@ -116,3 +116,35 @@ def test_the_carried_stage_is_the_rhs_at_the_periods_end():
     np.testing.assert_array_equal(np.array(k_end), dx)
     bad = _period(pp, (math.nan,) * 7, 0.0, 0.0, 4.0, 0.0, 1e-3, DEFAULT_TOL, 0.04, NAN7, math.nan, False)
     assert math.isnan(bad[0][0]) and bad[7] is False
+
+
+def test_the_loops_state_tuple_carries_the_stage_and_gives_the_same_bits():
+    """``loop_period`` on the loop's 18-entry tuple (``bench_loop_state``): the states of the fresh
+    chain bit for bit, the proposal and memory as ``dp54_period`` returns them, the carried stage
+    the right-hand side at the state with its load, and its validity flag 1 exactly where the next
+    period carries it (0 at the start)."""
+    from ehservo.model.bench_adaptive import bench_loop_state, loop_period
+
+    plant = BenchPlant()
+    pp = plant.pack(plant.params, 1e-3)
+    rng = np.random.default_rng(7)
+    u = np.repeat(rng.uniform(-10.0, 10.0, 12), 4)
+    load = np.where(np.arange(u.size) >= 20, -800.0, 0.0)
+    a, _, nf_a, nf_b, carried = chain(plant, u, load)
+    x = bench_loop_state(np.asarray(plant.initial_state()))
+    assert len(x) == 18 and x[7:] == (0.0,) * 11
+    s, h, le = tuple(plant.initial_state()), 0.0, 0.0
+    flags = []
+    for k in range(u.size):
+        flags.append(x[17] == 1.0 and x[16] == load[k])
+        x = loop_period(pp, x, u[k], load[k], 1e-3, DEFAULT_TOL)
+        s, h, le, _, _ = dp54_period(pp, s, h, le, u[k], load[k], 1e-3, DEFAULT_TOL)
+        assert x[:7] == s and x[7] == h and x[8] == le
+        np.testing.assert_array_equal(x[:7], a[k + 1])
+        dx = np.empty(7)
+        bench_rhs(pp, np.array(x[:7]), u[k], load[k], dx)
+        assert x[16] == load[k] and x[17] in (0.0, 1.0)
+        if x[17] == 1.0:
+            np.testing.assert_array_equal(np.array(x[9:16]), dx)
+    np.testing.assert_array_equal(flags, carried)
+    assert carried.sum() >= u.size - 6
