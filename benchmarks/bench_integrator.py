@@ -21,10 +21,17 @@
    dp54 at tol 1e-7, 1e-6, 3e-6, against RK4 x400 (a small error can flip the switching
    sequence: the error is then the size of a different trajectory, not of a step).
 
+5. ``--only overhead``: where a dp54 run's time goes: ``bench_adaptive.replay`` of the 10-s PID
+   run's applied commands (ns per right-hand side) against a compiled loop of the bare
+   right-hand side over the replay's states (the same number of evaluations); the
+   difference is the method's own work per right-hand side (stage combinations, error
+   norm, contact tests, step-size control).
+
 Usage::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_integrator.py [--duration 3] [--repeat 21] [--skip-ivp]
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_integrator.py --only convergence
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_integrator.py --only overhead
 """
 
 from __future__ import annotations
@@ -41,11 +48,13 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from numba import njit  # noqa: E402
 
 from ehservo.control import PID, make_controller  # noqa: E402
 from ehservo.control.defaults import plant_defaults  # noqa: E402
 from ehservo.model.bench import BenchPlant  # noqa: E402
 from ehservo.model.bench_adaptive import replay  # noqa: E402
+from ehservo.model.bench_equations import _derivs, _spool_command, _unpack  # noqa: E402
 from ehservo.model.integrator import DEFAULT_TOL  # noqa: E402
 from ehservo.sim.daq import Daq  # noqa: E402
 from ehservo.sim.estimators import FullState  # noqa: E402
@@ -186,13 +195,54 @@ def convergence(duration: float) -> None:
               f"{np.max(np.abs(x[:, 2:4] - fine[:, 2:4])) / 1e3:.4f} |", flush=True)
 
 
+@njit(cache=False)
+def _bare_rhs(pp, states, xc, reps):
+    q = _unpack(pp)
+    acc = 0.0
+    for r in range(reps):
+        for i in range(states.shape[0]):
+            s = states[i]  # a tiny shift per repetition, so that no evaluation is hoisted
+            d = _derivs(q, s[0], s[1], s[2], s[3], s[4] + r * 1e-15, s[5], s[6], xc[i], 0.0)
+            acc += d[0] + d[1] + d[2] + d[3] + d[4] + d[5] + d[6]
+    return acc
+
+
+def overhead(repeat: int, tol: float) -> None:
+    plant = BenchPlant()
+    res = simulate_batch(plant, PID(kp=5.0), Step(final=0.02, at=1.0), tol=tol, log=True)[0]
+    daq = Daq.bench()
+    u = np.concatenate((np.zeros(daq.delay_samples), res.u))[: res.u.size - 1]
+    pp = plant.pack(plant.params, 1e-3)
+    load = np.zeros(u.size)
+    xs, nf, _ = replay(pp, plant.initial_state(), u, load, 1e-3, tol)
+    q = _unpack(pp)
+    xc = np.array([_spool_command(q, v) for v in u])
+    states = np.ascontiguousarray(xs[:-1])
+    reps = max(1, round(nf / states.shape[0]))
+    _bare_rhs(pp, states[:4], xc[:4], 1)
+    t_rep, t_bare = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        replay(pp, plant.initial_state(), u, load, 1e-3, tol)
+        t_rep.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        _bare_rhs(pp, states, xc, reps)
+        t_bare.append(time.perf_counter() - t0)
+    per_rep = 1e9 * min(t_rep) / nf
+    per_bare = 1e9 * min(t_bare) / (reps * states.shape[0])
+    print(f"\n5. dp54's own work: replay of the 10-s PID run's commands ({nf} right-hand sides, "
+          f"{nf / u.size:.2f} per period), best of {repeat}")
+    print(f"replay {per_rep:.1f} ns per right-hand side; the right-hand side alone {per_bare:.1f} ns; "
+          f"the method's share {100 * (1 - per_bare / per_rep):.0f} %")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=3.0, help="length of the accuracy runs [s]")
     ap.add_argument("--repeat", type=int, default=21, help="interleaved repeats of the cost measurement")
     ap.add_argument("--tol", type=float, default=DEFAULT_TOL)
     ap.add_argument("--skip-ivp", action="store_true", help="skip the solve_ivp comparison (minutes)")
-    ap.add_argument("--only", choices=("accuracy", "ivp", "cost", "convergence"),
+    ap.add_argument("--only", choices=("accuracy", "ivp", "cost", "convergence", "overhead"),
                     help="one part (convergence, the SMC's RK4 sub-steps and dp54 tolerances, runs only so)")
     args = ap.parse_args()
     print(f"ehservo bench integrators ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)")
@@ -204,6 +254,8 @@ def main() -> None:
         against_ivp()
     if args.only == "convergence":
         convergence(args.duration)
+    if args.only == "overhead":
+        overhead(min(args.repeat, 9), args.tol)
 
 
 if __name__ == "__main__":

@@ -57,9 +57,19 @@ def test_spool_acceleration_is_eq3_held_at_the_stops_and_the_speed_limit():
         assert spool_acceleration(q, xvmax, 0.0, 1.5) == 0.0  # at the stop, pushed outwards
         assert spool_acceleration(q, -xvmax, 0.0, -1.5) == 0.0
         assert spool_acceleration(q, xvmax, 0.0, -1.0) == w * w * (-1.0 - xvmax)  # leaving it
+    q = _unpack(p.pack(p.params, 1e-3))
+    # at a stop but already moving back inwards (a bounce's first instant): not held
+    for xv, dxv in ((xvmax, -0.5), (-xvmax, 0.5)):
+        xc = 2.0 * xv  # pushes outwards
+        want = w * w * (xc - xv) - 2.0 * xi * w * dxv
+        assert spool_acceleration(q, xv, dxv, xc) == want != 0.0
     q = _unpack(rated.pack(rated.params, 1e-3))
     assert spool_acceleration(q, 0.0, 50.0, 1.0) == 0.0 and spool_acceleration(q, 0.0, -50.0, -1.0) == 0.0
     assert spool_acceleration(q, 0.0, 50.0, -1.0) == w * w * -1.0 - 2.0 * xi * w * 50.0
+    for vr in (50.0, -50.0):  # at the speed limit, a small push beyond it (|xv''| = 0.5) is held too
+        xc = (np.sign(vr) * 0.5 + 2.0 * xi * w * vr) / (w * w)
+        assert abs(w * w * xc - 2.0 * xi * w * vr) == pytest.approx(0.5, rel=1e-6)
+        assert spool_acceleration(q, 0.0, vr, xc) == 0.0
     q = _unpack(p.pack(p.params, 1e-3))
     assert spool_acceleration(q, 0.0, 50.0, 1.0) > 0.0  # no speed limit by default
 
