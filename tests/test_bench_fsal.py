@@ -43,6 +43,24 @@ def chain(plant, u, load, tol=DEFAULT_TOL):
     return np.array(out_a), np.array(out_b), nf_a, nf_b, np.array(carried)
 
 
+def _rejected(plant, u, load, x0=None):
+    """Rejected steps of the fresh chain, summed period by period (``dp54_period``'s counter)."""
+    pp = plant.pack(plant.params, 1e-3)
+    s = tuple(plant.initial_state() if x0 is None else x0)
+    h = le = 0.0
+    total = 0
+    for k in range(u.size):
+        s, h, le, _, r = dp54_period(pp, s, h, le, u[k], load[k], 1e-3, DEFAULT_TOL)
+        total += r
+    return total
+
+
+def moving_state(plant):
+    """A state away from rest, every entry distinct: moving piston and spool, unequal pressures."""
+    ps = plant.params.Ps
+    return np.array([0.011, -0.043, 0.61 * ps, 0.37 * ps, 0.23, -17.0, ps])
+
+
 def test_spool_acceleration_is_eq3_held_at_the_stops_and_the_speed_limit():
     """``xv'' = w^2 (xc - xv) - 2 xi w xv'`` (paper Eq. 3, the normalised spool), 0 where it
     would push the spool through a stop or beyond the speed limit; computed by hand here."""
@@ -92,6 +110,9 @@ def test_carried_first_stages_give_the_same_bits_and_save_one_rhs_per_period(dat
     np.testing.assert_array_equal(a, b)
     assert nf_a - nf_b == carried.sum()
     assert not carried[0]
+    xs, nf, nrej = replay(plant.pack(plant.params, 1e-3), plant.initial_state(), u, load, 1e-3, DEFAULT_TOL)
+    np.testing.assert_array_equal(xs, b)  # the replay carries the stage as the loop does
+    assert nf == nf_b and nrej == _rejected(plant, u, load)
     if 0 < load_at < u.size:
         assert not carried[load_at]
 
@@ -158,3 +179,55 @@ def test_the_loops_state_tuple_carries_the_stage_and_gives_the_same_bits():
             np.testing.assert_array_equal(np.array(x[9:16]), dx)
     np.testing.assert_array_equal(flags, carried)
     assert carried.sum() >= u.size - 6
+
+
+def test_the_loop_reads_the_carried_stage_where_the_tuple_holds_it():
+    """White box: a stage planted in the tuple (entries 9-15, load 16, flag 17) is used exactly when
+    the flag is 1 and the load is the period's, and then changes the result (a wrong stage gives
+    other states); entry 14 (the spool's acceleration) is recomputed, so its content is not read.
+    A start from a moving state (every entry distinct) and a NaN state (flag 0 after it)."""
+    from ehservo.model.bench_adaptive import bench_loop_state, loop_period
+
+    plant = BenchPlant()
+    pp = plant.pack(plant.params, 1e-3)
+    x0 = moving_state(plant)
+    start = bench_loop_state(x0)
+    assert start[:7] == tuple(x0) and start[7:] == (0.0,) * 11
+    fresh = loop_period(pp, start, 3.0, 250.0, 1e-3, DEFAULT_TOL)
+    s, h, le, _, _ = dp54_period(pp, tuple(x0), 0.0, 0.0, 3.0, 250.0, 1e-3, DEFAULT_TOL)
+    assert fresh[:9] == (*s, h, le) and fresh[16] == 250.0 and fresh[17] == 1.0
+    dx = np.empty(7)
+    bench_rhs(pp, x0, 3.0, 250.0, dx)
+    true = start[:9] + tuple(dx) + (250.0, 1.0)
+    assert loop_period(pp, true, 3.0, 250.0, 1e-3, DEFAULT_TOL) == fresh  # the right stage: the same bits
+    wrong = tuple(dx * 1.5)
+    for flag, ld, used in ((1.0, 250.0, True), (0.0, 250.0, False), (1.0, 251.0, False)):
+        planted = start[:9] + wrong + (ld, flag)
+        out = loop_period(pp, planted, 3.0, 250.0, 1e-3, DEFAULT_TOL)
+        assert (out[:7] != fresh[:7]) == used
+    spool_only = start[:9] + tuple(np.where(np.arange(7) == 5, 1e9, dx)) + (250.0, 1.0)
+    assert loop_period(pp, spool_only, 3.0, 250.0, 1e-3, DEFAULT_TOL) == fresh
+    bad = loop_period(pp, bench_loop_state(np.full(7, np.nan)), 3.0, 0.0, 1e-3, DEFAULT_TOL)
+    assert np.isnan(bad[0]) and bad[17] == 0.0
+
+
+def test_the_replay_from_a_moving_state_is_the_fresh_chain():
+    """``replay`` from a state away from rest: the fresh chain's states, its rejected steps, and
+    one right-hand side fewer per carried period."""
+    plant = BenchPlant()
+    pp = plant.pack(plant.params, 1e-3)
+    x0 = moving_state(plant)
+    u = np.repeat(np.random.default_rng(11).uniform(-10.0, 10.0, 15), 3)
+    load = np.zeros(u.size)
+    s = tuple(x0)
+    h = le = 0.0
+    want, nf_fresh, nrej_fresh = [x0], 0, 0
+    for k in range(u.size):
+        s, h, le, f, r = dp54_period(pp, s, h, le, u[k], 0.0, 1e-3, DEFAULT_TOL)
+        want.append(s)
+        nf_fresh += f
+        nrej_fresh += r
+    xs, nf, nrej = replay(pp, x0, u, load, 1e-3, DEFAULT_TOL)
+    np.testing.assert_array_equal(xs, np.array(want))
+    assert nrej == nrej_fresh and nrej > 0
+    assert nf_fresh - u.size + 1 <= nf < nf_fresh
