@@ -88,6 +88,8 @@ def test_spool_acceleration_is_eq3_held_at_the_stops_and_the_speed_limit():
         xc = (np.sign(vr) * 0.5 + 2.0 * xi * w * vr) / (w * w)
         assert abs(w * w * xc - 2.0 * xi * w * vr) == pytest.approx(0.5, rel=1e-6)
         assert spool_acceleration(q, 0.0, vr, xc) == 0.0
+        back = (-np.sign(vr) * 0.5 + 2.0 * xi * w * vr) / (w * w)  # a small pull back inside: not held
+        assert spool_acceleration(q, 0.0, vr, back) == pytest.approx(-np.sign(vr) * 0.5, rel=1e-6)
     q = _unpack(p.pack(p.params, 1e-3))
     assert spool_acceleration(q, 0.0, 50.0, 1.0) > 0.0  # no speed limit by default
 
