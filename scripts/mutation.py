@@ -225,7 +225,8 @@ TESTS: dict[str, list[str]] = {
     "model/bench_adaptive.py": ["tests/test_bench_fsal.py"],
     "model/bench_equations.py": ["tests/test_bench_fsal.py"],
     # the tuning problem (integrator_used and TUNING_TOL, issue 23): the problem's own tests
-    "optimize/tuning/problem.py": ["tests/test_tuning.py", "tests/test_tuning_prune.py"],
+    "optimize/tuning/problem.py": ["tests/test_tuning.py", "tests/test_tuning_prune.py",
+                                   "tests/test_fmu_plant.py::test_simulate_and_tune_with_the_toy_fmu"],
 }
 
 #: test files added by issue 25: a mutant only they kill counts as a survivor of the "before" tests
