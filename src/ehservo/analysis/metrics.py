@@ -457,9 +457,9 @@ def chattering_index(
     """Share of the control power above ``cutoff_hz``, in [0, 1].
 
     The one-sided periodogram (that of ``scipy.signal.periodogram``, boxcar
-    window, mean removed; :func:`one_sided_power`) of ``u`` is split at ``cutoff_hz``; the index is the power
-    at frequencies strictly above it divided by the total. A constant signal
-    has no power and gets 0.
+    window, mean removed; :func:`one_sided_power`) of ``u`` is split at
+    ``cutoff_hz``; the index is the power at frequencies strictly above it
+    divided by the total. A constant signal has no power and gets 0.
 
     Why 50 Hz by default: the references of the study (0.1-0.2 Hz sines,
     steps) and the closed-loop transients live below a few Hz, while the

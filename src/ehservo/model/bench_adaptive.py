@@ -36,8 +36,8 @@ shows), and so does the last stage, the right-hand side at the period's end: onl
 spool's acceleration depends on the command (``spool_acceleration``), so the new first
 stage is the old last one with that entry recomputed, bit for bit a fresh evaluation
 (not after a projection moved the state, a flushed subnormal, a changed load, or
-without valve dynamics), one right-hand side per period fewer (``_period``). The last steps of a period share the time left
-equally (no sliver step). Contacts: the piston's and the spool's stops, the spool's
+without valve dynamics), one right-hand side per period fewer (``_period``). The last
+steps of a period share the time left equally (no sliver step). Contacts: the piston's and the spool's stops, the spool's
 speed limit and the pressure bounds (0 and Ps). A trial step, accepted or not, in which
 a state reaches one is redone up to the contact (``_contact``: the earlier of the
 chord's and the tangent's estimates, so that the redone step stays short of the kink
@@ -69,7 +69,7 @@ from ehservo.model.bench_equations import (
 
 __all__ = ["bench_loop_state", "bench_mech", "dp54_period", "loop_period", "replay", "N_STATES"]
 
-#: plant states the helpers combine (the loop's tuple has one more: the step-size proposal)
+#: plant states the helpers combine (the loop's tuple has eleven more: ``bench_loop_state``)
 N_STATES = 7
 #: memory exponent of the PI step-size controller (Hairer, Norsett & Wanner I, §II.4: 0.04
 #: for DOPRI5; it damps the step-size oscillation where stability limits the step)
