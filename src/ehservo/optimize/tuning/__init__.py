@@ -25,12 +25,12 @@ from ehservo.control.space import Parameter
 from ehservo.optimize.tuning.driver import METHODS, TuningProgress, TuningResult, compare, tune
 from ehservo.optimize.tuning.output import (comparison_table, plot_convergence, write_convergence_csv,
                                             write_tuned_toml)
-from ehservo.optimize.tuning.problem import (INDICES, TUNING_TOL, CostBreakdown, Scenario, TuningProblem, paper_scenarios,
-                                             validation_scenarios)
+from ehservo.optimize.tuning.problem import (INDICES, TUNING_TOL, CostBreakdown, Scenario, TuningProblem,
+                                             paper_scenarios, validation_scenarios)
 from ehservo.optimize.tuning.standard import make_problem, tunable_controllers
 
 __all__ = [
-    "INDICES", "TUNING_TOL", "METHODS", "Parameter", "Scenario", "CostBreakdown", "TuningProblem", "TuningProgress",
-    "TuningResult", "paper_scenarios", "validation_scenarios", "tunable_controllers", "make_problem",
+    "INDICES", "TUNING_TOL", "METHODS", "Parameter", "Scenario", "CostBreakdown", "TuningProblem",
+    "TuningProgress", "TuningResult", "paper_scenarios", "validation_scenarios", "tunable_controllers", "make_problem",
     "tune", "compare", "comparison_table", "write_tuned_toml", "write_convergence_csv", "plot_convergence",
 ]
