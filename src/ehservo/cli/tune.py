@@ -284,10 +284,8 @@ def _problem(controller, plant, dur, index, overshoot_weight, tv_weight, gains, 
         check_run_size(scen.duration, problem.ts, batch=agents, states=plant_obj.n_states,
                        signals=len(default_ctrl.signal_names), log=False)
     if fmu is None:
-        from ehservo.model.integrator import Integrator
-
         # the problem's integrator: the default, or RK4 when [simulation] substeps is given
-        family = plant_obj.loop_family(Integrator.resolve(problem.integrator, problem.substeps, problem.tol).method)
+        family = plant_obj.loop_family(problem.integrator_used.method)
         compiling_notice([("one", family, controller)] + ([("batch", family, controller)] if agents > 1 else []))
     return problem, default_ctrl
 

@@ -113,7 +113,7 @@ def parse_robust_case(ctx, raw: Mapping[str, Any], cid: str, where: str, default
     from ehservo.optimize.tuning.problem import SCENARIO_SETS
     from ehservo.robust.design import DESIGNS
     from ehservo.robust.uncertainty import parse_vary, uncertainty_table
-    from ehservo.study._parse import _labels, _number, _plant, _string, _table, _time, _unknown
+    from ehservo.study._parse import _integrator, _labels, _number, _plant, _string, _table, _time, _unknown
 
     _unknown(ctx, where, raw, ROBUST_KEYS)
     plant = _plant(ctx, f"{where}.plant", raw.get("plant", defaults.get("plant") or "bench"))
@@ -165,8 +165,6 @@ def parse_robust_case(ctx, raw: Mapping[str, Any], cid: str, where: str, default
     stat = _string(ctx, f"{where}.stat", raw.get("stat", "p95"))
     if stat not in STATS:
         raise ctx.error(f"{where}.stat", f"must be one of {', '.join(STATS)} (got {stat!r})")
-    from ehservo.study._parse import _integrator
-
     integrator = (_integrator(ctx, f"{where}.integrator", raw["integrator"]) if "integrator" in raw
                   else defaults.get("integrator"))
     return RobustCase(
